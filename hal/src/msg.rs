@@ -1,0 +1,353 @@
+//! Messages that cross the host link.
+//!
+//! Every type here is `#[repr(C)]`, fixed size, and made of integers and
+//! floats only, so it can be transferred zero-copy between processes.
+//! Enumerations travel as raw codes (`u8`/`u16`) and are decoded with checked
+//! conversions (`from_code`), never transmuted. Validation of the values
+//! (finite, in range, ordered) happens at the receiving host link and again in
+//! the kernel module that consumes them.
+
+use crate::time::Instant;
+use crate::AXES;
+
+/// Capacity of one planner constraint set.
+pub const MAX_PLAN_CONSTRAINTS: usize = 8;
+/// Capacity of one planner target list.
+pub const MAX_TARGETS: usize = 8;
+/// Joints carried in telemetry.
+pub const MAX_TELEMETRY_JOINTS: usize = 8;
+/// Version of the telemetry layout; bumped on every change.
+pub const TELEMETRY_VERSION: u16 = 1;
+
+/// Interaction mode of the shared-force blending (SPEC §5, seed 003).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[repr(u8)]
+pub enum Mode {
+    /// g_a = 0: the robot only follows the human.
+    #[default]
+    Passive = 0,
+    /// The robot assists toward a target selected by human guidance, then
+    /// waits for guidance again.
+    Guided = 1,
+    /// The robot moves on to the next enabled target by itself.
+    Proactive = 2,
+}
+
+impl Mode {
+    /// Decode a raw code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(Mode::Passive),
+            1 => Some(Mode::Guided),
+            2 => Some(Mode::Proactive),
+            _ => None,
+        }
+    }
+    /// A short, stable name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Mode::Passive => "passive",
+            Mode::Guided => "guided",
+            Mode::Proactive => "proactive",
+        }
+    }
+}
+
+/// The kernel's lifecycle state (SPEC §2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[repr(u8)]
+pub enum KernelState {
+    /// Constructed, not yet ticked.
+    #[default]
+    Init = 0,
+    /// Estimating the force/torque sensor bias; the robot holds.
+    Taring = 1,
+    /// Tared and holding; waits for an enable command.
+    Ready = 2,
+    /// Following the human and the plan.
+    Active = 3,
+    /// Holding position (operator request or closed trust gate); the force
+    /// limits still apply.
+    Hold = 4,
+    /// Protective stop: decelerate to rest and hold; leaving needs a reset.
+    Fault = 5,
+}
+
+impl KernelState {
+    /// Decode a raw code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        Some(match code {
+            0 => KernelState::Init,
+            1 => KernelState::Taring,
+            2 => KernelState::Ready,
+            3 => KernelState::Active,
+            4 => KernelState::Hold,
+            5 => KernelState::Fault,
+            _ => return None,
+        })
+    }
+    /// A short, stable name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            KernelState::Init => "init",
+            KernelState::Taring => "taring",
+            KernelState::Ready => "ready",
+            KernelState::Active => "active",
+            KernelState::Hold => "hold",
+            KernelState::Fault => "fault",
+        }
+    }
+}
+
+/// Operator / supervisor command codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum OperatorCode {
+    /// Ready → Active.
+    Enable = 0,
+    /// Active → Hold.
+    Hold = 1,
+    /// Hold → Active.
+    Resume = 2,
+    /// Fault → Taring (re-tare, then Ready).
+    Reset = 3,
+    /// Change the interaction mode.
+    SetMode = 4,
+    /// Any state except Fault → Ready (stop following, hold).
+    Disable = 5,
+}
+
+impl OperatorCode {
+    /// Decode a raw code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        Some(match code {
+            0 => OperatorCode::Enable,
+            1 => OperatorCode::Hold,
+            2 => OperatorCode::Resume,
+            3 => OperatorCode::Reset,
+            4 => OperatorCode::SetMode,
+            5 => OperatorCode::Disable,
+            _ => return None,
+        })
+    }
+}
+
+/// A command from the operator or supervisor.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct OperatorCommand {
+    /// Sequence number (monotonic per publisher).
+    pub sequence: u32,
+    /// [`OperatorCode`] as a raw code.
+    pub code: u8,
+    /// [`Mode`] as a raw code, for [`OperatorCode::SetMode`].
+    pub mode: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 2],
+}
+
+/// The vision node's summary of the tracked points for one camera frame
+/// (seed 000 §III: Lucas–Kanade flow of points on the carried object).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct VisionSummary {
+    /// Capture time of the frame, on the kernel's clock.
+    pub stamp: Instant,
+    /// Frame sequence number, incremented by one per frame.
+    pub sequence: u32,
+    /// Points tracked in this frame.
+    pub tracked: u32,
+    /// Points kept after outlier rejection (≤ `tracked`).
+    pub inliers: u32,
+    /// 1 when the tracker judges the human to be moving, else 0.
+    pub moving: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 3],
+    /// Mean flow velocity `[u, v]` of the inliers in image coordinates, px/s.
+    pub mean_flow: [f64; 2],
+    /// Circular mean direction Ō of the inlier flow, `atan2(ΣV_y, ΣV_x)`,
+    /// in (−π, π].
+    pub mean_direction: f64,
+    /// Mean resultant length of the inlier flow directions, in [0, 1]
+    /// (1: all points move the same way).
+    pub coherence: f64,
+}
+
+/// Constraint kind codes for [`PlanConstraint::kind`].
+pub mod constraint_kind {
+    /// This DoF is not constrained at this time.
+    pub const FREE: u8 = 0;
+    /// Position only.
+    pub const PARTIAL: u8 = 1;
+    /// Position, velocity and acceleration.
+    pub const FULL: u8 = 2;
+}
+
+/// One constraint of a plan: a time and, per task-space DoF, a kind and values.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct PlanConstraint {
+    /// Time of the constraint in s, relative to the moment the kernel applies
+    /// the plan (must be > 0 and strictly increasing within a plan).
+    pub time: f64,
+    /// Per DoF: [`constraint_kind`] code.
+    pub kind: [u8; AXES],
+    /// Padding, zero.
+    pub reserved: [u8; 4],
+    /// Per DoF: position.
+    pub position: [f64; AXES],
+    /// Per DoF: velocity (full constraints only).
+    pub velocity: [f64; AXES],
+    /// Per DoF: acceleration (full constraints only).
+    pub acceleration: [f64; AXES],
+}
+
+/// A candidate target for target selection (seed 003 eq. 1–5).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct PlanTarget {
+    /// Target pose as a task vector `[x, y, z, yaw]`.
+    pub position: [f64; AXES],
+    /// Task-structure term t_i of the activation (seed 003 eq. 1).
+    pub relevance: f64,
+    /// Caller's identifier.
+    pub id: u32,
+    /// 1 when the target may be selected.
+    pub enabled: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 3],
+}
+
+/// A planner result: optionally a new mode, a constraint set and a target list.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct PlannerMessage {
+    /// When the planner sent it.
+    pub stamp: Instant,
+    /// Sequence number (monotonic per publisher).
+    pub sequence: u32,
+    /// [`Mode`] code, or 255 to keep the current mode.
+    pub mode: u8,
+    /// Number of valid entries in `constraints` (0: keep the current plan).
+    pub n_constraints: u8,
+    /// Number of valid entries in `targets` (0: keep the current list).
+    pub n_targets: u8,
+    /// Padding, zero.
+    pub reserved: u8,
+    /// The constraint set.
+    pub constraints: [PlanConstraint; MAX_PLAN_CONSTRAINTS],
+    /// The target list.
+    pub targets: [PlanTarget; MAX_TARGETS],
+}
+
+/// A message from the host side to the kernel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub enum HostMessage {
+    /// A vision summary.
+    Vision(VisionSummary),
+    /// A planner result.
+    Plan(PlannerMessage),
+    /// An operator command.
+    Operator(OperatorCommand),
+}
+
+/// Safety-layer flags (in the spirit of libfranka's reflex flags). A flag is
+/// set in the telemetry of every tick in which that limit acted.
+pub mod safety_flag {
+    /// The task-space velocity was clamped.
+    pub const VELOCITY: u32 = 1 << 0;
+    /// The task-space acceleration was clamped.
+    pub const ACCELERATION: u32 = 1 << 1;
+    /// The task-space jerk was clamped.
+    pub const JERK: u32 = 1 << 2;
+    /// The workspace box stopped the motion.
+    pub const WORKSPACE: u32 = 1 << 3;
+    /// The interaction force exceeded its limit (protective stop).
+    pub const FORCE: u32 = 1 << 4;
+    /// The mechanical power F·v exceeded its limit; velocity was scaled.
+    pub const POWER: u32 = 1 << 5;
+    /// A non-finite value was caught before the output.
+    pub const NON_FINITE: u32 = 1 << 6;
+    /// A jerk bound had to be violated to keep a harder limit (workspace or
+    /// velocity) — reported, never silent.
+    pub const JERK_OVERRIDDEN: u32 = 1 << 7;
+}
+
+/// The kernel's telemetry, published every tick (or decimated by the host link).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct Telemetry {
+    /// [`TELEMETRY_VERSION`].
+    pub version: u16,
+    /// The reason code of the latest state transition (kernel `Reason` code).
+    pub last_reason: u16,
+    /// The reason code of the active fault, 0 when not in Fault.
+    pub fault_reason: u16,
+    /// [`KernelState`] code.
+    pub state: u8,
+    /// [`Mode`] code.
+    pub mode: u8,
+    /// Bitwise OR of [`safety_flag`]s that acted this tick.
+    pub safety_flags: u32,
+    /// Tick counter.
+    pub tick: u64,
+    /// Time at the start of the tick.
+    pub stamp: Instant,
+    /// Raw sensor wrench `[F, τ]` (sensor frame).
+    pub wrench_raw: [f64; 6],
+    /// Processed human force in task space `[F_x, F_y, F_z, τ_z]` (world frame).
+    pub human_force: [f64; AXES],
+    /// Autonomous force f_a.
+    pub autonomous_force: [f64; AXES],
+    /// Commanded task pose.
+    pub x_cmd: [f64; AXES],
+    /// Commanded task velocity.
+    pub v_cmd: [f64; AXES],
+    /// Commanded task acceleration.
+    pub a_cmd: [f64; AXES],
+    /// Measured task pose (forward kinematics of the joint feedback).
+    pub x_meas: [f64; AXES],
+    /// Desired pose x_d of the plan.
+    pub x_des: [f64; AXES],
+    /// Desired velocity ẋ_d of the plan.
+    pub v_des: [f64; AXES],
+    /// Joint position commands.
+    pub q_cmd: [f64; MAX_TELEMETRY_JOINTS],
+    /// Autonomy gain g_a ∈ [0, 1].
+    pub autonomy_gain: f64,
+    /// Follower gain (trust gate ramp) ∈ [0, 1].
+    pub follow_gain: f64,
+    /// Robot-trusting-human value T ∈ [0, 1).
+    pub trust: f64,
+    /// Index of the active target, −1 for none.
+    pub target: i16,
+    /// Trust direction weight w_d (0 or 1).
+    pub trust_wd: u8,
+    /// 1 when the trust gate is open.
+    pub gate_open: u8,
+    /// Hand-over trust level code (0 = none).
+    pub handover_level: u8,
+    /// Hand-over decision code (0 = none).
+    pub handover_decision: u8,
+    /// Number of joints in `q_cmd`.
+    pub n_joints: u8,
+    /// Padding, zero.
+    pub reserved: u8,
+    /// Execution time of the previous tick, ns.
+    pub exec_ns: u32,
+    /// Worst execution time so far, ns.
+    pub exec_max_ns: u32,
+    /// Ticks whose execution exceeded the budget.
+    pub overruns: u32,
+    /// Ticks that started late (period exceeded by more than the tolerance).
+    pub late_ticks: u32,
+    /// Periods skipped entirely (never caught up).
+    pub missed_ticks: u32,
+    /// Rejected force/torque samples.
+    pub sensor_rejects: u32,
+    /// Rejected host messages.
+    pub host_rejects: u32,
+    /// Joint-bus errors.
+    pub bus_errors: u32,
+}

@@ -1,0 +1,14 @@
+//! # tandem-host-sim
+//!
+//! The Linux host side of tandem:
+//!
+//! - [`sim`]: the simulated plant — the carried object, the human partner,
+//!   the drives and the force/torque sensor;
+//! - [`inproc`]: an in-process HAL that joins the kernel to the plant
+//!   directly (no bus, no shared memory), for closed-loop tests and the
+//!   default run;
+//! - [`replay`]: offline tools that run one kernel module over a CSV file;
+//! - the `tandem` binary (`src/main.rs`) exposing all of it.
+#![warn(missing_docs)]
+
+pub mod replay;

@@ -1,0 +1,54 @@
+//! # tandem-kernel
+//!
+//! A fixed-rate control kernel for physical human–robot collaboration. It is
+//! `no_std`, never allocates, contains no `unsafe`, and runs behind the
+//! traits of [`tandem_hal`].
+//!
+//! Every millisecond, [`Kernel::tick`](executive::Kernel::tick) runs the
+//! 1 kHz chain (SPEC §2):
+//!
+//! ```text
+//! sense (force pipeline) → follow (admittance) → blend (f_h + g_a f_a)
+//!       → safety limits → inverse kinematics → joint commands
+//! ```
+//!
+//! and every fifth tick the 200 Hz stage (trajectory re-solve, trust, target
+//! and mode logic). The modules are one concept each:
+//!
+//! | module | concept | source |
+//! |---|---|---|
+//! | [`force`] | tare, tool gravity compensation, low-pass, deadband, validity | SPEC §3 |
+//! | [`admittance`] | M ẍ + D ẋ + K (x − x_rest) = f, exact ZOH | seed 003 eq. 6, SPEC §4 |
+//! | [`blend`] | f_tot = f_h + g_a f_a, modes | seed 003 eq. 7, SPEC §5 |
+//! | [`ramp`] | jerk-limited ramp for gains | SPEC §5 |
+//! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | SPEC §5–6 |
+//! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | SPEC §2 |
+//! | [`kinematics`] | joint ↔ task space | — |
+//! | [`executive`] | the tick, the state machine, timing | SPEC §2 |
+//!
+//! All arithmetic of the control chain is `f64`.
+#![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
+
+pub mod config;
+pub mod ramp;
+pub mod reason;
+
+pub use config::ConfigError;
+pub use reason::Reason;
+pub use tandem_hal as hal;
+pub use tandem_hal::{TaskVector, AXES};
+
+/// The 1 kHz period in seconds.
+pub const TICK_PERIOD_S: f64 = 1e-3;
+/// The 1 kHz period in nanoseconds.
+pub const TICK_PERIOD_NS: u64 = 1_000_000;
+/// The 200 Hz stage runs every this many ticks.
+pub const SLOW_DIVIDER: u32 = 5;
+/// The 200 Hz period in seconds.
+pub const SLOW_PERIOD_S: f64 = TICK_PERIOD_S * SLOW_DIVIDER as f64;

@@ -1,0 +1,1 @@
+//! System tests live in `tests/tests/`; this library only holds shared helpers.
