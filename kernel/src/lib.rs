@@ -35,9 +35,13 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
 )]
 
+pub mod admittance;
 pub mod config;
+pub mod force;
+pub mod kinematics;
 pub mod ramp;
 pub mod reason;
+pub mod setpoint;
 
 pub use config::ConfigError;
 pub use reason::Reason;

@@ -1,0 +1,177 @@
+//! Joint space ↔ task space.
+//!
+//! The kernel controls the task-space vector `x = [x, y, z, ψ]` (ψ: yaw about
+//! world z). A [`Kinematics`] implementation maps the `J` joint positions `q`
+//! to `x` and back. The first implementation is the Cartesian [`Gantry`]: one
+//! joint per task axis, `x_i = s_i q_i + o_i` with sign/scale `s_i` and
+//! offset `o_i`, and joint limits.
+
+use crate::config::{finite, ConfigError};
+use crate::TaskVector;
+
+/// Why a kinematic map failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum KinematicsError {
+    /// An input was NaN or infinite.
+    NonFinite,
+    /// The pose needs a joint outside its limits (joint index).
+    JointLimit(usize),
+    /// The configuration is singular here.
+    Singular,
+}
+
+impl core::fmt::Display for KinematicsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            KinematicsError::NonFinite => f.write_str("non-finite input"),
+            KinematicsError::JointLimit(j) => write!(f, "joint {j} outside its limits"),
+            KinematicsError::Singular => f.write_str("singular configuration"),
+        }
+    }
+}
+
+/// A kinematic model with `J` joints.
+pub trait Kinematics<const J: usize> {
+    /// Forward kinematics: task pose of the joint positions.
+    fn forward(&self, q: &[f64; J]) -> Result<TaskVector, KinematicsError>;
+    /// Inverse kinematics: joint positions for a task pose.
+    fn inverse(&self, x: &TaskVector) -> Result<[f64; J], KinematicsError>;
+    /// Joint velocities for a task velocity `xdot` at pose `x`.
+    fn inverse_velocity(&self, x: &TaskVector, xdot: &TaskVector) -> Result<[f64; J], KinematicsError>;
+}
+
+/// Parameters of a Cartesian gantry (x, y, z, yaw: one joint per axis).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GantryConfig {
+    /// Scale s_i (task units per joint unit); must be non-zero.
+    pub scale: [f64; 4],
+    /// Offset o_i (task units).
+    pub offset: [f64; 4],
+    /// Lower joint limits.
+    pub joint_min: [f64; 4],
+    /// Upper joint limits.
+    pub joint_max: [f64; 4],
+}
+
+impl Default for GantryConfig {
+    /// Unit scale, zero offset, ±1 m prismatic and ±π yaw.
+    fn default() -> Self {
+        GantryConfig {
+            scale: [1.0; 4],
+            offset: [0.0; 4],
+            joint_min: [-1.0, -1.0, -1.0, -core::f64::consts::PI],
+            joint_max: [1.0, 1.0, 1.0, core::f64::consts::PI],
+        }
+    }
+}
+
+/// A Cartesian gantry. Construct with [`Gantry::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gantry {
+    cfg: GantryConfig,
+}
+
+impl Gantry {
+    /// A validated gantry.
+    pub fn new(cfg: GantryConfig) -> Result<Self, ConfigError> {
+        const S: [&str; 4] = ["gantry.scale[x]", "gantry.scale[y]", "gantry.scale[z]", "gantry.scale[yaw]"];
+        const O: [&str; 4] = ["gantry.offset[x]", "gantry.offset[y]", "gantry.offset[z]", "gantry.offset[yaw]"];
+        const L: [&str; 4] = ["gantry.joint_min[x]", "gantry.joint_min[y]", "gantry.joint_min[z]", "gantry.joint_min[yaw]"];
+        for i in 0..4 {
+            let (s, o, lo, hi) = (cfg.scale[i], cfg.offset[i], cfg.joint_min[i], cfg.joint_max[i]);
+            finite(S[i], s)?;
+            if s == 0.0 {
+                return Err(ConfigError::new(S[i], "must be non-zero"));
+            }
+            finite(O[i], o)?;
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(ConfigError::new(L[i], "joint limits must be finite with min < max"));
+            }
+        }
+        Ok(Gantry { cfg })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &GantryConfig {
+        &self.cfg
+    }
+}
+
+impl Kinematics<4> for Gantry {
+    fn forward(&self, q: &[f64; 4]) -> Result<TaskVector, KinematicsError> {
+        let mut x = [0.0; 4];
+        for (i, xi) in x.iter_mut().enumerate() {
+            let qi = q.get(i).copied().unwrap_or(f64::NAN);
+            let s = self.cfg.scale.get(i).copied().unwrap_or(1.0);
+            let o = self.cfg.offset.get(i).copied().unwrap_or(0.0);
+            *xi = s * qi + o;
+            if !xi.is_finite() {
+                return Err(KinematicsError::NonFinite);
+            }
+        }
+        Ok(x)
+    }
+
+    fn inverse(&self, x: &TaskVector) -> Result<[f64; 4], KinematicsError> {
+        let mut q = [0.0; 4];
+        for (i, qi) in q.iter_mut().enumerate() {
+            let xi = x.get(i).copied().unwrap_or(f64::NAN);
+            let s = self.cfg.scale.get(i).copied().unwrap_or(1.0);
+            let o = self.cfg.offset.get(i).copied().unwrap_or(0.0);
+            *qi = (xi - o) / s;
+            if !qi.is_finite() {
+                return Err(KinematicsError::NonFinite);
+            }
+            let lo = self.cfg.joint_min.get(i).copied().unwrap_or(f64::NEG_INFINITY);
+            let hi = self.cfg.joint_max.get(i).copied().unwrap_or(f64::INFINITY);
+            if *qi < lo || *qi > hi {
+                return Err(KinematicsError::JointLimit(i));
+            }
+        }
+        Ok(q)
+    }
+
+    fn inverse_velocity(&self, _x: &TaskVector, xdot: &TaskVector) -> Result<[f64; 4], KinematicsError> {
+        let mut qd = [0.0; 4];
+        for (i, v) in qd.iter_mut().enumerate() {
+            let s = self.cfg.scale.get(i).copied().unwrap_or(1.0);
+            *v = xdot.get(i).copied().unwrap_or(f64::NAN) / s;
+            if !v.is_finite() {
+                return Err(KinematicsError::NonFinite);
+            }
+        }
+        Ok(qd)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_limits() {
+        let g = Gantry::new(GantryConfig {
+            scale: [2.0, -1.0, 0.5, 1.0],
+            offset: [0.1, 0.2, 0.3, 0.0],
+            ..GantryConfig::default()
+        })
+        .unwrap();
+        let q = [0.25, -0.5, 0.75, 1.0];
+        let x = g.forward(&q).unwrap();
+        assert_eq!(x, [0.6, 0.7, 0.675, 1.0]);
+        let q2 = g.inverse(&x).unwrap();
+        for i in 0..4 {
+            assert!((q[i] - q2[i]).abs() < 1e-15);
+        }
+        assert_eq!(g.inverse(&[10.0, 0.0, 0.3, 0.0]), Err(KinematicsError::JointLimit(0)));
+        assert_eq!(g.forward(&[f64::NAN, 0.0, 0.0, 0.0]), Err(KinematicsError::NonFinite));
+        assert_eq!(g.inverse_velocity(&x, &[1.0, 1.0, 1.0, 1.0]).unwrap(), [0.5, -1.0, 2.0, 1.0]);
+    }
+
+    #[test]
+    fn rejects_zero_scale() {
+        let cfg = GantryConfig { scale: [1.0, 0.0, 1.0, 1.0], ..GantryConfig::default() };
+        assert_eq!(Gantry::new(cfg).unwrap_err().field, "gantry.scale[y]");
+    }
+}
