@@ -36,11 +36,13 @@
 )]
 
 pub mod admittance;
+pub mod blend;
 pub mod config;
 pub mod force;
 pub mod kinematics;
 pub mod ramp;
 pub mod reason;
+pub mod safety;
 pub mod setpoint;
 
 pub use config::ConfigError;
