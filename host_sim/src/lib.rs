@@ -8,7 +8,11 @@
 //!   directly (no bus, no shared memory), for closed-loop tests and the
 //!   default run;
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
+//! - [`run`]: `tandem run`;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
+pub mod inproc;
 pub mod replay;
+pub mod run;
+pub mod sim;

@@ -11,6 +11,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run a co-carry session with the simulated plant and print a summary.
+    Run(tandem_host_sim::run::RunArgs),
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
@@ -20,6 +22,7 @@ fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => tandem_host_sim::run::run(&args),
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
     };
     match result {

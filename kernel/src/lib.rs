@@ -38,6 +38,7 @@
 pub mod admittance;
 pub mod blend;
 pub mod config;
+pub mod executive;
 pub mod force;
 pub mod kinematics;
 pub mod ramp;
@@ -46,6 +47,8 @@ pub mod safety;
 pub mod setpoint;
 
 pub use config::ConfigError;
+pub use executive::{Counters, Kernel, KernelConfig, TickReport};
+pub use kinematics::{Gantry, GantryConfig, Kinematics};
 pub use reason::Reason;
 pub use tandem_hal as hal;
 pub use tandem_hal::{TaskVector, AXES};

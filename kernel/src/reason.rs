@@ -33,6 +33,8 @@ pub enum Reason {
     GateOpened = 9,
     /// The joint drives reached operation enabled.
     DrivesEnabled = 10,
+    /// Ready → Active without an operator (configured `auto_enable`).
+    AutoEnable = 11,
     // ---- faults (protective stop) -----------------------------------------
     /// K consecutive force/torque samples were rejected (NaN/Inf/out of range).
     SensorRejects = 20,
@@ -93,6 +95,7 @@ impl Reason {
             8 => Reason::GateClosed,
             9 => Reason::GateOpened,
             10 => Reason::DrivesEnabled,
+            11 => Reason::AutoEnable,
             20 => Reason::SensorRejects,
             21 => Reason::SensorError,
             22 => Reason::SensorTimeout,
@@ -127,6 +130,7 @@ impl Reason {
             Reason::GateClosed => "gate-closed",
             Reason::GateOpened => "gate-opened",
             Reason::DrivesEnabled => "drives-enabled",
+            Reason::AutoEnable => "auto-enable",
             Reason::SensorRejects => "sensor-rejects",
             Reason::SensorError => "sensor-error",
             Reason::SensorTimeout => "sensor-timeout",

@@ -1,0 +1,235 @@
+//! An in-process HAL: the kernel and the simulated [`Plant`] joined directly,
+//! with no bus and no shared memory in between.
+//!
+//! [`Simulation`] runs the loop at simulated time: per 1 ms step the plant's
+//! feedback and sensor sample are staged, the kernel ticks, and the plant
+//! integrates the commands. The clock is the simulated time plus the real
+//! time elapsed inside the tick, so the kernel's execution-time measurement
+//! is real while the schedule is exact.
+
+use crate::sim::human::{Human, HumanParams};
+use crate::sim::{Plant, PlantParams};
+use std::collections::VecDeque;
+use std::convert::Infallible;
+use tandem_hal::msg::{HostMessage, Telemetry};
+use tandem_hal::{
+    Clock, ForceTorqueSensor, Hal, HalParts, HostLink, Instant, JointBus, JointCommand, JointFeedback, WrenchSample,
+};
+use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig, TickReport};
+
+/// The kernel for the simulated gantry.
+pub type GantryKernel = Kernel<Gantry, 4>;
+
+/// Simulated time plus real time inside the tick.
+#[derive(Debug)]
+pub struct SimClock {
+    /// Simulated time at the start of the tick, ns.
+    pub base_ns: u64,
+    /// Real time at the start of the tick.
+    pub tick_start: std::time::Instant,
+}
+
+impl SimClock {
+    /// A clock at simulated time zero.
+    pub fn new() -> Self {
+        SimClock { base_ns: 0, tick_start: std::time::Instant::now() }
+    }
+}
+
+impl Default for SimClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Clock for SimClock {
+    type Error = Infallible;
+    fn now(&mut self) -> Result<Instant, Infallible> {
+        Ok(Instant(self.base_ns + self.tick_start.elapsed().as_nanos() as u64))
+    }
+}
+
+/// The sensor side: one staged sample per tick.
+#[derive(Debug, Default)]
+pub struct SimSensor {
+    /// The sample the next `read` returns.
+    pub pending: Option<WrenchSample>,
+}
+
+impl ForceTorqueSensor for SimSensor {
+    type Error = Infallible;
+    fn read(&mut self) -> Result<Option<WrenchSample>, Infallible> {
+        Ok(self.pending.take())
+    }
+}
+
+/// The joint side: staged feedback, captured commands.
+#[derive(Debug, Default)]
+pub struct SimJoints {
+    /// The feedback the next `read` returns.
+    pub feedback: [JointFeedback; 4],
+    /// The commands of the latest `write`.
+    pub commands: [JointCommand; 4],
+    /// When true, no fresh feedback is delivered (fault injection).
+    pub drop_feedback: bool,
+}
+
+impl JointBus for SimJoints {
+    type Error = Infallible;
+    fn read(&mut self, out: &mut [JointFeedback]) -> Result<(), Infallible> {
+        if !self.drop_feedback {
+            for (o, f) in out.iter_mut().zip(self.feedback.iter()) {
+                *o = *f;
+            }
+        }
+        Ok(())
+    }
+    fn write(&mut self, commands: &[JointCommand]) -> Result<(), Infallible> {
+        for (c, n) in self.commands.iter_mut().zip(commands.iter()) {
+            *c = *n;
+        }
+        Ok(())
+    }
+}
+
+/// A host link made of two queues.
+#[derive(Debug, Default)]
+pub struct QueueHostLink {
+    /// Messages waiting for the kernel.
+    pub inbox: VecDeque<HostMessage>,
+    /// The latest telemetry.
+    pub latest: Option<Telemetry>,
+}
+
+impl HostLink for QueueHostLink {
+    type Error = Infallible;
+    fn poll(&mut self) -> Result<Option<HostMessage>, Infallible> {
+        Ok(self.inbox.pop_front())
+    }
+    fn publish(&mut self, t: &Telemetry) -> Result<(), Infallible> {
+        self.latest = Some(*t);
+        Ok(())
+    }
+}
+
+/// The in-process HAL.
+#[derive(Debug)]
+pub struct InProcHal {
+    /// Clock.
+    pub clock: SimClock,
+    /// F/T sensor.
+    pub sensor: SimSensor,
+    /// Joints.
+    pub joints: SimJoints,
+    /// Host link.
+    pub host: QueueHostLink,
+}
+
+impl Hal for InProcHal {
+    type Clock = SimClock;
+    type Sensor = SimSensor;
+    type Joints = SimJoints;
+    type Host = QueueHostLink;
+    fn parts(&mut self) -> HalParts<'_, SimClock, SimSensor, SimJoints, QueueHostLink> {
+        HalParts { clock: &mut self.clock, sensor: &mut self.sensor, joints: &mut self.joints, host: &mut self.host }
+    }
+}
+
+/// One recorded tick: the telemetry plus the plant's ground truth.
+#[derive(Debug, Clone, Copy)]
+pub struct Record {
+    /// Simulated time, s.
+    pub t: f64,
+    /// The kernel's telemetry of this tick.
+    pub telemetry: Telemetry,
+    /// True object pose.
+    pub pose: [f64; 4],
+    /// True object velocity.
+    pub velocity: [f64; 4],
+    /// True human force.
+    pub human_force: [f64; 4],
+}
+
+/// Kernel + plant + in-process HAL.
+pub struct Simulation {
+    /// The plant.
+    pub plant: Plant,
+    /// The kernel.
+    pub kernel: GantryKernel,
+    /// The HAL.
+    pub hal: InProcHal,
+    /// Recorded ticks (every `record_every` ticks; 0: none).
+    pub records: Vec<Record>,
+    /// Recording decimation.
+    pub record_every: u64,
+    ticks: u64,
+}
+
+impl Simulation {
+    /// Build a simulation; an invalid kernel configuration is an error naming the field.
+    pub fn new(
+        kernel: KernelConfig,
+        gantry: GantryConfig,
+        plant: PlantParams,
+        human: HumanParams,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
+        human.validate().map_err(anyhow::Error::msg)?;
+        let gantry = Gantry::new(gantry).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let kernel = Kernel::new(kernel, gantry).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let plant = Plant::new(plant, Human::new(human, plant.start), seed);
+        let hal = InProcHal {
+            clock: SimClock { base_ns: 0, tick_start: std::time::Instant::now() },
+            sensor: SimSensor::default(),
+            joints: SimJoints::default(),
+            host: QueueHostLink::default(),
+        };
+        Ok(Simulation { plant, kernel, hal, records: Vec::new(), record_every: 1, ticks: 0 })
+    }
+
+    /// Queue a host message for the kernel.
+    pub fn send(&mut self, msg: HostMessage) {
+        self.hal.host.inbox.push_back(msg);
+    }
+
+    /// One 1 ms step.
+    pub fn step(&mut self) -> TickReport {
+        self.hal.joints.feedback = self.plant.feedback();
+        self.hal.sensor.pending = Some(self.plant.sample());
+        self.hal.clock.base_ns = self.plant.time_ns();
+        self.hal.clock.tick_start = std::time::Instant::now();
+        let report = self.kernel.tick(&mut self.hal);
+        let cmds = self.hal.joints.commands;
+        if self.record_every > 0 && self.ticks % self.record_every == 0 {
+            self.records.push(Record {
+                t: self.plant.time(),
+                telemetry: *self.kernel.telemetry(),
+                pose: self.plant.pose(),
+                velocity: self.plant.velocity(),
+                human_force: self.plant.human_force(),
+            });
+        }
+        self.plant.step(&cmds, tandem_kernel::TICK_PERIOD_S);
+        self.ticks += 1;
+        report
+    }
+
+    /// Run for `seconds` of simulated time.
+    pub fn run_for(&mut self, seconds: f64) {
+        let n = (seconds / tandem_kernel::TICK_PERIOD_S).round() as u64;
+        for _ in 0..n {
+            self.step();
+        }
+    }
+
+    /// Run until the kernel reaches `state` or `timeout` s pass; true if reached.
+    pub fn run_until_state(&mut self, state: tandem_hal::msg::KernelState, timeout: f64) -> bool {
+        let n = (timeout / tandem_kernel::TICK_PERIOD_S).round() as u64;
+        for _ in 0..n {
+            if self.step().state == state {
+                return true;
+            }
+        }
+        false
+    }
+}
