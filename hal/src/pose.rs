@@ -17,7 +17,12 @@ pub struct Quaternion {
 
 impl Quaternion {
     /// No rotation.
-    pub const IDENTITY: Quaternion = Quaternion { w: 1.0, x: 0.0, y: 0.0, z: 0.0 };
+    pub const IDENTITY: Quaternion = Quaternion {
+        w: 1.0,
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
 }
 
 impl Default for Quaternion {
@@ -43,10 +48,18 @@ pub struct Pose {
 impl Pose {
     /// From a task vector `[x, y, z, yaw]`.
     pub const fn from_task(v: [f64; 4]) -> Self {
-        Pose { position: [v[0], v[1], v[2]], yaw: v[3] }
+        Pose {
+            position: [v[0], v[1], v[2]],
+            yaw: v[3],
+        }
     }
     /// As a task vector `[x, y, z, yaw]`.
     pub const fn to_task(&self) -> [f64; 4] {
-        [self.position[0], self.position[1], self.position[2], self.yaw]
+        [
+            self.position[0],
+            self.position[1],
+            self.position[2],
+            self.yaw,
+        ]
     }
 }

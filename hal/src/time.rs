@@ -58,7 +58,7 @@ impl Duration {
     }
     /// From seconds as a float; negative or non-finite input gives `None`.
     pub fn from_secs_f64(s: f64) -> Option<Self> {
-        if s.is_finite() && s >= 0.0 && s < 1.8e10 {
+        if (0.0..1.8e10).contains(&s) {
             Some(Duration((s * 1e9) as u64))
         } else {
             None

@@ -14,21 +14,37 @@ pub struct Wrench {
 
 impl Wrench {
     /// The zero wrench.
-    pub const ZERO: Wrench = Wrench { force: [0.0; 3], torque: [0.0; 3] };
+    pub const ZERO: Wrench = Wrench {
+        force: [0.0; 3],
+        torque: [0.0; 3],
+    };
 
     /// From the six components `[F_x, F_y, F_z, τ_x, τ_y, τ_z]`.
     pub const fn from_array(a: [f64; 6]) -> Self {
-        Wrench { force: [a[0], a[1], a[2]], torque: [a[3], a[4], a[5]] }
+        Wrench {
+            force: [a[0], a[1], a[2]],
+            torque: [a[3], a[4], a[5]],
+        }
     }
 
     /// The six components `[F_x, F_y, F_z, τ_x, τ_y, τ_z]`.
     pub const fn to_array(&self) -> [f64; 6] {
-        [self.force[0], self.force[1], self.force[2], self.torque[0], self.torque[1], self.torque[2]]
+        [
+            self.force[0],
+            self.force[1],
+            self.force[2],
+            self.torque[0],
+            self.torque[1],
+            self.torque[2],
+        ]
     }
 
     /// True when every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.force.iter().chain(self.torque.iter()).all(|v| v.is_finite())
+        self.force
+            .iter()
+            .chain(self.torque.iter())
+            .all(|v| v.is_finite())
     }
 }
 

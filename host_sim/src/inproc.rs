@@ -13,7 +13,8 @@ use std::collections::VecDeque;
 use std::convert::Infallible;
 use tandem_hal::msg::{HostMessage, Telemetry};
 use tandem_hal::{
-    Clock, ForceTorqueSensor, Hal, HalParts, HostLink, Instant, JointBus, JointCommand, JointFeedback, WrenchSample,
+    Clock, ForceTorqueSensor, Hal, HalParts, HostLink, Instant, JointBus, JointCommand,
+    JointFeedback, WrenchSample,
 };
 use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig, TickReport};
 
@@ -32,7 +33,10 @@ pub struct SimClock {
 impl SimClock {
     /// A clock at simulated time zero.
     pub fn new() -> Self {
-        SimClock { base_ns: 0, tick_start: std::time::Instant::now() }
+        SimClock {
+            base_ns: 0,
+            tick_start: std::time::Instant::now(),
+        }
     }
 }
 
@@ -45,7 +49,9 @@ impl Default for SimClock {
 impl Clock for SimClock {
     type Error = Infallible;
     fn now(&mut self) -> Result<Instant, Infallible> {
-        Ok(Instant(self.base_ns + self.tick_start.elapsed().as_nanos() as u64))
+        Ok(Instant(
+            self.base_ns + self.tick_start.elapsed().as_nanos() as u64,
+        ))
     }
 }
 
@@ -131,7 +137,12 @@ impl Hal for InProcHal {
     type Joints = SimJoints;
     type Host = QueueHostLink;
     fn parts(&mut self) -> HalParts<'_, SimClock, SimSensor, SimJoints, QueueHostLink> {
-        HalParts { clock: &mut self.clock, sensor: &mut self.sensor, joints: &mut self.joints, host: &mut self.host }
+        HalParts {
+            clock: &mut self.clock,
+            sensor: &mut self.sensor,
+            joints: &mut self.joints,
+            host: &mut self.host,
+        }
     }
 }
 
@@ -179,12 +190,22 @@ impl Simulation {
         let kernel = Kernel::new(kernel, gantry).map_err(|e| anyhow::anyhow!("{e}"))?;
         let plant = Plant::new(plant, Human::new(human, plant.start), seed);
         let hal = InProcHal {
-            clock: SimClock { base_ns: 0, tick_start: std::time::Instant::now() },
+            clock: SimClock {
+                base_ns: 0,
+                tick_start: std::time::Instant::now(),
+            },
             sensor: SimSensor::default(),
             joints: SimJoints::default(),
             host: QueueHostLink::default(),
         };
-        Ok(Simulation { plant, kernel, hal, records: Vec::new(), record_every: 1, ticks: 0 })
+        Ok(Simulation {
+            plant,
+            kernel,
+            hal,
+            records: Vec::new(),
+            record_every: 1,
+            ticks: 0,
+        })
     }
 
     /// Queue a host message for the kernel.

@@ -3,7 +3,11 @@
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
-#[command(name = "tandem", version, about = "tandem: physical human-robot collaboration kernel, host side")]
+#[command(
+    name = "tandem",
+    version,
+    about = "tandem: physical human-robot collaboration kernel, host side"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

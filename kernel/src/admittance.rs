@@ -19,9 +19,10 @@
 //! ```
 //!
 //! Φ and Γ are the blocks of `exp([[A, B], [0, 0]] h)`, computed once when the
-//! configuration is built (scaling and squaring of a Taylor series, accurate
-//! to rounding for every stable gain set: under-, critically- and
-//! over-damped, and K = 0). Each tick is then a 2×2 multiply per axis, and the
+//! configuration is built (scaling and squaring of a Taylor
+//! series, accurate to rounding for every stable gain set: under-,
+//! critically- and over-damped, and K = 0; no case analysis, so no
+//! cancellation near critical damping). Each tick is then a 2×2 multiply per axis, and the
 //! discrete response equals the continuous one at the sample instants.
 
 use crate::config::{finite, non_negative, positive, ConfigError};
@@ -50,7 +51,11 @@ pub struct AxisAdmittance {
 impl AxisAdmittance {
     /// A pure mass–damper (K = 0), the usual co-carrying setting.
     pub const fn mass_damper(mass: f64, damping: f64) -> Self {
-        AxisAdmittance { mass, damping: Damping::Coefficient(damping), stiffness: 0.0 }
+        AxisAdmittance {
+            mass,
+            damping: Damping::Coefficient(damping),
+            stiffness: 0.0,
+        }
     }
 }
 
@@ -76,11 +81,24 @@ impl Default for AdmittanceConfig {
     }
 }
 
-const MASS: [&str; 4] = ["admittance.mass[x]", "admittance.mass[y]", "admittance.mass[z]", "admittance.mass[yaw]"];
-const DAMP: [&str; 4] =
-    ["admittance.damping[x]", "admittance.damping[y]", "admittance.damping[z]", "admittance.damping[yaw]"];
-const STIFF: [&str; 4] =
-    ["admittance.stiffness[x]", "admittance.stiffness[y]", "admittance.stiffness[z]", "admittance.stiffness[yaw]"];
+const MASS: [&str; 4] = [
+    "admittance.mass[x]",
+    "admittance.mass[y]",
+    "admittance.mass[z]",
+    "admittance.mass[yaw]",
+];
+const DAMP: [&str; 4] = [
+    "admittance.damping[x]",
+    "admittance.damping[y]",
+    "admittance.damping[z]",
+    "admittance.damping[yaw]",
+];
+const STIFF: [&str; 4] = [
+    "admittance.stiffness[x]",
+    "admittance.stiffness[y]",
+    "admittance.stiffness[z]",
+    "admittance.stiffness[yaw]",
+];
 
 /// The exact discrete model of one axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,18 +140,39 @@ impl AxisModel {
         };
         finite(df, d)?;
         if d == 0.0 && axis.stiffness == 0.0 {
-            return Err(ConfigError::new(df, "damping and stiffness both zero: the axis would drift without bound"));
+            return Err(ConfigError::new(
+                df,
+                "damping and stiffness both zero: the axis would drift without bound",
+            ));
         }
         positive("admittance.dt", h)?;
         let (m, k) = (axis.mass, axis.stiffness);
-        let aug = [[0.0, h, 0.0], [-k / m * h, -d / m * h, h / m], [0.0, 0.0, 0.0]];
-        let e = expm3(&aug);
-        let phi = [[e[0][0], e[0][1]], [e[1][0], e[1][1]]];
-        let gamma = [e[0][2], e[1][2]];
-        if !phi.iter().flatten().chain(gamma.iter()).all(|v| v.is_finite()) {
-            return Err(ConfigError::new(mf, "gains give a non-finite discretisation"));
+        let aug = [
+            [0.0, h, 0.0],
+            [-k / m * h, -d / m * h, h / m],
+            [0.0, 0.0, 0.0],
+        ];
+        let [[e00, e01, e02], [e10, e11, e12], _] = expm3(&aug);
+        let phi = [[e00, e01], [e10, e11]];
+        let gamma = [e02, e12];
+        if !phi
+            .iter()
+            .flatten()
+            .chain(gamma.iter())
+            .all(|v| v.is_finite())
+        {
+            return Err(ConfigError::new(
+                mf,
+                "gains give a non-finite discretisation",
+            ));
         }
-        Ok(AxisModel { mass: m, damping: d, stiffness: k, phi, gamma })
+        Ok(AxisModel {
+            mass: m,
+            damping: d,
+            stiffness: k,
+            phi,
+            gamma,
+        })
     }
 
     /// One exact step of the error state `[x − x_rest, ẋ]` under force `f`.
@@ -152,58 +191,39 @@ impl AxisModel {
     }
 }
 
-fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let mut c = [[0.0; 3]; 3];
-    for (i, row) in c.iter_mut().enumerate() {
-        for (j, cij) in row.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for k in 0..3 {
-                s += a[i][k] * b[k][j];
-            }
-            *cij = s;
-        }
-    }
-    c
-}
-
 /// Matrix exponential of a 3×3 matrix by scaling and squaring of a Taylor
-/// series (terms until they no longer change the sum).
+/// series (summed until a term no longer changes the sum). nalgebra's own
+/// `Matrix::exp` is only available with its `std` feature, so the kernel
+/// carries this small version (nalgebra still does the arithmetic).
 fn expm3(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let norm = a.iter().map(|r| r.iter().map(|v| v.abs()).sum::<f64>()).fold(0.0, f64::max);
+    use nalgebra::Matrix3;
+    let m = Matrix3::from_fn(|i, j| a.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0));
     let mut s = 0u32;
-    let mut scale = 1.0;
-    while norm * scale > 0.125 && s < 60 {
-        scale *= 0.5;
+    let mut scaled = m;
+    while scaled.lp_norm(1) > 0.125 && s < 60 {
+        scaled *= 0.5;
         s += 1;
     }
-    let mut x = [[0.0; 3]; 3];
-    for (i, row) in x.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = a[i][j] * scale;
-        }
-    }
-    let mut sum = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    let mut term = sum;
+    let mut sum = Matrix3::<f64>::identity();
+    let mut term = Matrix3::<f64>::identity();
     for n in 1..30 {
-        term = mul3(&term, &x);
-        let inv = 1.0 / n as f64;
-        let mut changed = false;
-        for i in 0..3 {
-            for j in 0..3 {
-                term[i][j] *= inv;
-                let before = sum[i][j];
-                sum[i][j] += term[i][j];
-                changed |= sum[i][j] != before;
-            }
-        }
-        if !changed {
+        term = term * scaled / f64::from(n);
+        let next = sum + term;
+        if next == sum {
             break;
         }
+        sum = next;
     }
     for _ in 0..s {
-        sum = mul3(&sum, &sum);
+        sum = sum * sum;
     }
-    sum
+    let mut out = [[0.0; 3]; 3];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = sum.get((i, j)).copied().unwrap_or(f64::NAN);
+        }
+    }
+    out
 }
 
 /// The state of one admittance step.
@@ -228,11 +248,21 @@ pub struct Admittance {
 impl Admittance {
     /// Validate the configuration and discretise it for step `h`.
     pub fn new(cfg: &AdmittanceConfig, h: f64) -> Result<Self, ConfigError> {
-        let mut axes = [AxisModel { mass: 1.0, damping: 0.0, stiffness: 0.0, phi: [[1.0, 0.0], [0.0, 1.0]], gamma: [0.0; 2] }; AXES];
+        let mut axes = [AxisModel {
+            mass: 1.0,
+            damping: 0.0,
+            stiffness: 0.0,
+            phi: [[1.0, 0.0], [0.0, 1.0]],
+            gamma: [0.0; 2],
+        }; AXES];
         for (i, (m, a)) in axes.iter_mut().zip(cfg.axes.iter()).enumerate() {
             *m = AxisModel::new(a, h, i)?;
         }
-        Ok(Admittance { axes, rest: [0.0; AXES], state: AdmittanceState::default() })
+        Ok(Admittance {
+            axes,
+            rest: [0.0; AXES],
+            state: AdmittanceState::default(),
+        })
     }
 
     /// The discrete model of each axis.
@@ -352,15 +382,27 @@ mod tests {
     }
 
     fn check_step(m: f64, d: f64, k: f64) {
-        let axis = AxisAdmittance { mass: m, damping: Damping::Coefficient(d), stiffness: k };
+        let axis = AxisAdmittance {
+            mass: m,
+            damping: Damping::Coefficient(d),
+            stiffness: k,
+        };
         let model = AxisModel::new(&axis, H, 0).unwrap();
         let f = 7.5;
         let mut e = [0.0, 0.0];
         for n in 1..=3000 {
             e = model.step(e, f);
             let (x, v) = step_response(m, d, k, f, n as f64 * H);
-            assert!(rel(e[0], x) <= 1e-9 || (e[0] - x).abs() < 1e-15, "x n={n} {} vs {x} ({m},{d},{k})", e[0]);
-            assert!(rel(e[1], v) <= 1e-9 || (e[1] - v).abs() < 1e-13, "v n={n} {} vs {v}", e[1]);
+            assert!(
+                rel(e[0], x) <= 1e-9 || (e[0] - x).abs() < 1e-15,
+                "x n={n} {} vs {x} ({m},{d},{k})",
+                e[0]
+            );
+            assert!(
+                rel(e[1], v) <= 1e-9 || (e[1] - v).abs() < 1e-13,
+                "v n={n} {} vs {v}",
+                e[1]
+            );
         }
     }
 
@@ -391,7 +433,11 @@ mod tests {
         // Γ·J/h; after that the free response. Compare the free response
         // from the initial velocity v0 with the exact discrete propagation.
         for &(m, d, k) in &[(2.0, 3.0, 400.0), (2.0, 200.0, 50.0), (10.0, 40.0, 0.0)] {
-            let axis = AxisAdmittance { mass: m, damping: Damping::Coefficient(d), stiffness: k };
+            let axis = AxisAdmittance {
+                mass: m,
+                damping: Damping::Coefficient(d),
+                stiffness: k,
+            };
             let model = AxisModel::new(&axis, H, 0).unwrap();
             let v0 = 0.3;
             let mut e = [0.0, v0];
@@ -400,14 +446,22 @@ mod tests {
                 let t = n as f64 * H;
                 let (x, _) = free_response(m, d, k, v0, t);
                 // finite-difference oracle for v; x is exact
-                assert!(rel(e[0], x) <= 1e-9 || (e[0] - x).abs() < 1e-14, "({m},{d},{k}) n={n}: {} vs {x}", e[0]);
+                assert!(
+                    rel(e[0], x) <= 1e-9 || (e[0] - x).abs() < 1e-14,
+                    "({m},{d},{k}) n={n}: {} vs {x}",
+                    e[0]
+                );
             }
         }
     }
 
     #[test]
     fn damping_ratio_resolves() {
-        let axis = AxisAdmittance { mass: 4.0, damping: Damping::Ratio(0.7), stiffness: 100.0 };
+        let axis = AxisAdmittance {
+            mass: 4.0,
+            damping: Damping::Ratio(0.7),
+            stiffness: 100.0,
+        };
         let m = AxisModel::new(&axis, H, 0).unwrap();
         assert!((m.damping - 2.0 * 0.7 * 20.0).abs() < 1e-12);
     }
@@ -416,19 +470,34 @@ mod tests {
     fn invalid_configs_name_the_field() {
         let mut c = AdmittanceConfig::default();
         c.axes[2].mass = 0.0;
-        assert_eq!(Admittance::new(&c, H).unwrap_err().field, "admittance.mass[z]");
+        assert_eq!(
+            Admittance::new(&c, H).unwrap_err().field,
+            "admittance.mass[z]"
+        );
         let mut c = AdmittanceConfig::default();
         c.axes[1].damping = Damping::Coefficient(f64::NAN);
-        assert_eq!(Admittance::new(&c, H).unwrap_err().field, "admittance.damping[y]");
+        assert_eq!(
+            Admittance::new(&c, H).unwrap_err().field,
+            "admittance.damping[y]"
+        );
         let mut c = AdmittanceConfig::default();
         c.axes[3].stiffness = -1.0;
-        assert_eq!(Admittance::new(&c, H).unwrap_err().field, "admittance.stiffness[yaw]");
+        assert_eq!(
+            Admittance::new(&c, H).unwrap_err().field,
+            "admittance.stiffness[yaw]"
+        );
         let mut c = AdmittanceConfig::default();
         c.axes[0].damping = Damping::Ratio(0.7);
-        assert_eq!(Admittance::new(&c, H).unwrap_err().field, "admittance.damping[x]");
+        assert_eq!(
+            Admittance::new(&c, H).unwrap_err().field,
+            "admittance.damping[x]"
+        );
         let mut c = AdmittanceConfig::default();
         c.axes[0].damping = Damping::Coefficient(0.0);
-        assert_eq!(Admittance::new(&c, H).unwrap_err().field, "admittance.damping[x]");
+        assert_eq!(
+            Admittance::new(&c, H).unwrap_err().field,
+            "admittance.damping[x]"
+        );
     }
 
     #[test]

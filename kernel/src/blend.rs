@@ -49,7 +49,11 @@ impl Default for BlendConfig {
         BlendConfig {
             kp: [60.0, 60.0, 60.0, 4.0],
             kd: [30.0, 30.0, 30.0, 2.0],
-            ramp: RampConfig { rate: 2.0, accel_time: 0.1, jerk_time: 0.1 },
+            ramp: RampConfig {
+                rate: 2.0,
+                accel_time: 0.1,
+                jerk_time: 0.1,
+            },
             guidance_force: 4.0,
             max_autonomous_force: 30.0,
         }
@@ -62,9 +66,14 @@ const KD: [&str; 4] = ["blend.kd[x]", "blend.kd[y]", "blend.kd[z]", "blend.kd[ya
 impl BlendConfig {
     /// Check every field.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        for i in 0..AXES {
-            non_negative(KP[i], self.kp[i])?;
-            non_negative(KD[i], self.kd[i])?;
+        for (((kpn, kp), kdn), kd) in KP
+            .iter()
+            .zip(self.kp.iter())
+            .zip(KD.iter())
+            .zip(self.kd.iter())
+        {
+            non_negative(kpn, *kp)?;
+            non_negative(kdn, *kd)?;
         }
         positive("blend.guidance_force", self.guidance_force)?;
         positive("blend.max_autonomous_force", self.max_autonomous_force)?;
@@ -132,7 +141,12 @@ impl Blender {
     pub fn new(cfg: BlendConfig, dt: f64) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let ramp = JerkLimitedRamp::new(&cfg.ramp, dt, 0.0)?;
-        Ok(Blender { cfg, mode: Mode::Passive, phase: GuidedPhase::Waiting, ramp })
+        Ok(Blender {
+            cfg,
+            mode: Mode::Passive,
+            phase: GuidedPhase::Waiting,
+            ramp,
+        })
     }
 
     /// The active mode.
@@ -174,7 +188,8 @@ impl Blender {
     /// One 1 kHz step.
     pub fn step(&mut self, input: &BlendInput<'_>) -> BlendOutput {
         let fh = input.human_force;
-        let guidance = libm::sqrt(fh[0] * fh[0] + fh[1] * fh[1] + fh[2] * fh[2]) >= self.cfg.guidance_force;
+        let guidance =
+            libm::sqrt(fh[0] * fh[0] + fh[1] * fh[1] + fh[2] * fh[2]) >= self.cfg.guidance_force;
         let target = match (self.mode, input.setpoint) {
             (_, None) | (Mode::Passive, _) => 0.0,
             (Mode::Proactive, Some(_)) => 1.0,
@@ -207,8 +222,16 @@ impl Blender {
                 };
                 let ex = if i == 3 { wrap_angle(xd - xc) } else { xd - xc };
                 let f = kp * ex + kd * (vd - vc);
-                let lim = if i == 3 { self.cfg.max_autonomous_force * 0.1 } else { self.cfg.max_autonomous_force };
-                *out = if f.is_finite() { f.clamp(-lim, lim) } else { 0.0 };
+                let lim = if i == 3 {
+                    self.cfg.max_autonomous_force * 0.1
+                } else {
+                    self.cfg.max_autonomous_force
+                };
+                *out = if f.is_finite() {
+                    f.clamp(-lim, lim)
+                } else {
+                    0.0
+                };
             }
         }
         let mut ft = [0.0; AXES];
@@ -216,7 +239,11 @@ impl Blender {
             let h = if h.is_finite() { *h } else { 0.0 };
             *t = h + g * a;
         }
-        BlendOutput { autonomous_force: fa, total_force: ft, autonomy_gain: g }
+        BlendOutput {
+            autonomous_force: fa,
+            total_force: ft,
+            autonomy_gain: g,
+        }
     }
 }
 
@@ -224,8 +251,18 @@ impl Blender {
 mod tests {
     use super::*;
 
-    fn input<'a>(x: &'a TaskVector, v: &'a TaskVector, sp: Option<&'a Setpoint>, f: &'a TaskVector) -> BlendInput<'a> {
-        BlendInput { position: x, velocity: v, setpoint: sp, human_force: f }
+    fn input<'a>(
+        x: &'a TaskVector,
+        v: &'a TaskVector,
+        sp: Option<&'a Setpoint>,
+        f: &'a TaskVector,
+    ) -> BlendInput<'a> {
+        BlendInput {
+            position: x,
+            velocity: v,
+            setpoint: sp,
+            human_force: f,
+        }
     }
 
     #[test]
@@ -245,7 +282,11 @@ mod tests {
         let cfg = BlendConfig::default();
         let mut b = Blender::new(cfg, 1e-3).unwrap();
         b.set_mode(Mode::Proactive);
-        let sp = Setpoint { position: [0.2, 0.0, 0.0, 0.0], velocity: [0.1, 0.0, 0.0, 0.0], acceleration: [0.0; 4] };
+        let sp = Setpoint {
+            position: [0.2, 0.0, 0.0, 0.0],
+            velocity: [0.1, 0.0, 0.0, 0.0],
+            acceleration: [0.0; 4],
+        };
         let (x, v, f) = ([0.0; 4], [0.05, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]);
         let mut prev = 0.0;
         let mut o = BlendOutput::default();
@@ -267,7 +308,11 @@ mod tests {
         let sp = Setpoint::at_rest([0.2, 0.0, 0.0, 0.0]);
         let (x, v) = ([0.0; 4], [0.0; 4]);
         for _ in 0..1000 {
-            assert_eq!(b.step(&input(&x, &v, Some(&sp), &[1.0, 0.0, 0.0, 0.0])).autonomy_gain, 0.0);
+            assert_eq!(
+                b.step(&input(&x, &v, Some(&sp), &[1.0, 0.0, 0.0, 0.0]))
+                    .autonomy_gain,
+                0.0
+            );
         }
         b.step(&input(&x, &v, Some(&sp), &[5.0, 0.0, 0.0, 0.0]));
         for _ in 0..1000 {
@@ -290,7 +335,11 @@ mod tests {
         let (x, v, f) = ([0.0; 4], [0.0; 4], [0.0; 4]);
         let mut g = [0.0f64; 2000];
         for (k, gk) in g.iter_mut().enumerate() {
-            let s = if (300..600).contains(&k) { None } else { Some(&sp) };
+            let s = if (300..600).contains(&k) {
+                None
+            } else {
+                Some(&sp)
+            };
             *gk = b.step(&input(&x, &v, s, &f)).autonomy_gain;
         }
         let jmax = cfg.ramp.bounds().jerk;

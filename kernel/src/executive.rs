@@ -33,12 +33,13 @@ use crate::setpoint::{Setpoint, TargetHold};
 use crate::{TaskVector, AXES, SLOW_DIVIDER, TICK_PERIOD_NS, TICK_PERIOD_S};
 use heapless::Vec;
 use tandem_hal::msg::{
-    constraint_kind, HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage, Telemetry,
-    VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS, MAX_TELEMETRY_JOINTS, TELEMETRY_VERSION,
+    constraint_kind, HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage,
+    Telemetry, VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS, MAX_TELEMETRY_JOINTS,
+    TELEMETRY_VERSION,
 };
 use tandem_hal::{
-    Clock, DriveRequest, DriveState, Error as _, ErrorKind, ForceTorqueSensor, Hal, HostLink, Instant, JointBus,
-    JointCommand, JointFeedback,
+    Clock, DriveRequest, DriveState, Error as _, ErrorKind, ForceTorqueSensor, Hal, HostLink,
+    Instant, JointBus, JointCommand, JointFeedback,
 };
 
 /// Host messages handled per tick at most (the rest wait for the next tick).
@@ -57,7 +58,11 @@ pub struct TimingConfig {
 
 impl Default for TimingConfig {
     fn default() -> Self {
-        TimingConfig { budget_ns: 500_000, late_tolerance_ns: 250_000, max_consecutive_overruns: 0 }
+        TimingConfig {
+            budget_ns: 500_000,
+            late_tolerance_ns: 250_000,
+            max_consecutive_overruns: 0,
+        }
     }
 }
 
@@ -224,7 +229,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     pub fn new(cfg: KernelConfig, kinematics: K) -> Result<Self, ConfigError> {
         let h = TICK_PERIOD_S;
         if J == 0 || J > MAX_TELEMETRY_JOINTS {
-            return Err(ConfigError::new("kernel.joints", "must be 1..=MAX_TELEMETRY_JOINTS"));
+            return Err(ConfigError::new(
+                "kernel.joints",
+                "must be 1..=MAX_TELEMETRY_JOINTS",
+            ));
         }
         if cfg.telemetry_every == 0 {
             return Err(ConfigError::new("kernel.telemetry_every", "must be >= 1"));
@@ -236,7 +244,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             return Err(ConfigError::new("bus.feedback_misses", "must be >= 1"));
         }
         if cfg.bus.max_consecutive_errors == 0 {
-            return Err(ConfigError::new("bus.max_consecutive_errors", "must be >= 1"));
+            return Err(ConfigError::new(
+                "bus.max_consecutive_errors",
+                "must be >= 1",
+            ));
         }
         if cfg.timing.budget_ns == 0 {
             return Err(ConfigError::new("timing.budget_ns", "must be > 0"));
@@ -250,7 +261,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             cfg,
             kin: kinematics,
             state: KernelState::Init,
-            last_transition: Transition { tick: 0, from: KernelState::Init, to: KernelState::Init, reason: Reason::None },
+            last_transition: Transition {
+                tick: 0,
+                from: KernelState::Init,
+                to: KernelState::Init,
+                reason: Reason::None,
+            },
             fault_reason: Reason::None,
             force,
             admittance,
@@ -273,7 +289,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             counters: Counters::default(),
             last_start: None,
             exec_max_ns: 0,
-            telemetry: Telemetry { version: TELEMETRY_VERSION, ..Telemetry::default() },
+            telemetry: Telemetry {
+                version: TELEMETRY_VERSION,
+                ..Telemetry::default()
+            },
             pending_enable: false,
         })
     }
@@ -340,17 +359,30 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             if from == KernelState::Fault {
                 self.fault_reason = Reason::None;
             }
-            log::info!("tandem: {} -> {} ({})", from.name(), to.name(), reason.name());
+            log::info!(
+                "tandem: {} -> {} ({})",
+                from.name(),
+                to.name(),
+                reason.name()
+            );
         }
         if to == KernelState::Active {
             let (x, v, _) = self.safety.state();
             self.admittance.set_state(x, v);
         }
-        if matches!(to, KernelState::Hold | KernelState::Fault | KernelState::Ready) {
+        if matches!(
+            to,
+            KernelState::Hold | KernelState::Fault | KernelState::Ready
+        ) {
             self.blender.target_reached();
         }
         self.state = to;
-        self.last_transition = Transition { tick: self.counters.ticks, from, to, reason };
+        self.last_transition = Transition {
+            tick: self.counters.ticks,
+            from,
+            to,
+            reason,
+        };
     }
 
     fn fault(&mut self, reason: Reason) {
@@ -413,7 +445,14 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     /// Replace the target list (as a planner message would). Non-finite or
     /// too many targets are refused.
     pub fn set_targets(&mut self, targets: &[PlanTarget]) -> bool {
-        if targets.len() > MAX_TARGETS || !targets.iter().all(|t| t.position.iter().chain([t.relevance].iter()).all(|v| v.is_finite())) {
+        if targets.len() > MAX_TARGETS
+            || !targets.iter().all(|t| {
+                t.position
+                    .iter()
+                    .chain([t.relevance].iter())
+                    .all(|v| v.is_finite())
+            })
+        {
             return false;
         }
         self.targets.clear();
@@ -429,7 +468,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
     fn select_next_target(&mut self, after: Option<usize>) {
         let start = after.map(|i| i + 1).unwrap_or(0);
-        let next = self.targets.iter().enumerate().skip(start).find(|(_, t)| t.enabled != 0).map(|(i, _)| i);
+        let next = self
+            .targets
+            .iter()
+            .enumerate()
+            .skip(start)
+            .find(|(_, t)| t.enabled != 0)
+            .map(|(i, _)| i);
         self.target_index = next;
         match next.and_then(|i| self.targets.get(i)) {
             Some(t) => {
@@ -459,7 +504,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             }
         }
         if n_t > 0 {
-            let Some(ts) = plan.targets.get(..n_t) else { return false };
+            let Some(ts) = plan.targets.get(..n_t) else {
+                return false;
+            };
             if !self.set_targets(ts) {
                 return false;
             }
@@ -467,11 +514,15 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if n_c > 0 {
             // Target-hold stand-in for the trajectory generator: hold the last
             // constraint's positions (free DoFs keep the current command).
-            let Some(last) = plan.constraints.get(n_c - 1) else { return false };
+            let Some(last) = plan.constraints.get(n_c - 1) else {
+                return false;
+            };
             let (x, _, _) = self.safety.state();
             let mut target = x;
             for i in 0..AXES {
-                if let (Some(k), Some(p), Some(t)) = (last.kind.get(i), last.position.get(i), target.get_mut(i)) {
+                if let (Some(k), Some(p), Some(t)) =
+                    (last.kind.get(i), last.position.get(i), target.get_mut(i))
+                {
                     match *k {
                         constraint_kind::FREE => {}
                         constraint_kind::PARTIAL | constraint_kind::FULL => {
@@ -510,7 +561,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             },
             HostMessage::Plan(plan) => self.handle_plan(plan),
             HostMessage::Vision(v) => {
-                if v.mean_flow.iter().all(|f| f.is_finite()) && v.mean_direction.is_finite() && v.coherence.is_finite() {
+                if v.mean_flow.iter().all(|f| f.is_finite())
+                    && v.mean_direction.is_finite()
+                    && v.coherence.is_finite()
+                {
                     self.last_vision = Some(*v);
                     true
                 } else {
@@ -544,7 +598,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         let mut all_seen = true;
         let mut timed_out = false;
         let mut drive_fault = false;
-        for ((fb, seen), miss) in self.feedback.iter().zip(self.seen.iter_mut()).zip(self.misses.iter_mut()) {
+        for ((fb, seen), miss) in self
+            .feedback
+            .iter()
+            .zip(self.seen.iter_mut())
+            .zip(self.misses.iter_mut())
+        {
             if fb.fresh {
                 *seen = true;
                 *miss = 0;
@@ -556,7 +615,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 }
             }
             all_seen &= *seen;
-            if *seen && matches!(fb.drive, DriveState::Fault | DriveState::FaultReactionActive) {
+            if *seen
+                && matches!(
+                    fb.drive,
+                    DriveState::Fault | DriveState::FaultReactionActive
+                )
+            {
                 drive_fault = true;
             }
         }
@@ -599,7 +663,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         for ((di, a), b) in d.iter_mut().zip(sp.position.iter()).zip(x.iter()) {
             *di = a - b;
         }
-        if norm3(&d) < self.cfg.reach_tolerance && norm3(&v) < self.cfg.reach_speed && self.blender.autonomy_gain() > 0.5 {
+        if norm3(&d) < self.cfg.reach_tolerance
+            && norm3(&v) < self.cfg.reach_speed
+            && self.blender.autonomy_gain() > 0.5
+        {
             self.blender.target_reached();
             if let Some(i) = self.target_index {
                 self.select_next_target(Some(i));
@@ -617,7 +684,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             Ok(t) => t,
             Err(_) => {
                 self.fault(Reason::ClockError);
-                self.last_start.map(|t| t.saturating_add(tandem_hal::Duration(TICK_PERIOD_NS))).unwrap_or_default()
+                self.last_start
+                    .map(|t| t.saturating_add(tandem_hal::Duration(TICK_PERIOD_NS)))
+                    .unwrap_or_default()
             }
         };
         if let Some(prev) = self.last_start {
@@ -628,8 +697,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                         self.counters.late_ticks = self.counters.late_ticks.saturating_add(1);
                         let missed = (dt + TICK_PERIOD_NS / 2) / TICK_PERIOD_NS;
                         let missed = missed.saturating_sub(1);
-                        self.counters.missed_ticks =
-                            self.counters.missed_ticks.saturating_add(u32::try_from(missed).unwrap_or(u32::MAX));
+                        self.counters.missed_ticks = self
+                            .counters
+                            .missed_ticks
+                            .saturating_add(u32::try_from(missed).unwrap_or(u32::MAX));
                     }
                 }
                 None => self.fault(Reason::ClockError),
@@ -690,18 +761,14 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
         // ---- lifecycle --------------------------------------------------------
         match self.state {
-            KernelState::Init => {
-                if self.joints_ready() {
-                    self.safety.reset(&self.x_meas);
-                    self.admittance.set_state(self.x_meas, [0.0; AXES]);
-                    self.force.start_tare();
-                    self.transition(KernelState::Taring, Reason::Startup);
-                }
+            KernelState::Init if self.joints_ready() => {
+                self.safety.reset(&self.x_meas);
+                self.admittance.set_state(self.x_meas, [0.0; AXES]);
+                self.force.start_tare();
+                self.transition(KernelState::Taring, Reason::Startup);
             }
-            KernelState::Taring => {
-                if self.force.is_tared() {
-                    self.transition(KernelState::Ready, Reason::TareComplete);
-                }
+            KernelState::Taring if self.force.is_tared() => {
+                self.transition(KernelState::Ready, Reason::TareComplete);
             }
             KernelState::Ready => {
                 if self.pending_enable {
@@ -725,14 +792,23 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         let active = self.state == KernelState::Active;
         let (x_c, v_c, _) = self.safety.state();
         let sp: Option<Setpoint> = if active { self.hold.sample() } else { None };
-        let blend = self.blender.step(&BlendInput { position: &x_c, velocity: &v_c, setpoint: sp.as_ref(), human_force: &f_h });
+        let blend = self.blender.step(&BlendInput {
+            position: &x_c,
+            velocity: &v_c,
+            setpoint: sp.as_ref(),
+            human_force: &f_h,
+        });
         let desired = if active {
             self.admittance.set_state(x_c, v_c);
             self.admittance.step(&blend.total_force).velocity
         } else {
             [0.0; AXES]
         };
-        let out = self.safety.step(&SafetyInput { desired_velocity: desired, human_force: f_h, stop: !active });
+        let out = self.safety.step(&SafetyInput {
+            desired_velocity: desired,
+            human_force: f_h,
+            stop: !active,
+        });
         if let Some(trip) = out.trip {
             self.fault(match trip {
                 SafetyTrip::Force | SafetyTrip::Torque => Reason::ForceLimit,
@@ -740,7 +816,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
         if self.joints_ready() && self.state != KernelState::Init {
             let mut e = [0.0; AXES];
-            for ((ei, a), b) in e.iter_mut().zip(out.position.iter()).zip(self.x_meas.iter()) {
+            for ((ei, a), b) in e
+                .iter_mut()
+                .zip(out.position.iter())
+                .zip(self.x_meas.iter())
+            {
                 *ei = a - b;
             }
             if norm3(&e) > self.cfg.bus.max_following_error {
@@ -750,7 +830,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
         // ---- write -----------------------------------------------------------
         let mut cmds = [JointCommand::default(); J];
-        let ik = self.kin.inverse(&out.position).and_then(|q| Ok((q, self.kin.inverse_velocity(&out.position, &out.velocity)?)));
+        let ik = self
+            .kin
+            .inverse(&out.position)
+            .and_then(|q| Ok((q, self.kin.inverse_velocity(&out.position, &out.velocity)?)));
         match ik {
             Ok((q, qd)) if q.iter().chain(qd.iter()).all(|v| v.is_finite()) => {
                 self.q_cmd = q;
@@ -777,7 +860,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         } else if self.state == KernelState::Fault
             && matches!(
                 self.fault_reason,
-                Reason::DriveFault | Reason::HeartbeatLost | Reason::BusError | Reason::FeedbackTimeout | Reason::FollowingError
+                Reason::DriveFault
+                    | Reason::HeartbeatLost
+                    | Reason::BusError
+                    | Reason::FeedbackTimeout
+                    | Reason::FollowingError
             )
         {
             DriveRequest::QuickStop
@@ -799,7 +886,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             Err(e) => self.bus_error(e.kind()),
         }
 
-        let exec = clock.now().ok().and_then(|t| t.checked_since(start)).map(|d| d.as_nanos()).unwrap_or(0);
+        let exec = clock
+            .now()
+            .ok()
+            .and_then(|t| t.checked_since(start))
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
         if exec > self.cfg.timing.budget_ns {
             self.counters.overruns = self.counters.overruns.saturating_add(1);
             self.overrun_run = self.overrun_run.saturating_add(1);
@@ -831,7 +923,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         t.v_cmd = out.velocity;
         t.a_cmd = a_c;
         t.x_meas = self.x_meas;
-        let spd = self.hold.sample().unwrap_or(Setpoint::at_rest(out.position));
+        let spd = self
+            .hold
+            .sample()
+            .unwrap_or(Setpoint::at_rest(out.position));
         t.x_des = spd.position;
         t.v_des = spd.velocity;
         t.q_cmd = [0.0; MAX_TELEMETRY_JOINTS];
@@ -840,7 +935,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
         t.n_joints = J as u8;
         t.autonomy_gain = blend.autonomy_gain;
-        t.target = self.target_index.and_then(|i| i16::try_from(i).ok()).unwrap_or(-1);
+        t.target = self
+            .target_index
+            .and_then(|i| i16::try_from(i).ok())
+            .unwrap_or(-1);
         t.exec_ns = u32::try_from(exec).unwrap_or(u32::MAX);
         t.exec_max_ns = u32::try_from(self.exec_max_ns).unwrap_or(u32::MAX);
         t.overruns = self.counters.overruns;
@@ -849,10 +947,16 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         t.sensor_rejects = self.counters.sensor_rejects;
         t.host_rejects = self.counters.host_rejects;
         t.bus_errors = self.counters.bus_errors;
-        if tick % u64::from(self.cfg.telemetry_every) == 0 && host.publish(&self.telemetry).is_err() {
+        if tick % u64::from(self.cfg.telemetry_every) == 0 && host.publish(&self.telemetry).is_err()
+        {
             self.counters.telemetry_drops = self.counters.telemetry_drops.saturating_add(1);
         }
 
-        TickReport { state: self.state, slow_stage: slow, safety_flags: out.flags, exec_ns: exec }
+        TickReport {
+            state: self.state,
+            slow_stage: slow,
+            safety_flags: out.flags,
+            exec_ns: exec,
+        }
     }
 }

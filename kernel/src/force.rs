@@ -81,8 +81,14 @@ impl ForceConfig {
             "force.deadband[ty]",
             "force.deadband[tz]",
         ];
-        const RG: [&str; 6] =
-            ["force.range[fx]", "force.range[fy]", "force.range[fz]", "force.range[tx]", "force.range[ty]", "force.range[tz]"];
+        const RG: [&str; 6] = [
+            "force.range[fx]",
+            "force.range[fy]",
+            "force.range[fz]",
+            "force.range[tx]",
+            "force.range[ty]",
+            "force.range[tz]",
+        ];
         if self.tare_samples == 0 {
             return Err(ConfigError::new("force.tare_samples", "must be >= 1"));
         }
@@ -93,14 +99,25 @@ impl ForceConfig {
         }
         positive("force.cutoff_hz", self.cutoff_hz)?;
         if self.cutoff_hz >= 0.5 / dt {
-            return Err(ConfigError::new("force.cutoff_hz", "must be below the Nyquist frequency"));
+            return Err(ConfigError::new(
+                "force.cutoff_hz",
+                "must be below the Nyquist frequency",
+            ));
         }
-        for i in 0..6 {
-            non_negative(DB[i], self.deadband[i])?;
-            positive(RG[i], self.range[i])?;
+        for (((dbn, db), rgn), rg) in DB
+            .iter()
+            .zip(self.deadband.iter())
+            .zip(RG.iter())
+            .zip(self.range.iter())
+        {
+            non_negative(dbn, *db)?;
+            positive(rgn, *rg)?;
         }
         if self.max_consecutive_rejects == 0 {
-            return Err(ConfigError::new("force.max_consecutive_rejects", "must be >= 1"));
+            return Err(ConfigError::new(
+                "force.max_consecutive_rejects",
+                "must be >= 1",
+            ));
         }
         if self.timeout_ticks == 0 {
             return Err(ConfigError::new("force.timeout_ticks", "must be >= 1"));
@@ -160,7 +177,11 @@ pub struct ForceOutput {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
     Idle,
-    Taring { n: u32, sum: [f64; 6], sum_sq: [f64; 6] },
+    Taring {
+        n: u32,
+        sum: [f64; 6],
+        sum_sq: [f64; 6],
+    },
     Running,
 }
 
@@ -188,16 +209,33 @@ pub fn rotation_matrix(q: &Quaternion) -> [[f64; 3]; 3] {
     }
     let (w, x, y, z) = (q.w / n, q.x / n, q.y / n, q.z / n);
     [
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
     ]
 }
 
 /// The quaternion of a rotation by `yaw` about z.
 pub fn yaw_quaternion(yaw: f64) -> Quaternion {
     let h = 0.5 * if yaw.is_finite() { yaw } else { 0.0 };
-    Quaternion { w: libm::cos(h), x: 0.0, y: 0.0, z: libm::sin(h) }
+    Quaternion {
+        w: libm::cos(h),
+        x: 0.0,
+        y: 0.0,
+        z: libm::sin(h),
+    }
 }
 
 /// The tool's gravity wrench `[F_g, c × F_g]` in the sensor frame, with
@@ -215,15 +253,17 @@ pub fn gravity_wrench(mass: f64, cog: &[f64; 3], r: &[[f64; 3]; 3]) -> [f64; 6] 
 }
 
 fn mat_vec(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
-    [
-        r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
-        r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
-        r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
-    ]
+    let [r0, r1, r2] = r;
+    let dot = |row: &[f64; 3]| row[0] * v[0] + row[1] * v[1] + row[2] * v[2];
+    [dot(r0), dot(r1), dot(r2)]
 }
 
 fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// The continuous deadband `sign(f) · max(|f| − δ, 0)`.
@@ -258,7 +298,11 @@ impl ForcePipeline {
 
     /// Begin (or restart) the tare; the output is zero until it completes.
     pub fn start_tare(&mut self) {
-        self.phase = Phase::Taring { n: 0, sum: [0.0; 6], sum_sq: [0.0; 6] };
+        self.phase = Phase::Taring {
+            n: 0,
+            sum: [0.0; 6],
+            sum_sq: [0.0; 6],
+        };
         self.filtered = [0.0; 6];
         self.output = [0.0; 6];
         self.consecutive_rejects = 0;
@@ -303,12 +347,18 @@ impl ForcePipeline {
 
     /// Process this tick's sample (`None`: nothing new arrived) with the
     /// sensor's current orientation (sensor → world).
-    pub fn process(&mut self, sample: Option<&WrenchSample>, orientation: &Quaternion) -> Result<ForceOutput, ForceFault> {
+    pub fn process(
+        &mut self,
+        sample: Option<&WrenchSample>,
+        orientation: &Quaternion,
+    ) -> Result<ForceOutput, ForceFault> {
         let r = rotation_matrix(orientation);
         let outcome = match sample {
             None => {
                 self.missing_ticks = self.missing_ticks.saturating_add(1);
-                if self.missing_ticks >= self.cfg.timeout_ticks && !matches!(self.phase, Phase::Idle) {
+                if self.missing_ticks >= self.cfg.timeout_ticks
+                    && !matches!(self.phase, Phase::Idle)
+                {
                     return Err(ForceFault::Timeout);
                 }
                 SampleOutcome::Missing
@@ -339,29 +389,38 @@ impl ForcePipeline {
     fn accept(&mut self, w: &[f64; 6], r: &[[f64; 3]; 3]) -> Result<(), ForceFault> {
         let g = gravity_wrench(self.cfg.tool_mass, &self.cfg.tool_cog, r);
         let mut u = [0.0; 6];
-        for i in 0..6 {
-            u[i] = w[i] - g[i];
+        for ((ui, wi), gi) in u.iter_mut().zip(w.iter()).zip(g.iter()) {
+            *ui = wi - gi;
         }
         match &mut self.phase {
             Phase::Idle => {}
             Phase::Taring { n, sum, sum_sq } => {
                 *n += 1;
-                for i in 0..6 {
-                    sum[i] += u[i];
-                    sum_sq[i] += u[i] * u[i];
+                for ((s, q), ui) in sum.iter_mut().zip(sum_sq.iter_mut()).zip(u.iter()) {
+                    *s += ui;
+                    *q += ui * ui;
                 }
                 if *n >= self.cfg.tare_samples {
                     let nf = *n as f64;
                     let mut bias = [0.0; 6];
-                    for i in 0..6 {
-                        let mean = sum[i] / nf;
-                        let var = (sum_sq[i] / nf - mean * mean).max(0.0);
-                        let limit = if i < 3 { self.cfg.tare_max_spread } else { 0.1 * self.cfg.tare_max_spread };
+                    for (i, ((b, s), q)) in bias
+                        .iter_mut()
+                        .zip(sum.iter())
+                        .zip(sum_sq.iter())
+                        .enumerate()
+                    {
+                        let mean = s / nf;
+                        let var = (q / nf - mean * mean).max(0.0);
+                        let limit = if i < 3 {
+                            self.cfg.tare_max_spread
+                        } else {
+                            0.1 * self.cfg.tare_max_spread
+                        };
                         if libm::sqrt(var) > limit {
                             self.phase = Phase::Idle;
                             return Err(ForceFault::TareUnstable);
                         }
-                        bias[i] = mean;
+                        *b = mean;
                     }
                     self.bias = bias;
                     self.filtered = [0.0; 6];
@@ -369,10 +428,15 @@ impl ForcePipeline {
                 }
             }
             Phase::Running => {
-                for i in 0..6 {
-                    let x = u[i] - self.bias[i];
-                    self.filtered[i] += self.alpha * (x - self.filtered[i]);
-                    self.output[i] = deadband(self.filtered[i], self.cfg.deadband[i]);
+                let it = self
+                    .filtered
+                    .iter_mut()
+                    .zip(self.output.iter_mut())
+                    .zip(u.iter().zip(self.bias.iter()))
+                    .zip(self.cfg.deadband.iter());
+                for (((f, o), (ui, b)), d) in it {
+                    *f += self.alpha * (ui - b - *f);
+                    *o = deadband(*f, *d);
                 }
             }
         }
@@ -384,7 +448,12 @@ impl ForcePipeline {
         let f = mat_vec(r, [o[0], o[1], o[2]]);
         let t = mat_vec(r, [o[3], o[4], o[5]]);
         let task = [f[0], f[1], f[2], t[2]];
-        ForceOutput { wrench: Wrench::from_array(*o), task, outcome, tared: self.is_tared() }
+        ForceOutput {
+            wrench: Wrench::from_array(*o),
+            task,
+            outcome,
+            tared: self.is_tared(),
+        }
     }
 }
 
@@ -395,7 +464,11 @@ mod tests {
     const I: Quaternion = Quaternion::IDENTITY;
 
     fn sample(w: [f64; 6]) -> WrenchSample {
-        WrenchSample { stamp: Instant(0), wrench: Wrench::from_array(w), sensor_fault: false }
+        WrenchSample {
+            stamp: Instant(0),
+            wrench: Wrench::from_array(w),
+            sensor_fault: false,
+        }
     }
 
     fn tared(cfg: ForceConfig, bias: [f64; 6]) -> ForcePipeline {
@@ -454,11 +527,17 @@ mod tests {
 
     #[test]
     fn low_pass_matches_first_order_step_response() {
-        let cfg = ForceConfig { deadband: [0.0; 6], cutoff_hz: 10.0, ..ForceConfig::default() };
+        let cfg = ForceConfig {
+            deadband: [0.0; 6],
+            cutoff_hz: 10.0,
+            ..ForceConfig::default()
+        };
         let mut p = tared(cfg, [0.0; 6]);
         let tau = 1.0 / (2.0 * core::f64::consts::PI * 10.0);
         for k in 1..=100 {
-            let out = p.process(Some(&sample([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])), &I).unwrap();
+            let out = p
+                .process(Some(&sample([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])), &I)
+                .unwrap();
             let t = k as f64 * 1e-3;
             let exact = 1.0 - (-t / tau).exp();
             assert!((out.wrench.force[0] - exact).abs() < 1e-12, "k={k}");
@@ -467,12 +546,20 @@ mod tests {
 
     #[test]
     fn task_force_rotates_with_yaw() {
-        let cfg = ForceConfig { deadband: [0.0; 6], cutoff_hz: 499.0, ..ForceConfig::default() };
+        let cfg = ForceConfig {
+            deadband: [0.0; 6],
+            cutoff_hz: 499.0,
+            ..ForceConfig::default()
+        };
         let mut p = tared(cfg, [0.0; 6]);
         let yaw = yaw_quaternion(core::f64::consts::FRAC_PI_2);
-        let mut out = p.process(Some(&sample([5.0, 0.0, 0.0, 0.0, 0.0, 1.0])), &yaw).unwrap();
+        let mut out = p
+            .process(Some(&sample([5.0, 0.0, 0.0, 0.0, 0.0, 1.0])), &yaw)
+            .unwrap();
         for _ in 0..100 {
-            out = p.process(Some(&sample([5.0, 0.0, 0.0, 0.0, 0.0, 1.0])), &yaw).unwrap();
+            out = p
+                .process(Some(&sample([5.0, 0.0, 0.0, 0.0, 0.0, 1.0])), &yaw)
+                .unwrap();
         }
         assert!(out.task[0].abs() < 1e-9);
         assert!((out.task[1] - 5.0).abs() < 1e-9);
@@ -484,12 +571,23 @@ mod tests {
         // Tared level, then tilted 90° about x: the 2 kg tool's weight moves
         // from sensor −z to sensor −y... and the pipeline must remove it.
         let (m, c) = (2.0, [0.0, 0.0, 0.1]);
-        let cfg = ForceConfig { tool_mass: m, tool_cog: c, deadband: [0.0; 6], cutoff_hz: 499.0, ..ForceConfig::default() };
+        let cfg = ForceConfig {
+            tool_mass: m,
+            tool_cog: c,
+            deadband: [0.0; 6],
+            cutoff_hz: 499.0,
+            ..ForceConfig::default()
+        };
         let level = rotation_matrix(&I);
         let g0 = gravity_wrench(m, &c, &level);
         let mut p = tared(cfg, g0);
         let h = core::f64::consts::FRAC_PI_4;
-        let tilt = Quaternion { w: libm::cos(h), x: libm::sin(h), y: 0.0, z: 0.0 };
+        let tilt = Quaternion {
+            w: libm::cos(h),
+            x: libm::sin(h),
+            y: 0.0,
+            z: 0.0,
+        };
         let g1 = gravity_wrench(m, &c, &rotation_matrix(&tilt));
         // Independent check of the statics: R_x(90°)ᵀ (0,0,−mg) = (0, −mg, 0).
         assert!((g1[1] + m * GRAVITY).abs() < 1e-9 && g1[2].abs() < 1e-9);
@@ -506,24 +604,45 @@ mod tests {
 
     #[test]
     fn rejects_hold_previous_value_then_fault() {
-        let cfg = ForceConfig { deadband: [0.0; 6], max_consecutive_rejects: 3, ..ForceConfig::default() };
+        let cfg = ForceConfig {
+            deadband: [0.0; 6],
+            max_consecutive_rejects: 3,
+            ..ForceConfig::default()
+        };
         let mut p = tared(cfg, [0.0; 6]);
-        let mut last = p.process(Some(&sample([4.0, 0.0, 0.0, 0.0, 0.0, 0.0])), &I).unwrap();
+        let mut last = p
+            .process(Some(&sample([4.0, 0.0, 0.0, 0.0, 0.0, 0.0])), &I)
+            .unwrap();
         for _ in 0..50 {
-            last = p.process(Some(&sample([4.0, 0.0, 0.0, 0.0, 0.0, 0.0])), &I).unwrap();
+            last = p
+                .process(Some(&sample([4.0, 0.0, 0.0, 0.0, 0.0, 0.0])), &I)
+                .unwrap();
         }
-        let nan = p.process(Some(&sample([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0])), &I).unwrap();
+        let nan = p
+            .process(Some(&sample([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0])), &I)
+            .unwrap();
         assert_eq!(nan.outcome, SampleOutcome::Rejected(RejectCause::NonFinite));
         assert_eq!(nan.wrench, last.wrench);
-        let big = p.process(Some(&sample([1e6, 0.0, 0.0, 0.0, 0.0, 0.0])), &I).unwrap();
-        assert_eq!(big.outcome, SampleOutcome::Rejected(RejectCause::OutOfRange));
-        assert_eq!(p.process(Some(&sample([f64::INFINITY; 6])), &I), Err(ForceFault::ConsecutiveRejects));
+        let big = p
+            .process(Some(&sample([1e6, 0.0, 0.0, 0.0, 0.0, 0.0])), &I)
+            .unwrap();
+        assert_eq!(
+            big.outcome,
+            SampleOutcome::Rejected(RejectCause::OutOfRange)
+        );
+        assert_eq!(
+            p.process(Some(&sample([f64::INFINITY; 6])), &I),
+            Err(ForceFault::ConsecutiveRejects)
+        );
         assert_eq!(p.rejected_total(), 3);
     }
 
     #[test]
     fn a_good_sample_resets_the_reject_run() {
-        let cfg = ForceConfig { max_consecutive_rejects: 2, ..ForceConfig::default() };
+        let cfg = ForceConfig {
+            max_consecutive_rejects: 2,
+            ..ForceConfig::default()
+        };
         let mut p = tared(cfg, [0.0; 6]);
         for _ in 0..10 {
             assert!(p.process(Some(&sample([f64::NAN; 6])), &I).is_ok());
@@ -533,29 +652,50 @@ mod tests {
 
     #[test]
     fn timeout_and_unstable_tare() {
-        let cfg = ForceConfig { timeout_ticks: 5, ..ForceConfig::default() };
+        let cfg = ForceConfig {
+            timeout_ticks: 5,
+            ..ForceConfig::default()
+        };
         let mut p = tared(cfg, [0.0; 6]);
         for _ in 0..4 {
             assert!(p.process(None, &I).is_ok());
         }
         assert_eq!(p.process(None, &I), Err(ForceFault::Timeout));
 
-        let mut p = ForcePipeline::new(ForceConfig { tare_samples: 10, ..ForceConfig::default() }, 1e-3).unwrap();
+        let mut p = ForcePipeline::new(
+            ForceConfig {
+                tare_samples: 10,
+                ..ForceConfig::default()
+            },
+            1e-3,
+        )
+        .unwrap();
         p.start_tare();
         let mut r = Ok(());
         for k in 0..10 {
             let f = if k % 2 == 0 { 5.0 } else { -5.0 };
-            r = p.process(Some(&sample([f, 0.0, 0.0, 0.0, 0.0, 0.0])), &I).map(|_| ());
+            r = p
+                .process(Some(&sample([f, 0.0, 0.0, 0.0, 0.0, 0.0])), &I)
+                .map(|_| ());
         }
         assert_eq!(r, Err(ForceFault::TareUnstable));
     }
 
     #[test]
     fn config_errors_name_the_field() {
-        let bad = ForceConfig { cutoff_hz: 600.0, ..ForceConfig::default() };
-        assert_eq!(ForcePipeline::new(bad, 1e-3).unwrap_err().field, "force.cutoff_hz");
+        let bad = ForceConfig {
+            cutoff_hz: 600.0,
+            ..ForceConfig::default()
+        };
+        assert_eq!(
+            ForcePipeline::new(bad, 1e-3).unwrap_err().field,
+            "force.cutoff_hz"
+        );
         let mut bad = ForceConfig::default();
         bad.deadband[4] = -1.0;
-        assert_eq!(ForcePipeline::new(bad, 1e-3).unwrap_err().field, "force.deadband[ty]");
+        assert_eq!(
+            ForcePipeline::new(bad, 1e-3).unwrap_err().field,
+            "force.deadband[ty]"
+        );
     }
 }

@@ -38,7 +38,11 @@ pub trait Kinematics<const J: usize> {
     /// Inverse kinematics: joint positions for a task pose.
     fn inverse(&self, x: &TaskVector) -> Result<[f64; J], KinematicsError>;
     /// Joint velocities for a task velocity `xdot` at pose `x`.
-    fn inverse_velocity(&self, x: &TaskVector, xdot: &TaskVector) -> Result<[f64; J], KinematicsError>;
+    fn inverse_velocity(
+        &self,
+        x: &TaskVector,
+        xdot: &TaskVector,
+    ) -> Result<[f64; J], KinematicsError>;
 }
 
 /// Parameters of a Cartesian gantry (x, y, z, yaw: one joint per axis).
@@ -75,18 +79,41 @@ pub struct Gantry {
 impl Gantry {
     /// A validated gantry.
     pub fn new(cfg: GantryConfig) -> Result<Self, ConfigError> {
-        const S: [&str; 4] = ["gantry.scale[x]", "gantry.scale[y]", "gantry.scale[z]", "gantry.scale[yaw]"];
-        const O: [&str; 4] = ["gantry.offset[x]", "gantry.offset[y]", "gantry.offset[z]", "gantry.offset[yaw]"];
-        const L: [&str; 4] = ["gantry.joint_min[x]", "gantry.joint_min[y]", "gantry.joint_min[z]", "gantry.joint_min[yaw]"];
-        for i in 0..4 {
-            let (s, o, lo, hi) = (cfg.scale[i], cfg.offset[i], cfg.joint_min[i], cfg.joint_max[i]);
-            finite(S[i], s)?;
-            if s == 0.0 {
-                return Err(ConfigError::new(S[i], "must be non-zero"));
+        const S: [&str; 4] = [
+            "gantry.scale[x]",
+            "gantry.scale[y]",
+            "gantry.scale[z]",
+            "gantry.scale[yaw]",
+        ];
+        const O: [&str; 4] = [
+            "gantry.offset[x]",
+            "gantry.offset[y]",
+            "gantry.offset[z]",
+            "gantry.offset[yaw]",
+        ];
+        const L: [&str; 4] = [
+            "gantry.joint_min[x]",
+            "gantry.joint_min[y]",
+            "gantry.joint_min[z]",
+            "gantry.joint_min[yaw]",
+        ];
+        let rows = S
+            .iter()
+            .zip(O.iter())
+            .zip(L.iter())
+            .zip(cfg.scale.iter().zip(cfg.offset.iter()))
+            .zip(cfg.joint_min.iter().zip(cfg.joint_max.iter()));
+        for ((((sn, on), ln), (s, o)), (lo, hi)) in rows {
+            finite(sn, *s)?;
+            if *s == 0.0 {
+                return Err(ConfigError::new(sn, "must be non-zero"));
             }
-            finite(O[i], o)?;
+            finite(on, *o)?;
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                return Err(ConfigError::new(L[i], "joint limits must be finite with min < max"));
+                return Err(ConfigError::new(
+                    ln,
+                    "joint limits must be finite with min < max",
+                ));
             }
         }
         Ok(Gantry { cfg })
@@ -123,7 +150,12 @@ impl Kinematics<4> for Gantry {
             if !qi.is_finite() {
                 return Err(KinematicsError::NonFinite);
             }
-            let lo = self.cfg.joint_min.get(i).copied().unwrap_or(f64::NEG_INFINITY);
+            let lo = self
+                .cfg
+                .joint_min
+                .get(i)
+                .copied()
+                .unwrap_or(f64::NEG_INFINITY);
             let hi = self.cfg.joint_max.get(i).copied().unwrap_or(f64::INFINITY);
             if *qi < lo || *qi > hi {
                 return Err(KinematicsError::JointLimit(i));
@@ -132,7 +164,11 @@ impl Kinematics<4> for Gantry {
         Ok(q)
     }
 
-    fn inverse_velocity(&self, _x: &TaskVector, xdot: &TaskVector) -> Result<[f64; 4], KinematicsError> {
+    fn inverse_velocity(
+        &self,
+        _x: &TaskVector,
+        xdot: &TaskVector,
+    ) -> Result<[f64; 4], KinematicsError> {
         let mut qd = [0.0; 4];
         for (i, v) in qd.iter_mut().enumerate() {
             let s = self.cfg.scale.get(i).copied().unwrap_or(1.0);
@@ -164,14 +200,26 @@ mod tests {
         for i in 0..4 {
             assert!((q[i] - q2[i]).abs() < 1e-15);
         }
-        assert_eq!(g.inverse(&[10.0, 0.0, 0.3, 0.0]), Err(KinematicsError::JointLimit(0)));
-        assert_eq!(g.forward(&[f64::NAN, 0.0, 0.0, 0.0]), Err(KinematicsError::NonFinite));
-        assert_eq!(g.inverse_velocity(&x, &[1.0, 1.0, 1.0, 1.0]).unwrap(), [0.5, -1.0, 2.0, 1.0]);
+        assert_eq!(
+            g.inverse(&[10.0, 0.0, 0.3, 0.0]),
+            Err(KinematicsError::JointLimit(0))
+        );
+        assert_eq!(
+            g.forward(&[f64::NAN, 0.0, 0.0, 0.0]),
+            Err(KinematicsError::NonFinite)
+        );
+        assert_eq!(
+            g.inverse_velocity(&x, &[1.0, 1.0, 1.0, 1.0]).unwrap(),
+            [0.5, -1.0, 2.0, 1.0]
+        );
     }
 
     #[test]
     fn rejects_zero_scale() {
-        let cfg = GantryConfig { scale: [1.0, 0.0, 1.0, 1.0], ..GantryConfig::default() };
+        let cfg = GantryConfig {
+            scale: [1.0, 0.0, 1.0, 1.0],
+            ..GantryConfig::default()
+        };
         assert_eq!(Gantry::new(cfg).unwrap_err().field, "gantry.scale[y]");
     }
 }

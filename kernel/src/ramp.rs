@@ -36,7 +36,11 @@ pub struct RampConfig {
 impl Default for RampConfig {
     /// 0 → 1 in 0.5 s + 2 × 50 ms of smoothing.
     fn default() -> Self {
-        RampConfig { rate: 2.0, accel_time: 0.05, jerk_time: 0.05 }
+        RampConfig {
+            rate: 2.0,
+            accel_time: 0.05,
+            jerk_time: 0.05,
+        }
     }
 }
 
@@ -76,7 +80,12 @@ struct Window<const N: usize> {
 impl<const N: usize> Window<N> {
     fn new(len: usize, value: f64) -> Self {
         let len = len.clamp(1, N.max(1));
-        Window { buf: [value; N], len, idx: 0, sum: value * len as f64 }
+        Window {
+            buf: [value; N],
+            len,
+            idx: 0,
+            sum: value * len as f64,
+        }
     }
 
     fn fill(&mut self, value: f64) {
@@ -128,10 +137,16 @@ impl<const N: usize> JerkLimitedRamp<N> {
         let n1 = libm::round(config.accel_time / dt);
         let n2 = libm::round(config.jerk_time / dt);
         if n1 < 1.0 || n1 > N as f64 {
-            return Err(ConfigError::new("ramp.accel_time", "window must be 1..=N samples"));
+            return Err(ConfigError::new(
+                "ramp.accel_time",
+                "window must be 1..=N samples",
+            ));
         }
         if n2 < 1.0 || n2 > N as f64 {
-            return Err(ConfigError::new("ramp.jerk_time", "window must be 1..=N samples"));
+            return Err(ConfigError::new(
+                "ramp.jerk_time",
+                "window must be 1..=N samples",
+            ));
         }
         Ok(JerkLimitedRamp {
             target: initial,
@@ -229,7 +244,11 @@ mod tests {
             let j = (w[3] - 3.0 * w[2] + 3.0 * w[1] - w[0]) / (dt * dt * dt);
             assert!(v.abs() <= b.velocity * (1.0 + 1e-9) + 1e-9, "v {v}");
             assert!(a.abs() <= b.acceleration * (1.0 + 1e-9) + 1e-6, "a {a}");
-            assert!(j.abs() <= b.jerk * (1.0 + 1e-9) + 1e-3, "j {j} > {}", b.jerk);
+            assert!(
+                j.abs() <= b.jerk * (1.0 + 1e-9) + 1e-3,
+                "j {j} > {}",
+                b.jerk
+            );
         }
     }
 
@@ -246,8 +265,16 @@ mod tests {
 
     #[test]
     fn jerk_limited_under_reversals() {
-        let cfg = RampConfig { rate: 4.0, accel_time: 0.02, jerk_time: 0.03 };
-        let y = run(cfg, &[(0, 1.0), (90, 0.0), (130, 1.0), (140, 0.2), (700, 0.9)], 4000);
+        let cfg = RampConfig {
+            rate: 4.0,
+            accel_time: 0.02,
+            jerk_time: 0.03,
+        };
+        let y = run(
+            cfg,
+            &[(0, 1.0), (90, 0.0), (130, 1.0), (140, 0.2), (700, 0.9)],
+            4000,
+        );
         check_bounds(cfg, &y);
         assert!(y.iter().all(|&v| (0.0..=1.0).contains(&v)));
     }
@@ -255,7 +282,11 @@ mod tests {
     #[test]
     fn the_jerk_bound_is_attained_closely() {
         // Not a loose bound: a reversal gets within a factor 2 of it.
-        let cfg = RampConfig { rate: 4.0, accel_time: 0.02, jerk_time: 0.02 };
+        let cfg = RampConfig {
+            rate: 4.0,
+            accel_time: 0.02,
+            jerk_time: 0.02,
+        };
         let y = run(cfg, &[(0, 1.0), (100, 0.0)], 1000);
         let dt = 1e-3;
         let jmax = y
@@ -269,10 +300,24 @@ mod tests {
     #[test]
     fn rejects_bad_config() {
         let dt = 1e-3;
-        let bad = RampConfig { rate: f64::NAN, ..RampConfig::default() };
-        assert_eq!(JerkLimitedRamp::<64>::new(&bad, dt, 0.0).unwrap_err().field, "ramp.rate");
-        let long = RampConfig { accel_time: 1.0, ..RampConfig::default() };
-        assert_eq!(JerkLimitedRamp::<64>::new(&long, dt, 0.0).unwrap_err().field, "ramp.accel_time");
+        let bad = RampConfig {
+            rate: f64::NAN,
+            ..RampConfig::default()
+        };
+        assert_eq!(
+            JerkLimitedRamp::<64>::new(&bad, dt, 0.0).unwrap_err().field,
+            "ramp.rate"
+        );
+        let long = RampConfig {
+            accel_time: 1.0,
+            ..RampConfig::default()
+        };
+        assert_eq!(
+            JerkLimitedRamp::<64>::new(&long, dt, 0.0)
+                .unwrap_err()
+                .field,
+            "ramp.accel_time"
+        );
     }
 
     #[test]

@@ -62,22 +62,51 @@ impl Default for SafetyConfig {
     }
 }
 
-const VMAX: [&str; 4] = ["safety.max_velocity[x]", "safety.max_velocity[y]", "safety.max_velocity[z]", "safety.max_velocity[yaw]"];
-const AMAX: [&str; 4] =
-    ["safety.max_acceleration[x]", "safety.max_acceleration[y]", "safety.max_acceleration[z]", "safety.max_acceleration[yaw]"];
-const JMAX: [&str; 4] = ["safety.max_jerk[x]", "safety.max_jerk[y]", "safety.max_jerk[z]", "safety.max_jerk[yaw]"];
-const WS: [&str; 4] = ["safety.workspace[x]", "safety.workspace[y]", "safety.workspace[z]", "safety.workspace[yaw]"];
+const VMAX: [&str; 4] = [
+    "safety.max_velocity[x]",
+    "safety.max_velocity[y]",
+    "safety.max_velocity[z]",
+    "safety.max_velocity[yaw]",
+];
+const AMAX: [&str; 4] = [
+    "safety.max_acceleration[x]",
+    "safety.max_acceleration[y]",
+    "safety.max_acceleration[z]",
+    "safety.max_acceleration[yaw]",
+];
+const JMAX: [&str; 4] = [
+    "safety.max_jerk[x]",
+    "safety.max_jerk[y]",
+    "safety.max_jerk[z]",
+    "safety.max_jerk[yaw]",
+];
+const WS: [&str; 4] = [
+    "safety.workspace[x]",
+    "safety.workspace[y]",
+    "safety.workspace[z]",
+    "safety.workspace[yaw]",
+];
 
 impl SafetyConfig {
     /// Check every field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for i in 0..AXES {
-            positive(VMAX[i], self.max_velocity[i])?;
-            positive(AMAX[i], self.max_acceleration[i])?;
-            positive(JMAX[i], self.max_jerk[i])?;
-            let (lo, hi) = (self.workspace_min[i], self.workspace_max[i]);
+            let get = |names: &[&'static str; 4], v: &TaskVector| {
+                (
+                    names.get(i).copied().unwrap_or("safety"),
+                    v.get(i).copied().unwrap_or(f64::NAN),
+                )
+            };
+            let (n, v) = get(&VMAX, &self.max_velocity);
+            positive(n, v)?;
+            let (n, v) = get(&AMAX, &self.max_acceleration);
+            positive(n, v)?;
+            let (n, v) = get(&JMAX, &self.max_jerk);
+            positive(n, v)?;
+            let (n, lo) = get(&WS, &self.workspace_min);
+            let (_, hi) = get(&WS, &self.workspace_max);
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                return Err(ConfigError::new(WS[i], "must be finite with min < max"));
+                return Err(ConfigError::new(n, "must be finite with min < max"));
             }
         }
         positive("safety.max_force", self.max_force)?;
@@ -139,7 +168,13 @@ impl SafetyLimiter {
     pub fn new(cfg: SafetyConfig, h: f64) -> Result<Self, ConfigError> {
         cfg.validate()?;
         positive("safety.dt", h)?;
-        Ok(SafetyLimiter { cfg, h, x: [0.0; AXES], v: [0.0; AXES], a: [0.0; AXES] })
+        Ok(SafetyLimiter {
+            cfg,
+            h,
+            x: [0.0; AXES],
+            v: [0.0; AXES],
+            a: [0.0; AXES],
+        })
     }
 
     /// The limits.
@@ -151,9 +186,12 @@ impl SafetyLimiter {
     /// non-finite entries keep the previous value).
     pub fn reset(&mut self, x: &TaskVector) {
         for i in 0..AXES {
-            if let (Some(p), Some(xi), Some(lo), Some(hi)) =
-                (self.x.get_mut(i), x.get(i), self.cfg.workspace_min.get(i), self.cfg.workspace_max.get(i))
-            {
+            if let (Some(p), Some(xi), Some(lo), Some(hi)) = (
+                self.x.get_mut(i),
+                x.get(i),
+                self.cfg.workspace_min.get(i),
+                self.cfg.workspace_max.get(i),
+            ) {
                 if xi.is_finite() {
                     *p = xi.clamp(*lo, *hi);
                 }
@@ -196,7 +234,11 @@ impl SafetyLimiter {
         if !fh_ok {
             flags |= safety_flag::NON_FINITE;
         }
-        let fnorm = if fh_ok { libm::sqrt(fh[0] * fh[0] + fh[1] * fh[1] + fh[2] * fh[2]) } else { 0.0 };
+        let fnorm = if fh_ok {
+            libm::sqrt(fh[0] * fh[0] + fh[1] * fh[1] + fh[2] * fh[2])
+        } else {
+            0.0
+        };
         let trip = if fnorm > self.cfg.max_force {
             flags |= safety_flag::FORCE;
             Some(SafetyTrip::Force)
@@ -228,9 +270,14 @@ impl SafetyLimiter {
             }
         }
 
-        let mut out = SafetyOutput { trip, ..SafetyOutput::default() };
+        let mut out = SafetyOutput {
+            trip,
+            ..SafetyOutput::default()
+        };
         for i in 0..AXES {
-            let (Some(x), Some(v), Some(a), Some(vdi)) = (self.x.get(i), self.v.get(i), self.a.get(i), vd.get(i)) else {
+            let (Some(x), Some(v), Some(a), Some(vdi)) =
+                (self.x.get(i), self.v.get(i), self.a.get(i), vd.get(i))
+            else {
                 continue;
             };
             let (x, v, a) = (*x, *v, *a);
@@ -257,7 +304,11 @@ impl SafetyLimiter {
 
             // Jerk-limited tracking of the target velocity.
             let e = target - v;
-            let a_star = if e == 0.0 { 0.0 } else { e.signum() * libm::sqrt(2.0 * jmax * e.abs()).min(e.abs() / h) };
+            let a_star = if e == 0.0 {
+                0.0
+            } else {
+                e.signum() * libm::sqrt(2.0 * jmax * e.abs()).min(e.abs() / h)
+            };
             let mut a_new = a_star;
             let (jlo, jhi) = (a - jmax * h, a + jmax * h);
             if a_new < jlo || a_new > jhi {
@@ -291,7 +342,11 @@ impl SafetyLimiter {
                 a_new = 0.0;
                 flags |= safety_flag::NON_FINITE;
             }
-            if let (Some(px), Some(pv), Some(pa)) = (out.position.get_mut(i), out.velocity.get_mut(i), out.acceleration.get_mut(i)) {
+            if let (Some(px), Some(pv), Some(pa)) = (
+                out.position.get_mut(i),
+                out.velocity.get_mut(i),
+                out.acceleration.get_mut(i),
+            ) {
                 *px = x_new;
                 *pv = v_new;
                 *pa = a_new;
@@ -318,11 +373,26 @@ mod tests {
 
     fn check(cfg: &SafetyConfig, prev: &SafetyOutput, o: &SafetyOutput) {
         for i in 0..AXES {
-            assert!(o.position[i].is_finite() && o.velocity[i].is_finite() && o.acceleration[i].is_finite());
-            assert!(o.velocity[i].abs() <= cfg.max_velocity[i] * (1.0 + 1e-12), "v {:?}", o.velocity);
-            assert!(o.acceleration[i].abs() <= cfg.max_acceleration[i] * (1.0 + 1e-9), "a {:?}", o.acceleration);
+            assert!(
+                o.position[i].is_finite()
+                    && o.velocity[i].is_finite()
+                    && o.acceleration[i].is_finite()
+            );
+            assert!(
+                o.velocity[i].abs() <= cfg.max_velocity[i] * (1.0 + 1e-12),
+                "v {:?}",
+                o.velocity
+            );
+            assert!(
+                o.acceleration[i].abs() <= cfg.max_acceleration[i] * (1.0 + 1e-9),
+                "a {:?}",
+                o.acceleration
+            );
             let dv = (o.velocity[i] - prev.velocity[i]) / H;
-            assert!(dv.abs() <= cfg.max_acceleration[i] * (1.0 + 1e-9) + 1e-9, "dv/h {dv}");
+            assert!(
+                dv.abs() <= cfg.max_acceleration[i] * (1.0 + 1e-9) + 1e-9,
+                "dv/h {dv}"
+            );
             assert!(o.position[i] >= cfg.workspace_min[i] && o.position[i] <= cfg.workspace_max[i]);
         }
     }
@@ -335,7 +405,11 @@ mod tests {
         let mut a_prev = 0.0;
         for k in 0..1000 {
             let vd = if k < 300 { 0.3 } else { -0.2 };
-            let o = s.step(&SafetyInput { desired_velocity: [vd, 0.0, 0.0, 0.0], human_force: [0.0; 4], stop: false });
+            let o = s.step(&SafetyInput {
+                desired_velocity: [vd, 0.0, 0.0, 0.0],
+                human_force: [0.0; 4],
+                stop: false,
+            });
             check(&cfg, &prev, &o);
             let j = (o.acceleration[0] - a_prev) / H;
             assert!(j.abs() <= cfg.max_jerk[0] * 2.0 + 1e-6, "jerk {j}");
@@ -352,12 +426,19 @@ mod tests {
         let mut prev = SafetyOutput::default();
         let mut overridden = false;
         for _ in 0..6000 {
-            let o = s.step(&SafetyInput { desired_velocity: [10.0, -10.0, 10.0, 10.0], human_force: [0.0; 4], stop: false });
+            let o = s.step(&SafetyInput {
+                desired_velocity: [10.0, -10.0, 10.0, 10.0],
+                human_force: [0.0; 4],
+                stop: false,
+            });
             check(&cfg, &prev, &o);
             overridden |= o.flags & safety_flag::JERK_OVERRIDDEN != 0;
             prev = o;
         }
-        assert!(!overridden, "the soft braking should keep the box without overriding jerk");
+        assert!(
+            !overridden,
+            "the soft braking should keep the box without overriding jerk"
+        );
         assert!(prev.position[0] > cfg.workspace_max[0] - 0.01);
         assert!(prev.position[1] < cfg.workspace_min[1] + 0.01);
         assert!(prev.velocity.iter().all(|v| v.abs() < 1e-3));
@@ -367,25 +448,44 @@ mod tests {
     fn force_trip_and_stop() {
         let mut s = limiter();
         for _ in 0..300 {
-            s.step(&SafetyInput { desired_velocity: [0.4, 0.0, 0.0, 0.0], human_force: [0.0; 4], stop: false });
+            s.step(&SafetyInput {
+                desired_velocity: [0.4, 0.0, 0.0, 0.0],
+                human_force: [0.0; 4],
+                stop: false,
+            });
         }
-        let o = s.step(&SafetyInput { desired_velocity: [0.4, 0.0, 0.0, 0.0], human_force: [200.0, 0.0, 0.0, 0.0], stop: false });
+        let o = s.step(&SafetyInput {
+            desired_velocity: [0.4, 0.0, 0.0, 0.0],
+            human_force: [200.0, 0.0, 0.0, 0.0],
+            stop: false,
+        });
         assert_eq!(o.trip, Some(SafetyTrip::Force));
         assert!(o.flags & safety_flag::FORCE != 0);
         let mut o = o;
         for _ in 0..2000 {
-            o = s.step(&SafetyInput { desired_velocity: [0.4, 0.0, 0.0, 0.0], human_force: [0.0; 4], stop: true });
+            o = s.step(&SafetyInput {
+                desired_velocity: [0.4, 0.0, 0.0, 0.0],
+                human_force: [0.0; 4],
+                stop: true,
+            });
         }
         assert!(s.at_rest(), "{:?}", o);
     }
 
     #[test]
     fn power_limit_scales_velocity() {
-        let cfg = SafetyConfig { max_power: 5.0, ..SafetyConfig::default() };
+        let cfg = SafetyConfig {
+            max_power: 5.0,
+            ..SafetyConfig::default()
+        };
         let mut s = SafetyLimiter::new(cfg, H).unwrap();
         let mut o = SafetyOutput::default();
         for _ in 0..2000 {
-            o = s.step(&SafetyInput { desired_velocity: [0.4, 0.0, 0.0, 0.0], human_force: [50.0, 0.0, 0.0, 0.0], stop: false });
+            o = s.step(&SafetyInput {
+                desired_velocity: [0.4, 0.0, 0.0, 0.0],
+                human_force: [50.0, 0.0, 0.0, 0.0],
+                stop: false,
+            });
         }
         assert!(o.flags & safety_flag::POWER != 0);
         assert!((o.velocity[0] - 0.1).abs() < 1e-9, "{}", o.velocity[0]);
@@ -395,10 +495,16 @@ mod tests {
     fn invalid_limits_name_the_field() {
         let mut c = SafetyConfig::default();
         c.max_jerk[2] = 0.0;
-        assert_eq!(SafetyLimiter::new(c, H).unwrap_err().field, "safety.max_jerk[z]");
+        assert_eq!(
+            SafetyLimiter::new(c, H).unwrap_err().field,
+            "safety.max_jerk[z]"
+        );
         let mut c = SafetyConfig::default();
         c.workspace_min[1] = 2.0;
-        assert_eq!(SafetyLimiter::new(c, H).unwrap_err().field, "safety.workspace[y]");
+        assert_eq!(
+            SafetyLimiter::new(c, H).unwrap_err().field,
+            "safety.workspace[y]"
+        );
     }
 
     fn any_value() -> impl Strategy<Value = f64> {

@@ -21,12 +21,20 @@ pub struct Setpoint {
 impl Setpoint {
     /// A state at rest at `position`.
     pub const fn at_rest(position: TaskVector) -> Self {
-        Setpoint { position, velocity: [0.0; 4], acceleration: [0.0; 4] }
+        Setpoint {
+            position,
+            velocity: [0.0; 4],
+            acceleration: [0.0; 4],
+        }
     }
 
     /// True when every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.position.iter().chain(self.velocity.iter()).chain(self.acceleration.iter()).all(|v| v.is_finite())
+        self.position
+            .iter()
+            .chain(self.velocity.iter())
+            .chain(self.acceleration.iter())
+            .all(|v| v.is_finite())
     }
 }
 

@@ -8,14 +8,19 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
 }
 
 /// Run a command in the workspace root, echoing it; fail on non-zero exit.
 pub fn run(cmd: &mut Command) -> Result<()> {
     cmd.current_dir(root());
     eprintln!("xtask: $ {:?}", cmd);
-    let status = cmd.status().with_context(|| format!("spawning {:?}", cmd))?;
+    let status = cmd
+        .status()
+        .with_context(|| format!("spawning {:?}", cmd))?;
     if !status.success() {
         bail!("{:?} failed with {}", cmd, status);
     }
@@ -29,8 +34,12 @@ fn cargo() -> Command {
 const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
 
 fn setup_targets() -> Result<()> {
-    let out = Command::new("rustup").args(["target", "list", "--installed"]).output();
-    let installed = out.map(|o| String::from_utf8_lossy(&o.stdout).contains(EMBEDDED_TARGET)).unwrap_or(false);
+    let out = Command::new("rustup")
+        .args(["target", "list", "--installed"])
+        .output();
+    let installed = out
+        .map(|o| String::from_utf8_lossy(&o.stdout).contains(EMBEDDED_TARGET))
+        .unwrap_or(false);
     if !installed {
         run(Command::new("rustup").args(["target", "add", EMBEDDED_TARGET]))?;
     }
@@ -38,15 +47,44 @@ fn setup_targets() -> Result<()> {
 }
 
 fn build_embedded() -> Result<()> {
-    run(cargo().args(["build", "--release", "-p", "tandem-kernel", "-p", "tandem-hal", "--target", EMBEDDED_TARGET]))
+    run(cargo().args([
+        "build",
+        "--release",
+        "-p",
+        "tandem-kernel",
+        "-p",
+        "tandem-hal",
+        "--target",
+        EMBEDDED_TARGET,
+    ]))
 }
 
 fn clippy() -> Result<()> {
     // The kernel's lint wall (no unwrap/expect/panic/unchecked indexing) is
     // enforced here, for the host and the embedded target.
-    run(cargo().args(["clippy", "-p", "tandem-kernel", "-p", "tandem-hal", "--lib", "--", "-D", "warnings"]))?;
     run(cargo().args([
-        "clippy", "-p", "tandem-kernel", "-p", "tandem-hal", "--lib", "--target", EMBEDDED_TARGET, "--", "-D", "warnings",
+        "clippy",
+        "-p",
+        "tandem-kernel",
+        "-p",
+        "tandem-hal",
+        "--lib",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
+    run(cargo().args([
+        "clippy",
+        "-p",
+        "tandem-kernel",
+        "-p",
+        "tandem-hal",
+        "--lib",
+        "--target",
+        EMBEDDED_TARGET,
+        "--",
+        "-D",
+        "warnings",
     ]))
 }
 

@@ -25,7 +25,13 @@ pub struct DriveParams {
 
 impl Default for DriveParams {
     fn default() -> Self {
-        DriveParams { bandwidth_hz: 25.0, damping: 1.0, max_acceleration: 20.0, max_velocity: 2.0, mass: 8.0 }
+        DriveParams {
+            bandwidth_hz: 25.0,
+            damping: 1.0,
+            max_acceleration: 20.0,
+            max_velocity: 2.0,
+            mass: 8.0,
+        }
     }
 }
 
@@ -44,7 +50,15 @@ pub struct Drive {
 impl Drive {
     /// A drive at rest at `q0`, switched on and enabled.
     pub fn new(p: DriveParams, q0: f64) -> Self {
-        Drive { p, q: q0, qd: 0.0, qdd: 0.0, cmd: q0, cmd_v: 0.0, state: DriveState::OperationEnabled }
+        Drive {
+            p,
+            q: q0,
+            qd: 0.0,
+            qdd: 0.0,
+            cmd: q0,
+            cmd_v: 0.0,
+            state: DriveState::OperationEnabled,
+        }
     }
 
     /// Position.

@@ -112,7 +112,12 @@ impl HumanParams {
         };
         fin("stiffness", &self.stiffness)?;
         fin("damping", &self.damping)?;
-        if self.stiffness.iter().chain(self.damping.iter()).any(|v| *v < 0.0) {
+        if self
+            .stiffness
+            .iter()
+            .chain(self.damping.iter())
+            .any(|v| *v < 0.0)
+        {
             return Err("human.stiffness/damping: must be >= 0".into());
         }
         if !(self.max_force.is_finite() && self.max_force > 0.0) {
@@ -121,7 +126,11 @@ impl HumanParams {
         fin("tremor", &[self.tremor_amplitude, self.tremor_frequency])?;
         match &self.intent {
             Intent::Idle => {}
-            Intent::ConstantForce { force, start, duration } => {
+            Intent::ConstantForce {
+                force,
+                start,
+                duration,
+            } => {
                 fin("intent.force", force)?;
                 if !(start.is_finite() && duration.is_finite() && *duration >= 0.0) {
                     return Err("human.intent: start/duration must be finite, duration >= 0".into());
@@ -141,7 +150,10 @@ impl HumanParams {
             }
         }
         if let Some(s) = &self.shake {
-            fin("shake", &[s.amplitude, s.frequency, s.start, s.duration, s.direction])?;
+            fin(
+                "shake",
+                &[s.amplitude, s.frequency, s.start, s.duration, s.direction],
+            )?;
         }
         Ok(())
     }
@@ -202,7 +214,9 @@ impl Human {
 
     /// The shake displacement and velocity at time t.
     pub fn shake(&self, t: f64) -> ([f64; 4], [f64; 4]) {
-        let Some(s) = &self.p.shake else { return ([0.0; 4], [0.0; 4]) };
+        let Some(s) = &self.p.shake else {
+            return ([0.0; 4], [0.0; 4]);
+        };
         if t < s.start || t > s.start + s.duration {
             return ([0.0; 4], [0.0; 4]);
         }
@@ -216,7 +230,12 @@ impl Human {
     /// The force the human applies at time t given the object's state.
     pub fn force(&self, t: f64, x: &[f64; 4], v: &[f64; 4]) -> [f64; 4] {
         let mut f = [0.0; 4];
-        if let Intent::ConstantForce { force, start, duration } = &self.p.intent {
+        if let Intent::ConstantForce {
+            force,
+            start,
+            duration,
+        } = &self.p.intent
+        {
             if t >= *start && t < start + duration {
                 f = *force;
             }
@@ -224,11 +243,13 @@ impl Human {
             let (xh, vh) = self.intended(t);
             let (sx, sv) = self.shake(t);
             for i in 0..4 {
-                f[i] = self.p.stiffness[i] * (xh[i] + sx[i] - x[i]) + self.p.damping[i] * (vh[i] + sv[i] - v[i]);
+                f[i] = self.p.stiffness[i] * (xh[i] + sx[i] - x[i])
+                    + self.p.damping[i] * (vh[i] + sv[i] - v[i]);
             }
         }
         if self.p.tremor_amplitude != 0.0 {
-            let n = self.p.tremor_amplitude * (2.0 * std::f64::consts::PI * self.p.tremor_frequency * t).sin();
+            let n = self.p.tremor_amplitude
+                * (2.0 * std::f64::consts::PI * self.p.tremor_frequency * t).sin();
             f[0] += n;
             f[1] += 0.7 * n;
         }

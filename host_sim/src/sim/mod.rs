@@ -41,7 +41,12 @@ pub struct PlantParams {
 
 impl Default for PlantParams {
     fn default() -> Self {
-        PlantParams { object_mass: 2.0, start: [0.0; 4], drive: DriveParams::default(), sensor: SensorParams::default() }
+        PlantParams {
+            object_mass: 2.0,
+            start: [0.0; 4],
+            drive: DriveParams::default(),
+            sensor: SensorParams::default(),
+        }
     }
 }
 
@@ -121,12 +126,19 @@ impl Plant {
         let fh = self.last_human_force;
         let a = self.last_accel;
         // What the object exerts on the robot, world frame.
-        let fw = [fh[0] - m * a[0], fh[1] - m * a[1], fh[2] - m * GRAVITY - m * a[2]];
+        let fw = [
+            fh[0] - m * a[0],
+            fh[1] - m * a[1],
+            fh[2] - m * GRAVITY - m * a[2],
+        ];
         let yaw = self.drives[3].position();
         let (s, c) = (yaw.sin(), yaw.cos());
         // World → sensor: Rᵀ.
         let fs = [c * fw[0] + s * fw[1], -s * fw[0] + c * fw[1], fw[2]];
-        let w = Wrench { force: fs, torque: [0.0, 0.0, fh[3]] };
+        let w = Wrench {
+            force: fs,
+            torque: [0.0, 0.0, fh[3]],
+        };
         self.sensor.measure(Instant(self.t_ns), w)
     }
 

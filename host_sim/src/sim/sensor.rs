@@ -19,7 +19,11 @@ pub struct SensorParams {
 
 impl Default for SensorParams {
     fn default() -> Self {
-        SensorParams { bias: [1.5, -0.8, 2.0, 0.05, -0.02, 0.01], force_noise: 0.3, torque_noise: 0.01 }
+        SensorParams {
+            bias: [1.5, -0.8, 2.0, 0.05, -0.02, 0.01],
+            force_noise: 0.3,
+            torque_noise: 0.01,
+        }
     }
 }
 
@@ -47,7 +51,11 @@ pub struct FtSensor {
 }
 
 fn normal(sigma: f64) -> Normal<f64> {
-    let s = if sigma.is_finite() && sigma > 0.0 { sigma } else { 1e-12 };
+    let s = if sigma.is_finite() && sigma > 0.0 {
+        sigma
+    } else {
+        1e-12
+    };
     Normal::new(0.0, s).expect("a finite positive sigma is a valid normal distribution")
 }
 
@@ -72,10 +80,18 @@ impl FtSensor {
     pub fn measure(&mut self, stamp: Instant, truth: Wrench) -> WrenchSample {
         let mut a = truth.to_array();
         for (i, v) in a.iter_mut().enumerate() {
-            let n = if i < 3 { self.force_noise.sample(&mut self.rng) } else { self.torque_noise.sample(&mut self.rng) };
+            let n = if i < 3 {
+                self.force_noise.sample(&mut self.rng)
+            } else {
+                self.torque_noise.sample(&mut self.rng)
+            };
             *v += self.p.bias[i] + n;
         }
-        let mut sample = WrenchSample { stamp, wrench: Wrench::from_array(a), sensor_fault: false };
+        let mut sample = WrenchSample {
+            stamp,
+            wrench: Wrench::from_array(a),
+            sensor_fault: false,
+        };
         match self.fault {
             None => {}
             Some(SensorFault::Nan) => sample.wrench = Wrench::from_array([f64::NAN; 6]),
