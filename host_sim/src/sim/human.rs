@@ -31,6 +31,8 @@ pub struct Waypoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Intent {
+    /// Not touching the object: no force at all.
+    Absent,
     /// Hold still (push nothing beyond compliance around the start).
     Idle,
     /// Push with a constant force `[F_x, F_y, F_z, τ_z]` from `start` for `duration` s.
@@ -125,7 +127,7 @@ impl HumanParams {
         }
         fin("tremor", &[self.tremor_amplitude, self.tremor_frequency])?;
         match &self.intent {
-            Intent::Idle => {}
+            Intent::Idle | Intent::Absent => {}
             Intent::ConstantForce {
                 force,
                 start,
@@ -187,7 +189,7 @@ impl Human {
     /// The intended pose and velocity at time t.
     pub fn intended(&self, t: f64) -> ([f64; 4], [f64; 4]) {
         match &self.p.intent {
-            Intent::Idle | Intent::ConstantForce { .. } => (self.origin, [0.0; 4]),
+            Intent::Idle | Intent::Absent | Intent::ConstantForce { .. } => (self.origin, [0.0; 4]),
             Intent::Path { waypoints } => {
                 let first = waypoints[0];
                 if t <= first.t {
@@ -230,6 +232,9 @@ impl Human {
     /// The force the human applies at time t given the object's state.
     pub fn force(&self, t: f64, x: &[f64; 4], v: &[f64; 4]) -> [f64; 4] {
         let mut f = [0.0; 4];
+        if matches!(self.p.intent, Intent::Absent) {
+            return f;
+        }
         if let Intent::ConstantForce {
             force,
             start,
