@@ -12,6 +12,7 @@
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
+pub mod benchhal;
 pub mod inproc;
 pub mod replay;
 pub mod run;

@@ -3,11 +3,14 @@
 //! - `cargo xtask test`: every test, with its own set-up. Steps run in order
 //!   and stop at the first failure; each prints what it does.
 
+mod bench_kernel;
+
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn root() -> PathBuf {
+/// The workspace root.
+pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .map(Path::to_path_buf)
@@ -27,7 +30,8 @@ pub fn run(cmd: &mut Command) -> Result<()> {
     Ok(())
 }
 
-fn cargo() -> Command {
+/// A `cargo` command (the one running xtask).
+pub fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
@@ -105,12 +109,13 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("test") => test(),
+        Some("bench-kernel") => bench_kernel::bench_kernel(),
         Some("build-embedded") => {
             setup_targets()?;
             build_embedded()
         }
         _ => {
-            eprintln!("usage: cargo xtask <test|build-embedded>");
+            eprintln!("usage: cargo xtask <test|build-embedded|bench-kernel>");
             bail!("unknown or missing xtask command")
         }
     }
