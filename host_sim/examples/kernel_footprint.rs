@@ -45,7 +45,10 @@ fn measure(k: &mut Kernel<Gantry, 4>, hal: &mut BenchHal, n: usize) -> usize {
 }
 
 fn main() {
-    println!("size_of::<Kernel<Gantry, 4>>() = {} bytes", std::mem::size_of::<Kernel<Gantry, 4>>());
+    println!(
+        "size_of::<Kernel<Gantry, 4>>() = {} bytes",
+        std::mem::size_of::<Kernel<Gantry, 4>>()
+    );
     let h = std::thread::Builder::new()
         .stack_size(2 * 1024 * 1024)
         .spawn(|| {
@@ -54,7 +57,9 @@ fn main() {
             warm_up(&mut k, &mut hal);
             // Ticks of both kinds (one 200 Hz stage every five).
             let worst = measure(&mut k, &mut hal, 50);
-            println!("worst stack use of a tick (1 kHz and 200 Hz, incl. caller frame) = {worst} bytes");
+            println!(
+                "worst stack use of a tick (1 kHz and 200 Hz, incl. caller frame) = {worst} bytes"
+            );
         })
         .expect("spawn");
     h.join().expect("join");

@@ -26,14 +26,21 @@ fn slow_tick(k: &mut Kernel<Gantry, 4>, hal: &mut BenchHal) -> TickReport {
 }
 
 fn main() {
-    let n: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(10_000);
+    let n: u64 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10_000);
     let mut k = Box::new(bench_kernel());
     let mut hal = BenchHal::default();
     warm_up(&mut k, &mut hal);
     let (mut fast, mut slow) = (0u64, 0u64);
     for _ in 0..n {
         // The next tick is a 200 Hz tick when the counter is a multiple of 5.
-        let r = if k.counters().ticks % 5 == 0 { slow_tick(&mut k, &mut hal) } else { fast_tick(&mut k, &mut hal) };
+        let r = if k.counters().ticks % 5 == 0 {
+            slow_tick(&mut k, &mut hal)
+        } else {
+            fast_tick(&mut k, &mut hal)
+        };
         if r.slow_stage {
             slow += 1;
         } else {

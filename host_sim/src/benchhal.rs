@@ -9,8 +9,8 @@
 use std::convert::Infallible;
 use tandem_hal::msg::{HostMessage, Telemetry};
 use tandem_hal::{
-    Clock, ForceTorqueSensor, Hal, HalParts, HostLink, Instant, JointBus, JointCommand, JointFeedback, Wrench,
-    WrenchSample,
+    Clock, ForceTorqueSensor, Hal, HalParts, HostLink, Instant, JointBus, JointCommand,
+    JointFeedback, Wrench, WrenchSample,
 };
 use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig};
 
@@ -38,7 +38,10 @@ impl ForceTorqueSensor for PushSensor {
         let f = 8.0 * phase.sin();
         Ok(Some(WrenchSample {
             stamp: Instant(self.0 * 1_000_000),
-            wrench: Wrench { force: [f, 0.5 * f, 0.0], torque: [0.0, 0.0, 0.1 * f] },
+            wrench: Wrench {
+                force: [f, 0.5 * f, 0.0],
+                torque: [0.0, 0.0, 0.1 * f],
+            },
             sensor_fault: false,
         }))
     }
@@ -101,13 +104,21 @@ impl Hal for BenchHal {
     type Joints = IdealJoints;
     type Host = NullHost;
     fn parts(&mut self) -> HalParts<'_, StepClock, PushSensor, IdealJoints, NullHost> {
-        HalParts { clock: &mut self.clock, sensor: &mut self.sensor, joints: &mut self.joints, host: &mut self.host }
+        HalParts {
+            clock: &mut self.clock,
+            sensor: &mut self.sensor,
+            joints: &mut self.joints,
+            host: &mut self.host,
+        }
     }
 }
 
 /// A kernel that is Active after [`warm_up`], with an unbounded time budget.
 pub fn bench_kernel() -> Kernel<Gantry, 4> {
-    let mut cfg = KernelConfig { auto_enable: true, ..KernelConfig::default() };
+    let mut cfg = KernelConfig {
+        auto_enable: true,
+        ..KernelConfig::default()
+    };
     cfg.timing.budget_ns = u64::MAX;
     cfg.force.tare_samples = 10;
     cfg.force.tare_max_spread = 100.0;
@@ -120,5 +131,9 @@ pub fn warm_up(k: &mut Kernel<Gantry, 4>, hal: &mut BenchHal) {
     for _ in 0..100 {
         k.tick(hal);
     }
-    assert_eq!(k.state(), tandem_hal::msg::KernelState::Active, "bench kernel did not become active");
+    assert_eq!(
+        k.state(),
+        tandem_hal::msg::KernelState::Active,
+        "bench kernel did not become active"
+    );
 }

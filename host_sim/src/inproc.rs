@@ -22,12 +22,18 @@ use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig, TickReport};
 pub type GantryKernel = Kernel<Gantry, 4>;
 
 /// Simulated time plus real time inside the tick.
+///
+/// The first reading of a tick is exactly the simulated time of the tick
+/// (so tick starts are exactly 1 ms apart and never go backwards, however
+/// the host schedules this process); later readings in the same tick add the
+/// real time elapsed since that first reading, so the kernel's execution-time
+/// measurement is real.
 #[derive(Debug)]
 pub struct SimClock {
     /// Simulated time at the start of the tick, ns.
     pub base_ns: u64,
-    /// Real time at the start of the tick.
-    pub tick_start: std::time::Instant,
+    /// Real time of the first reading in this tick (`None`: not read yet).
+    pub tick_start: Option<std::time::Instant>,
 }
 
 impl SimClock {
@@ -35,8 +41,14 @@ impl SimClock {
     pub fn new() -> Self {
         SimClock {
             base_ns: 0,
-            tick_start: std::time::Instant::now(),
+            tick_start: None,
         }
+    }
+
+    /// Start a new tick at simulated time `ns`.
+    pub fn begin_tick(&mut self, ns: u64) {
+        self.base_ns = ns;
+        self.tick_start = None;
     }
 }
 
@@ -49,9 +61,13 @@ impl Default for SimClock {
 impl Clock for SimClock {
     type Error = Infallible;
     fn now(&mut self) -> Result<Instant, Infallible> {
-        Ok(Instant(
-            self.base_ns + self.tick_start.elapsed().as_nanos() as u64,
-        ))
+        match self.tick_start {
+            None => {
+                self.tick_start = Some(std::time::Instant::now());
+                Ok(Instant(self.base_ns))
+            }
+            Some(t0) => Ok(Instant(self.base_ns + t0.elapsed().as_nanos() as u64)),
+        }
     }
 }
 
@@ -159,6 +175,8 @@ pub struct Record {
     pub velocity: [f64; 4],
     /// True human force.
     pub human_force: [f64; 4],
+    /// The partner's intended pose.
+    pub intended: [f64; 4],
 }
 
 /// Kernel + plant + in-process HAL.
@@ -190,10 +208,7 @@ impl Simulation {
         let kernel = Kernel::new(kernel, gantry).map_err(|e| anyhow::anyhow!("{e}"))?;
         let plant = Plant::new(plant, Human::new(human, plant.start), seed);
         let hal = InProcHal {
-            clock: SimClock {
-                base_ns: 0,
-                tick_start: std::time::Instant::now(),
-            },
+            clock: SimClock::new(),
             sensor: SimSensor::default(),
             joints: SimJoints::default(),
             host: QueueHostLink::default(),
@@ -217,8 +232,7 @@ impl Simulation {
     pub fn step(&mut self) -> TickReport {
         self.hal.joints.feedback = self.plant.feedback();
         self.hal.sensor.pending = Some(self.plant.sample());
-        self.hal.clock.base_ns = self.plant.time_ns();
-        self.hal.clock.tick_start = std::time::Instant::now();
+        self.hal.clock.begin_tick(self.plant.time_ns());
         let report = self.kernel.tick(&mut self.hal);
         let cmds = self.hal.joints.commands;
         if self.record_every > 0 && self.ticks % self.record_every == 0 {
@@ -228,6 +242,7 @@ impl Simulation {
                 pose: self.plant.pose(),
                 velocity: self.plant.velocity(),
                 human_force: self.plant.human_force(),
+                intended: self.plant.human().intended(self.plant.time()).0,
             });
         }
         self.plant.step(&cmds, tandem_kernel::TICK_PERIOD_S);

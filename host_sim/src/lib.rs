@@ -15,5 +15,7 @@
 pub mod benchhal;
 pub mod inproc;
 pub mod replay;
+pub mod report;
 pub mod run;
+pub mod scenario;
 pub mod sim;

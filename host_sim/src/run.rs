@@ -1,178 +1,219 @@
-//! `tandem run`: a co-carry session, in process for now (kernel and plant
-//! joined by [`crate::inproc`]), with a printed summary and an optional
-//! telemetry CSV.
+//! `tandem run [SCENARIO…]`: run scenarios and write a report.
+//!
+//! Each scenario (a TOML file, see `scenarios/README.md`) runs the kernel
+//! against the simulated plant — for now kernel, plant and partner in one
+//! process, joined by [`crate::inproc`] — and its telemetry, plots and
+//! criteria go into the report folder (`index.html` at the top). The exit
+//! code is non-zero when a criterion fails or a run fails; the report is
+//! written in every case.
 
-use crate::inproc::Simulation;
-use crate::sim::human::{HumanParams, Intent, Waypoint};
-use crate::sim::PlantParams;
+use crate::report;
+use crate::scenario::metrics::Verdict;
+use crate::scenario::run::Outcome;
+use crate::scenario::Scenario;
 use clap::Args;
-use std::io::Write;
-use tandem_hal::msg::KernelState;
-use tandem_kernel::{GantryConfig, KernelConfig};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// The default scenario (used when `tandem run` gets no file).
+pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/co-carry-lateral.toml");
 
 /// Options of `tandem run`.
 #[derive(Debug, Args)]
+#[command(after_long_help = concat!(
+    "Telemetry CSV columns (REPORT/NAME/telemetry.csv):\n",
+    "  see `tandem run --help-columns`"
+))]
 pub struct RunArgs {
-    /// Simulated duration, s.
-    #[arg(long, default_value_t = 10.0)]
-    pub seconds: f64,
-    /// Seed of the sensor noise.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Write the telemetry of every tick to this CSV file.
+    /// Scenario files (TOML). Without any, the default lateral co-carry.
+    pub scenarios: Vec<PathBuf>,
+    /// Report folder.
+    #[arg(long, default_value = "reports/latest")]
+    pub report: PathBuf,
+    /// Shorten every scenario to at most this many seconds (for quick checks).
     #[arg(long)]
-    pub csv: Option<std::path::PathBuf>,
+    pub max_seconds: Option<f64>,
+    /// Print the telemetry CSV columns and exit.
+    #[arg(long)]
+    pub help_columns: bool,
 }
 
-/// The default co-carry: after the tare the partner carries the object
-/// 0.4 m along +x in 3 s, pauses, and carries it back.
-pub fn default_human() -> HumanParams {
-    let w = |t: f64, x: f64| Waypoint {
-        t,
-        pose: [x, 0.0, 0.0, 0.0],
-    };
-    HumanParams {
-        intent: Intent::Path {
-            waypoints: vec![w(1.0, 0.0), w(4.0, 0.4), w(5.5, 0.4), w(8.5, 0.0)],
-        },
-        tremor_amplitude: 0.5,
-        ..HumanParams::default()
-    }
+struct Done {
+    scenario: Scenario,
+    variant: Option<String>,
+    outcome: Result<Outcome, String>,
 }
 
-/// Summary statistics of a run.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Summary {
-    /// Simulated seconds.
-    pub seconds: f64,
-    /// Peak ‖f_h‖ measured by the kernel, N.
-    pub peak_force: f64,
-    /// Mean ‖f_h‖ while active, N.
-    pub mean_force: f64,
-    /// RMS distance between the partner's intended and the robot's pose while active, m.
-    pub rms_lag: f64,
-    /// Peak commanded speed, m/s.
-    pub peak_speed: f64,
-    /// Mean tick execution time, ns.
-    pub mean_exec_ns: f64,
-    /// Worst tick execution time, ns.
-    pub max_exec_ns: u32,
-}
-
-/// Run the default session and print its summary.
-pub fn run(args: &RunArgs) -> anyhow::Result<()> {
-    let cfg = KernelConfig {
-        auto_enable: true,
-        ..KernelConfig::default()
-    };
-    let mut sim = Simulation::new(
-        cfg,
-        GantryConfig::default(),
-        PlantParams::default(),
-        default_human(),
-        args.seed,
-    )?;
-    println!(
-        "tandem run: in-process co-carry ({} s simulated; kernel and plant in one process)",
-        args.seconds
-    );
-    let mut writer = match &args.csv {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p)?)),
-        None => None,
-    };
-    if let Some(w) = writer.as_mut() {
-        writeln!(w, "t,state,fh_x,fh_y,x_cmd,y_cmd,v_cmd_x,x_true,x_intended,autonomy_gain,exec_ns,safety_flags")?;
-    }
-    let n = (args.seconds / tandem_kernel::TICK_PERIOD_S).round() as u64;
-    let mut s = Summary {
-        seconds: args.seconds,
-        ..Summary::default()
-    };
-    let (mut fsum, mut lag2, mut active_n, mut exec_sum) = (0.0, 0.0, 0u64, 0u64);
-    let mut last_state = KernelState::Init;
-    for _ in 0..n {
-        let r = sim.step();
-        let t = *sim.kernel.telemetry();
-        let f =
-            (t.human_force[0].powi(2) + t.human_force[1].powi(2) + t.human_force[2].powi(2)).sqrt();
-        s.peak_force = s.peak_force.max(f);
-        exec_sum += r.exec_ns;
-        let (xi, _) = sim.plant.human().intended(sim.plant.time());
-        if r.state == KernelState::Active {
-            active_n += 1;
-            fsum += f;
-            let p = sim.plant.pose();
-            lag2 += (xi[0] - p[0]).powi(2) + (xi[1] - p[1]).powi(2);
+/// Run scenarios and write the report; returns whether every criterion passed.
+pub fn run_scenarios(
+    scenarios: &[Scenario],
+    dir: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<bool> {
+    std::fs::create_dir_all(dir)?;
+    let mut done: Vec<Done> = Vec::new();
+    let mut order_lines = Vec::new();
+    let mut all_ok = true;
+    for base in scenarios {
+        let mut by_variant: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+        for (variant, s) in base.expand() {
+            if !quiet {
+                use std::io::Write;
+                print!("{:<36} ", s.name);
+                let _ = std::io::stdout().flush();
+            }
+            let outcome = crate::scenario::run::run(&s, |_| {
+                if !quiet {
+                    use std::io::Write;
+                    print!(".");
+                    let _ = std::io::stdout().flush();
+                }
+            });
+            let outcome = match outcome {
+                Ok(o) => {
+                    let sub = dir.join(&s.name);
+                    std::fs::create_dir_all(&sub)?;
+                    report::csv::write(&sub.join("telemetry.csv"), &o.records)?;
+                    report::plots::all(&sub, &o.records)?;
+                    let ok = o.verdicts.iter().all(|v| v.pass);
+                    all_ok &= ok;
+                    if !quiet {
+                        println!(" {}", if ok { "pass" } else { "FAIL" });
+                        for v in &o.verdicts {
+                            println!(
+                                "    {:<4} {:<20} = {:>10.4}  {}",
+                                if v.pass { "ok" } else { "FAIL" },
+                                v.criterion.metric,
+                                v.value,
+                                bound(v)
+                            );
+                        }
+                    }
+                    if let Some(vn) = &variant {
+                        by_variant.insert(vn.clone(), o.metrics.clone());
+                    }
+                    Ok(o)
+                }
+                Err(e) => {
+                    all_ok = false;
+                    if !quiet {
+                        println!(" run failed: {e:#}");
+                    }
+                    Err(format!("{e:#}"))
+                }
+            };
+            done.push(Done {
+                scenario: s,
+                variant,
+                outcome,
+            });
         }
-        s.peak_speed = s
-            .peak_speed
-            .max((t.v_cmd[0].powi(2) + t.v_cmd[1].powi(2) + t.v_cmd[2].powi(2)).sqrt());
-        if r.state != last_state {
-            let tr = sim.kernel.last_transition();
-            println!(
-                "  t = {:6.3} s  {} -> {}  ({})",
-                sim.plant.time(),
-                tr.from.name(),
-                tr.to.name(),
-                tr.reason
+        for o in &base.orderings {
+            let vals: Vec<f64> = o
+                .ascending
+                .iter()
+                .map(|v| {
+                    by_variant
+                        .get(v)
+                        .and_then(|m| m.get(&o.metric))
+                        .copied()
+                        .unwrap_or(f64::NAN)
+                })
+                .collect();
+            let ok = vals.windows(2).all(|w| w[0] < w[1]) && vals.iter().all(|v| v.is_finite());
+            all_ok &= ok;
+            let line = format!(
+                "{}: {} ascending {}: {} — {}",
+                base.name,
+                o.metric,
+                o.ascending.join(" < "),
+                vals.iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(" < "),
+                if ok { "pass" } else { "FAIL" }
             );
-            last_state = r.state;
-        }
-        if let Some(w) = writer.as_mut() {
-            writeln!(
-                w,
-                "{:.4},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{},{}",
-                sim.plant.time(),
-                KernelState::from_code(t.state)
-                    .map(|s| s.name())
-                    .unwrap_or("?"),
-                t.human_force[0],
-                t.human_force[1],
-                t.x_cmd[0],
-                t.x_cmd[1],
-                t.v_cmd[0],
-                sim.plant.pose()[0],
-                xi[0],
-                t.autonomy_gain,
-                t.exec_ns,
-                t.safety_flags
-            )?;
+            if !quiet {
+                println!("  ordering {line}");
+            }
+            order_lines.push(line);
         }
     }
-    s.mean_force = if active_n > 0 {
-        fsum / active_n as f64
-    } else {
-        0.0
-    };
-    s.rms_lag = if active_n > 0 {
-        (lag2 / active_n as f64).sqrt()
-    } else {
-        0.0
-    };
-    s.mean_exec_ns = exec_sum as f64 / n.max(1) as f64;
-    s.max_exec_ns = sim.kernel.telemetry().exec_max_ns;
-    let c = sim.kernel.counters();
-    println!("summary:");
-    println!("  final state           {}", sim.kernel.state().name());
-    println!(
-        "  peak / mean |f_h|     {:.2} N / {:.2} N",
-        s.peak_force, s.mean_force
-    );
-    println!("  RMS lag behind human  {:.2} mm", s.rms_lag * 1e3);
-    println!("  peak commanded speed  {:.3} m/s", s.peak_speed);
-    println!(
-        "  tick exec mean / max  {:.0} ns / {} ns",
-        s.mean_exec_ns, s.max_exec_ns
-    );
-    println!(
-        "  counters              ticks {} overruns {} late {} sensor-rejects {} host-rejects {} bus-errors {}",
-        c.ticks, c.overruns, c.late_ticks, c.sensor_rejects, c.host_rejects, c.bus_errors
-    );
-    if sim.kernel.state() == KernelState::Fault {
-        anyhow::bail!(
-            "the session ended in a protective stop: {}",
-            sim.kernel.fault_reason()
+    let reports: Vec<report::html::ScenarioReport<'_>> = done
+        .iter()
+        .map(|d| match &d.outcome {
+            Ok(o) => report::html::ScenarioReport {
+                scenario: &d.scenario,
+                metrics: &o.metrics,
+                verdicts: &o.verdicts,
+                transitions: &o.transitions,
+                error: None,
+            },
+            Err(e) => report::html::ScenarioReport {
+                scenario: &d.scenario,
+                metrics: &EMPTY,
+                verdicts: &[],
+                transitions: &[],
+                error: Some(e.clone()),
+            },
+        })
+        .collect();
+    let _ = done.iter().map(|d| &d.variant).count();
+    let mut html = report::html::render("tandem run report", &reports);
+    if !order_lines.is_empty() {
+        let extra: String = order_lines
+            .iter()
+            .map(|l| format!("<li>{l}</li>"))
+            .collect();
+        html = html.replacen(
+            "<h2>Summary</h2>",
+            &format!("<h2>Orderings</h2><ul>{extra}</ul><h2>Summary</h2>"),
+            1,
         );
+    }
+    std::fs::write(dir.join("index.html"), html)?;
+    Ok(all_ok)
+}
+
+static EMPTY: BTreeMap<String, f64> = BTreeMap::new();
+
+fn bound(v: &Verdict) -> String {
+    match (v.criterion.min, v.criterion.max) {
+        (Some(a), Some(b)) => format!("in [{a}, {b}]"),
+        (Some(a), None) => format!(">= {a}"),
+        (None, Some(b)) => format!("<= {b}"),
+        (None, None) => String::new(),
+    }
+}
+
+/// `tandem run`.
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    if args.help_columns {
+        println!("{}", report::csv::columns_help());
+        return Ok(());
+    }
+    let mut scenarios = Vec::new();
+    if args.scenarios.is_empty() {
+        scenarios.push(Scenario::from_toml(DEFAULT_SCENARIO, "default scenario")?);
+    }
+    for p in &args.scenarios {
+        scenarios.push(Scenario::load(p)?);
+    }
+    if let Some(m) = args.max_seconds {
+        for s in scenarios.iter_mut() {
+            s.duration = s.duration.min(m);
+            s.events.retain(|e| e.at <= s.duration);
+        }
+    }
+    println!(
+        "tandem run: {} scenario(s), kernel and plant in one process; report in {}",
+        scenarios.len(),
+        args.report.display()
+    );
+    let ok = run_scenarios(&scenarios, &args.report, false)?;
+    println!("report: {}", args.report.join("index.html").display());
+    if !ok {
+        anyhow::bail!("a criterion failed (see the report)");
     }
     Ok(())
 }

@@ -3,7 +3,9 @@
 //! kernel's own guarantees.
 
 use proptest::prelude::*;
-use tandem_hal::msg::{HostMessage, KernelState, Mode, OperatorCode, OperatorCommand, PlanTarget, PlannerMessage};
+use tandem_hal::msg::{
+    HostMessage, KernelState, Mode, OperatorCode, OperatorCommand, PlanTarget, PlannerMessage,
+};
 use tandem_hal::{Instant, Wrench, WrenchSample};
 use tandem_host_sim::inproc::Simulation;
 use tandem_host_sim::sim::human::{HumanParams, Intent};
@@ -14,17 +16,34 @@ use tandem_kernel::safety::SafetyConfig;
 use tandem_kernel::{GantryConfig, Kernel, KernelConfig, Reason};
 
 fn config() -> KernelConfig {
-    let mut c = KernelConfig { auto_enable: true, ..KernelConfig::default() };
+    let mut c = KernelConfig {
+        auto_enable: true,
+        ..KernelConfig::default()
+    };
     c.force.deadband = [0.05, 0.05, 0.05, 0.005, 0.005, 0.005];
     c
 }
 
 fn push(force: [f64; 4], start: f64, duration: f64) -> HumanParams {
-    HumanParams { intent: Intent::ConstantForce { force, start, duration }, ..HumanParams::default() }
+    HumanParams {
+        intent: Intent::ConstantForce {
+            force,
+            start,
+            duration,
+        },
+        ..HumanParams::default()
+    }
 }
 
 fn sim(cfg: KernelConfig, human: HumanParams) -> Simulation {
-    Simulation::new(cfg, GantryConfig::default(), PlantParams::default(), human, 7).unwrap()
+    Simulation::new(
+        cfg,
+        GantryConfig::default(),
+        PlantParams::default(),
+        human,
+        7,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -46,7 +65,10 @@ fn constant_push_reaches_force_over_damping() {
     }
     v /= 500.0;
     let expected = f / d;
-    assert!((v - expected).abs() <= 0.02 * expected, "steady velocity {v} vs F/D = {expected}");
+    assert!(
+        (v - expected).abs() <= 0.02 * expected,
+        "steady velocity {v} vs F/D = {expected}"
+    );
     // The other axes stay put.
     assert!(s.plant.pose()[1].abs() < 2e-3);
 }
@@ -58,13 +80,27 @@ fn push_above_force_limit_ends_in_fault_at_rest() {
     let mut s = sim(cfg, push([limit * 1.3, 0.0, 0.0, 0.0], 0.5, 0.4));
     s.run_for(0.5);
     assert_eq!(s.kernel.state(), KernelState::Active);
-    assert!(s.run_until_state(KernelState::Fault, 0.5), "no protective stop");
+    assert!(
+        s.run_until_state(KernelState::Fault, 0.5),
+        "no protective stop"
+    );
     assert_eq!(s.kernel.fault_reason(), Reason::ForceLimit);
     s.run_for(1.5);
-    assert_eq!(s.kernel.state(), KernelState::Fault, "leaving Fault needs a reset");
+    assert_eq!(
+        s.kernel.state(),
+        KernelState::Fault,
+        "leaving Fault needs a reset"
+    );
     let (_, v, a) = s.kernel.command();
-    assert!(v.iter().chain(a.iter()).all(|x| *x == 0.0), "command not at rest: {v:?} {a:?}");
-    assert!(s.plant.velocity().iter().all(|v| v.abs() < 1e-3), "plant still moving: {:?}", s.plant.velocity());
+    assert!(
+        v.iter().chain(a.iter()).all(|x| *x == 0.0),
+        "command not at rest: {v:?} {a:?}"
+    );
+    assert!(
+        s.plant.velocity().iter().all(|v| v.abs() < 1e-3),
+        "plant still moving: {:?}",
+        s.plant.velocity()
+    );
 }
 
 #[test]
@@ -78,7 +114,11 @@ fn nan_samples_fault_after_k_rejects_and_reset_recovers() {
     for _ in 0..k - 1 {
         s.step();
     }
-    assert_eq!(s.kernel.state(), KernelState::Active, "fewer than K rejects must not fault");
+    assert_eq!(
+        s.kernel.state(),
+        KernelState::Active,
+        "fewer than K rejects must not fault"
+    );
     assert_eq!(s.kernel.counters().sensor_rejects, k - 1);
     s.step();
     assert_eq!(s.kernel.state(), KernelState::Fault);
@@ -108,27 +148,55 @@ fn lost_joint_feedback_faults_with_its_reason() {
     s.hal.joints.drop_feedback = true;
     assert!(s.run_until_state(KernelState::Fault, 0.1));
     assert_eq!(s.kernel.fault_reason(), Reason::FeedbackTimeout);
-    assert_eq!(s.kernel.counters().feedback_misses, 4 * s.kernel.config().bus.feedback_misses);
+    assert_eq!(
+        s.kernel.counters().feedback_misses,
+        4 * s.kernel.config().bus.feedback_misses
+    );
 }
 
 #[test]
 fn operator_lifecycle_and_hold() {
-    let cfg = KernelConfig { auto_enable: false, ..config() };
+    let cfg = KernelConfig {
+        auto_enable: false,
+        ..config()
+    };
     let mut s = sim(cfg, push([8.0, 0.0, 0.0, 0.0], 0.3, 10.0));
     assert!(s.run_until_state(KernelState::Ready, 0.5));
     s.run_for(0.5);
-    assert_eq!(s.kernel.state(), KernelState::Ready, "no motion without enable");
+    assert_eq!(
+        s.kernel.state(),
+        KernelState::Ready,
+        "no motion without enable"
+    );
     assert!(s.plant.velocity()[0].abs() < 1e-6);
-    s.send(HostMessage::Operator(OperatorCommand { sequence: 1, code: OperatorCode::Enable as u8, mode: 0, reserved: [0; 2] }));
+    s.send(HostMessage::Operator(OperatorCommand {
+        sequence: 1,
+        code: OperatorCode::Enable as u8,
+        mode: 0,
+        reserved: [0; 2],
+    }));
     s.run_for(1.0);
     assert_eq!(s.kernel.state(), KernelState::Active);
     assert!(s.plant.velocity()[0] > 0.1);
-    s.send(HostMessage::Operator(OperatorCommand { sequence: 2, code: OperatorCode::Hold as u8, mode: 0, reserved: [0; 2] }));
+    s.send(HostMessage::Operator(OperatorCommand {
+        sequence: 2,
+        code: OperatorCode::Hold as u8,
+        mode: 0,
+        reserved: [0; 2],
+    }));
     s.run_for(1.0);
     assert_eq!(s.kernel.state(), KernelState::Hold);
-    assert!(s.plant.velocity()[0].abs() < 1e-3, "hold must stop the robot");
+    assert!(
+        s.plant.velocity()[0].abs() < 1e-3,
+        "hold must stop the robot"
+    );
     // An invalid operator code is counted and ignored.
-    s.send(HostMessage::Operator(OperatorCommand { sequence: 3, code: 99, mode: 0, reserved: [0; 2] }));
+    s.send(HostMessage::Operator(OperatorCommand {
+        sequence: 3,
+        code: 99,
+        mode: 0,
+        reserved: [0; 2],
+    }));
     s.step();
     assert_eq!(s.kernel.counters().host_rejects, 1);
     assert_eq!(s.kernel.state(), KernelState::Hold);
@@ -136,11 +204,34 @@ fn operator_lifecycle_and_hold() {
 
 #[test]
 fn proactive_mode_reaches_targets_without_the_human() {
-    let mut s = sim(config(), HumanParams { intent: Intent::Absent, ..HumanParams::default() });
+    let mut s = sim(
+        config(),
+        HumanParams {
+            intent: Intent::Absent,
+            ..HumanParams::default()
+        },
+    );
     s.run_for(0.3);
-    let mut plan = PlannerMessage { sequence: 1, mode: Mode::Proactive as u8, n_targets: 2, ..PlannerMessage::default() };
-    plan.targets[0] = PlanTarget { position: [0.2, 0.1, 0.0, 0.0], relevance: 1.0, id: 1, enabled: 1, reserved: [0; 3] };
-    plan.targets[1] = PlanTarget { position: [0.0, -0.1, 0.0, 0.0], relevance: 1.0, id: 2, enabled: 1, reserved: [0; 3] };
+    let mut plan = PlannerMessage {
+        sequence: 1,
+        mode: Mode::Proactive as u8,
+        n_targets: 2,
+        ..PlannerMessage::default()
+    };
+    plan.targets[0] = PlanTarget {
+        position: [0.2, 0.1, 0.0, 0.0],
+        relevance: 1.0,
+        id: 1,
+        enabled: 1,
+        reserved: [0; 3],
+    };
+    plan.targets[1] = PlanTarget {
+        position: [0.0, -0.1, 0.0, 0.0],
+        relevance: 1.0,
+        id: 2,
+        enabled: 1,
+        reserved: [0; 3],
+    };
     s.send(HostMessage::Plan(plan));
     let mut reached_first = false;
     for _ in 0..8000 {
@@ -152,7 +243,10 @@ fn proactive_mode_reaches_targets_without_the_human() {
     }
     assert!(reached_first, "never reached the first target");
     let p = s.plant.pose();
-    assert!((p[0] - 0.0).abs() < 0.02 && (p[1] + 0.1).abs() < 0.02, "not at the second target: {p:?}");
+    assert!(
+        (p[0] - 0.0).abs() < 0.02 && (p[1] + 0.1).abs() < 0.02,
+        "not at the second target: {p:?}"
+    );
     assert_eq!(s.kernel.state(), KernelState::Active);
 }
 
@@ -161,15 +255,33 @@ fn invalid_configs_never_build_a_kernel() {
     let g = tandem_kernel::Gantry::new(GantryConfig::default()).unwrap();
     let mut c = config();
     c.admittance.axes[1] = AxisAdmittance::mass_damper(-1.0, 10.0);
-    assert_eq!(Kernel::<_, 4>::new(c, g).err().unwrap().field, "admittance.mass[y]");
+    assert_eq!(
+        Kernel::<_, 4>::new(c, g).err().unwrap().field,
+        "admittance.mass[y]"
+    );
     let mut c = config();
-    c.safety = SafetyConfig { max_power: f64::NAN, ..SafetyConfig::default() };
-    assert_eq!(Kernel::<_, 4>::new(c, g).err().unwrap().field, "safety.max_power");
+    c.safety = SafetyConfig {
+        max_power: f64::NAN,
+        ..SafetyConfig::default()
+    };
+    assert_eq!(
+        Kernel::<_, 4>::new(c, g).err().unwrap().field,
+        "safety.max_power"
+    );
     let mut c = config();
     c.force.cutoff_hz = 0.0;
-    assert_eq!(Kernel::<_, 4>::new(c, g).err().unwrap().field, "force.cutoff_hz");
-    let c = KernelConfig { telemetry_every: 0, ..config() };
-    assert_eq!(Kernel::<_, 4>::new(c, g).err().unwrap().field, "kernel.telemetry_every");
+    assert_eq!(
+        Kernel::<_, 4>::new(c, g).err().unwrap().field,
+        "force.cutoff_hz"
+    );
+    let c = KernelConfig {
+        telemetry_every: 0,
+        ..config()
+    };
+    assert_eq!(
+        Kernel::<_, 4>::new(c, g).err().unwrap().field,
+        "kernel.telemetry_every"
+    );
 }
 
 #[test]
@@ -218,8 +330,7 @@ proptest! {
                 s.hal.sensor.pending = if missing { None } else {
                     Some(WrenchSample { stamp: Instant(s.plant.time_ns()), wrench: Wrench::from_array(w), sensor_fault: false })
                 };
-                s.hal.clock.base_ns = s.plant.time_ns();
-                s.hal.clock.tick_start = std::time::Instant::now();
+                s.hal.clock.begin_tick(s.plant.time_ns());
                 s.kernel.tick(&mut s.hal);
                 let cmds = s.hal.joints.commands;
                 let t = *s.kernel.telemetry();

@@ -8,7 +8,10 @@ use std::process::Command;
 fn callgrind(exe: &std::path::Path, function: &str, n: u64) -> Result<u64> {
     let out_file = std::env::temp_dir().join(format!("tandem-callgrind-{function}.out"));
     let out = Command::new("valgrind")
-        .args(["--tool=callgrind", &format!("--callgrind-out-file={}", out_file.display())])
+        .args([
+            "--tool=callgrind",
+            &format!("--callgrind-out-file={}", out_file.display()),
+        ])
         .arg(format!("--toggle-collect=kernel_ticks::{function}"))
         .arg(exe)
         .arg(n.to_string())
@@ -28,14 +31,34 @@ fn callgrind(exe: &std::path::Path, function: &str, n: u64) -> Result<u64> {
 
 /// Run the kernel benchmarks and print the figures.
 pub fn bench_kernel() -> Result<()> {
-    run(cargo().args(["build", "--release", "-p", "tandem-host-sim", "--example", "kernel_ticks", "--example", "kernel_footprint"]))?;
+    run(cargo().args([
+        "build",
+        "--release",
+        "-p",
+        "tandem-host-sim",
+        "--example",
+        "kernel_ticks",
+        "--example",
+        "kernel_footprint",
+    ]))?;
     let exe = root().join("target/release/examples/kernel_ticks");
     let n = 10_000u64;
     let fast = callgrind(&exe, "fast_tick", n)? as f64 / (n as f64 * 0.8);
     let slow = callgrind(&exe, "slow_tick", n)? as f64 / (n as f64 * 0.2);
-    run(&mut Command::new(root().join("target/release/examples/kernel_footprint")))?;
+    run(&mut Command::new(
+        root().join("target/release/examples/kernel_footprint"),
+    ))?;
     run(cargo().args([
-        "bench", "-p", "tandem-host-sim", "--bench", "tick", "--", "--warm-up-time", "1", "--measurement-time", "3",
+        "bench",
+        "-p",
+        "tandem-host-sim",
+        "--bench",
+        "tick",
+        "--",
+        "--warm-up-time",
+        "1",
+        "--measurement-time",
+        "3",
     ]))?;
     println!("instructions per tick (callgrind, x86_64 release): 1 kHz tick {fast:.0}, 200 Hz tick {slow:.0}");
     Ok(())

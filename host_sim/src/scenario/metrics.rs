@@ -1,0 +1,173 @@
+//! Metrics computed from a run's records, and criteria checks.
+
+use super::{Criterion, Scenario};
+use crate::inproc::Record;
+use std::collections::BTreeMap;
+use tandem_hal::msg::KernelState;
+
+/// Known metrics and what they measure.
+pub const METRICS: &[(&str, &str)] = &[
+    (
+        "max_displacement",
+        "largest xy distance of the object from its start, m",
+    ),
+    (
+        "final_displacement",
+        "xy distance of the object from its start at the end, m",
+    ),
+    ("peak_force", "largest |f_h| seen by the kernel, N"),
+    (
+        "mean_force",
+        "mean |f_h| seen by the kernel while active, N",
+    ),
+    ("effort", "impulse of the true human force, ∫|f_h| dt, N·s"),
+    (
+        "execution_time",
+        "time between the first and last instant the object moves faster than 1 cm/s, s",
+    ),
+    (
+        "lag_rms",
+        "RMS xy distance between the partner's intended pose and the object while active, m",
+    ),
+    ("fault", "1 when the run ended in Fault, else 0"),
+    ("active_fraction", "fraction of the run spent in Active"),
+    ("trust_max", "largest trust value T"),
+    (
+        "gate_open_fraction",
+        "fraction of the run with the trust gate open",
+    ),
+    (
+        "gate_open_delay",
+        "time from the partner's first motion to the first gate opening, s (∞ if never)",
+    ),
+    ("max_exec_us", "worst tick execution time, µs"),
+];
+
+/// The metric names, comma-separated.
+pub fn names() -> String {
+    METRICS.iter().map(|m| m.0).collect::<Vec<_>>().join(", ")
+}
+
+fn norm2(a: f64, b: f64) -> f64 {
+    (a * a + b * b).sqrt()
+}
+
+/// Compute every metric.
+pub fn compute(records: &[Record], dt: f64) -> BTreeMap<String, f64> {
+    let mut m = BTreeMap::new();
+    let Some(first) = records.first() else {
+        return m;
+    };
+    let start = first.pose;
+    let mut max_disp: f64 = 0.0;
+    let (mut peak, mut fsum, mut nact, mut effort, mut lag2) = (0.0f64, 0.0, 0usize, 0.0, 0.0);
+    let (mut t_first_move, mut t_last_move) = (None, None);
+    let (mut trust_max, mut gate_n, mut max_exec) = (0.0f64, 0usize, 0u32);
+    let mut t_intent_move = None;
+    let mut t_gate = None;
+    for (i, r) in records.iter().enumerate() {
+        let t = &r.telemetry;
+        max_disp = max_disp.max(norm2(r.pose[0] - start[0], r.pose[1] - start[1]));
+        let f =
+            (t.human_force[0].powi(2) + t.human_force[1].powi(2) + t.human_force[2].powi(2)).sqrt();
+        peak = peak.max(f);
+        effort += (r.human_force[0].powi(2) + r.human_force[1].powi(2) + r.human_force[2].powi(2))
+            .sqrt()
+            * dt;
+        if t.state == KernelState::Active as u8 {
+            nact += 1;
+            fsum += f;
+            lag2 += (r.intended[0] - r.pose[0]).powi(2) + (r.intended[1] - r.pose[1]).powi(2);
+        }
+        if norm2(r.velocity[0], r.velocity[1]) > 0.01 {
+            t_first_move.get_or_insert(r.t);
+            t_last_move = Some(r.t);
+        }
+        if t_intent_move.is_none() && i > 0 {
+            let p = &records[i - 1];
+            let v = norm2(r.intended[0] - p.intended[0], r.intended[1] - p.intended[1]) / dt;
+            if v > 0.01 {
+                t_intent_move = Some(r.t);
+            }
+        }
+        if t.gate_open != 0 && t_gate.is_none() {
+            t_gate = Some(r.t);
+        }
+        trust_max = trust_max.max(t.trust);
+        gate_n += usize::from(t.gate_open != 0);
+        max_exec = max_exec.max(t.exec_ns);
+    }
+    let last = records.last().unwrap_or(first);
+    let n = records.len() as f64;
+    m.insert("max_displacement".into(), max_disp);
+    m.insert(
+        "final_displacement".into(),
+        norm2(last.pose[0] - start[0], last.pose[1] - start[1]),
+    );
+    m.insert("peak_force".into(), peak);
+    m.insert(
+        "mean_force".into(),
+        if nact > 0 { fsum / nact as f64 } else { 0.0 },
+    );
+    m.insert("effort".into(), effort);
+    m.insert(
+        "execution_time".into(),
+        match (t_first_move, t_last_move) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        },
+    );
+    m.insert(
+        "lag_rms".into(),
+        if nact > 0 {
+            (lag2 / nact as f64).sqrt()
+        } else {
+            0.0
+        },
+    );
+    m.insert(
+        "fault".into(),
+        f64::from(u8::from(last.telemetry.state == KernelState::Fault as u8)),
+    );
+    m.insert("active_fraction".into(), nact as f64 / n);
+    m.insert("trust_max".into(), trust_max);
+    m.insert("gate_open_fraction".into(), gate_n as f64 / n);
+    m.insert(
+        "gate_open_delay".into(),
+        match (t_intent_move, t_gate) {
+            (Some(a), Some(b)) => b - a,
+            _ => f64::INFINITY,
+        },
+    );
+    m.insert("max_exec_us".into(), f64::from(max_exec) * 1e-3);
+    m
+}
+
+/// The outcome of one criterion.
+#[derive(Debug, Clone)]
+pub struct Verdict {
+    /// The criterion.
+    pub criterion: Criterion,
+    /// The metric's value.
+    pub value: f64,
+    /// Whether it passed.
+    pub pass: bool,
+}
+
+/// Check a scenario's criteria against its metrics.
+pub fn judge(s: &Scenario, metrics: &BTreeMap<String, f64>) -> Vec<Verdict> {
+    s.criteria
+        .iter()
+        .map(|c| {
+            let value = metrics.get(&c.metric).copied().unwrap_or(f64::NAN);
+            let pass = value.is_finite() || value == f64::INFINITY && c.max.is_none();
+            let pass =
+                pass && c.min.is_none_or(|lo| value >= lo) && c.max.is_none_or(|hi| value <= hi);
+            Verdict {
+                criterion: c.clone(),
+                value,
+                pass,
+            }
+        })
+        .collect()
+}
