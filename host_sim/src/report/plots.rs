@@ -153,55 +153,33 @@ pub fn all(dir: &Path, records: &[Record]) -> anyhow::Result<()> {
         "human and robot forces",
         "N",
         &[
-            (
-                "f_h x (kernel)",
-                RGBColor(200, 30, 30),
-                pick(&|r| r.telemetry.human_force[0]),
-            ),
-            (
-                "f_h y (kernel)",
-                RGBColor(230, 130, 30),
-                pick(&|r| r.telemetry.human_force[1]),
-            ),
-            (
-                "f_h x (true)",
-                RGBColor(120, 120, 120),
-                pick(&|r| r.human_force[0]),
-            ),
-            (
-                "f_a x",
-                RGBColor(30, 30, 200),
-                pick(&|r| r.telemetry.autonomous_force[0]),
-            ),
-            (
-                "f_a y",
-                RGBColor(30, 150, 200),
-                pick(&|r| r.telemetry.autonomous_force[1]),
-            ),
+            ("f_h x (kernel)", RGBColor(200, 30, 30), pick(&|r| r.telemetry.human_force[0])),
+            ("f_h y (kernel)", RGBColor(230, 130, 30), pick(&|r| r.telemetry.human_force[1])),
+            ("f_h x (true)", RGBColor(120, 60, 60), pick(&|r| r.human_force[0])),
+            ("f_h y (true)", RGBColor(120, 100, 60), pick(&|r| r.human_force[1])),
+            ("f_a x", RGBColor(30, 30, 200), pick(&|r| r.telemetry.autonomous_force[0])),
+            ("f_a y", RGBColor(30, 150, 200), pick(&|r| r.telemetry.autonomous_force[1])),
         ],
     )?;
+    // x_d / y_d only while a target is active.
+    let des = |i: usize| {
+        records
+            .iter()
+            .filter(|r| r.telemetry.target >= 0 || r.telemetry.autonomy_gain > 0.0)
+            .map(|r| (r.t, r.telemetry.x_des[i]))
+            .collect::<Vec<_>>()
+    };
     lines(
         &dir.join("positions.svg"),
-        "positions and targets",
+        "positions, partner's intent and targets",
         "m",
         &[
             ("x true", RGBColor(200, 30, 30), pick(&|r| r.pose[0])),
             ("y true", RGBColor(30, 30, 200), pick(&|r| r.pose[1])),
-            (
-                "x_d",
-                RGBColor(230, 130, 130),
-                pick(&|r| r.telemetry.x_des[0]),
-            ),
-            (
-                "y_d",
-                RGBColor(130, 130, 230),
-                pick(&|r| r.telemetry.x_des[1]),
-            ),
-            (
-                "x human intent",
-                RGBColor(120, 120, 120),
-                pick(&|r| r.intended[0]),
-            ),
+            ("x intent", RGBColor(230, 150, 150), pick(&|r| r.intended[0])),
+            ("y intent", RGBColor(150, 150, 230), pick(&|r| r.intended[1])),
+            ("x_d", RGBColor(120, 0, 0), des(0)),
+            ("y_d", RGBColor(0, 0, 120), des(1)),
         ],
     )?;
     lines(
