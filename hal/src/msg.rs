@@ -173,6 +173,32 @@ pub struct VisionSummary {
     pub coherence: f64,
 }
 
+/// Hand-over cues for one observation (seed 001 Table I–II): the pose cues
+/// C_i from the vision / wearable system and the normalised grip force z.
+///
+/// Each cue is 1 (true) or 0 (false); any other code is rejected by the
+/// kernel. `force` is the observation z of seed 001 eq. 5, the grip force
+/// normalised to [0, 1]; a value outside [0, 1] grades the trust "too low"
+/// (SPEC §7), a non-finite one is rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct HandoverCues {
+    /// Observation time, on the kernel's clock.
+    pub stamp: Instant,
+    /// Sequence number, incremented by one per observation.
+    pub sequence: u32,
+    /// C_is_holding_object: the human holds an object.
+    pub is_holding_object: u8,
+    /// C_arm_extended: the human's arm is extended toward the robot.
+    pub arm_extended: u8,
+    /// C_palm_downward: the human's palm faces downward.
+    pub palm_downward: u8,
+    /// C_held_at_end: the object is held at one end.
+    pub held_at_end: u8,
+    /// Normalised grip force z ∈ [0, 1].
+    pub force: f64,
+}
+
 /// Constraint kind codes for [`PlanConstraint::kind`].
 pub mod constraint_kind {
     /// This DoF is not constrained at this time.
@@ -250,6 +276,8 @@ pub enum HostMessage {
     Plan(PlannerMessage),
     /// An operator command.
     Operator(OperatorCommand),
+    /// Hand-over cues (seed 001).
+    Handover(HandoverCues),
 }
 
 /// Safety-layer flags (in the spirit of libfranka's reflex flags). A flag is

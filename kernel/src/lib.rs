@@ -24,6 +24,7 @@
 //! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | SPEC §5–6 |
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | SPEC §2 |
 //! | [`kinematics`] | joint ↔ task space | — |
+//! | [`trust`] | trust model, gate, assist, hand-over trust | seed 000 eq. 8–17, seed 001, SPEC §7 |
 //! | [`executive`] | the tick, the state machine, timing | SPEC §2 |
 //!
 //! All arithmetic of the control chain is `f64`.
@@ -38,6 +39,7 @@
 pub mod config;
 pub mod ramp;
 pub mod reason;
+pub mod trust;
 
 pub use config::ConfigError;
 pub use reason::Reason;
