@@ -33,15 +33,29 @@
 #![warn(missing_docs)]
 #![cfg_attr(
     not(test),
-    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
 )]
 
+pub mod admittance;
+pub mod blend;
 pub mod config;
+pub mod executive;
+pub mod force;
+pub mod kinematics;
 pub mod ramp;
 pub mod reason;
+pub mod safety;
+pub mod setpoint;
 pub mod trust;
 
 pub use config::ConfigError;
+pub use executive::{Counters, Kernel, KernelConfig, TickReport};
+pub use kinematics::{Gantry, GantryConfig, Kinematics};
 pub use reason::Reason;
 pub use tandem_hal as hal;
 pub use tandem_hal::{TaskVector, AXES};
