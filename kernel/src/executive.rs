@@ -30,6 +30,7 @@ use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::safety::{SafetyConfig, SafetyInput, SafetyLimiter, SafetyTrip};
 use crate::setpoint::{Setpoint, TargetHold};
+use crate::trust::{HandoverAssessment, HandoverConfig, HandoverEpisode, HandoverTrust, TrustConfig, TrustStage};
 use crate::{TaskVector, AXES, SLOW_DIVIDER, TICK_PERIOD_NS, TICK_PERIOD_S};
 use heapless::Vec;
 use tandem_hal::msg::{
@@ -44,6 +45,10 @@ use tandem_hal::{
 
 /// Host messages handled per tick at most (the rest wait for the next tick).
 pub const MAX_HOST_MESSAGES_PER_TICK: usize = 8;
+
+/// Vision summaries queued for the next 200 Hz stage at most (older ones
+/// beyond this are dropped and show up as a sequence gap, i.e. a null).
+pub const MAX_PENDING_VISION: usize = 4;
 
 /// Timing supervision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -118,6 +123,15 @@ pub struct KernelConfig {
     pub reach_tolerance: f64,
     /// … and below this speed (m/s).
     pub reach_speed: f64,
+    /// The co-carry trust stage (SPEC §7): validation, model, gate, assist.
+    pub trust: TrustConfig,
+    /// Gate the follower output by the trust gate: while the gate is closed
+    /// the follow velocity ramps to zero and the kernel holds
+    /// (`Active → Hold`, reason `gate-closed`; back with `gate-opened`).
+    /// Off: trust is computed and reported but does not act.
+    pub trust_gating: bool,
+    /// The hand-over trust (seed 001).
+    pub handover: HandoverConfig,
 }
 
 impl Default for KernelConfig {
@@ -134,6 +148,9 @@ impl Default for KernelConfig {
             telemetry_every: 1,
             reach_tolerance: 0.01,
             reach_speed: 0.02,
+            trust: TrustConfig::default(),
+            trust_gating: false,
+            handover: HandoverConfig::default(),
         }
     }
 }
@@ -217,6 +234,11 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     exec_max_ns: u64,
     telemetry: Telemetry,
     pending_enable: bool,
+    trust: TrustStage,
+    pending_vision: Vec<(VisionSummary, Instant), MAX_PENDING_VISION>,
+    handover: HandoverTrust,
+    handover_episode: HandoverEpisode,
+    handover_last: Option<HandoverAssessment>,
 }
 
 fn norm3(v: &TaskVector) -> f64 {
@@ -257,6 +279,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         let mut blender = Blender::new(cfg.blend, h)?;
         blender.set_mode(cfg.mode);
         let safety = SafetyLimiter::new(cfg.safety, h)?;
+        let trust = TrustStage::new(cfg.trust)?;
+        let handover = HandoverTrust::new(cfg.handover)?;
         Ok(Kernel {
             cfg,
             kin: kinematics,
@@ -294,6 +318,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 ..Telemetry::default()
             },
             pending_enable: false,
+            trust,
+            pending_vision: Vec::new(),
+            handover,
+            handover_episode: HandoverEpisode::new(),
+            handover_last: None,
         })
     }
 
@@ -335,6 +364,16 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     /// The latest valid vision summary (for the trust stage).
     pub fn last_vision(&self) -> Option<&VisionSummary> {
         self.last_vision.as_ref()
+    }
+
+    /// The trust stage (T, w_d, gate, reasons, reject counts).
+    pub fn trust(&self) -> &TrustStage {
+        &self.trust
+    }
+
+    /// The latest hand-over assessment and the episode state.
+    pub fn handover(&self) -> (Option<&HandoverAssessment>, &HandoverEpisode) {
+        (self.handover_last.as_ref(), &self.handover_episode)
     }
 
     /// The commanded task state `(x, v, a)`.
@@ -561,6 +600,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             },
             HostMessage::Plan(plan) => self.handle_plan(plan),
             HostMessage::Vision(v) => {
+                // Every summary goes to the trust stage, which validates and
+                // counts it by reason; a full queue drops the oldest.
+                let now = self.last_start.unwrap_or_default();
+                if self.pending_vision.is_full() && !self.pending_vision.is_empty() {
+                    self.pending_vision.remove(0);
+                }
+                let _ = self.pending_vision.push((*v, now));
                 if v.mean_flow.iter().all(|f| f.is_finite())
                     && v.mean_direction.is_finite()
                     && v.coherence.is_finite()
@@ -570,6 +616,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 } else {
                     false
                 }
+            }
+            HostMessage::Handover(c) => {
+                let a = self.handover.update(c);
+                self.handover_episode.step(&a);
+                self.handover_last = Some(a);
+                a.rejected.is_none()
             }
         };
         if !ok {
@@ -652,8 +704,34 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         self.seen.iter().all(|s| *s)
     }
 
-    /// The 200 Hz stage: target progress (trajectory and trust hook in here).
+    /// The trust part of the 200 Hz stage: run trust on the vision
+    /// summaries that arrived since the last stage, check staleness, and
+    /// (with `trust_gating`) move between Active and Hold with the gate.
+    fn trust_stage(&mut self) {
+        for (v, at) in self.pending_vision.iter() {
+            self.trust.on_vision(v, *at);
+        }
+        self.pending_vision.clear();
+        let now = self.last_start.unwrap_or_default();
+        let _ = self.trust.poll(now);
+        if !self.cfg.trust_gating {
+            return;
+        }
+        let gate = self.trust.gate();
+        match self.state {
+            KernelState::Active if !gate.is_open() && gate.holding() => {
+                self.transition(KernelState::Hold, Reason::GateClosed);
+            }
+            KernelState::Hold if gate.is_open() && self.last_transition.reason == Reason::GateClosed => {
+                self.transition(KernelState::Active, Reason::GateOpened);
+            }
+            _ => {}
+        }
+    }
+
+    /// The 200 Hz stage: trust, then target progress (trajectory hook in here).
     fn slow_stage(&mut self) {
+        self.trust_stage();
         if self.state != KernelState::Active {
             return;
         }
@@ -798,9 +876,18 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             setpoint: sp.as_ref(),
             human_force: &f_h,
         });
+        let follow_gain = self.trust.step();
         let desired = if active {
             self.admittance.set_state(x_c, v_c);
-            self.admittance.step(&blend.total_force).velocity
+            let v = self.admittance.step(&blend.total_force).velocity;
+            if self.cfg.trust_gating {
+                // SPEC §7: the gate's jerk-limited follower gain scales the
+                // follow signal (the admittance output, or the calibrated
+                // flow velocity in vision-only work).
+                self.trust.follow(&v)
+            } else {
+                v
+            }
         } else {
             [0.0; AXES]
         };
@@ -947,6 +1034,14 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         t.sensor_rejects = self.counters.sensor_rejects;
         t.host_rejects = self.counters.host_rejects;
         t.bus_errors = self.counters.bus_errors;
+        self.trust.write_telemetry(t);
+        if !self.cfg.trust_gating {
+            t.follow_gain = 1.0;
+        } else {
+            t.follow_gain = follow_gain;
+        }
+        t.handover_level = self.handover_last.map(|a| a.level.code()).unwrap_or(0);
+        t.handover_decision = self.handover_last.map(|a| a.decision.code()).unwrap_or(0);
         if tick % u64::from(self.cfg.telemetry_every) == 0 && host.publish(&self.telemetry).is_err()
         {
             self.counters.telemetry_drops = self.counters.telemetry_drops.saturating_add(1);

@@ -236,11 +236,39 @@ fn a_smooth_partner_opens_the_gate_and_the_gain_ramps_to_one() {
             s.step();
         }
     }
-    // T = 0, 0.2, 0.259, 0.275: ≥ 0.25 on frames 2 and 3 → opens on frame 3.
-    assert_eq!(opened, Some(3));
+    // T = 0, 0.2, 0.259, 0.275, 0.279: ≥ 0.25 on frames 2, 3 and 4 → opens
+    // on frame 4 with the default 3 confirmations.
+    assert_eq!(opened, Some(4));
     assert_eq!(s.gate().reason(), GateReason::TrustConfirmed);
     assert!((s.gate().follow_gain() - 1.0).abs() < 1e-12);
     assert_eq!(s.follow(&[0.3, -0.1, 0.0, 0.0]), [0.3, -0.1, 0.0, 0.0]);
+}
+
+#[test]
+fn three_confirmations_keep_a_6hz_shake_out_two_do_not() {
+    // A 6 Hz lateral shake seen at 30 fps: runs of 2–3 frames per direction.
+    // Leftward frames give T = 1/3, 0.4 on the first continuous updates, so
+    // two confirmations (SPEC §7 as written) open the gate; three do not.
+    let dirs: Vec<f64> = (1..300)
+        .map(|k| {
+            let t = k as f64 / 30.0 + 0.03;
+            let d = (2.0 * PI * 6.0 * t).sin() - (2.0 * PI * 6.0 * (t - 1.0 / 30.0)).sin();
+            if d > 0.0 { 0.0 } else { PI }
+        })
+        .collect();
+    let opens = |confirm: u8| {
+        let cfg = TrustConfig { gate: GateConfig { confirm, ..GateConfig::default() }, ..TrustConfig::default() };
+        let mut s = TrustStage::new(cfg).unwrap();
+        dirs.iter()
+            .enumerate()
+            .filter(|(k, &d)| {
+                let m = frame(*k as u32, d);
+                s.on_vision(&m, arrival(&m)).gate.open
+            })
+            .count()
+    };
+    assert!(opens(2) > 10, "{}", opens(2));
+    assert_eq!(opens(3), 0);
 }
 
 #[test]

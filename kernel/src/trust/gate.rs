@@ -10,8 +10,15 @@
 //!   T(t) > T(t−1). Once T converges the gate closes — kept as the literal
 //!   rule;
 //! * [`GatePolicy::Hysteresis`] (default): open when T ≥ T_open on
-//!   `confirm` consecutive updates (2 by default); close at once when
-//!   w_d = 0 or T < T_close.
+//!   `confirm` consecutive updates; close at once when w_d = 0 or
+//!   T < T_close.
+//!
+//! `confirm` defaults to **3**, not SPEC §7's 2: with the paper's C̃ a
+//! leftward frame has C̃ = 1, so T = 1/3, 0.4 on the first two continuous
+//! updates after a reversal, and with 2 confirmations a 5–7 Hz shake seen
+//! at 30 fps (2–3 frames per half period) opens the gate in most phases.
+//! With 3, shakes of 5 Hz and faster never open it (at 30 fps), and a
+//! smooth rightward motion opens it on its fifth frame (≈ 170 ms).
 //!
 //! The gate sets the target (1 open, 0 closed) of a follower gain g_f that
 //! moves through a [`JerkLimitedRamp`], stepped by [`TrustGate::step`] at
@@ -69,17 +76,17 @@ pub struct GateConfig {
 }
 
 impl Default for GateConfig {
-    /// Hysteresis, T_open = 0.25, T_close = 0.15, 2 confirmations, default
+    /// Hysteresis, T_open = 0.25, T_close = 0.15, 3 confirmations, default
     /// ramp (0 → 1 in 0.5 s plus 2 × 50 ms smoothing), stepped at 1 kHz.
     ///
     /// With w_h = w_p = ½ a steady rightward motion gives T = 0, 0.2, 0.259,
-    /// 0.275, … → 0.281, so the gate opens on the fourth frame.
+    /// 0.275, 0.279, … → 0.281, so the gate opens on the fifth frame.
     fn default() -> Self {
         GateConfig {
             policy: GatePolicy::Hysteresis,
             t_open: 0.25,
             t_close: 0.15,
-            confirm: 2,
+            confirm: 3,
             ramp: RampConfig::default(),
             step_period: crate::TICK_PERIOD_S,
         }
@@ -296,7 +303,7 @@ mod tests {
 
     #[test]
     fn hysteresis_needs_two_confirmations_and_closes_at_once() {
-        let mut g = TrustGate::new(GateConfig::default()).unwrap();
+        let mut g = TrustGate::new(GateConfig { confirm: 2, ..GateConfig::default() }).unwrap();
         let c = Discriminant::Continuous;
         assert!(!g.update(&upd(0.0, 0.2, c)).open);
         assert!(!g.update(&upd(0.2, 0.26, c)).open);
@@ -315,7 +322,7 @@ mod tests {
 
     #[test]
     fn interrupted_confirmation_restarts() {
-        let mut g = TrustGate::new(GateConfig::default()).unwrap();
+        let mut g = TrustGate::new(GateConfig { confirm: 2, ..GateConfig::default() }).unwrap();
         let c = Discriminant::Continuous;
         g.update(&upd(0.0, 0.3, c));
         g.update(&upd(0.3, 0.2, c));
@@ -336,7 +343,7 @@ mod tests {
 
     #[test]
     fn gain_ramps_up_when_open_and_down_to_hold_when_closed() {
-        let mut g = TrustGate::new(GateConfig::default()).unwrap();
+        let mut g = TrustGate::new(GateConfig { confirm: 2, ..GateConfig::default() }).unwrap();
         assert!(g.holding());
         let c = Discriminant::Continuous;
         g.update(&upd(0.0, 0.3, c));
