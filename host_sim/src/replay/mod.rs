@@ -5,11 +5,22 @@
 
 use clap::Subcommand;
 
+pub mod handover;
+pub mod trust;
+
 /// The replay commands.
 #[derive(Debug, Subcommand)]
-pub enum ReplayCommand {}
+pub enum ReplayCommand {
+    /// Co-carry trust (seed 000): vision summaries in, T / w_d / gate out.
+    Trust(trust::TrustArgs),
+    /// Hand-over trust (seed 001): cues in, tau / level / grab-recede out.
+    Handover(handover::HandoverArgs),
+}
 
 /// Run a replay command.
 pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
-    match cmd {}
+    match cmd {
+        ReplayCommand::Trust(a) => trust::run(&a),
+        ReplayCommand::Handover(a) => handover::run(&a),
+    }
 }

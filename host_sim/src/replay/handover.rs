@@ -1,0 +1,147 @@
+//! `tandem replay handover`: run the hand-over trust (seed 001) over a
+//! recorded cues CSV: belief, τ = z·B(s'), level, grab/recede, and the
+//! episode state s0–s5, exactly as the kernel does for each cue message.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use tandem_hal::msg::HandoverCues;
+use tandem_hal::Instant;
+use tandem_kernel::trust::{HandoverConfig, HandoverEpisode, HandoverTrust};
+
+/// Column documentation shown by `--help`.
+pub const HANDOVER_COLUMNS: &str = "\
+Input CSV (header row required), one row per observation:
+  stamp_ns           observation time, ns
+  sequence           sequence number (+1 per observation)
+  is_holding_object  1/0: the human holds an object
+  arm_extended       1/0: the arm is extended toward the robot
+  palm_downward      1/0: the palm faces downward
+  held_at_end        1/0: the object is held at one end
+  force              normalised grip force z in [0, 1] (outside: too low)
+
+Output CSV, one row per input row:
+  stamp_ns, sequence  as read
+  rejected           reject reason (empty if accepted)
+  belief             B(s') = (O/pr) * (sum of the 3 pose cues) / 3 (empty if not computed)
+  force              z
+  tau                trust tau = z * B(s')
+  level              too-low | very-low (<0.4) | low (<0.5) | high (<0.75) | very-high
+  decision           grab (level high or above) | recede
+  estimate           estimated state: s0 (not holding), s1 (B < 0.5), s2 (B >= 0.5)
+  state              episode state s0..s5 after this observation";
+
+/// Arguments of `tandem replay handover`.
+#[derive(Debug, clap::Args)]
+#[command(after_long_help = HANDOVER_COLUMNS, after_help = HANDOVER_COLUMNS)]
+pub struct HandoverArgs {
+    /// Cues CSV to read.
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Hand-over CSV to write.
+    #[arg(long)]
+    pub output: PathBuf,
+    /// Observation likelihood over its normaliser, O/pr (> 0).
+    #[arg(long, default_value_t = 1.0)]
+    pub observation_ratio: f64,
+}
+
+/// One input row.
+#[derive(Debug, Clone, Deserialize)]
+pub struct CuesRow {
+    /// Time, ns.
+    pub stamp_ns: u64,
+    /// Sequence.
+    pub sequence: u32,
+    /// C_is_holding_object.
+    pub is_holding_object: u8,
+    /// C_arm_extended.
+    pub arm_extended: u8,
+    /// C_palm_downward.
+    pub palm_downward: u8,
+    /// C_held_at_end.
+    pub held_at_end: u8,
+    /// z.
+    pub force: f64,
+}
+
+/// One output row.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct HandoverRow {
+    /// Time, ns.
+    pub stamp_ns: u64,
+    /// Sequence.
+    pub sequence: u32,
+    /// Reject reason.
+    pub rejected: String,
+    /// B(s').
+    pub belief: Option<f64>,
+    /// z.
+    pub force: f64,
+    /// τ.
+    pub tau: f64,
+    /// Level name.
+    pub level: String,
+    /// Decision name.
+    pub decision: String,
+    /// Estimated state.
+    pub estimate: String,
+    /// Episode state.
+    pub state: String,
+}
+
+/// Run the hand-over trust over `rows`.
+pub fn replay(cfg: HandoverConfig, rows: &[CuesRow]) -> anyhow::Result<Vec<HandoverRow>> {
+    let mut trust = HandoverTrust::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut episode = HandoverEpisode::new();
+    Ok(rows
+        .iter()
+        .map(|r| {
+            let cues = HandoverCues {
+                stamp: Instant::from_nanos(r.stamp_ns),
+                sequence: r.sequence,
+                is_holding_object: r.is_holding_object,
+                arm_extended: r.arm_extended,
+                palm_downward: r.palm_downward,
+                held_at_end: r.held_at_end,
+                force: r.force,
+            };
+            let a = trust.update(&cues);
+            let state = episode.step(&a);
+            HandoverRow {
+                stamp_ns: r.stamp_ns,
+                sequence: r.sequence,
+                rejected: a.rejected.map(|x| x.name().to_string()).unwrap_or_default(),
+                belief: a.belief,
+                force: a.force,
+                tau: a.tau,
+                level: a.level.name().to_string(),
+                decision: a.decision.name().to_string(),
+                estimate: a.estimate.name().to_string(),
+                state: state.name().to_string(),
+            }
+        })
+        .collect())
+}
+
+/// `tandem replay handover`.
+pub fn run(args: &HandoverArgs) -> anyhow::Result<()> {
+    let cfg = HandoverConfig { observation_ratio: args.observation_ratio };
+    let mut rd = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(&args.input)
+        .with_context(|| format!("reading {}", args.input.display()))?;
+    let mut rows = Vec::new();
+    for (i, r) in rd.deserialize::<CuesRow>().enumerate() {
+        rows.push(r.with_context(|| format!("{}: data row {}", args.input.display(), i + 1))?);
+    }
+    let out = replay(cfg, &rows)?;
+    let mut wr = csv::Writer::from_path(&args.output).with_context(|| format!("writing {}", args.output.display()))?;
+    for r in &out {
+        wr.serialize(r)?;
+    }
+    wr.flush()?;
+    log::info!("replay handover: {} observations, wrote {}", rows.len(), args.output.display());
+    Ok(())
+}
