@@ -2,12 +2,17 @@
 //!
 //! - `cargo xtask test`: every test, with its own set-up. Steps run in order
 //!   and stop at the first failure; each prints what it does.
+//! - `cargo xtask vm-setup` / `vm-run [opts] -- CMD…` / `vcan-tests`: the QEMU
+//!   VM with a real vcan0 (see `vm` and `vcan`).
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn root() -> PathBuf {
+mod vcan;
+mod vm;
+
+pub(crate) fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
@@ -59,6 +64,7 @@ fn test() -> Result<()> {
     build_embedded()?;
     clippy()?;
     workspace_tests()?;
+    vcan::vcan_tests()?;
     eprintln!("xtask: all test steps passed");
     Ok(())
 }
@@ -71,8 +77,14 @@ fn main() -> Result<()> {
             setup_targets()?;
             build_embedded()
         }
+        Some("vm-setup") => vm::cli_setup(),
+        Some("vm-run") => {
+            let code = vm::cli_run(args.get(1..).unwrap_or_default())?;
+            std::process::exit(code)
+        }
+        Some("vcan-tests") => vcan::vcan_tests(),
         _ => {
-            eprintln!("usage: cargo xtask <test|build-embedded>");
+            eprintln!("usage: cargo xtask <test|build-embedded|vm-setup|vm-run|vcan-tests>");
             bail!("unknown or missing xtask command")
         }
     }
