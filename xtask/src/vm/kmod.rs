@@ -92,8 +92,7 @@ impl ModuleIndex {
     pub fn scan_plain(dir: &Path) -> Result<Self> {
         let mut paths = BTreeMap::new();
         walk(dir, &mut paths)?;
-        let builtin =
-            fs::read_to_string(dir.join("builtin")).unwrap_or_default().lines().map(normalize).collect();
+        let builtin = fs::read_to_string(dir.join("builtin")).unwrap_or_default().lines().map(normalize).collect();
         Ok(Self { paths, builtin })
     }
 

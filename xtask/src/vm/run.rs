@@ -95,10 +95,8 @@ fn passed_env() -> Vec<(String, String)> {
 }
 
 fn cmd_script(spec: &RunSpec) -> String {
-    let mut env: Vec<(String, String)> = vec![(
-        "PATH".into(),
-        "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin".into(),
-    )];
+    let mut env: Vec<(String, String)> =
+        vec![("PATH".into(), "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin".into())];
     if let Some(p) = std::env::var_os("PATH") {
         env[0].1 = p.to_string_lossy().into_owned();
     }
@@ -133,7 +131,9 @@ struct Tail {
 
 impl Tail {
     fn pump(&mut self, sink: &mut dyn Write) {
-        let Ok(mut f) = File::open(&self.path) else { return };
+        let Ok(mut f) = File::open(&self.path) else {
+            return;
+        };
         if f.seek(SeekFrom::Start(self.pos)).is_err() {
             return;
         }
@@ -200,9 +200,7 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
     fs::write(dir.join("mounts"), mounts)?;
     fs::write(dir.join("cmd.sh"), cmd_script(spec))?;
     let console = dir.join("console.log");
-    qemu.stdin(Stdio::null())
-        .stdout(File::create(&console)?)
-        .stderr(File::create(dir.join("qemu.stderr"))?);
+    qemu.stdin(Stdio::null()).stdout(File::create(&console)?).stderr(File::create(dir.join("qemu.stderr"))?);
 
     let start = Instant::now();
     let mut child = qemu.spawn().context("spawning qemu-system-x86_64 (run `cargo xtask vm-setup`)")?;

@@ -60,11 +60,7 @@ pub fn cache_dir() -> PathBuf {
 
 fn is_root() -> bool {
     // `id -u` is coreutils; no libc dependency needed.
-    Command::new("id")
-        .arg("-u")
-        .output()
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
-        .unwrap_or(false)
+    Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0").unwrap_or(false)
 }
 
 struct Apt {
@@ -147,11 +143,8 @@ fn kernel_package(apt: &Apt) -> Result<(String, String)> {
             .find(|p| p.starts_with("linux-image-"))?
             .to_string();
         let out = Command::new("apt-cache").args(["show", "--no-all-versions", &name]).output().ok()?;
-        let version = String::from_utf8_lossy(&out.stdout)
-            .lines()
-            .find_map(|l| l.strip_prefix("Version:"))?
-            .trim()
-            .to_string();
+        let version =
+            String::from_utf8_lossy(&out.stdout).lines().find_map(|l| l.strip_prefix("Version:"))?.trim().to_string();
         Some((name, version))
     };
     if let Some(found) = query() {
@@ -307,7 +300,13 @@ pub fn setup() -> Result<VmImage> {
     Ok(VmImage { kernel: vmlinux, initramfs, release })
 }
 
-fn build_initramfs(busybox: &Path, index: &kmod::ModuleIndex, stage1: &[String], stage2: &[String], out: &Path) -> Result<()> {
+fn build_initramfs(
+    busybox: &Path,
+    index: &kmod::ModuleIndex,
+    stage1: &[String],
+    stage2: &[String],
+    out: &Path,
+) -> Result<()> {
     let mut a = cpio::Archive::default();
     for d in ["bin", "dev", "proc", "sys", "tmp", "host", "share", "lib", "lib/modules", "etc"] {
         a.dir(d);
