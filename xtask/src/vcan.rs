@@ -181,6 +181,8 @@ fn run_native(bin: &TestBinary, limit: Duration) -> Result<i32> {
 
 /// Build and run every SocketCAN test binary; fail if any fails.
 pub fn vcan_tests() -> Result<()> {
+    // The harness's own unit tests (cpio writer, module ordering, quoting, CLI).
+    crate::run(cargo().args(["test", "-q", "-p", "xtask"]))?;
     let (mode, why) = mode()?;
     let image = match mode {
         Mode::Vm => Some(vm::setup::setup()?),

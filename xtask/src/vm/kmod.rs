@@ -165,4 +165,22 @@ mod tests {
         assert!(depends(b"\0depends=\0name=can\0").is_empty());
         assert!(depends(b"no modinfo").is_empty());
     }
+
+    #[test]
+    fn load_order_puts_dependencies_first_and_names_missing_ones() {
+        let dir = std::env::temp_dir().join(format!("xtask-kmod-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        fs::create_dir_all(&dir).unwrap();
+        fs::write(dir.join("vcan.ko"), b"\0depends=can-dev\0").unwrap();
+        fs::write(dir.join("can_dev.ko"), b"\0depends=\0").unwrap();
+        fs::write(dir.join("can_raw.ko"), b"\0depends=can,missing_mod\0").unwrap();
+        fs::write(dir.join("can.ko"), b"\0depends=\0").unwrap();
+        fs::write(dir.join("builtin"), "virtio\n").unwrap();
+        let index = ModuleIndex::scan_plain(&dir).unwrap();
+        assert_eq!(index.load_order(&["vcan", "virtio"], &[]).unwrap(), vec!["can_dev", "vcan"]);
+        assert_eq!(index.load_order(&["vcan"], &["can-dev".into()]).unwrap(), vec!["vcan"]);
+        let err = index.load_order(&["can-raw"], &[]).unwrap_err().to_string();
+        assert!(err.contains("missing_mod") && err.contains("needed by can_raw"), "{err}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -90,3 +90,26 @@ pub fn summary(o: &run::RunOutcome) -> String {
         f(o.guest_cmd_s)
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn run_args() {
+        let spec = parse_run_args(&args("--timeout 7.5 --smp 1 --env A=b=c --vcan vcan1 -- ls -l --color")).unwrap();
+        assert_eq!(spec.timeout, Duration::from_millis(7500));
+        assert_eq!(spec.smp, 1);
+        assert_eq!(spec.env, vec![("A".to_string(), "b=c".to_string())]);
+        assert_eq!(spec.vcans, vec!["vcan1".to_string()]);
+        assert_eq!(spec.argv, args("ls -l --color"));
+        assert_eq!(parse_run_args(&args("-- true")).unwrap().vcans, vec!["vcan0".to_string()]);
+        assert!(parse_run_args(&args("--timeout 5")).is_err());
+        assert!(parse_run_args(&args("--timeout -1 -- true")).is_err());
+        assert!(parse_run_args(&args("--bogus -- true")).is_err());
+    }
+}

@@ -76,6 +76,17 @@ pub struct RunOutcome {
     pub guest_cmd_s: Option<f64>,
 }
 
+/// `TANDEM_VM_DEBUG=1`: kernel messages on the console, and the run folder
+/// (console.log, qemu.stderr, outputs) kept.
+fn debug() -> bool {
+    std::env::var_os("TANDEM_VM_DEBUG").is_some_and(|v| v != "0")
+}
+
+fn kernel_cmdline() -> String {
+    let verbosity = if debug() { "loglevel=7 printk.time=1" } else { "quiet loglevel=3" };
+    format!("console=ttyS0 {verbosity} panic=-1 mitigations=off i8042.noaux i8042.nokbd")
+}
+
 /// Quote for POSIX sh.
 pub fn sh_quote(s: &str) -> String {
     if !s.is_empty() && s.bytes().all(|b| b.is_ascii_alphanumeric() || b"-_./=:,+@%".contains(&b)) {
@@ -178,7 +189,7 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
         .arg(&image.kernel)
         .arg("-initrd")
         .arg(&image.initramfs)
-        .args(["-append", "console=ttyS0 quiet loglevel=3 panic=-1 mitigations=off i8042.noaux i8042.nokbd"]);
+        .args(["-append", &kernel_cmdline()]);
     let mut share = |tag: &str, path: &Path, readonly: bool| {
         let ro = if readonly { ",readonly=on" } else { "" };
         qemu.arg("-fsdev")
@@ -254,7 +265,11 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
             last_lines(&console, 15)
         );
     };
-    let _ = fs::remove_dir_all(&dir);
+    if debug() {
+        eprintln!("vm-run: TANDEM_VM_DEBUG: run folder kept: {}", dir.display());
+    } else {
+        let _ = fs::remove_dir_all(&dir);
+    }
     Ok(RunOutcome { code, timed_out, wall, guest_boot_s, guest_cmd_s })
 }
 

@@ -132,7 +132,43 @@ fn ensure_host_packages(apt: &Apt) -> Result<()> {
 
 /// The kernel package name and candidate version, e.g.
 /// (`linux-image-6.1.0-48-amd64`, `6.1.170-1`).
+///
+/// `apt-cache` takes seconds, so the answer is remembered in `.vm/kernel-package`
+/// together with a fingerprint of the apt lists; `apt-get update` invalidates it.
 fn kernel_package(apt: &Apt) -> Result<(String, String)> {
+    let memo = cache_dir().join("kernel-package");
+    let lists = apt_lists_fingerprint();
+    if let Ok(text) = fs::read_to_string(&memo) {
+        let mut l = text.lines();
+        if let (Some(fp), Some(name), Some(version)) = (l.next(), l.next(), l.next()) {
+            if fp == lists && !name.is_empty() && !version.is_empty() {
+                return Ok((name.into(), version.into()));
+            }
+        }
+    }
+    let found = kernel_package_query(apt)?;
+    fs::create_dir_all(cache_dir())?;
+    fs::write(&memo, format!("{}\n{}\n{}\n", apt_lists_fingerprint(), found.0, found.1))?;
+    Ok(found)
+}
+
+/// Names, sizes and modification times of the apt package lists.
+fn apt_lists_fingerprint() -> String {
+    let mut entries: Vec<String> = fs::read_dir("/var/lib/apt/lists")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let m = e.metadata().ok()?;
+            let t = m.modified().ok()?.duration_since(std::time::UNIX_EPOCH).ok()?.as_secs();
+            Some(format!("{}:{}:{}", e.file_name().to_string_lossy(), m.len(), t))
+        })
+        .collect();
+    entries.sort();
+    format!("lists {}", entries.join(" "))
+}
+
+fn kernel_package_query(apt: &Apt) -> Result<(String, String)> {
     let query = || -> Option<(String, String)> {
         let out = Command::new("apt-cache").args(["depends", KERNEL_META]).output().ok()?;
         let text = String::from_utf8_lossy(&out.stdout);
