@@ -351,3 +351,23 @@ pub struct Telemetry {
     /// Joint-bus errors.
     pub bus_errors: u32,
 }
+
+/// The simulated plant's ground truth, published by the plant simulation for
+/// the simulated camera (`tandem vision`). Not used by the kernel: a real
+/// robot has no such channel; the kernel only ever sees [`VisionSummary`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct PlantTruth {
+    /// Simulation time of this state, on the kernel's clock.
+    pub stamp: Instant,
+    /// Sequence number (monotonic per publisher).
+    pub sequence: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// Object pose `[x, y, z, yaw]` in the world frame (m, rad).
+    pub object_pose: [f64; AXES],
+    /// Object velocity `[ẋ, ẏ, ż, yaw rate]` in the world frame (m/s, rad/s).
+    pub object_velocity: [f64; AXES],
+    /// The human's hand position `[x, y, z]` on the object, world frame (m).
+    pub hand_position: [f64; 3],
+}

@@ -7,8 +7,12 @@
 //! - [`inproc`]: an in-process HAL that joins the kernel to the plant
 //!   directly (no bus, no shared memory), for closed-loop tests and the
 //!   default run;
+//! - [`link`]: the host link over iceoryx2 (vision, planner, operator in;
+//!   telemetry out) and the nodes that use it (`tandem vision`, `planner`);
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
+pub mod link;
+pub mod nodes;
 pub mod replay;

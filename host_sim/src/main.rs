@@ -14,6 +14,9 @@ enum Command {
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
+    /// Host processes over iceoryx2 (vision, planner, truth-sim, host-link, telemetry, ipc-bench).
+    #[command(flatten)]
+    Ipc(tandem_host_sim::nodes::IpcCommand),
 }
 
 fn main() -> std::process::ExitCode {
@@ -21,6 +24,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
+        Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

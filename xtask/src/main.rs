@@ -54,11 +54,35 @@ fn workspace_tests() -> Result<()> {
     run(cargo().args(["test", "--workspace", "--exclude", "xtask"]))
 }
 
+/// The iceoryx2 version the Python example needs (same as the Rust crate).
+const ICEORYX2_PYPI: &str = "iceoryx2==0.10.0";
+
+/// `.venv/` with the iceoryx2 PyPI package, for the Python host-link example.
+fn setup_python_venv() -> Result<()> {
+    let py = root().join(".venv/bin/python");
+    let has = |py: &Path| {
+        Command::new(py).args(["-c", "import iceoryx2, importlib.metadata as m; assert m.version('iceoryx2') == '0.10.0'"]).status().is_ok_and(|s| s.success())
+    };
+    if py.exists() && has(&py) {
+        return Ok(());
+    }
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    run(Command::new(python).args(["-m", "venv", ".venv"]))?;
+    run(Command::new(&py).args(["-m", "pip", "install", "--quiet", ICEORYX2_PYPI]))
+}
+
+/// The Python example against the host link, with the venv required.
+fn ipc_python_test() -> Result<()> {
+    run(cargo().args(["test", "-p", "tandem-host-sim", "--test", "ipc_python"]).env("TANDEM_REQUIRE_PYTHON", "1"))
+}
+
 fn test() -> Result<()> {
     setup_targets()?;
     build_embedded()?;
     clippy()?;
+    setup_python_venv()?;
     workspace_tests()?;
+    ipc_python_test()?;
     eprintln!("xtask: all test steps passed");
     Ok(())
 }

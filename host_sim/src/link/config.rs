@@ -1,0 +1,203 @@
+//! The one place for tandem's iceoryx2 configuration: the iceoryx2 [`Config`]
+//! every tandem process uses, the service names (all under
+//! `tandem/<instance>/`), and the quality-of-service settings of each channel.
+//!
+//! The iceoryx2 configuration is built explicitly in code
+//! ([`IpcConfig::iceoryx`]), never found by iceoryx2's own search, which
+//! starts at `./config/iceoryx2.toml` relative to the working directory — so
+//! two processes started in different folders could otherwise end up on
+//! different configurations and never see each other (SPEC §10). A file can
+//! still be given explicitly (`--iox2-config FILE`, or `TANDEM_IOX2_CONFIG`).
+
+use anyhow::{bail, Context, Result};
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{FileName, FilePath, SemanticString, ServiceName};
+
+/// Prefix of every iceoryx2 resource (shared-memory segment, node file) that
+/// tandem creates, so that tandem never mixes with other iceoryx2 users on the
+/// machine. The Python example sets the same prefix.
+pub const RESOURCE_PREFIX: &str = "tandem_";
+
+/// Root of all tandem service names.
+pub const SERVICE_ROOT: &str = "tandem";
+
+/// Environment variable naming an iceoryx2 config file to use instead of the
+/// built-in one.
+pub const CONFIG_ENV: &str = "TANDEM_IOX2_CONFIG";
+
+/// Environment variable with the default instance name.
+pub const INSTANCE_ENV: &str = "TANDEM_INSTANCE";
+
+/// The channels tandem uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Channel {
+    /// Vision node → kernel: [`tandem_hal::msg::VisionSummary`].
+    Vision,
+    /// Planner → kernel: [`tandem_hal::msg::PlannerMessage`].
+    Planner,
+    /// Operator / supervisor → kernel: [`tandem_hal::msg::OperatorCommand`].
+    Operator,
+    /// Kernel → anyone: [`tandem_hal::msg::Telemetry`].
+    Telemetry,
+    /// Plant simulation → simulated camera: [`tandem_hal::msg::PlantTruth`].
+    Truth,
+}
+
+impl Channel {
+    /// Every channel.
+    pub const ALL: [Channel; 5] = [Channel::Vision, Channel::Planner, Channel::Operator, Channel::Telemetry, Channel::Truth];
+
+    /// The last element of the service name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Channel::Vision => "vision",
+            Channel::Planner => "planner",
+            Channel::Operator => "operator",
+            Channel::Telemetry => "telemetry",
+            Channel::Truth => "truth",
+        }
+    }
+
+    /// The quality of service of this channel.
+    ///
+    /// - Safe overflow is on everywhere: a full subscriber buffer loses its
+    ///   oldest sample, the publisher never waits. Together with
+    ///   [`iceoryx2::prelude::BackpressureStrategy::DiscardData`] on every
+    ///   publisher this means no tandem publisher can block (SPEC §10: with
+    ///   safe overflow off and `RetryUntilDelivered`, a slow reader blocks the
+    ///   publisher — for the kernel's telemetry that would stall the 1 kHz loop).
+    /// - Vision and operator have no history: a stale frame or a stale
+    ///   command must not reach a kernel that starts later. The planner keeps
+    ///   one sample of history so that a kernel (or host link) that starts or
+    ///   restarts after the planner receives the plan in force.
+    /// - Buffers: the kernel drains every subscriber once per 1 ms tick, so a
+    ///   few samples are plenty for 30 Hz vision and sporadic plans; telemetry
+    ///   subscribers (loggers, plots) may be slower and get a deeper buffer.
+    pub const fn qos(self) -> Qos {
+        match self {
+            Channel::Vision => Qos { buffer: 4, history: 0, max_publishers: 2, max_subscribers: 4, max_nodes: 8 },
+            Channel::Planner => Qos { buffer: 4, history: 1, max_publishers: 2, max_subscribers: 4, max_nodes: 8 },
+            Channel::Operator => Qos { buffer: 8, history: 0, max_publishers: 4, max_subscribers: 4, max_nodes: 8 },
+            Channel::Telemetry => Qos { buffer: 256, history: 0, max_publishers: 1, max_subscribers: 8, max_nodes: 12 },
+            Channel::Truth => Qos { buffer: 8, history: 0, max_publishers: 1, max_subscribers: 4, max_nodes: 8 },
+        }
+    }
+}
+
+/// Quality-of-service settings of one publish-subscribe service. Safe
+/// overflow is always on and is not a setting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Subscriber buffer size (samples).
+    pub buffer: usize,
+    /// History delivered to late subscribers (samples).
+    pub history: usize,
+    /// Maximum simultaneous publishers (a restarted node needs the slot of its
+    /// dead predecessor until that is cleaned up, hence ≥ 2 for the nodes).
+    pub max_publishers: usize,
+    /// Maximum simultaneous subscribers.
+    pub max_subscribers: usize,
+    /// Maximum nodes attached to the service.
+    pub max_nodes: usize,
+}
+
+/// Where a tandem process finds its peers: an instance name (so that several
+/// tandem systems, or parallel tests, share a machine without interfering)
+/// and the iceoryx2 configuration.
+#[derive(Debug, Clone)]
+pub struct IpcConfig {
+    instance: String,
+    iceoryx: Config,
+}
+
+impl IpcConfig {
+    /// The built-in configuration for `instance`: iceoryx2's defaults except
+    /// the resource prefix [`RESOURCE_PREFIX`]. If [`CONFIG_ENV`] is set, that
+    /// file is loaded instead.
+    pub fn new(instance: &str) -> Result<Self> {
+        match std::env::var_os(CONFIG_ENV) {
+            Some(path) => Self::from_file(instance, std::path::Path::new(&path)),
+            None => Self::with_iceoryx(instance, Self::builtin_iceoryx()?),
+        }
+    }
+
+    /// Load the iceoryx2 configuration from an explicit file.
+    pub fn from_file(instance: &str, path: &std::path::Path) -> Result<Self> {
+        let text = path.to_str().context("iceoryx2 config path is not UTF-8")?;
+        let fp = FilePath::new(text.as_bytes()).map_err(|e| anyhow::anyhow!("iceoryx2 config path {text:?}: {e:?}"))?;
+        let cfg = Config::from_file(&fp).map_err(|e| anyhow::anyhow!("iceoryx2 config file {text:?}: {e:?}"))?;
+        Self::with_iceoryx(instance, cfg)
+    }
+
+    /// Use a given iceoryx2 configuration.
+    pub fn with_iceoryx(instance: &str, iceoryx: Config) -> Result<Self> {
+        validate_instance(instance)?;
+        Ok(IpcConfig { instance: instance.to_owned(), iceoryx })
+    }
+
+    /// iceoryx2's defaults with tandem's resource prefix.
+    pub fn builtin_iceoryx() -> Result<Config> {
+        let mut cfg = Config::default();
+        cfg.global.prefix = FileName::new(RESOURCE_PREFIX.as_bytes()).map_err(|e| anyhow::anyhow!("prefix: {e:?}"))?;
+        Ok(cfg)
+    }
+
+    /// The instance name.
+    pub fn instance(&self) -> &str {
+        &self.instance
+    }
+
+    /// The iceoryx2 configuration.
+    pub fn iceoryx(&self) -> &Config {
+        &self.iceoryx
+    }
+
+    /// The service name string of a channel: `tandem/<instance>/<channel>`.
+    pub fn service_path(&self, channel: Channel) -> String {
+        format!("{SERVICE_ROOT}/{}/{}", self.instance, channel.name())
+    }
+
+    /// The iceoryx2 service name of a channel.
+    pub fn service_name(&self, channel: Channel) -> Result<ServiceName> {
+        let path = self.service_path(channel);
+        ServiceName::new(&path).map_err(|e| anyhow::anyhow!("service name {path:?}: {e:?}"))
+    }
+}
+
+/// The default instance: `$TANDEM_INSTANCE` or `default`.
+pub fn default_instance() -> String {
+    std::env::var(INSTANCE_ENV).unwrap_or_else(|_| "default".to_owned())
+}
+
+fn validate_instance(instance: &str) -> Result<()> {
+    if instance.is_empty() || instance.len() > 64 {
+        bail!("instance name must have 1 to 64 characters, got {:?}", instance);
+    }
+    if !instance.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+        bail!("instance name may only hold ASCII letters, digits, '-' and '_', got {instance:?}");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn service_names_live_under_one_prefix() {
+        let c = IpcConfig::with_iceoryx("t1", IpcConfig::builtin_iceoryx().unwrap()).unwrap();
+        for ch in Channel::ALL {
+            assert!(c.service_path(ch).starts_with("tandem/t1/"));
+        }
+        assert_eq!(c.service_path(Channel::Vision), "tandem/t1/vision");
+        assert_eq!(c.iceoryx().global.prefix.as_bytes(), b"tandem_");
+    }
+
+    #[test]
+    fn bad_instance_names_are_refused() {
+        let cfg = IpcConfig::builtin_iceoryx().unwrap();
+        assert!(IpcConfig::with_iceoryx("", cfg.clone()).is_err());
+        assert!(IpcConfig::with_iceoryx("a/b", cfg.clone()).is_err());
+        assert!(IpcConfig::with_iceoryx("ok-1_x", cfg).is_ok());
+    }
+}

@@ -1,0 +1,293 @@
+//! The Linux HAL's host link over iceoryx2 ([`IoxHostLink`]).
+//!
+//! Each [`HostLink::poll`] call makes at most one `receive()` per channel
+//! (operator first, then planner, then vision) and returns the first message
+//! found; the kernel calls it until `Ok(None)` once per tick. Nothing here
+//! waits: iceoryx2's publish-subscribe has no wake-up of its own (SPEC §10),
+//! and the subscriber is only ever polled.
+//!
+//! A message that fails validation ([`super::validate`]) is dropped, counted
+//! in [`LinkStats`], and reported as `Err(LinkError::Rejected)` (kind
+//! `Malformed`) so that the kernel can count host rejects too; the next
+//! `poll` continues with the next message.
+//!
+//! Telemetry is published with `DiscardData` on a safe-overflow service: when
+//! no sample memory is free the sample is dropped and counted, never waited for.
+
+use super::clock::monotonic_now;
+use super::config::{Channel, IpcConfig};
+use super::endpoint::{CleanupReport, Endpoint, Receiver, Received, Sender, Sent};
+use super::error::LinkError;
+use super::validate::{self, GapPolicy, Limits, Ordering, RejectReason};
+use tandem_hal::msg::{HostMessage, OperatorCommand, PlannerMessage, Telemetry, VisionSummary};
+use tandem_hal::{HostLink, Instant};
+
+/// Counters of one inbound channel.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChannelStats {
+    /// Messages delivered to the kernel.
+    pub accepted: u64,
+    /// Messages rejected, per [`RejectReason::index`].
+    pub rejected: [u64; RejectReason::COUNT],
+    /// Messages lost according to sequence gaps.
+    pub lost: u64,
+    /// Times a new publisher took over (a restarted process).
+    pub publisher_changes: u64,
+    /// `receive()` failures.
+    pub receive_errors: u64,
+    /// When the last message was accepted (host link clock).
+    pub last_accepted: Option<Instant>,
+}
+
+impl ChannelStats {
+    /// All rejections.
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.iter().sum()
+    }
+    /// Rejections for one reason.
+    pub fn rejected_for(&self, reason: RejectReason) -> u64 {
+        self.rejected.get(reason.index()).copied().unwrap_or(0)
+    }
+}
+
+/// Counters of the host link.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LinkStats {
+    /// Vision channel.
+    pub vision: ChannelStats,
+    /// Planner channel.
+    pub planner: ChannelStats,
+    /// Operator channel.
+    pub operator: ChannelStats,
+    /// Telemetry samples published.
+    pub telemetry_sent: u64,
+    /// Telemetry samples dropped (no free sample memory).
+    pub telemetry_dropped: u64,
+    /// Start-up clean-up of dead nodes.
+    pub cleanup: CleanupReport,
+}
+
+impl LinkStats {
+    /// All rejections on every channel.
+    pub fn rejected_total(&self) -> u64 {
+        self.vision.rejected_total() + self.planner.rejected_total() + self.operator.rejected_total()
+    }
+}
+
+/// Settings of the host link.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HostLinkConfig {
+    /// Validation ranges and gap policies.
+    pub limits: Limits,
+    /// Publish every n-th telemetry sample (1: every tick).
+    pub telemetry_decimation: u32,
+}
+
+impl Default for HostLinkConfig {
+    fn default() -> Self {
+        HostLinkConfig { limits: Limits::default(), telemetry_decimation: 1 }
+    }
+}
+
+const INBOUND: [Channel; 3] = [Channel::Operator, Channel::Planner, Channel::Vision];
+
+/// The kernel's host link over iceoryx2 shared memory.
+pub struct IoxHostLink {
+    endpoint: Endpoint,
+    vision: Receiver<VisionSummary>,
+    planner: Receiver<PlannerMessage>,
+    operator: Receiver<OperatorCommand>,
+    telemetry: Sender<Telemetry>,
+    order: [Ordering; 3],
+    config: HostLinkConfig,
+    stats: LinkStats,
+    publish_calls: u64,
+    start: usize,
+}
+
+impl core::fmt::Debug for IoxHostLink {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("IoxHostLink").field("endpoint", &self.endpoint).field("stats", &self.stats).finish()
+    }
+}
+
+impl IoxHostLink {
+    /// Open the kernel's side: create the node `tandem-kernel` (cleaning up
+    /// dead nodes first), open the vision, planner and operator subscribers
+    /// and the telemetry publisher.
+    pub fn open(ipc: &IpcConfig, config: HostLinkConfig) -> Result<Self, LinkError> {
+        let endpoint = Endpoint::open(ipc, "tandem-kernel")?;
+        let vision = endpoint.receiver::<VisionSummary>(Channel::Vision)?;
+        let planner = endpoint.receiver::<PlannerMessage>(Channel::Planner)?;
+        let operator = endpoint.receiver::<OperatorCommand>(Channel::Operator)?;
+        let telemetry = endpoint.sender::<Telemetry>(Channel::Telemetry)?;
+        let stats = LinkStats { cleanup: endpoint.cleanup(), ..LinkStats::default() };
+        Ok(IoxHostLink {
+            endpoint,
+            vision,
+            planner,
+            operator,
+            telemetry,
+            order: [Ordering::default(); 3],
+            config: HostLinkConfig { telemetry_decimation: config.telemetry_decimation.max(1), ..config },
+            stats,
+            publish_calls: 0,
+            start: 0,
+        })
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> LinkStats {
+        let mut s = self.stats;
+        for (i, c) in INBOUND.iter().enumerate() {
+            if let Some(o) = self.order.get(i) {
+                let cs = Self::channel_stats_mut(&mut s, *c);
+                cs.lost = o.lost;
+                cs.publisher_changes = o.publisher_changes;
+            }
+        }
+        s
+    }
+
+    /// Publishers currently attached to a channel (dead ones count until
+    /// they are cleaned up).
+    pub fn publishers(&self, channel: Channel) -> usize {
+        match channel {
+            Channel::Vision => self.vision.service().publishers(),
+            Channel::Planner => self.planner.service().publishers(),
+            Channel::Operator => self.operator.service().publishers(),
+            _ => 0,
+        }
+    }
+
+    /// The node of this link.
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
+    }
+
+    fn channel_stats_mut(s: &mut LinkStats, channel: Channel) -> &mut ChannelStats {
+        match channel {
+            Channel::Vision => &mut s.vision,
+            Channel::Planner => &mut s.planner,
+            _ => &mut s.operator,
+        }
+    }
+
+    fn gaps(&self, channel: Channel) -> GapPolicy {
+        match channel {
+            Channel::Vision => self.config.limits.vision_gaps,
+            _ => self.config.limits.command_gaps,
+        }
+    }
+
+    /// One `receive()` on `channel`, validated.
+    fn poll_channel(&mut self, slot: usize, channel: Channel) -> Result<Option<HostMessage>, LinkError> {
+        let limits = self.config.limits;
+        let gaps = self.gaps(channel);
+        let received = match channel {
+            Channel::Vision => self.vision.receive().map(|r| r.map(Incoming::Vision)),
+            Channel::Planner => self.planner.receive().map(|r| r.map(Incoming::Plan)),
+            _ => self.operator.receive().map(|r| r.map(Incoming::Operator)),
+        };
+        let incoming = match received {
+            Ok(Some(m)) => m,
+            Ok(None) => return Ok(None),
+            Err(e) => {
+                Self::channel_stats_mut(&mut self.stats, channel).receive_errors += 1;
+                return Err(e);
+            }
+        };
+        let now = monotonic_now();
+        let Some(order) = self.order.get_mut(slot) else { return Ok(None) };
+        let verdict = incoming.validate(order, now, &limits, gaps);
+        let stats = Self::channel_stats_mut(&mut self.stats, channel);
+        match verdict {
+            Ok(msg) => {
+                stats.accepted += 1;
+                stats.last_accepted = Some(now);
+                Ok(Some(msg))
+            }
+            Err(reason) => {
+                if let Some(n) = stats.rejected.get_mut(reason.index()) {
+                    *n += 1;
+                }
+                log::debug!("{} message rejected: {reason}", channel.name());
+                Err(LinkError::Rejected { channel, reason })
+            }
+        }
+    }
+}
+
+enum Incoming {
+    Vision(Received<VisionSummary>),
+    Plan(Received<PlannerMessage>),
+    Operator(Received<OperatorCommand>),
+}
+
+impl Incoming {
+    fn validate(self, order: &mut Ordering, now: Instant, limits: &Limits, gaps: GapPolicy) -> Result<HostMessage, RejectReason> {
+        match self {
+            Incoming::Vision(r) => {
+                validate::check_header::<VisionSummary>(&r.header)?;
+                order.check_sequence(r.publisher, r.payload.sequence, gaps)?;
+                order.check_stamp(r.payload.stamp, now, limits)?;
+                validate::check_vision(&r.payload, limits)?;
+                order.accept_stamp(r.payload.stamp);
+                Ok(HostMessage::Vision(r.payload))
+            }
+            Incoming::Plan(r) => {
+                validate::check_header::<PlannerMessage>(&r.header)?;
+                order.check_sequence(r.publisher, r.payload.sequence, gaps)?;
+                // A plan's stamp only has to increase: the planner's history
+                // sample may legitimately be old when the kernel (re)starts.
+                order.check_stamp(r.payload.stamp, now, &Limits { max_age: tandem_hal::Duration(u64::MAX), ..*limits })?;
+                validate::check_plan(&r.payload, limits)?;
+                order.accept_stamp(r.payload.stamp);
+                Ok(HostMessage::Plan(r.payload))
+            }
+            Incoming::Operator(r) => {
+                validate::check_header::<OperatorCommand>(&r.header)?;
+                order.check_sequence(r.publisher, r.payload.sequence, gaps)?;
+                validate::check_operator(&r.payload)?;
+                Ok(HostMessage::Operator(r.payload))
+            }
+        }
+    }
+}
+
+impl HostLink for IoxHostLink {
+    type Error = LinkError;
+
+    fn poll(&mut self) -> Result<Option<HostMessage>, LinkError> {
+        let first = self.start;
+        self.start = 0;
+        for k in 0..INBOUND.len() {
+            let slot = (first + k) % INBOUND.len();
+            let Some(channel) = INBOUND.get(slot).copied() else { continue };
+            match self.poll_channel(slot, channel) {
+                Ok(None) => continue,
+                Ok(Some(m)) => return Ok(Some(m)),
+                Err(e @ LinkError::Receive { .. }) => {
+                    // Start after the failing channel next time, so a broken
+                    // channel cannot starve the others.
+                    self.start = (slot + 1) % INBOUND.len();
+                    return Err(e);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(None)
+    }
+
+    fn publish(&mut self, telemetry: &Telemetry) -> Result<(), LinkError> {
+        self.publish_calls += 1;
+        if (self.publish_calls - 1) % u64::from(self.config.telemetry_decimation) != 0 {
+            return Ok(());
+        }
+        match self.telemetry.send(telemetry)? {
+            Sent::Delivered(_) => self.stats.telemetry_sent += 1,
+            Sent::Dropped => self.stats.telemetry_dropped += 1,
+        }
+        Ok(())
+    }
+}
