@@ -10,9 +10,14 @@
 //! - [`link`]: the host link over iceoryx2 (vision, planner, operator in;
 //!   telemetry out) and the nodes that use it (`tandem vision`, `planner`);
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
+//! - [`run`]: `tandem run`;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
+pub mod benchhal;
+pub mod inproc;
 pub mod link;
 pub mod nodes;
 pub mod replay;
+pub mod run;
+pub mod sim;

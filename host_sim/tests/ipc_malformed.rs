@@ -19,7 +19,11 @@ fn scripted_faults_are_rejected_with_their_reasons() {
         status = inject.child.try_wait().ok().flatten();
         status.is_some()
     });
-    assert!(status.is_some_and(|s| s.success()), "inject: {:?}", inject.stderr_lines());
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "inject: {:?}",
+        inject.stderr_lines()
+    );
     kernel.pump_for(Duration::from_millis(50));
 
     // The script (host_sim::nodes::tools::vision_fault_script), listed
@@ -43,15 +47,24 @@ fn scripted_faults_are_rejected_with_their_reasons() {
     assert_eq!(s.lost, 2, "sequence 7 and 8 never came");
     let seqs: Vec<u32> = kernel.vision.iter().map(|(_, v)| v.sequence).collect();
     assert_eq!(seqs, vec![0, 1, 6, 10, 13]);
-    assert!(kernel.vision.iter().all(|(_, v)| v.mean_flow[0].is_finite()));
+    assert!(kernel
+        .vision
+        .iter()
+        .all(|(_, v)| v.mean_flow[0].is_finite()));
     // Each rejection was also reported to the caller of poll().
     assert_eq!(kernel.rejected.len(), 9);
-    assert!(kernel.rejected.iter().all(|e| matches!(e, LinkError::Rejected { .. })));
+    assert!(kernel
+        .rejected
+        .iter()
+        .all(|e| matches!(e, LinkError::Rejected { .. })));
     assert!(kernel.errors.is_empty(), "{:?}", kernel.errors);
 }
 
 fn foreign_node(ipc: &IpcConfig) -> Node<ipc::Service> {
-    NodeBuilder::new().config(ipc.iceoryx()).create::<ipc::Service>().unwrap()
+    NodeBuilder::new()
+        .config(ipc.iceoryx())
+        .create::<ipc::Service>()
+        .unwrap()
 }
 
 #[test]
@@ -77,7 +90,10 @@ fn a_service_with_safe_overflow_off_is_a_clear_qos_error() {
     let err = IoxHostLink::open(&ipc, HostLinkConfig::default()).unwrap_err();
     assert!(matches!(err, LinkError::QosMismatch { .. }), "{err:?}");
     let text = err.to_string();
-    assert!(text.contains(&format!("tandem/{inst}/vision")) && text.contains("safe overflow off"), "{text}");
+    assert!(
+        text.contains(&format!("tandem/{inst}/vision")) && text.contains("safe overflow off"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -86,7 +102,11 @@ fn a_service_with_another_payload_type_is_a_clear_error() {
     let inst = instance("type");
     let ipc = IpcConfig::new(&inst).unwrap();
     let node = foreign_node(&ipc);
-    let _svc = node.service_builder(&ipc.service_name(Channel::Planner).unwrap()).publish_subscribe::<u64>().create().unwrap();
+    let _svc = node
+        .service_builder(&ipc.service_name(Channel::Planner).unwrap())
+        .publish_subscribe::<u64>()
+        .create()
+        .unwrap();
     let err = IoxHostLink::open(&ipc, HostLinkConfig::default()).unwrap_err();
     assert!(matches!(err, LinkError::QosMismatch { .. }), "{err:?}");
     assert!(err.to_string().contains("another payload"), "{err}");

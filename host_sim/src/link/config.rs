@@ -45,7 +45,13 @@ pub enum Channel {
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Channel; 5] = [Channel::Vision, Channel::Planner, Channel::Operator, Channel::Telemetry, Channel::Truth];
+    pub const ALL: [Channel; 5] = [
+        Channel::Vision,
+        Channel::Planner,
+        Channel::Operator,
+        Channel::Telemetry,
+        Channel::Truth,
+    ];
 
     /// The last element of the service name.
     pub const fn name(self) -> &'static str {
@@ -75,11 +81,41 @@ impl Channel {
     ///   subscribers (loggers, plots) may be slower and get a deeper buffer.
     pub const fn qos(self) -> Qos {
         match self {
-            Channel::Vision => Qos { buffer: 4, history: 0, max_publishers: 2, max_subscribers: 4, max_nodes: 8 },
-            Channel::Planner => Qos { buffer: 4, history: 1, max_publishers: 2, max_subscribers: 4, max_nodes: 8 },
-            Channel::Operator => Qos { buffer: 8, history: 0, max_publishers: 4, max_subscribers: 4, max_nodes: 8 },
-            Channel::Telemetry => Qos { buffer: 256, history: 0, max_publishers: 1, max_subscribers: 8, max_nodes: 12 },
-            Channel::Truth => Qos { buffer: 8, history: 0, max_publishers: 1, max_subscribers: 4, max_nodes: 8 },
+            Channel::Vision => Qos {
+                buffer: 4,
+                history: 0,
+                max_publishers: 2,
+                max_subscribers: 4,
+                max_nodes: 8,
+            },
+            Channel::Planner => Qos {
+                buffer: 4,
+                history: 1,
+                max_publishers: 2,
+                max_subscribers: 4,
+                max_nodes: 8,
+            },
+            Channel::Operator => Qos {
+                buffer: 8,
+                history: 0,
+                max_publishers: 4,
+                max_subscribers: 4,
+                max_nodes: 8,
+            },
+            Channel::Telemetry => Qos {
+                buffer: 256,
+                history: 0,
+                max_publishers: 1,
+                max_subscribers: 8,
+                max_nodes: 12,
+            },
+            Channel::Truth => Qos {
+                buffer: 8,
+                history: 0,
+                max_publishers: 1,
+                max_subscribers: 4,
+                max_nodes: 8,
+            },
         }
     }
 }
@@ -124,21 +160,27 @@ impl IpcConfig {
     /// Load the iceoryx2 configuration from an explicit file.
     pub fn from_file(instance: &str, path: &std::path::Path) -> Result<Self> {
         let text = path.to_str().context("iceoryx2 config path is not UTF-8")?;
-        let fp = FilePath::new(text.as_bytes()).map_err(|e| anyhow::anyhow!("iceoryx2 config path {text:?}: {e:?}"))?;
-        let cfg = Config::from_file(&fp).map_err(|e| anyhow::anyhow!("iceoryx2 config file {text:?}: {e:?}"))?;
+        let fp = FilePath::new(text.as_bytes())
+            .map_err(|e| anyhow::anyhow!("iceoryx2 config path {text:?}: {e:?}"))?;
+        let cfg = Config::from_file(&fp)
+            .map_err(|e| anyhow::anyhow!("iceoryx2 config file {text:?}: {e:?}"))?;
         Self::with_iceoryx(instance, cfg)
     }
 
     /// Use a given iceoryx2 configuration.
     pub fn with_iceoryx(instance: &str, iceoryx: Config) -> Result<Self> {
         validate_instance(instance)?;
-        Ok(IpcConfig { instance: instance.to_owned(), iceoryx })
+        Ok(IpcConfig {
+            instance: instance.to_owned(),
+            iceoryx,
+        })
     }
 
     /// iceoryx2's defaults with tandem's resource prefix.
     pub fn builtin_iceoryx() -> Result<Config> {
         let mut cfg = Config::default();
-        cfg.global.prefix = FileName::new(RESOURCE_PREFIX.as_bytes()).map_err(|e| anyhow::anyhow!("prefix: {e:?}"))?;
+        cfg.global.prefix = FileName::new(RESOURCE_PREFIX.as_bytes())
+            .map_err(|e| anyhow::anyhow!("prefix: {e:?}"))?;
         Ok(cfg)
     }
 
@@ -171,9 +213,15 @@ pub fn default_instance() -> String {
 
 fn validate_instance(instance: &str) -> Result<()> {
     if instance.is_empty() || instance.len() > 64 {
-        bail!("instance name must have 1 to 64 characters, got {:?}", instance);
+        bail!(
+            "instance name must have 1 to 64 characters, got {:?}",
+            instance
+        );
     }
-    if !instance.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+    if !instance
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
         bail!("instance name may only hold ASCII letters, digits, '-' and '_', got {instance:?}");
     }
     Ok(())

@@ -10,7 +10,9 @@ use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::port_factory::PortFactory as _;
 
@@ -36,7 +38,10 @@ pub struct Endpoint {
 
 impl core::fmt::Debug for Endpoint {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("Endpoint").field("instance", &self.config.instance()).field("cleanup", &self.cleanup).finish()
+        f.debug_struct("Endpoint")
+            .field("instance", &self.config.instance())
+            .field("cleanup", &self.cleanup)
+            .finish()
     }
 }
 
@@ -52,7 +57,10 @@ pub fn count_dead_nodes(config: &IpcConfig) -> u64 {
     let suffix = format!("@{}", config.instance());
     let listed = Node::<ipc::Service>::list(config.iceoryx(), |state| {
         if let NodeState::Dead(view) = state {
-            let ours = view.details().as_ref().is_some_and(|d| d.name().as_str().ends_with(&suffix));
+            let ours = view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str().ends_with(&suffix));
             if ours {
                 dead += 1;
             }
@@ -72,22 +80,34 @@ impl Endpoint {
         forward_iceoryx_logs();
         let dead_found = count_dead_nodes(config);
         let full_name = node_name(config, name);
-        let node_name = NodeName::new(&full_name).map_err(|e| LinkError::Node { detail: format!("node name {name:?}: {e:?}") })?;
+        let node_name = NodeName::new(&full_name).map_err(|e| LinkError::Node {
+            detail: format!("node name {name:?}: {e:?}"),
+        })?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(config.iceoryx())
             .create::<ipc::Service>()
-            .map_err(|e| LinkError::Node { detail: format!("creating node {name:?}: {e:?}") })?;
+            .map_err(|e| LinkError::Node {
+                detail: format!("creating node {name:?}: {e:?}"),
+            })?;
         // iceoryx2 cleans dead nodes when a node is created
         // (`cleanup_dead_nodes_on_creation`); this call makes it explicit,
         // and the second count shows what is left.
         let state = node.try_cleanup_dead_nodes();
         let dead_left = count_dead_nodes(config);
-        let cleanup = CleanupReport { dead_found, cleaned: dead_found.saturating_sub(dead_left), failed: state.failed_cleanups.max(dead_left) };
+        let cleanup = CleanupReport {
+            dead_found,
+            cleaned: dead_found.saturating_sub(dead_left),
+            failed: state.failed_cleanups.max(dead_left),
+        };
         if dead_found > 0 || cleanup.failed > 0 {
             log::info!("{full_name}: found {dead_found} dead iceoryx2 node(s) at start; {} cleaned, {} left", cleanup.cleaned, cleanup.failed);
         }
-        Ok(Endpoint { node, config: config.clone(), cleanup })
+        Ok(Endpoint {
+            node,
+            config: config.clone(),
+            cleanup,
+        })
     }
 
     /// The configuration.
@@ -108,7 +128,13 @@ impl Endpoint {
     /// Open (or create) the service of `channel` with tandem's QoS. A service
     /// that exists with other settings is a [`LinkError::QosMismatch`].
     pub fn service<T: WireMessage>(&self, channel: Channel) -> Result<Service<T>, LinkError> {
-        let name = self.config.service_name(channel).map_err(|e| LinkError::Service { service: self.config.service_path(channel), detail: format!("{e:#}") })?;
+        let name = self
+            .config
+            .service_name(channel)
+            .map_err(|e| LinkError::Service {
+                service: self.config.service_path(channel),
+                detail: format!("{e:#}"),
+            })?;
         let q = channel.qos();
         let factory = self
             .node
@@ -123,7 +149,11 @@ impl Endpoint {
             .max_nodes(q.max_nodes)
             .open_or_create()
             .map_err(|e| map_open_error(self.config.service_path(channel), e))?;
-        Ok(Service { factory, channel, path: self.config.service_path(channel) })
+        Ok(Service {
+            factory,
+            channel,
+            path: self.config.service_path(channel),
+        })
     }
 
     /// A publisher on `channel` (never blocks).
@@ -156,7 +186,10 @@ fn forward_iceoryx_logs() {
 
 fn map_open_error(service: String, e: PublishSubscribeOpenOrCreateError) -> LinkError {
     use PublishSubscribeOpenError as O;
-    let mismatch = |detail: &str| LinkError::QosMismatch { service: service.clone(), detail: detail.to_owned() };
+    let mismatch = |detail: &str| LinkError::QosMismatch {
+        service: service.clone(),
+        detail: detail.to_owned(),
+    };
     match e {
         PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(o) => match o {
             O::IncompatibleOverflowBehavior => mismatch(
@@ -203,8 +236,16 @@ impl<T: WireMessage> Service<T> {
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .max_loaned_samples(2)
             .create()
-            .map_err(|e| LinkError::Port { service: self.path.clone(), detail: format!("creating publisher: {e:?}") })?;
-        Ok(Sender { publisher, service: self, sent: 0, dropped: 0 })
+            .map_err(|e| LinkError::Port {
+                service: self.path.clone(),
+                detail: format!("creating publisher: {e:?}"),
+            })?;
+        Ok(Sender {
+            publisher,
+            service: self,
+            sent: 0,
+            dropped: 0,
+        })
     }
 
     /// A subscriber with the channel's buffer size.
@@ -214,8 +255,14 @@ impl<T: WireMessage> Service<T> {
             .subscriber_builder()
             .buffer_size(self.channel.qos().buffer)
             .create()
-            .map_err(|e| LinkError::Port { service: self.path.clone(), detail: format!("creating subscriber: {e:?}") })?;
-        Ok(Receiver { subscriber, service: self })
+            .map_err(|e| LinkError::Port {
+                service: self.path.clone(),
+                detail: format!("creating subscriber: {e:?}"),
+            })?;
+        Ok(Receiver {
+            subscriber,
+            service: self,
+        })
     }
 }
 
@@ -258,11 +305,15 @@ impl<T: WireMessage> Sender<T> {
                 self.sent += 1;
                 Ok(Sent::Delivered(n))
             }
-            Err(iceoryx2::port::SendError::UnableToDeliver) | Err(iceoryx2::port::SendError::LoanError(_)) => {
+            Err(iceoryx2::port::SendError::UnableToDeliver)
+            | Err(iceoryx2::port::SendError::LoanError(_)) => {
                 self.dropped += 1;
                 Ok(Sent::Dropped)
             }
-            Err(e) => Err(LinkError::Send { service: self.service.path.clone(), detail: format!("{e:?}") }),
+            Err(e) => Err(LinkError::Send {
+                service: self.service.path.clone(),
+                detail: format!("{e:?}"),
+            }),
         }
     }
 
@@ -272,7 +323,12 @@ impl<T: WireMessage> Sender<T> {
     /// calls this while idle, or a late subscriber never gets the history.
     pub fn update_connections(&self) -> Result<(), LinkError> {
         use iceoryx2::port::update_connections::UpdateConnections;
-        self.publisher.update_connections().map_err(|e| LinkError::Send { service: self.service.path.clone(), detail: format!("update connections: {e:?}") })
+        self.publisher
+            .update_connections()
+            .map_err(|e| LinkError::Send {
+                service: self.service.path.clone(),
+                detail: format!("update connections: {e:?}"),
+            })
     }
 
     /// Messages sent so far.
@@ -316,7 +372,10 @@ impl<T: WireMessage> Receiver<T> {
                 publisher: sample.header().publisher_id().value(),
             })),
             Ok(None) => Ok(None),
-            Err(e) => Err(LinkError::Receive { channel: self.service.channel, detail: format!("{e:?}") }),
+            Err(e) => Err(LinkError::Receive {
+                channel: self.service.channel,
+                detail: format!("{e:?}"),
+            }),
         }
     }
 

@@ -62,11 +62,17 @@ impl core::fmt::Display for LinkError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             LinkError::Node { detail } => write!(f, "iceoryx2 node: {detail}"),
-            LinkError::QosMismatch { service, detail } => write!(f, "QoS mismatch on service {service}: {detail}"),
+            LinkError::QosMismatch { service, detail } => {
+                write!(f, "QoS mismatch on service {service}: {detail}")
+            }
             LinkError::Service { service, detail } => write!(f, "service {service}: {detail}"),
             LinkError::Port { service, detail } => write!(f, "port on {service}: {detail}"),
-            LinkError::Rejected { channel, reason } => write!(f, "{} message rejected: {}", channel.name(), reason.name()),
-            LinkError::Receive { channel, detail } => write!(f, "receiving on {}: {detail}", channel.name()),
+            LinkError::Rejected { channel, reason } => {
+                write!(f, "{} message rejected: {}", channel.name(), reason.name())
+            }
+            LinkError::Receive { channel, detail } => {
+                write!(f, "receiving on {}: {detail}", channel.name())
+            }
             LinkError::Send { service, detail } => write!(f, "sending on {service}: {detail}"),
         }
     }

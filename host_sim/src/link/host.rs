@@ -16,7 +16,7 @@
 
 use super::clock::monotonic_now;
 use super::config::{Channel, IpcConfig};
-use super::endpoint::{CleanupReport, Endpoint, Receiver, Received, Sender, Sent};
+use super::endpoint::{CleanupReport, Endpoint, Received, Receiver, Sender, Sent};
 use super::error::LinkError;
 use super::validate::{self, GapPolicy, Limits, Ordering, RejectReason};
 use tandem_hal::msg::{HostMessage, OperatorCommand, PlannerMessage, Telemetry, VisionSummary};
@@ -70,7 +70,9 @@ pub struct LinkStats {
 impl LinkStats {
     /// All rejections on every channel.
     pub fn rejected_total(&self) -> u64 {
-        self.vision.rejected_total() + self.planner.rejected_total() + self.operator.rejected_total()
+        self.vision.rejected_total()
+            + self.planner.rejected_total()
+            + self.operator.rejected_total()
     }
 }
 
@@ -85,7 +87,10 @@ pub struct HostLinkConfig {
 
 impl Default for HostLinkConfig {
     fn default() -> Self {
-        HostLinkConfig { limits: Limits::default(), telemetry_decimation: 1 }
+        HostLinkConfig {
+            limits: Limits::default(),
+            telemetry_decimation: 1,
+        }
     }
 }
 
@@ -107,7 +112,10 @@ pub struct IoxHostLink {
 
 impl core::fmt::Debug for IoxHostLink {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("IoxHostLink").field("endpoint", &self.endpoint).field("stats", &self.stats).finish()
+        f.debug_struct("IoxHostLink")
+            .field("endpoint", &self.endpoint)
+            .field("stats", &self.stats)
+            .finish()
     }
 }
 
@@ -121,7 +129,10 @@ impl IoxHostLink {
         let planner = endpoint.receiver::<PlannerMessage>(Channel::Planner)?;
         let operator = endpoint.receiver::<OperatorCommand>(Channel::Operator)?;
         let telemetry = endpoint.sender::<Telemetry>(Channel::Telemetry)?;
-        let stats = LinkStats { cleanup: endpoint.cleanup(), ..LinkStats::default() };
+        let stats = LinkStats {
+            cleanup: endpoint.cleanup(),
+            ..LinkStats::default()
+        };
         Ok(IoxHostLink {
             endpoint,
             vision,
@@ -129,7 +140,10 @@ impl IoxHostLink {
             operator,
             telemetry,
             order: [Ordering::default(); 3],
-            config: HostLinkConfig { telemetry_decimation: config.telemetry_decimation.max(1), ..config },
+            config: HostLinkConfig {
+                telemetry_decimation: config.telemetry_decimation.max(1),
+                ..config
+            },
             stats,
             publish_calls: 0,
             start: 0,
@@ -181,7 +195,11 @@ impl IoxHostLink {
     }
 
     /// One `receive()` on `channel`, validated.
-    fn poll_channel(&mut self, slot: usize, channel: Channel) -> Result<Option<HostMessage>, LinkError> {
+    fn poll_channel(
+        &mut self,
+        slot: usize,
+        channel: Channel,
+    ) -> Result<Option<HostMessage>, LinkError> {
         let limits = self.config.limits;
         let gaps = self.gaps(channel);
         let received = match channel {
@@ -198,7 +216,9 @@ impl IoxHostLink {
             }
         };
         let now = monotonic_now();
-        let Some(order) = self.order.get_mut(slot) else { return Ok(None) };
+        let Some(order) = self.order.get_mut(slot) else {
+            return Ok(None);
+        };
         let verdict = incoming.validate(order, now, &limits, gaps);
         let stats = Self::channel_stats_mut(&mut self.stats, channel);
         match verdict {
@@ -225,7 +245,13 @@ enum Incoming {
 }
 
 impl Incoming {
-    fn validate(self, order: &mut Ordering, now: Instant, limits: &Limits, gaps: GapPolicy) -> Result<HostMessage, RejectReason> {
+    fn validate(
+        self,
+        order: &mut Ordering,
+        now: Instant,
+        limits: &Limits,
+        gaps: GapPolicy,
+    ) -> Result<HostMessage, RejectReason> {
         match self {
             Incoming::Vision(r) => {
                 validate::check_header::<VisionSummary>(&r.header)?;
@@ -240,7 +266,14 @@ impl Incoming {
                 order.check_sequence(r.publisher, r.payload.sequence, gaps)?;
                 // A plan's stamp only has to increase: the planner's history
                 // sample may legitimately be old when the kernel (re)starts.
-                order.check_stamp(r.payload.stamp, now, &Limits { max_age: tandem_hal::Duration(u64::MAX), ..*limits })?;
+                order.check_stamp(
+                    r.payload.stamp,
+                    now,
+                    &Limits {
+                        max_age: tandem_hal::Duration(u64::MAX),
+                        ..*limits
+                    },
+                )?;
                 validate::check_plan(&r.payload, limits)?;
                 order.accept_stamp(r.payload.stamp);
                 Ok(HostMessage::Plan(r.payload))
@@ -263,7 +296,9 @@ impl HostLink for IoxHostLink {
         self.start = 0;
         for k in 0..INBOUND.len() {
             let slot = (first + k) % INBOUND.len();
-            let Some(channel) = INBOUND.get(slot).copied() else { continue };
+            let Some(channel) = INBOUND.get(slot).copied() else {
+                continue;
+            };
             match self.poll_channel(slot, channel) {
                 Ok(None) => continue,
                 Ok(Some(m)) => return Ok(Some(m)),

@@ -17,7 +17,10 @@
 
 use super::wire::{WireHeader, WireMessage};
 use core::f64::consts::PI;
-use tandem_hal::msg::{constraint_kind, Mode, OperatorCode, OperatorCommand, PlannerMessage, VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS};
+use tandem_hal::msg::{
+    constraint_kind, Mode, OperatorCode, OperatorCommand, PlannerMessage, VisionSummary,
+    MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
+};
 use tandem_hal::{Duration, Instant};
 
 /// Why a message was rejected.
@@ -160,7 +163,12 @@ pub struct Ordering {
 impl Ordering {
     /// Check the sequence number of a message from `publisher`; updates the
     /// sequence state (not the stamp: see [`Ordering::check_stamp`]).
-    pub fn check_sequence(&mut self, publisher: u128, sequence: u32, gaps: GapPolicy) -> Result<(), RejectReason> {
+    pub fn check_sequence(
+        &mut self,
+        publisher: u128,
+        sequence: u32,
+        gaps: GapPolicy,
+    ) -> Result<(), RejectReason> {
         if self.publisher != Some(publisher) {
             if self.publisher.is_some() {
                 self.publisher_changes += 1;
@@ -187,7 +195,12 @@ impl Ordering {
     }
 
     /// Check a stamp against the previous accepted one and the clock.
-    pub fn check_stamp(&self, stamp: Instant, now: Instant, limits: &Limits) -> Result<(), RejectReason> {
+    pub fn check_stamp(
+        &self,
+        stamp: Instant,
+        now: Instant,
+        limits: &Limits,
+    ) -> Result<(), RejectReason> {
         if let Some(last) = self.last_stamp {
             if stamp <= last {
                 return Err(RejectReason::StampNotIncreasing);
@@ -241,7 +254,12 @@ pub fn check_vision(v: &VisionSummary, limits: &Limits) -> Result<(), RejectReas
     if v.moving > 1 {
         return Err(RejectReason::BadCode);
     }
-    finite(&[v.mean_flow[0], v.mean_flow[1], v.mean_direction, v.coherence])?;
+    finite(&[
+        v.mean_flow[0],
+        v.mean_flow[1],
+        v.mean_direction,
+        v.coherence,
+    ])?;
     if v.tracked > limits.max_points || v.inliers > v.tracked {
         return Err(RejectReason::OutOfRange);
     }
@@ -316,7 +334,9 @@ pub fn check_operator(c: &OperatorCommand) -> Result<(), RejectReason> {
     }
     match OperatorCode::from_code(c.code) {
         None => Err(RejectReason::BadCode),
-        Some(OperatorCode::SetMode) if Mode::from_code(c.mode).is_none() => Err(RejectReason::BadCode),
+        Some(OperatorCode::SetMode) if Mode::from_code(c.mode).is_none() => {
+            Err(RejectReason::BadCode)
+        }
         Some(_) => Ok(()),
     }
 }
@@ -372,9 +392,18 @@ mod tests {
         let mut o = Ordering::default();
         assert_eq!(o.check_sequence(7, 10, GapPolicy::Reject), Ok(()));
         assert_eq!(o.check_sequence(7, 11, GapPolicy::Reject), Ok(()));
-        assert_eq!(o.check_sequence(7, 11, GapPolicy::Reject), Err(RejectReason::Duplicate));
-        assert_eq!(o.check_sequence(7, 9, GapPolicy::Reject), Err(RejectReason::SequenceBackwards));
-        assert_eq!(o.check_sequence(7, 14, GapPolicy::Reject), Err(RejectReason::SequenceGap));
+        assert_eq!(
+            o.check_sequence(7, 11, GapPolicy::Reject),
+            Err(RejectReason::Duplicate)
+        );
+        assert_eq!(
+            o.check_sequence(7, 9, GapPolicy::Reject),
+            Err(RejectReason::SequenceBackwards)
+        );
+        assert_eq!(
+            o.check_sequence(7, 14, GapPolicy::Reject),
+            Err(RejectReason::SequenceGap)
+        );
         assert_eq!(o.lost, 2);
         // resynchronised after the gap
         assert_eq!(o.check_sequence(7, 15, GapPolicy::Reject), Ok(()));
@@ -396,17 +425,37 @@ mod tests {
         let now = Instant(10_000_000_000);
         assert_eq!(o.check_stamp(Instant(9_990_000_000), now, &l), Ok(()));
         o.accept_stamp(Instant(9_990_000_000));
-        assert_eq!(o.check_stamp(Instant(9_990_000_000), now, &l), Err(RejectReason::StampNotIncreasing));
-        assert_eq!(o.check_stamp(Instant(9_000_000_000), now, &l), Err(RejectReason::StampNotIncreasing));
-        assert_eq!(o.check_stamp(Instant(10_100_000_000), now, &l), Err(RejectReason::StampInFuture));
+        assert_eq!(
+            o.check_stamp(Instant(9_990_000_000), now, &l),
+            Err(RejectReason::StampNotIncreasing)
+        );
+        assert_eq!(
+            o.check_stamp(Instant(9_000_000_000), now, &l),
+            Err(RejectReason::StampNotIncreasing)
+        );
+        assert_eq!(
+            o.check_stamp(Instant(10_100_000_000), now, &l),
+            Err(RejectReason::StampInFuture)
+        );
         let fresh = Ordering::default();
-        assert_eq!(fresh.check_stamp(Instant(8_000_000_000), now, &l), Err(RejectReason::StampTooOld));
+        assert_eq!(
+            fresh.check_stamp(Instant(8_000_000_000), now, &l),
+            Err(RejectReason::StampTooOld)
+        );
     }
 
     fn plan(times: &[f64]) -> PlannerMessage {
-        let mut p = PlannerMessage { mode: 255, n_constraints: times.len() as u8, ..Default::default() };
+        let mut p = PlannerMessage {
+            mode: 255,
+            n_constraints: times.len() as u8,
+            ..Default::default()
+        };
         for (c, t) in p.constraints.iter_mut().zip(times) {
-            *c = PlanConstraint { time: *t, kind: [constraint_kind::FULL; 4], ..Default::default() };
+            *c = PlanConstraint {
+                time: *t,
+                kind: [constraint_kind::FULL; 4],
+                ..Default::default()
+            };
         }
         p
     }
@@ -415,9 +464,15 @@ mod tests {
     fn plans_need_positive_increasing_times_and_valid_codes() {
         let l = Limits::default();
         assert_eq!(check_plan(&plan(&[0.5, 1.0, 2.0]), &l), Ok(()));
-        assert_eq!(check_plan(&plan(&[0.5, 0.5]), &l), Err(RejectReason::OutOfRange));
+        assert_eq!(
+            check_plan(&plan(&[0.5, 0.5]), &l),
+            Err(RejectReason::OutOfRange)
+        );
         assert_eq!(check_plan(&plan(&[0.0]), &l), Err(RejectReason::OutOfRange));
-        assert_eq!(check_plan(&plan(&[f64::NAN]), &l), Err(RejectReason::NonFinite));
+        assert_eq!(
+            check_plan(&plan(&[f64::NAN]), &l),
+            Err(RejectReason::NonFinite)
+        );
         let mut p = plan(&[1.0]);
         p.constraints[0].position[2] = f64::NEG_INFINITY;
         assert_eq!(check_plan(&p, &l), Err(RejectReason::NonFinite));
@@ -438,8 +493,32 @@ mod tests {
 
     #[test]
     fn operator_codes_are_checked() {
-        assert_eq!(check_operator(&OperatorCommand { sequence: 1, code: 0, mode: 0, reserved: [0; 2] }), Ok(()));
-        assert_eq!(check_operator(&OperatorCommand { sequence: 1, code: 9, mode: 0, reserved: [0; 2] }), Err(RejectReason::BadCode));
-        assert_eq!(check_operator(&OperatorCommand { sequence: 1, code: 4, mode: 7, reserved: [0; 2] }), Err(RejectReason::BadCode));
+        assert_eq!(
+            check_operator(&OperatorCommand {
+                sequence: 1,
+                code: 0,
+                mode: 0,
+                reserved: [0; 2]
+            }),
+            Ok(())
+        );
+        assert_eq!(
+            check_operator(&OperatorCommand {
+                sequence: 1,
+                code: 9,
+                mode: 0,
+                reserved: [0; 2]
+            }),
+            Err(RejectReason::BadCode)
+        );
+        assert_eq!(
+            check_operator(&OperatorCommand {
+                sequence: 1,
+                code: 4,
+                mode: 7,
+                reserved: [0; 2]
+            }),
+            Err(RejectReason::BadCode)
+        );
     }
 }

@@ -9,7 +9,7 @@
 //! fill the header).
 
 use iceoryx2::prelude::ZeroCopySend;
-use tandem_hal::msg::{OperatorCommand, PlantTruth, PlannerMessage, Telemetry, VisionSummary};
+use tandem_hal::msg::{OperatorCommand, PlannerMessage, PlantTruth, Telemetry, VisionSummary};
 
 /// Magic number of [`WireHeader::magic`]: `"TNDM"` little-endian.
 pub const WIRE_MAGIC: u32 = u32::from_le_bytes(*b"TNDM");
@@ -42,7 +42,13 @@ unsafe impl ZeroCopySend for WireHeader {
 impl WireHeader {
     /// The header a sender of `T` writes.
     pub const fn of<T: WireMessage>() -> Self {
-        WireHeader { magic: WIRE_MAGIC, kind: T::KIND, layout: T::LAYOUT, size: core::mem::size_of::<T>() as u32, reserved: 0 }
+        WireHeader {
+            magic: WIRE_MAGIC,
+            kind: T::KIND,
+            layout: T::LAYOUT,
+            size: core::mem::size_of::<T>() as u32,
+            reserved: 0,
+        }
     }
     /// Whether this header announces exactly `T`.
     pub fn matches<T: WireMessage>(&self) -> bool {

@@ -41,7 +41,12 @@ pub fn encode_vision(v: &VisionSummary) -> [u8; VISION_BYTES] {
     w.extend_from_slice(&v.inliers.to_le_bytes());
     w.push(v.moving);
     w.extend_from_slice(&v.reserved);
-    for f in [v.mean_flow[0], v.mean_flow[1], v.mean_direction, v.coherence] {
+    for f in [
+        v.mean_flow[0],
+        v.mean_flow[1],
+        v.mean_direction,
+        v.coherence,
+    ] {
         w.extend_from_slice(&f.to_le_bytes());
     }
     for (d, s) in b.iter_mut().zip(w.iter()) {
@@ -55,8 +60,16 @@ pub fn decode_vision(b: &[u8]) -> Option<VisionSummary> {
     if b.len() != VISION_BYTES {
         return None;
     }
-    let u64_at = |i: usize| b.get(i..i + 8).and_then(|s| s.try_into().ok()).map(u64::from_le_bytes);
-    let u32_at = |i: usize| b.get(i..i + 4).and_then(|s| s.try_into().ok()).map(u32::from_le_bytes);
+    let u64_at = |i: usize| {
+        b.get(i..i + 8)
+            .and_then(|s| s.try_into().ok())
+            .map(u64::from_le_bytes)
+    };
+    let u32_at = |i: usize| {
+        b.get(i..i + 4)
+            .and_then(|s| s.try_into().ok())
+            .map(u32::from_le_bytes)
+    };
     let f64_at = |i: usize| u64_at(i).map(f64::from_bits);
     Some(VisionSummary {
         stamp: tandem_hal::Instant(u64_at(0)?),
@@ -86,7 +99,13 @@ fn sample(seq: u32) -> VisionSummary {
 }
 
 /// The publisher side (child process).
-pub fn run_bench_publisher(ipc: &IpcConfig, transport: Transport, port: u16, count: u32, period_us: u64) -> Result<()> {
+pub fn run_bench_publisher(
+    ipc: &IpcConfig,
+    transport: Transport,
+    port: u16,
+    count: u32,
+    period_us: u64,
+) -> Result<()> {
     let period = core::time::Duration::from_micros(period_us);
     match transport {
         Transport::Iox => {
@@ -140,20 +159,47 @@ pub struct LatencyRun {
     pub lost: u64,
 }
 
-fn spawn_publisher(ipc: &IpcConfig, transport: Transport, port: u16, count: u32, period_us: u64) -> Result<Child> {
+fn spawn_publisher(
+    ipc: &IpcConfig,
+    transport: Transport,
+    port: u16,
+    count: u32,
+    period_us: u64,
+) -> Result<Child> {
     let exe = std::env::current_exe().context("locating the tandem binary")?;
     let t = match transport {
         Transport::Iox => "iox",
         Transport::Udp => "udp",
     };
     Command::new(exe)
-        .args(["ipc-bench-pub", "--instance", ipc.instance(), "--transport", t, "--port", &port.to_string()])
-        .args(["--count", &count.to_string(), "--period-us", &period_us.to_string()])
+        .args([
+            "ipc-bench-pub",
+            "--instance",
+            ipc.instance(),
+            "--transport",
+            t,
+            "--port",
+            &port.to_string(),
+        ])
+        .args([
+            "--count",
+            &count.to_string(),
+            "--period-us",
+            &period_us.to_string(),
+        ])
         .spawn()
         .context("spawning the benchmark publisher")
 }
 
-fn run_latency(ipc: &IpcConfig, link: &mut IoxHostLink, transport: Transport, mode: Mode, count: u32, warmup: u32, period_us: u64) -> Result<LatencyRun> {
+fn run_latency(
+    ipc: &IpcConfig,
+    link: &mut IoxHostLink,
+    transport: Transport,
+    mode: Mode,
+    count: u32,
+    warmup: u32,
+    period_us: u64,
+) -> Result<LatencyRun> {
     let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
     let sock = UdpSocket::bind("127.0.0.1:0")?;
     sock.set_nonblocking(true)?;
@@ -161,7 +207,8 @@ fn run_latency(ipc: &IpcConfig, link: &mut IoxHostLink, transport: Transport, mo
     let total = count + warmup;
     let mut child = spawn_publisher(ipc, transport, port, total, period_us)?;
     let limits = Limits::default();
-    let deadline = monotonic_now().as_secs_f64() + 20.0 + f64::from(total) * period_us as f64 * 2e-6;
+    let deadline =
+        monotonic_now().as_secs_f64() + 20.0 + f64::from(total) * period_us as f64 * 2e-6;
     let mut received = 0u64;
     let mut buf = [0u8; 256];
     let mut next_tick = monotonic_now();
@@ -226,7 +273,12 @@ fn run_latency(ipc: &IpcConfig, link: &mut IoxHostLink, transport: Transport, mo
         }
     }
     let _ = child.wait();
-    Ok(LatencyRun { transport, mode, hist, lost: u64::from(total).saturating_sub(received) })
+    Ok(LatencyRun {
+        transport,
+        mode,
+        hist,
+        lost: u64::from(total).saturating_sub(received),
+    })
 }
 
 fn empty_poll_cost(link: &mut IoxHostLink, n: u32) -> f64 {
@@ -258,18 +310,30 @@ pub fn run_ipc_bench(count: u32, tick_count: u32, period_us: u64) -> Result<()> 
     let udp_empty = empty_udp_cost(polls)?;
     let warmup = 200;
     let mut runs = Vec::new();
-    for (mode, n, p) in [(Mode::Busy, count, period_us), (Mode::Tick, tick_count, 1_370)] {
+    for (mode, n, p) in [
+        (Mode::Busy, count, period_us),
+        (Mode::Tick, tick_count, 1_370),
+    ] {
         for t in [Transport::Iox, Transport::Udp] {
             runs.push(run_latency(&ipc, &mut link, t, mode, n, warmup, p)?);
         }
     }
     let us = |ns: u64| ns as f64 / 1e3;
-    println!("## ipc-bench ({} CPUs online)\n", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0));
+    println!(
+        "## ipc-bench ({} CPUs online)\n",
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0)
+    );
     println!("Per-tick cost of polling with nothing pending (mean of {polls} calls):\n");
     println!("| what | ns per call |\n| --- | ---: |");
-    println!("| `IoxHostLink::poll()` (3 subscribers: operator, planner, vision) | {iox_empty:.0} |");
+    println!(
+        "| `IoxHostLink::poll()` (3 subscribers: operator, planner, vision) | {iox_empty:.0} |"
+    );
     println!("| UDP `recv` on a non-blocking socket (1 socket, `WouldBlock`) | {udp_empty:.0} |\n");
-    println!("Vision-to-kernel latency, publisher stamp to validated message in the receiver (µs):\n");
+    println!(
+        "Vision-to-kernel latency, publisher stamp to validated message in the receiver (µs):\n"
+    );
     println!("| transport | receive | n | lost | median | p99 | p99.9 | max |\n| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |");
     for r in &runs {
         let h = &r.hist;
@@ -288,12 +352,24 @@ pub fn run_ipc_bench(count: u32, tick_count: u32, period_us: u64) -> Result<()> 
             us(h.max())
         );
     }
-    let median = |t: Transport, m: Mode| runs.iter().find(|r| r.transport == t && r.mode == m).map(|r| r.hist.value_at_quantile(0.5) as f64).unwrap_or(f64::NAN);
+    let median = |t: Transport, m: Mode| {
+        runs.iter()
+            .find(|r| r.transport == t && r.mode == m)
+            .map(|r| r.hist.value_at_quantile(0.5) as f64)
+            .unwrap_or(f64::NAN)
+    };
     println!(
         "\nRatio UDP / iceoryx2: median latency (busy poll) {:.1}×, p99 {:.1}×; empty poll {:.1}×",
         median(Transport::Udp, Mode::Busy) / median(Transport::Iox, Mode::Busy),
-        runs.iter().find(|r| r.transport == Transport::Udp && r.mode == Mode::Busy).map(|r| r.hist.value_at_quantile(0.99) as f64).unwrap_or(f64::NAN)
-            / runs.iter().find(|r| r.transport == Transport::Iox && r.mode == Mode::Busy).map(|r| r.hist.value_at_quantile(0.99) as f64).unwrap_or(f64::NAN),
+        runs.iter()
+            .find(|r| r.transport == Transport::Udp && r.mode == Mode::Busy)
+            .map(|r| r.hist.value_at_quantile(0.99) as f64)
+            .unwrap_or(f64::NAN)
+            / runs
+                .iter()
+                .find(|r| r.transport == Transport::Iox && r.mode == Mode::Busy)
+                .map(|r| r.hist.value_at_quantile(0.99) as f64)
+                .unwrap_or(f64::NAN),
         udp_empty / iox_empty
     );
     Ok(())

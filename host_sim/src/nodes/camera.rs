@@ -107,12 +107,33 @@ impl CameraConfig {
     /// Check the values.
     pub fn validate(&self) -> anyhow::Result<()> {
         let pos = [self.fx, self.fy, self.width, self.height];
-        anyhow::ensure!(pos.iter().all(|v| v.is_finite() && *v > 0.0), "camera: fx, fy, width, height must be positive");
-        anyhow::ensure!(self.position.iter().chain([self.cx, self.cy].iter()).all(|v| v.is_finite()), "camera: position and principal point must be finite");
-        anyhow::ensure!(self.noise_px.is_finite() && self.noise_px >= 0.0, "camera: noise_px must be ≥ 0");
-        anyhow::ensure!((0.0..=1.0).contains(&self.drop_prob), "camera: drop_prob must be in [0, 1]");
-        anyhow::ensure!((0.0..=1.0).contains(&self.outlier_prob), "camera: outlier_prob must be in [0, 1]");
-        anyhow::ensure!(self.outlier_flow_px_s.is_finite() && self.outlier_flow_px_s >= 0.0, "camera: outlier_flow_px_s must be ≥ 0");
+        anyhow::ensure!(
+            pos.iter().all(|v| v.is_finite() && *v > 0.0),
+            "camera: fx, fy, width, height must be positive"
+        );
+        anyhow::ensure!(
+            self.position
+                .iter()
+                .chain([self.cx, self.cy].iter())
+                .all(|v| v.is_finite()),
+            "camera: position and principal point must be finite"
+        );
+        anyhow::ensure!(
+            self.noise_px.is_finite() && self.noise_px >= 0.0,
+            "camera: noise_px must be ≥ 0"
+        );
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&self.drop_prob),
+            "camera: drop_prob must be in [0, 1]"
+        );
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&self.outlier_prob),
+            "camera: outlier_prob must be in [0, 1]"
+        );
+        anyhow::ensure!(
+            self.outlier_flow_px_s.is_finite() && self.outlier_flow_px_s >= 0.0,
+            "camera: outlier_flow_px_s must be ≥ 0"
+        );
         Ok(())
     }
 
@@ -136,19 +157,48 @@ impl CameraConfig {
 impl TrackerConfig {
     /// Check the values.
     pub fn validate(&self) -> anyhow::Result<()> {
-        anyhow::ensure!(self.object_size.iter().all(|v| v.is_finite() && *v > 0.0), "tracker: object_size must be positive");
-        anyhow::ensure!(self.grid.iter().all(|n| (1..=100).contains(n)), "tracker: grid must be 1..=100 per side");
-        anyhow::ensure!(self.outlier_k.is_finite() && self.outlier_k > 0.0, "tracker: outlier_k must be positive");
-        anyhow::ensure!(self.min_outlier_radius_px_s.is_finite() && self.min_outlier_radius_px_s >= 0.0, "tracker: min_outlier_radius_px_s must be ≥ 0");
-        anyhow::ensure!(self.moving_threshold_px_s.is_finite() && self.moving_threshold_px_s >= 0.0, "tracker: moving_threshold_px_s must be ≥ 0");
+        anyhow::ensure!(
+            self.object_size.iter().all(|v| v.is_finite() && *v > 0.0),
+            "tracker: object_size must be positive"
+        );
+        anyhow::ensure!(
+            self.grid.iter().all(|n| (1..=100).contains(n)),
+            "tracker: grid must be 1..=100 per side"
+        );
+        anyhow::ensure!(
+            self.outlier_k.is_finite() && self.outlier_k > 0.0,
+            "tracker: outlier_k must be positive"
+        );
+        anyhow::ensure!(
+            self.min_outlier_radius_px_s.is_finite() && self.min_outlier_radius_px_s >= 0.0,
+            "tracker: min_outlier_radius_px_s must be ≥ 0"
+        );
+        anyhow::ensure!(
+            self.moving_threshold_px_s.is_finite() && self.moving_threshold_px_s >= 0.0,
+            "tracker: moving_threshold_px_s must be ≥ 0"
+        );
         Ok(())
     }
 
     /// The grid points b_i in the object frame (on the top face, z = 0).
     pub fn grid_points(&self) -> Vec<[f64; 2]> {
         let [nx, ny] = self.grid;
-        let step = |n: u32, len: f64, i: u32| if n == 1 { 0.0 } else { -0.5 * len + len * f64::from(i) / f64::from(n - 1) };
-        (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).map(|(i, j)| [step(nx, self.object_size[0], i), step(ny, self.object_size[1], j)]).collect()
+        let step = |n: u32, len: f64, i: u32| {
+            if n == 1 {
+                0.0
+            } else {
+                -0.5 * len + len * f64::from(i) / f64::from(n - 1)
+            }
+        };
+        (0..nx)
+            .flat_map(|i| (0..ny).map(move |j| (i, j)))
+            .map(|(i, j)| {
+                [
+                    step(nx, self.object_size[0], i),
+                    step(ny, self.object_size[1], j),
+                ]
+            })
+            .collect()
     }
 }
 
@@ -172,7 +222,11 @@ pub struct SimCamera<R: Rng> {
 
 fn world_point(pose: &[f64; 4], b: &[f64; 2]) -> [f64; 3] {
     let (s, c) = pose[3].sin_cos();
-    [pose[0] + c * b[0] - s * b[1], pose[1] + s * b[0] + c * b[1], pose[2]]
+    [
+        pose[0] + c * b[0] - s * b[1],
+        pose[1] + s * b[0] + c * b[1],
+        pose[2],
+    ]
 }
 
 impl<R: Rng> SimCamera<R> {
@@ -180,8 +234,17 @@ impl<R: Rng> SimCamera<R> {
     pub fn new(camera: CameraConfig, tracker: &TrackerConfig, rng: R) -> anyhow::Result<Self> {
         camera.validate()?;
         tracker.validate()?;
-        let noise = if camera.noise_px > 0.0 { Some(Normal::new(0.0, camera.noise_px)?) } else { None };
-        Ok(SimCamera { camera, points: tracker.grid_points(), rng, noise })
+        let noise = if camera.noise_px > 0.0 {
+            Some(Normal::new(0.0, camera.noise_px)?)
+        } else {
+            None
+        };
+        Ok(SimCamera {
+            camera,
+            points: tracker.grid_points(),
+            rng,
+            noise,
+        })
     }
 
     fn jitter(&mut self) -> f64 {
@@ -194,14 +257,22 @@ impl<R: Rng> SimCamera<R> {
     /// Observe the object at `pose` moving with `velocity`, over a frame
     /// period `dt` (s).
     pub fn observe(&mut self, pose: &[f64; 4], velocity: &[f64; 4], dt: f64) -> Frame {
-        let before = [pose[0] - velocity[0] * dt, pose[1] - velocity[1] * dt, pose[2] - velocity[2] * dt, pose[3] - velocity[3] * dt];
+        let before = [
+            pose[0] - velocity[0] * dt,
+            pose[1] - velocity[1] * dt,
+            pose[2] - velocity[2] * dt,
+            pose[3] - velocity[3] * dt,
+        ];
         let mut frame = Frame::default();
         let points = core::mem::take(&mut self.points);
         for b in &points {
             if self.rng.random::<f64>() < self.camera.drop_prob {
                 continue;
             }
-            let (Some(p1), Some(p0)) = (self.camera.project(world_point(pose, b)), self.camera.project(world_point(&before, b))) else {
+            let (Some(p1), Some(p0)) = (
+                self.camera.project(world_point(pose, b)),
+                self.camera.project(world_point(&before, b)),
+            ) else {
                 continue;
             };
             let flow = if self.rng.random::<f64>() < self.camera.outlier_prob {
@@ -270,21 +341,44 @@ fn median(values: &mut [f64]) -> f64 {
 
 /// Reject outliers and summarise the inlier flow (see the module doc).
 pub fn summarise(flows: &[[f64; 2]], cfg: &TrackerConfig) -> FlowSummary {
-    let finite: Vec<[f64; 2]> = flows.iter().copied().filter(|f| f[0].is_finite() && f[1].is_finite()).collect();
+    let finite: Vec<[f64; 2]> = flows
+        .iter()
+        .copied()
+        .filter(|f| f[0].is_finite() && f[1].is_finite())
+        .collect();
     let tracked = u32::try_from(finite.len()).unwrap_or(u32::MAX);
     if finite.is_empty() {
-        return FlowSummary { tracked, ..FlowSummary::default() };
+        return FlowSummary {
+            tracked,
+            ..FlowSummary::default()
+        };
     }
-    let m = [median(&mut finite.iter().map(|f| f[0]).collect::<Vec<_>>()), median(&mut finite.iter().map(|f| f[1]).collect::<Vec<_>>())];
-    let dist: Vec<f64> = finite.iter().map(|f| (f[0] - m[0]).hypot(f[1] - m[1])).collect();
+    let m = [
+        median(&mut finite.iter().map(|f| f[0]).collect::<Vec<_>>()),
+        median(&mut finite.iter().map(|f| f[1]).collect::<Vec<_>>()),
+    ];
+    let dist: Vec<f64> = finite
+        .iter()
+        .map(|f| (f[0] - m[0]).hypot(f[1] - m[1]))
+        .collect();
     let mad = median(&mut dist.clone());
     let radius = (cfg.outlier_k * 1.4826 * mad).max(cfg.min_outlier_radius_px_s);
-    let inliers: Vec<[f64; 2]> = finite.iter().zip(&dist).filter(|(_, d)| **d <= radius).map(|(f, _)| *f).collect();
+    let inliers: Vec<[f64; 2]> = finite
+        .iter()
+        .zip(&dist)
+        .filter(|(_, d)| **d <= radius)
+        .map(|(f, _)| *f)
+        .collect();
     let n = inliers.len() as f64;
     if inliers.is_empty() {
-        return FlowSummary { tracked, ..FlowSummary::default() };
+        return FlowSummary {
+            tracked,
+            ..FlowSummary::default()
+        };
     }
-    let sum = inliers.iter().fold([0.0, 0.0], |a, f| [a[0] + f[0], a[1] + f[1]]);
+    let sum = inliers
+        .iter()
+        .fold([0.0, 0.0], |a, f| [a[0] + f[0], a[1] + f[1]]);
     let mean_flow = [sum[0] / n, sum[1] / n];
     let mut direction = sum[1].atan2(sum[0]);
     if direction <= -core::f64::consts::PI {
@@ -299,9 +393,20 @@ pub fn summarise(flows: &[[f64; 2]], cfg: &TrackerConfig) -> FlowSummary {
             nonzero += 1.0;
         }
     }
-    let coherence = if nonzero > 0.0 { (ux.hypot(uy) / nonzero).clamp(0.0, 1.0) } else { 0.0 };
+    let coherence = if nonzero > 0.0 {
+        (ux.hypot(uy) / nonzero).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let moving = mean_flow[0].hypot(mean_flow[1]) > cfg.moving_threshold_px_s;
-    FlowSummary { tracked, inliers: u32::try_from(inliers.len()).unwrap_or(u32::MAX), mean_flow, mean_direction: direction, coherence, moving }
+    FlowSummary {
+        tracked,
+        inliers: u32::try_from(inliers.len()).unwrap_or(u32::MAX),
+        mean_flow,
+        mean_direction: direction,
+        coherence,
+        moving,
+    }
 }
 
 /// Pose and velocity of the truth, extrapolated to `at` (constant velocity).
@@ -322,7 +427,12 @@ mod tests {
     use rand::SeedableRng;
 
     fn camera(noise: f64, drop: f64, out: f64) -> SimCamera<StdRng> {
-        let cam = CameraConfig { noise_px: noise, drop_prob: drop, outlier_prob: out, ..CameraConfig::default() };
+        let cam = CameraConfig {
+            noise_px: noise,
+            drop_prob: drop,
+            outlier_prob: out,
+            ..CameraConfig::default()
+        };
         SimCamera::new(cam, &TrackerConfig::default(), StdRng::seed_from_u64(7)).unwrap()
     }
 
@@ -336,8 +446,15 @@ mod tests {
         assert_eq!(f.flows.len(), 40);
         let s = summarise(&f.flows, &TrackerConfig::default());
         assert_eq!(s.inliers, 40);
-        assert!((s.mean_flow[0] + 100.0).abs() < 1e-9 && s.mean_flow[1].abs() < 1e-9, "{s:?}");
-        assert!((s.mean_direction - PI).abs() < 1e-12, "leftward is +π, got {}", s.mean_direction);
+        assert!(
+            (s.mean_flow[0] + 100.0).abs() < 1e-9 && s.mean_flow[1].abs() < 1e-9,
+            "{s:?}"
+        );
+        assert!(
+            (s.mean_direction - PI).abs() < 1e-12,
+            "leftward is +π, got {}",
+            s.mean_direction
+        );
         assert!((s.coherence - 1.0).abs() < 1e-12);
         assert!(s.moving);
         // +y in the world is up in the image (v decreases): Ō = −π/2.
@@ -353,8 +470,15 @@ mod tests {
         let flows = [[-100.0, 5.0], [-100.0, -5.0], [-100.0, 4.0], [-100.0, -4.0]];
         let s = summarise(&flows, &TrackerConfig::default());
         let arithmetic: f64 = flows.iter().map(|f| f[1].atan2(f[0])).sum::<f64>() / 4.0;
-        assert!(arithmetic.abs() < 0.01, "arithmetic mean points right: {arithmetic}");
-        assert!((s.mean_direction.abs() - PI).abs() < 1e-9, "circular mean points left: {}", s.mean_direction);
+        assert!(
+            arithmetic.abs() < 0.01,
+            "arithmetic mean points right: {arithmetic}"
+        );
+        assert!(
+            (s.mean_direction.abs() - PI).abs() < 1e-9,
+            "circular mean points left: {}",
+            s.mean_direction
+        );
     }
 
     #[test]
@@ -378,14 +502,23 @@ mod tests {
             assert!(s.inliers <= s.tracked && s.tracked <= 40);
             worst_robust = worst_robust.max((s.mean_flow[0] + 100.0).hypot(s.mean_flow[1]));
             let n = f.flows.len() as f64;
-            let naive = f.flows.iter().fold([0.0, 0.0], |a, v| [a[0] + v[0] / n, a[1] + v[1] / n]);
+            let naive = f
+                .flows
+                .iter()
+                .fold([0.0, 0.0], |a, v| [a[0] + v[0] / n, a[1] + v[1] / n]);
             worst_naive = worst_naive.max((naive[0] + 100.0).hypot(naive[1]));
         }
-        assert!(outliers > 1000, "the simulation injected outliers: {outliers}");
+        assert!(
+            outliers > 1000,
+            "the simulation injected outliers: {outliers}"
+        );
         // Pixel noise σ = 0.3 px at both ends over 1/30 s gives a flow σ of
         // 0.3·√2·30 ≈ 13 px/s per point; the mean of ~30 inliers has σ ≈ 2.3 px/s.
         assert!(worst_robust < 15.0, "robust mean error {worst_robust}");
-        assert!(worst_naive > 50.0, "the naive mean is spoiled by outliers: {worst_naive}");
+        assert!(
+            worst_naive > 50.0,
+            "the naive mean is spoiled by outliers: {worst_naive}"
+        );
     }
 
     #[test]

@@ -180,7 +180,17 @@ pub enum IpcCommand {
 /// Run one host-process subcommand.
 pub fn run(cmd: IpcCommand) -> Result<()> {
     match cmd {
-        IpcCommand::Vision { ipc, config, rate, noise_px, drop_prob, outlier_prob, builtin_motion, seed, duration } => {
+        IpcCommand::Vision {
+            ipc,
+            config,
+            rate,
+            noise_px,
+            drop_prob,
+            outlier_prob,
+            builtin_motion,
+            seed,
+            duration,
+        } => {
             let mut cfg = match config {
                 Some(p) => toml::from_str(&std::fs::read_to_string(&p)?)?,
                 None => vision::VisionConfig::default(),
@@ -198,21 +208,68 @@ pub fn run(cmd: IpcCommand) -> Result<()> {
                 cfg.camera.outlier_prob = o;
             }
             let source = match builtin_motion {
-                Some(kind) => vision::TruthSource::Builtin(truth::Motion { kind, heading: core::f64::consts::PI, ..truth::Motion::default() }),
+                Some(kind) => vision::TruthSource::Builtin(truth::Motion {
+                    kind,
+                    heading: core::f64::consts::PI,
+                    ..truth::Motion::default()
+                }),
                 None => vision::TruthSource::Service,
             };
             vision::run_vision(&ipc.config()?, &cfg, source, seed, duration)
         }
-        IpcCommand::Planner { ipc, scenario, linger } => planner::run_planner(&ipc.config()?, &planner::Scenario::load(&scenario)?, linger),
-        IpcCommand::TruthSim { ipc, motion, magnitude, period, heading_deg, rate, duration } => {
-            anyhow::ensure!(magnitude.is_finite() && period.is_finite() && period > 0.0 && heading_deg.is_finite(), "motion parameters must be finite, period > 0");
-            let m = truth::Motion { kind: motion, magnitude, period, heading: heading_deg.to_radians(), ..truth::Motion::default() };
+        IpcCommand::Planner {
+            ipc,
+            scenario,
+            linger,
+        } => planner::run_planner(&ipc.config()?, &planner::Scenario::load(&scenario)?, linger),
+        IpcCommand::TruthSim {
+            ipc,
+            motion,
+            magnitude,
+            period,
+            heading_deg,
+            rate,
+            duration,
+        } => {
+            anyhow::ensure!(
+                magnitude.is_finite()
+                    && period.is_finite()
+                    && period > 0.0
+                    && heading_deg.is_finite(),
+                "motion parameters must be finite, period > 0"
+            );
+            let m = truth::Motion {
+                kind: motion,
+                magnitude,
+                period,
+                heading: heading_deg.to_radians(),
+                ..truth::Motion::default()
+            };
             truth::run_truth_sim(&ipc.config()?, m, rate, duration)
         }
-        IpcCommand::HostLink { ipc, duration } => tools::run_host_link_loop(&ipc.config()?, duration),
-        IpcCommand::Telemetry { ipc, count, timeout, every } => tools::run_telemetry_viewer(&ipc.config()?, count, timeout, every),
-        IpcCommand::InjectFaults { ipc, wait } => tools::run_inject_vision_faults(&ipc.config()?, wait),
-        IpcCommand::IpcBench { count, tick_count, period_us } => bench::run_ipc_bench(count, tick_count, period_us),
-        IpcCommand::IpcBenchPub { ipc, transport, port, count, period_us } => bench::run_bench_publisher(&ipc.config()?, transport, port, count, period_us),
+        IpcCommand::HostLink { ipc, duration } => {
+            tools::run_host_link_loop(&ipc.config()?, duration)
+        }
+        IpcCommand::Telemetry {
+            ipc,
+            count,
+            timeout,
+            every,
+        } => tools::run_telemetry_viewer(&ipc.config()?, count, timeout, every),
+        IpcCommand::InjectFaults { ipc, wait } => {
+            tools::run_inject_vision_faults(&ipc.config()?, wait)
+        }
+        IpcCommand::IpcBench {
+            count,
+            tick_count,
+            period_us,
+        } => bench::run_ipc_bench(count, tick_count, period_us),
+        IpcCommand::IpcBenchPub {
+            ipc,
+            transport,
+            port,
+            count,
+            period_us,
+        } => bench::run_bench_publisher(&ipc.config()?, transport, port, count, period_us),
     }
 }

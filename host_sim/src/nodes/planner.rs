@@ -30,7 +30,10 @@ use crate::link::validate::{check_plan, Limits};
 use crate::link::{monotonic_now, Channel, Endpoint, IpcConfig};
 use anyhow::{bail, ensure, Context, Result};
 use serde::Deserialize;
-use tandem_hal::msg::{constraint_kind, Mode, PlanConstraint, PlanTarget, PlannerMessage, MAX_PLAN_CONSTRAINTS, MAX_TARGETS};
+use tandem_hal::msg::{
+    constraint_kind, Mode, PlanConstraint, PlanTarget, PlannerMessage, MAX_PLAN_CONSTRAINTS,
+    MAX_TARGETS,
+};
 
 /// A scenario file.
 #[derive(Debug, Clone, Deserialize)]
@@ -128,11 +131,28 @@ fn mode_code(s: &str) -> Result<u8> {
 impl Step {
     /// The message of this step (stamp and sequence are filled when sent).
     pub fn message(&self) -> Result<PlannerMessage> {
-        ensure!(self.at.is_finite() && self.at >= 0.0, "step at = {} must be ≥ 0", self.at);
-        ensure!(self.mode.is_some() || !self.constraint.is_empty() || !self.target.is_empty(), "step at {} s is empty", self.at);
-        ensure!(self.constraint.len() <= MAX_PLAN_CONSTRAINTS, "at most {MAX_PLAN_CONSTRAINTS} constraints per step");
-        ensure!(self.target.len() <= MAX_TARGETS, "at most {MAX_TARGETS} targets per step");
-        let mut m = PlannerMessage { mode: 255, ..PlannerMessage::default() };
+        ensure!(
+            self.at.is_finite() && self.at >= 0.0,
+            "step at = {} must be ≥ 0",
+            self.at
+        );
+        ensure!(
+            self.mode.is_some() || !self.constraint.is_empty() || !self.target.is_empty(),
+            "step at {} s is empty",
+            self.at
+        );
+        ensure!(
+            self.constraint.len() <= MAX_PLAN_CONSTRAINTS,
+            "at most {MAX_PLAN_CONSTRAINTS} constraints per step"
+        );
+        ensure!(
+            self.target.len() <= MAX_TARGETS,
+            "at most {MAX_TARGETS} targets per step"
+        );
+        let mut m = PlannerMessage {
+            mode: 255,
+            ..PlannerMessage::default()
+        };
         if let Some(mode) = &self.mode {
             m.mode = mode_code(mode)?;
         }
@@ -147,14 +167,32 @@ impl Step {
                     out
                 }
             };
-            *slot = PlanConstraint { time: c.time, kind, reserved: [0; 4], position: c.position, velocity: c.velocity, acceleration: c.acceleration };
+            *slot = PlanConstraint {
+                time: c.time,
+                kind,
+                reserved: [0; 4],
+                position: c.position,
+                velocity: c.velocity,
+                acceleration: c.acceleration,
+            };
         }
         for (slot, t) in m.targets.iter_mut().zip(&self.target) {
-            *slot = PlanTarget { position: t.position, relevance: t.relevance, id: t.id, enabled: u8::from(t.enabled), reserved: [0; 3] };
+            *slot = PlanTarget {
+                position: t.position,
+                relevance: t.relevance,
+                id: t.id,
+                enabled: u8::from(t.enabled),
+                reserved: [0; 3],
+            };
         }
         m.n_constraints = self.constraint.len() as u8;
         m.n_targets = self.target.len() as u8;
-        check_plan(&m, &Limits::default()).map_err(|r| anyhow::anyhow!("step at {} s: the kernel would reject this plan: {r}", self.at))?;
+        check_plan(&m, &Limits::default()).map_err(|r| {
+            anyhow::anyhow!(
+                "step at {} s: the kernel would reject this plan: {r}",
+                self.at
+            )
+        })?;
         Ok(m)
     }
 }
@@ -173,7 +211,8 @@ impl Scenario {
 
     /// Load a scenario file.
     pub fn load(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         Self::parse(&text).with_context(|| format!("scenario {}", path.display()))
     }
 }
@@ -187,7 +226,11 @@ pub fn run_planner(ipc: &IpcConfig, scenario: &Scenario, linger: Option<f64>) ->
     let start = monotonic_now();
     let tick = core::time::Duration::from_millis(1);
     let mut seq = 0u32;
-    log::info!("planner: {} step(s) on {}", scenario.step.len(), ipc.service_path(Channel::Planner));
+    log::info!(
+        "planner: {} step(s) on {}",
+        scenario.step.len(),
+        ipc.service_path(Channel::Planner)
+    );
     for step in &scenario.step {
         let mut msg = step.message()?;
         while monotonic_now().saturating_since(start).as_secs_f64() < step.at {
@@ -200,10 +243,18 @@ pub fn run_planner(ipc: &IpcConfig, scenario: &Scenario, linger: Option<f64>) ->
         msg.sequence = seq;
         seq = seq.wrapping_add(1);
         sender.send(&msg)?;
-        log::info!("planner: sent step at {:.3} s (sequence {})", step.at, msg.sequence);
+        log::info!(
+            "planner: sent step at {:.3} s (sequence {})",
+            step.at,
+            msg.sequence
+        );
     }
     let end = monotonic_now();
-    while endpoint.node().wait(core::time::Duration::from_millis(20)).is_ok() {
+    while endpoint
+        .node()
+        .wait(core::time::Duration::from_millis(20))
+        .is_ok()
+    {
         // Hand the plan in force (history 1) to subscribers that join late.
         sender.update_connections()?;
         if let Some(l) = linger {
@@ -240,18 +291,31 @@ mode = "guided"
         let s = Scenario::parse(DEMO).unwrap();
         assert_eq!(s.step[0].at, 0.0);
         let m0 = s.step[0].message().unwrap();
-        assert_eq!((m0.mode, m0.n_constraints, m0.n_targets), (Mode::Guided as u8, 0, 0));
+        assert_eq!(
+            (m0.mode, m0.n_constraints, m0.n_targets),
+            (Mode::Guided as u8, 0, 0)
+        );
         let m1 = s.step[1].message().unwrap();
         assert_eq!((m1.mode, m1.n_constraints, m1.n_targets), (255, 1, 1));
         assert_eq!(m1.constraints[0].kind, [2, 1, 0, 2]);
         assert_eq!(m1.constraints[0].position, [0.6, 0.1, 0.8, 0.0]);
-        assert_eq!((m1.targets[0].id, m1.targets[0].enabled, m1.targets[0].relevance), (3, 1, 1.0));
+        assert_eq!(
+            (
+                m1.targets[0].id,
+                m1.targets[0].enabled,
+                m1.targets[0].relevance
+            ),
+            (3, 1, 1.0)
+        );
     }
 
     #[test]
     fn scenarios_the_kernel_would_reject_fail_at_load() {
         let bad_times = "[[step]]\nat = 0\n[[step.constraint]]\ntime = 1.0\nkind = \"full\"\nposition = [0,0,0,0]\n[[step.constraint]]\ntime = 0.5\nkind = \"full\"\nposition = [0,0,0,0]\n";
-        assert!(Scenario::parse(bad_times).unwrap_err().to_string().contains("reject"));
+        assert!(Scenario::parse(bad_times)
+            .unwrap_err()
+            .to_string()
+            .contains("reject"));
         assert!(Scenario::parse("[[step]]\nat = 0\nmode = \"sideways\"\n").is_err());
         assert!(Scenario::parse("[[step]]\nat = 1\n").is_err());
     }

@@ -1,20 +1,31 @@
 //! Small processes around the host link: a telemetry viewer, a fault
 //! injector for tests, and a stand-alone kernel-side loop.
 
-use crate::link::{monotonic_now, Channel, Endpoint, HostLinkConfig, IoxHostLink, IpcConfig, WireHeader};
+use crate::link::{
+    monotonic_now, Channel, Endpoint, HostLinkConfig, IoxHostLink, IpcConfig, WireHeader,
+};
 use anyhow::{bail, Result};
 use tandem_hal::msg::{HostMessage, Telemetry, VisionSummary, TELEMETRY_VERSION};
 use tandem_hal::{Duration, HostLink, Instant};
 
 /// Print telemetry as it arrives; stop after `count` samples (success) or
 /// when nothing arrived for `timeout` seconds (failure).
-pub fn run_telemetry_viewer(ipc: &IpcConfig, count: Option<u64>, timeout: f64, every: u64) -> Result<()> {
+pub fn run_telemetry_viewer(
+    ipc: &IpcConfig,
+    count: Option<u64>,
+    timeout: f64,
+    every: u64,
+) -> Result<()> {
     let endpoint = Endpoint::open(ipc, "tandem-telemetry-viewer")?;
     let rx = endpoint.receiver::<Telemetry>(Channel::Telemetry)?;
     let mut got = 0u64;
     let mut last = monotonic_now();
     let every = every.max(1);
-    while endpoint.node().wait(core::time::Duration::from_millis(1)).is_ok() {
+    while endpoint
+        .node()
+        .wait(core::time::Duration::from_millis(1))
+        .is_ok()
+    {
         while let Some(r) = rx.receive()? {
             if crate::link::validate::check_header::<Telemetry>(&r.header).is_err() {
                 log::warn!("telemetry with a foreign header ignored: {:?}", r.header);
@@ -71,7 +82,11 @@ pub fn vision_fault_script(base: Instant) -> Vec<(&'static str, WireHeader, Visi
     vec![
         ("good", h, good(0, 1)),
         ("good", h, good(1, 2)),
-        ("non-finite flow", h, with(2, 3, |v| v.mean_flow[0] = f64::NAN)),
+        (
+            "non-finite flow",
+            h,
+            with(2, 3, |v| v.mean_flow[0] = f64::NAN),
+        ),
         ("direction 4 rad", h, with(3, 4, |v| v.mean_direction = 4.0)),
         ("inliers > tracked", h, with(4, 5, |v| v.inliers = 41)),
         ("duplicate sequence", h, good(4, 6)),
@@ -80,7 +95,11 @@ pub fn vision_fault_script(base: Instant) -> Vec<(&'static str, WireHeader, Visi
         ("good", h, good(6, 8)),
         ("sequence gap", h, good(9, 9)),
         ("good", h, good(10, 10)),
-        ("non-zero padding", h, with(11, 11, |v| v.reserved = [1, 0, 0])),
+        (
+            "non-zero padding",
+            h,
+            with(11, 11, |v| v.reserved = [1, 0, 0]),
+        ),
         ("stamp in future", h, good(12, 5_000)),
         ("good", h, good(13, 12)),
     ]
@@ -93,7 +112,10 @@ pub fn run_inject_vision_faults(ipc: &IpcConfig, wait_s: f64) -> Result<()> {
     let start = monotonic_now();
     while tx.service().subscribers() == 0 {
         if monotonic_now().saturating_since(start).as_secs_f64() > wait_s {
-            bail!("no subscriber on {} after {wait_s} s", ipc.service_path(Channel::Vision));
+            bail!(
+                "no subscriber on {} after {wait_s} s",
+                ipc.service_path(Channel::Vision)
+            );
         }
         std::thread::sleep(core::time::Duration::from_millis(5));
     }
@@ -120,7 +142,12 @@ pub fn run_host_link_loop(ipc: &IpcConfig, duration: Option<f64>) -> Result<()> 
     let mut last_print = start;
     let mut rejects = 0u32;
     loop {
-        if link.endpoint().node().wait(core::time::Duration::from_millis(1)).is_err() {
+        if link
+            .endpoint()
+            .node()
+            .wait(core::time::Duration::from_millis(1))
+            .is_err()
+        {
             break;
         }
         let now = monotonic_now();
@@ -139,13 +166,23 @@ pub fn run_host_link_loop(ipc: &IpcConfig, duration: Option<f64>) -> Result<()> 
                 }
             }
         }
-        let t = Telemetry { version: TELEMETRY_VERSION, tick, stamp: now, mode, host_rejects: rejects, ..Telemetry::default() };
+        let t = Telemetry {
+            version: TELEMETRY_VERSION,
+            tick,
+            stamp: now,
+            mode,
+            host_rejects: rejects,
+            ..Telemetry::default()
+        };
         link.publish(&t)?;
         tick += 1;
         if now.saturating_since(last_print).as_secs_f64() >= 1.0 {
             last_print = now;
             let s = link.stats();
-            let age = |c: Option<Instant>| c.map(|a| format!("{:.0}", now.saturating_since(a).as_secs_f64() * 1e3)).unwrap_or_else(|| "-".into());
+            let age = |c: Option<Instant>| {
+                c.map(|a| format!("{:.0}", now.saturating_since(a).as_secs_f64() * 1e3))
+                    .unwrap_or_else(|| "-".into())
+            };
             println!(
                 "host-link tick={tick} vision={}/{} (age {} ms) planner={}/{} operator={}/{} telemetry sent={} dropped={}",
                 s.vision.accepted,

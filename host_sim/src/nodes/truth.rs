@@ -40,7 +40,13 @@ pub struct Motion {
 
 impl Default for Motion {
     fn default() -> Self {
-        Motion { kind: MotionKind::Sweep, origin: [0.5, 0.0, 0.8, 0.0], magnitude: 0.15, period: 6.0, heading: 0.0 }
+        Motion {
+            kind: MotionKind::Sweep,
+            origin: [0.5, 0.0, 0.8, 0.0],
+            magnitude: 0.15,
+            period: 6.0,
+            heading: 0.0,
+        }
     }
 }
 
@@ -52,36 +58,64 @@ impl Motion {
         let (s, ds) = match self.kind {
             MotionKind::Still => (0.0, 0.0),
             MotionKind::Line => (self.magnitude * t, self.magnitude),
-            MotionKind::Sweep => (self.magnitude * (w * t).sin(), self.magnitude * w * (w * t).cos()),
+            MotionKind::Sweep => (
+                self.magnitude * (w * t).sin(),
+                self.magnitude * w * (w * t).cos(),
+            ),
             MotionKind::Circle => {
                 let (sn, cs) = (w * t).sin_cos();
                 let o = self.origin;
                 let a = self.magnitude;
-                return ([o[0] + a * cs, o[1] + a * sn, o[2], o[3]], [-a * w * sn, a * w * cs, 0.0, 0.0]);
+                return (
+                    [o[0] + a * cs, o[1] + a * sn, o[2], o[3]],
+                    [-a * w * sn, a * w * cs, 0.0, 0.0],
+                );
             }
         };
         let o = self.origin;
-        ([o[0] + hc * s, o[1] + hs * s, o[2], o[3]], [hc * ds, hs * ds, 0.0, 0.0])
+        (
+            [o[0] + hc * s, o[1] + hs * s, o[2], o[3]],
+            [hc * ds, hs * ds, 0.0, 0.0],
+        )
     }
 
     /// The truth message at `now` for a motion started at `start`.
     pub fn truth(&self, start: Instant, now: Instant, sequence: u32) -> PlantTruth {
         let t = now.saturating_since(start).as_secs_f64();
         let (pose, vel) = self.at(t);
-        PlantTruth { stamp: now, sequence, reserved: 0, object_pose: pose, object_velocity: vel, hand_position: [pose[0] - 0.3, pose[1], pose[2]] }
+        PlantTruth {
+            stamp: now,
+            sequence,
+            reserved: 0,
+            object_pose: pose,
+            object_velocity: vel,
+            hand_position: [pose[0] - 0.3, pose[1], pose[2]],
+        }
     }
 }
 
 /// Publish the motion's truth at `rate_hz` until `duration` (if any) or a
 /// termination signal.
-pub fn run_truth_sim(ipc: &IpcConfig, motion: Motion, rate_hz: f64, duration: Option<f64>) -> Result<()> {
-    anyhow::ensure!(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 10_000.0, "--rate must be in (0, 10000] Hz");
+pub fn run_truth_sim(
+    ipc: &IpcConfig,
+    motion: Motion,
+    rate_hz: f64,
+    duration: Option<f64>,
+) -> Result<()> {
+    anyhow::ensure!(
+        rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 10_000.0,
+        "--rate must be in (0, 10000] Hz"
+    );
     let endpoint = Endpoint::open(ipc, "tandem-truth-sim")?;
     let mut sender = endpoint.sender::<PlantTruth>(Channel::Truth)?;
     let period = core::time::Duration::from_secs_f64(1.0 / rate_hz);
     let start = monotonic_now();
     let mut seq = 0u32;
-    log::info!("truth-sim: publishing {:?} on {} at {rate_hz} Hz", motion.kind, ipc.service_path(Channel::Truth));
+    log::info!(
+        "truth-sim: publishing {:?} on {} at {rate_hz} Hz",
+        motion.kind,
+        ipc.service_path(Channel::Truth)
+    );
     while endpoint.node().wait(period).is_ok() {
         let now = monotonic_now();
         if let Some(d) = duration {
@@ -101,15 +135,27 @@ mod tests {
 
     #[test]
     fn velocity_is_the_derivative_of_pose() {
-        for kind in [MotionKind::Still, MotionKind::Line, MotionKind::Sweep, MotionKind::Circle] {
-            let m = Motion { kind, heading: 0.7, ..Motion::default() };
+        for kind in [
+            MotionKind::Still,
+            MotionKind::Line,
+            MotionKind::Sweep,
+            MotionKind::Circle,
+        ] {
+            let m = Motion {
+                kind,
+                heading: 0.7,
+                ..Motion::default()
+            };
             for t in [0.0, 0.3, 1.7, 4.2] {
                 let h = 1e-6;
                 let (p1, v) = m.at(t + h);
                 let (p0, _) = m.at(t - h);
                 let (_, v0) = m.at(t);
                 for i in 0..4 {
-                    assert!(((p1[i] - p0[i]) / (2.0 * h) - v0[i]).abs() < 1e-6, "{kind:?} t={t} axis {i}");
+                    assert!(
+                        ((p1[i] - p0[i]) / (2.0 * h) - v0[i]).abs() < 1e-6,
+                        "{kind:?} t={t} axis {i}"
+                    );
                 }
                 let _ = v;
             }

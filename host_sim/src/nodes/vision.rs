@@ -42,22 +42,39 @@ pub struct VisionConfig {
 
 impl Default for VisionConfig {
     fn default() -> Self {
-        VisionConfig { rate_hz: 30.0, truth_timeout: 0.25, camera: CameraConfig::default(), tracker: TrackerConfig::default() }
+        VisionConfig {
+            rate_hz: 30.0,
+            truth_timeout: 0.25,
+            camera: CameraConfig::default(),
+            tracker: TrackerConfig::default(),
+        }
     }
 }
 
 impl VisionConfig {
     /// Check the values.
     pub fn validate(&self) -> Result<()> {
-        anyhow::ensure!(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0, "rate_hz must be in (0, 1000]");
-        anyhow::ensure!(self.truth_timeout.is_finite() && self.truth_timeout > 0.0, "truth_timeout must be positive");
+        anyhow::ensure!(
+            self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0,
+            "rate_hz must be in (0, 1000]"
+        );
+        anyhow::ensure!(
+            self.truth_timeout.is_finite() && self.truth_timeout > 0.0,
+            "truth_timeout must be positive"
+        );
         self.camera.validate()?;
         self.tracker.validate()
     }
 }
 
 /// Run the vision node until `duration` (if any) or a termination signal.
-pub fn run_vision(ipc: &IpcConfig, config: &VisionConfig, source: TruthSource, seed: u64, duration: Option<f64>) -> Result<()> {
+pub fn run_vision(
+    ipc: &IpcConfig,
+    config: &VisionConfig,
+    source: TruthSource,
+    seed: u64,
+    duration: Option<f64>,
+) -> Result<()> {
     config.validate()?;
     let endpoint = Endpoint::open(ipc, "tandem-vision")?;
     let truth_rx = match source {
@@ -71,7 +88,11 @@ pub fn run_vision(ipc: &IpcConfig, config: &VisionConfig, source: TruthSource, s
     let start = monotonic_now();
     let mut latest: Option<PlantTruth> = None;
     let mut seq = 0u32;
-    log::info!("vision (simulated camera): publishing on {} at {} Hz", ipc.service_path(Channel::Vision), config.rate_hz);
+    log::info!(
+        "vision (simulated camera): publishing on {} at {} Hz",
+        ipc.service_path(Channel::Vision),
+        config.rate_hz
+    );
     while endpoint.node().wait(period).is_ok() {
         let now = monotonic_now();
         if let Some(d) = duration {
@@ -83,13 +104,21 @@ pub fn run_vision(ipc: &IpcConfig, config: &VisionConfig, source: TruthSource, s
             (Some(rx), _) => {
                 while let Some(r) = rx.receive()? {
                     if crate::link::validate::check_header::<PlantTruth>(&r.header).is_ok()
-                        && r.payload.object_pose.iter().chain(r.payload.object_velocity.iter()).all(|v| v.is_finite())
+                        && r.payload
+                            .object_pose
+                            .iter()
+                            .chain(r.payload.object_velocity.iter())
+                            .all(|v| v.is_finite())
                     {
                         latest = Some(r.payload);
                     }
                 }
                 match latest {
-                    Some(t) if now.saturating_since(t.stamp).as_secs_f64() <= config.truth_timeout => t,
+                    Some(t)
+                        if now.saturating_since(t.stamp).as_secs_f64() <= config.truth_timeout =>
+                    {
+                        t
+                    }
                     _ => continue,
                 }
             }

@@ -8,14 +8,20 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant as StdInstant};
-use tandem_hal::msg::{HostMessage, OperatorCommand, PlannerMessage, Telemetry, VisionSummary, TELEMETRY_VERSION};
+use tandem_hal::msg::{
+    HostMessage, OperatorCommand, PlannerMessage, Telemetry, VisionSummary, TELEMETRY_VERSION,
+};
 use tandem_hal::HostLink;
 use tandem_host_sim::link::{HostLinkConfig, IoxHostLink, IpcConfig, LinkError};
 
 /// A unique instance name for this test.
 pub fn instance(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
-    format!("{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+    format!(
+        "{tag}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
 
 /// A `tandem` child process, SIGKILLed when dropped.
@@ -40,7 +46,10 @@ fn lines<R: std::io::Read + Send + 'static>(r: R) -> mpsc::Receiver<String> {
 /// Spawn `tandem ARGS…` with `--instance` and optional extra env.
 pub fn tandem(args: &[&str], env: &[(&str, &str)]) -> Proc {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_tandem"));
-    cmd.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    cmd.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     cmd.env("RUST_LOG", "info");
     for (k, v) in env {
         cmd.env(k, v);
@@ -48,7 +57,11 @@ pub fn tandem(args: &[&str], env: &[(&str, &str)]) -> Proc {
     let mut child = cmd.spawn().expect("spawn tandem");
     let stderr = child.stderr.take().map(lines);
     let stdout = child.stdout.take().map(lines);
-    Proc { child, stderr, stdout }
+    Proc {
+        child,
+        stderr,
+        stdout,
+    }
 }
 
 impl Proc {
@@ -71,11 +84,17 @@ impl Proc {
     }
     /// Every stdout line so far.
     pub fn stdout_lines(&self) -> Vec<String> {
-        self.stdout.as_ref().map(|r| r.try_iter().collect()).unwrap_or_default()
+        self.stdout
+            .as_ref()
+            .map(|r| r.try_iter().collect())
+            .unwrap_or_default()
     }
     /// Every stderr line so far.
     pub fn stderr_lines(&self) -> Vec<String> {
-        self.stderr.as_ref().map(|r| r.try_iter().collect()).unwrap_or_default()
+        self.stderr
+            .as_ref()
+            .map(|r| r.try_iter().collect())
+            .unwrap_or_default()
     }
 }
 
@@ -100,7 +119,15 @@ pub struct Consumer {
 impl Consumer {
     pub fn open(ipc: &IpcConfig) -> Self {
         let link = IoxHostLink::open(ipc, HostLinkConfig::default()).expect("open host link");
-        Consumer { link, vision: vec![], plans: vec![], operator: vec![], rejected: vec![], errors: vec![], tick: 0 }
+        Consumer {
+            link,
+            vision: vec![],
+            plans: vec![],
+            operator: vec![],
+            rejected: vec![],
+            errors: vec![],
+            tick: 0,
+        }
     }
 
     /// One 1 kHz tick: drain the link (bounded), publish telemetry.
@@ -125,7 +152,9 @@ impl Consumer {
             host_rejects: self.rejected.len() as u32,
             ..Telemetry::default()
         };
-        self.link.publish(&t).expect("publish never fails on a full transport");
+        self.link
+            .publish(&t)
+            .expect("publish never fails on a full transport");
         self.tick += 1;
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -139,7 +168,11 @@ impl Consumer {
     }
 
     /// Tick until `done` or `timeout`; returns whether `done` became true.
-    pub fn pump_until(&mut self, timeout: Duration, mut done: impl FnMut(&Consumer) -> bool) -> bool {
+    pub fn pump_until(
+        &mut self,
+        timeout: Duration,
+        mut done: impl FnMut(&Consumer) -> bool,
+    ) -> bool {
         let t0 = StdInstant::now();
         while t0.elapsed() < timeout {
             if done(self) {
