@@ -5,11 +5,13 @@
 //! - `tandem planner --scenario FILE`: scripted plans and mode changes ([`planner`]);
 //! - `tandem truth-sim`: a closed-form moving object's ground truth ([`truth`]);
 //! - `tandem host-link`, `tandem telemetry`, `tandem inject-faults` ([`tools`]);
+//! - `tandem sim-link`: the real kernel and plant in real time behind the host link ([`simlink`]);
 //! - `tandem ipc-bench`: iceoryx2 vs UDP loopback latency and poll cost ([`bench`]).
 
 pub mod bench;
 pub mod camera;
 pub mod planner;
+pub mod simlink;
 pub mod tools;
 pub mod truth;
 pub mod vision;
@@ -110,6 +112,18 @@ pub enum IpcCommand {
         /// Stop after this many seconds.
         #[arg(long)]
         duration: Option<f64>,
+    },
+    /// The kernel and the simulated plant in real time behind the iceoryx2 host link; publishes telemetry and the plant's truth.
+    SimLink {
+        /// IPC options.
+        #[command(flatten)]
+        ipc: IpcArgs,
+        /// Duration, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
     /// Kernel-side loop without a kernel: poll the host link at 1 kHz, publish minimal telemetry, print counters.
     HostLink {
@@ -246,6 +260,9 @@ pub fn run(cmd: IpcCommand) -> Result<()> {
                 ..truth::Motion::default()
             };
             truth::run_truth_sim(&ipc.config()?, m, rate, duration)
+        }
+        IpcCommand::SimLink { ipc, seconds, seed } => {
+            simlink::run_sim_link(&ipc.config()?, seconds, seed)
         }
         IpcCommand::HostLink { ipc, duration } => {
             tools::run_host_link_loop(&ipc.config()?, duration)

@@ -116,7 +116,18 @@ pub fn run_truth_sim(
         motion.kind,
         ipc.service_path(Channel::Truth)
     );
-    while endpoint.node().wait(period).is_ok() {
+    let mut next = start;
+    loop {
+        // Fixed-rate schedule: frame k is due at start + k·Δt.
+        next = next.saturating_add(tandem_hal::Duration::from_nanos(period.as_nanos() as u64));
+        let wait = next.saturating_since(monotonic_now());
+        if endpoint
+            .node()
+            .wait(core::time::Duration::from_nanos(wait.as_nanos()))
+            .is_err()
+        {
+            break;
+        }
         let now = monotonic_now();
         if let Some(d) = duration {
             if now.saturating_since(start).as_secs_f64() >= d {
