@@ -20,6 +20,9 @@ enum Command {
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
+    /// Host processes over iceoryx2 (vision, planner, truth-sim, host-link, telemetry, ipc-bench).
+    #[command(flatten)]
+    Ipc(tandem_host_sim::nodes::IpcCommand),
 }
 
 fn main() -> std::process::ExitCode {
@@ -28,6 +31,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Run(args) => tandem_host_sim::run::run(&args),
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
+        Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
