@@ -12,3 +12,4 @@
 #![warn(missing_docs)]
 
 pub mod replay;
+pub mod bus;

@@ -14,6 +14,10 @@ enum Command {
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
+    /// The simulated drives and F/T sensor node on a CAN bus (a separate process).
+    Plant(tandem_host_sim::bus::PlantArgs),
+    /// Worst-case bus load per control cycle of a bus configuration.
+    BusLoad(tandem_host_sim::bus::BusLoadArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -21,6 +25,8 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
+        Command::Plant(args) => tandem_host_sim::bus::run_plant(args),
+        Command::BusLoad(args) => tandem_host_sim::bus::run_bus_load(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

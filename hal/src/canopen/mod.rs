@@ -372,6 +372,8 @@ impl core::fmt::Display for DecodeError {
     }
 }
 
+impl core::error::Error for DecodeError {}
+
 impl crate::error::Error for DecodeError {
     fn kind(&self) -> crate::error::ErrorKind {
         crate::error::ErrorKind::Malformed
@@ -400,6 +402,8 @@ impl core::fmt::Display for EncodeError {
         }
     }
 }
+
+impl core::error::Error for EncodeError {}
 
 impl crate::error::Error for EncodeError {
     fn kind(&self) -> crate::error::ErrorKind {

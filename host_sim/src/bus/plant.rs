@@ -1,0 +1,253 @@
+//! `tandem plant --bus IFACE`: the simulated robot on the far side of the
+//! joint bus, as its own process — one CiA 402 [`Drive`] per joint and the
+//! [`FtNode`], each a CANopen node with NMT state, heartbeat producer and
+//! EMCY producer.
+//!
+//! Per SYNC: every drive applies the newest RPDO, steps its dynamics by
+//! `dt` and answers with its TPDO1 (only in NMT operational, as CANopen
+//! requires); a new fault sends an EMCY; the F/T node sends its wrench.
+//! Heartbeats go out every `heartbeat_period` and immediately on an NMT
+//! state change. Test hooks (`--inject`) fault a drive, silence a node's
+//! TPDOs, or kill the process at a given SYNC count.
+
+use super::drive::{Drive, DriveParams};
+use super::ft_node::FtNode;
+use super::{BusChoice, BusPort};
+use std::time::{Duration, Instant};
+use tandem_hal::canopen::{decode_parts, emcy_code, Message, NmtCommand, NmtState, Node, MAX_JOINTS};
+use tandem_hal::Wrench;
+
+/// A scripted event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Injection {
+    /// Fault joint `joint` with EMCY `code` at SYNC `at`.
+    Fault {
+        /// Joint index.
+        joint: usize,
+        /// SYNC count.
+        at: u64,
+        /// EMCY code.
+        code: u16,
+    },
+    /// From SYNC `at` on, joint `joint` sends no TPDO.
+    Mute {
+        /// Joint index.
+        joint: usize,
+        /// SYNC count.
+        at: u64,
+    },
+    /// Exit the process (as if killed) at SYNC `at`.
+    Exit {
+        /// SYNC count.
+        at: u64,
+    },
+}
+
+impl std::str::FromStr for Injection {
+    type Err = anyhow::Error;
+    /// `fault:JOINT:SYNC[:CODE]`, `mute:JOINT:SYNC`, `exit:SYNC`.
+    fn from_str(s: &str) -> anyhow::Result<Self> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let num = |i: usize| -> anyhow::Result<u64> {
+            let p = parts.get(i).ok_or_else(|| anyhow::anyhow!("--inject {s}: missing field {i}"))?;
+            let p = p.trim();
+            Ok(if let Some(h) = p.strip_prefix("0x") { u64::from_str_radix(h, 16)? } else { p.parse()? })
+        };
+        Ok(match parts.first().copied() {
+            Some("fault") => Injection::Fault {
+                joint: num(1)? as usize,
+                at: num(2)?,
+                code: if parts.len() > 3 { num(3)? as u16 } else { emcy_code::FOLLOWING_ERROR },
+            },
+            Some("mute") => Injection::Mute { joint: num(1)? as usize, at: num(2)? },
+            Some("exit") => Injection::Exit { at: num(1)? },
+            _ => anyhow::bail!("--inject {s}: expected fault:J:SYNC[:CODE], mute:J:SYNC or exit:SYNC"),
+        })
+    }
+}
+
+/// Options of the plant process.
+#[derive(Debug, Clone)]
+pub struct PlantOptions {
+    /// Number of joints (nodes 1…n).
+    pub joints: usize,
+    /// Simulate the F/T node.
+    pub ft: bool,
+    /// SYNC period the dynamics assume, s.
+    pub dt: f64,
+    /// Heartbeat producer period.
+    pub heartbeat_period: Duration,
+    /// Stop after this long (None = run until killed).
+    pub duration: Option<Duration>,
+    /// Scripted events.
+    pub injections: Vec<Injection>,
+    /// Initial joint positions, m (missing entries are 0).
+    pub initial_positions: Vec<f64>,
+    /// Noise seed.
+    pub seed: u64,
+}
+
+impl Default for PlantOptions {
+    fn default() -> Self {
+        PlantOptions {
+            joints: 4,
+            ft: true,
+            dt: 1e-3,
+            heartbeat_period: Duration::from_millis(100),
+            duration: None,
+            injections: vec![],
+            initial_positions: vec![],
+            seed: 1,
+        }
+    }
+}
+
+/// What a plant run did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct PlantStats {
+    /// SYNCs handled.
+    pub syncs: u64,
+    /// Frames sent.
+    pub sent: u64,
+    /// Frames received.
+    pub received: u64,
+    /// Frames that did not decode.
+    pub bad_frames: u64,
+    /// Frames the transport dropped.
+    pub send_errors: u64,
+}
+
+struct NodeState {
+    node: Node,
+    nmt: NmtState,
+    muted: bool,
+}
+
+/// Gravity, m/s².
+const G: f64 = 9.81;
+
+/// Run the plant on `bus` until `duration` passes (or forever).
+pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
+    anyhow::ensure!(opts.joints >= 1 && opts.joints <= MAX_JOINTS, "--joints must be 1…{MAX_JOINTS}");
+    anyhow::ensure!(opts.dt > 0.0 && opts.dt.is_finite(), "--dt must be > 0");
+    let mut port = bus.open()?;
+    eprintln!("tandem plant: {} joints{} on {}", opts.joints, if opts.ft { " + F/T node" } else { "" }, port.describe());
+    let mut drives: Vec<Drive> = (0..opts.joints)
+        .map(|j| Drive::new(DriveParams::default(), opts.initial_positions.get(j).copied().unwrap_or(0.0)))
+        .collect();
+    let mut nodes: Vec<NodeState> = (0..opts.joints)
+        .map(|j| Node::Joint(j as u8))
+        .chain(opts.ft.then_some(Node::ForceTorque))
+        .map(|node| NodeState { node, nmt: NmtState::PreOperational, muted: false })
+        .collect();
+    let mut ft = FtNode::new(0.05, 0.002, opts.seed)?;
+    let mut stats = PlantStats::default();
+    let send = |port: &mut Box<dyn BusPort>, m: Message, stats: &mut PlantStats| {
+        match m.to_frame::<tandem_hal::canopen::BusFrame>().map_err(anyhow::Error::from).and_then(|f| Ok(port.send(&f)?)) {
+            Ok(()) => stats.sent += 1,
+            Err(_) => stats.send_errors += 1,
+        }
+    };
+    for n in &nodes {
+        send(&mut port, Message::Heartbeat { node: n.node, state: NmtState::BootUp }, &mut stats);
+    }
+    let start = Instant::now();
+    let mut next_heartbeat = start;
+    // The tool on the sensor: 1.2 kg, hanging along −z.
+    let tool_weight = Wrench { force: [0.0, 0.0, -1.2 * G], torque: [0.0; 3] };
+    loop {
+        port.wait(Duration::from_millis(2))?;
+        while let Some(frame) = port.try_recv().unwrap_or(None) {
+            stats.received += 1;
+            let msg = match decode_parts(embedded_can::Frame::id(&frame), embedded_can::Frame::is_remote_frame(&frame), frame.is_fd(), embedded_can::Frame::data(&frame)) {
+                Ok(m) => m,
+                Err(_) => {
+                    stats.bad_frames += 1;
+                    continue;
+                }
+            };
+            match msg {
+                Message::Nmt { command, node } => {
+                    for n in nodes.iter_mut().filter(|n| node == 0 || n.node.id() == node) {
+                        let new = match command {
+                            NmtCommand::Start => NmtState::Operational,
+                            NmtCommand::Stop => NmtState::Stopped,
+                            NmtCommand::EnterPreOperational => NmtState::PreOperational,
+                            NmtCommand::ResetNode | NmtCommand::ResetCommunication => NmtState::PreOperational,
+                        };
+                        if matches!(command, NmtCommand::ResetNode | NmtCommand::ResetCommunication) {
+                            send(&mut port, Message::Heartbeat { node: n.node, state: NmtState::BootUp }, &mut stats);
+                        }
+                        if new != n.nmt {
+                            n.nmt = new;
+                            send(&mut port, Message::Heartbeat { node: n.node, state: new }, &mut stats);
+                        }
+                    }
+                }
+                Message::Rpdo { joint, pdo } => {
+                    let j = usize::from(joint);
+                    let operational = nodes.get(j).is_some_and(|n| n.nmt == NmtState::Operational);
+                    if let (Some(d), true) = (drives.get_mut(j), operational) {
+                        d.on_rpdo(&pdo);
+                    }
+                }
+                Message::Sync(_) => {
+                    stats.syncs += 1;
+                    for inj in &opts.injections {
+                        match *inj {
+                            Injection::Fault { joint, at, code } if at == stats.syncs => {
+                                if let Some(d) = drives.get_mut(joint) {
+                                    d.inject_fault(code);
+                                }
+                            }
+                            Injection::Mute { joint, at } if at == stats.syncs => {
+                                if let Some(n) = nodes.get_mut(joint) {
+                                    n.muted = true;
+                                }
+                            }
+                            Injection::Exit { at } if at == stats.syncs => {
+                                eprintln!("tandem plant: exiting at SYNC {at} (--inject exit)");
+                                std::process::exit(3);
+                            }
+                            _ => {}
+                        }
+                    }
+                    for (j, d) in drives.iter_mut().enumerate() {
+                        let Some(n) = nodes.get(j) else { continue };
+                        if n.nmt != NmtState::Operational {
+                            continue;
+                        }
+                        let (tpdo, emcy) = d.on_sync(opts.dt, 0.0);
+                        if !n.muted {
+                            send(&mut port, Message::Tpdo { joint: j as u8, pdo: tpdo }, &mut stats);
+                        }
+                        if let Some(e) = emcy {
+                            send(&mut port, Message::Emcy { node: n.node, emcy: e }, &mut stats);
+                        }
+                    }
+                    if let Some(n) = nodes.iter().find(|n| n.node == Node::ForceTorque) {
+                        if n.nmt == NmtState::Operational && !n.muted {
+                            let w = ft.sample(&tool_weight);
+                            send(&mut port, Message::Wrench(w), &mut stats);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        let now = Instant::now();
+        if now >= next_heartbeat {
+            for n in &nodes {
+                send(&mut port, Message::Heartbeat { node: n.node, state: n.nmt }, &mut stats);
+            }
+            next_heartbeat += opts.heartbeat_period;
+            if next_heartbeat < now {
+                next_heartbeat = now + opts.heartbeat_period;
+            }
+        }
+        if opts.duration.is_some_and(|d| start.elapsed() >= d) {
+            break;
+        }
+    }
+    Ok(stats)
+}
