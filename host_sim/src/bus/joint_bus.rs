@@ -263,9 +263,10 @@ impl<P: BusPort> CanJointBus<P> {
         self.fault
     }
 
-    /// SYNC-to-feedback round trip of each joint's newest in-time TPDO, ns.
+    /// SYNC-to-feedback round trip of each joint's TPDO for the latest SYNC
+    /// (`None` while it has not arrived), ns.
     pub fn round_trips(&self) -> impl Iterator<Item = Option<u64>> + '_ {
-        self.joints.iter().map(|j| j.round_trip_ns)
+        self.joints.iter().map(|j| if j.this_cycle { j.round_trip_ns } else { None })
     }
 
     /// Clear a latched fault (the explicit reset of SPEC §2). The drives stay
@@ -313,6 +314,7 @@ impl<P: BusPort> CanJointBus<P> {
     /// Drain the bus and update joint state. `running`: faults of the
     /// control loop (drive fault, EMCY, NMT state) latch.
     fn drain(&mut self, running: bool) -> Result<(), JointBusError> {
+        let mut drive_fault = None;
         loop {
             let frame = match self.port.try_recv() {
                 Ok(Some(f)) => f,
@@ -366,7 +368,8 @@ impl<P: BusPort> CanJointBus<P> {
                     slot.round_trip_ns = self.sync_at.map(|s| now.saturating_sub(s));
                     self.counters.feedback += 1;
                     if running && matches!(drive, DriveState::Fault | DriveState::FaultReactionActive) {
-                        self.latch(BusFault::DriveFault { joint: usize::from(joint) });
+                        // Latched after the drain, so that an EMCY in the same batch names the reason.
+                        drive_fault.get_or_insert(usize::from(joint));
                     }
                 }
                 Ok(Message::Heartbeat { node: Node::Joint(j), state }) => {
@@ -386,6 +389,9 @@ impl<P: BusPort> CanJointBus<P> {
                 // Other nodes' traffic (F/T node, another master): not ours.
                 Ok(_) => {}
             }
+        }
+        if let Some(joint) = drive_fault {
+            self.latch(BusFault::DriveFault { joint });
         }
         Ok(())
     }
@@ -475,6 +481,27 @@ impl<P: BusPort> CanJointBus<P> {
         }
         self.sync_at = None;
         Ok(())
+    }
+
+    /// For measurements and tests, not for the control tick (it blocks):
+    /// after a [`JointBus::write`], wait up to `timeout` until every joint's
+    /// TPDO for that SYNC has arrived, so that [`Self::round_trips`] holds
+    /// arrival times. The feedback stays pending for the next `read`.
+    pub fn wait_feedback(&mut self, timeout: Duration) -> bool {
+        let end = std::time::Instant::now() + timeout;
+        loop {
+            if self.drain(true).is_err() {
+                return false;
+            }
+            if self.joints.iter().all(|j| j.this_cycle) {
+                return true;
+            }
+            let now = std::time::Instant::now();
+            if now >= end {
+                return false;
+            }
+            let _ = self.port.wait((end - now).min(Duration::from_micros(200)));
+        }
     }
 
     fn pending_mask(&self, f: impl Fn(&JointSlot) -> bool) -> u32 {

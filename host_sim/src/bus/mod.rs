@@ -181,6 +181,9 @@ pub struct PlantArgs {
     /// Scripted events: `fault:J:SYNC[:CODE]`, `mute:J:SYNC`, `exit:SYNC`.
     #[arg(long)]
     pub inject: Vec<plant::Injection>,
+    /// SCHED_FIFO priority of the plant's loop (0 = normal scheduling).
+    #[arg(long, default_value_t = 40)]
+    pub rt_priority: i32,
 }
 
 /// `tandem bus-load` arguments.
@@ -195,6 +198,10 @@ pub struct BusLoadArgs {
 pub fn run_plant(args: PlantArgs) -> anyhow::Result<()> {
     let choice = BusChoice::resolve(&args.bus);
     println!("tandem plant: bus {choice}");
+    if args.rt_priority > 0 {
+        let ok = try_realtime(args.rt_priority);
+        println!("tandem plant: SCHED_FIFO {}: {}", args.rt_priority, if ok { "on" } else { "not permitted, normal scheduling" });
+    }
     let opts = plant::PlantOptions {
         joints: args.joints,
         ft: !args.no_ft,
@@ -223,4 +230,15 @@ pub fn run_bus_load(args: BusLoadArgs) -> anyhow::Result<()> {
         }
         load::Verdict::Refuse => anyhow::bail!("bus load {:.1} % exceeds 100 %: this configuration does not fit", budget.load * 100.0),
     }
+}
+
+/// Try to run the calling thread under SCHED_FIFO at `priority` (1–99).
+/// Returns whether it worked (it needs CAP_SYS_NICE or an rtprio limit).
+pub fn try_realtime(priority: i32) -> bool {
+    if priority <= 0 {
+        return false;
+    }
+    let param = libc::sched_param { sched_priority: priority.min(99) };
+    // SAFETY: `param` is a valid sched_param; pid 0 = the calling thread.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
 }

@@ -218,11 +218,12 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
                             continue;
                         }
                         let (tpdo, emcy) = d.on_sync(opts.dt, 0.0);
-                        if !n.muted {
-                            send(&mut port, Message::Tpdo { joint: j as u8, pdo: tpdo }, &mut stats);
-                        }
+                        // EMCY first: a drive reports the fault as it happens, before its next TPDO.
                         if let Some(e) = emcy {
                             send(&mut port, Message::Emcy { node: n.node, emcy: e }, &mut stats);
+                        }
+                        if !n.muted {
+                            send(&mut port, Message::Tpdo { joint: j as u8, pdo: tpdo }, &mut stats);
                         }
                     }
                     if let Some(n) = nodes.iter().find(|n| n.node == Node::ForceTorque) {

@@ -1,0 +1,117 @@
+//! The joint bus between two real processes over the shared-memory bus (no
+//! CAN needed): `tandem plant` as a child process, the kernel-side HAL here.
+
+mod common;
+
+use common::*;
+use std::time::Duration;
+use tandem_hal::canopen::emcy_code;
+use tandem_hal::ErrorKind;
+use tandem_host_sim::bus::joint_bus::{BusFault, JointBusConfig};
+use tandem_host_sim::bus::BusChoice;
+
+fn bus_name(tag: &str) -> String {
+    format!("shm:t{}-{tag}", std::process::id())
+}
+
+fn cleanup(bus: &str) {
+    if let Some(n) = bus.strip_prefix("shm:") {
+        let _ = std::fs::remove_file(tandem_host_sim::bus::shm::path_for(n));
+    }
+}
+
+fn opts(duration: Duration) -> LoopOptions {
+    LoopOptions {
+        joints: 4,
+        duration,
+        cfg: JointBusConfig::default(),
+        kill_after: None,
+        stop_on_fault: true,
+        log_feedback: false,
+        measure_round_trip: false,
+    }
+}
+
+#[test]
+fn run_at_1khz_loses_no_frame_and_tracks() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = bus_name("run");
+    let mut plant = spawn_plant(&bus, &[]);
+    let secs = env_secs("TANDEM_SHM_RUN_SECS", 3.0);
+    let o = LoopOptions { measure_round_trip: true, ..opts(secs) };
+    let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &o);
+    print_report("shm run", &r);
+    cleanup(&bus);
+    assert_eq!(r.fault, None, "{r:?}");
+    let c = r.counters;
+    assert_eq!(c.lost, 0);
+    assert_eq!((c.wrong_length, c.unknown_id, c.wrong_format, c.out_of_range, c.tx_dropped), (0, 0, 0, 0, 0));
+    // Every SYNC was answered by every joint (late answers arrive as duplicates in the next cycle).
+    assert_eq!(c.feedback, 4 * c.cycles, "{c:?}");
+    // The drives follow a 2 cm, 0.5 Hz sine: the lag of one cycle plus the drive
+    // loop (ω = 150 rad/s, ζ = 1: following error ≈ 2ζ/ω · v_max = 0.84 mm) stays below 2 mm.
+    assert!(r.max_tracking_error < 2e-3, "tracking error {}", r.max_tracking_error);
+    // The F/T node: one sample per SYNC, tool weight 1.2 kg · 9.81 along −z.
+    assert_eq!(r.ft_gaps, 0);
+    assert!(r.ft_samples + 2 >= r.cycles, "{} samples / {} cycles", r.ft_samples, r.cycles);
+    assert!((r.ft_mean_fz + 1.2 * 9.81).abs() < 0.05, "mean F_z {}", r.ft_mean_fz);
+}
+
+#[test]
+fn killing_the_plant_faults_before_the_heartbeat_timeout() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = bus_name("kill");
+    let mut plant = spawn_plant(&bus, &[]);
+    let o = LoopOptions { kill_after: Some(Duration::from_millis(300)), ..opts(Duration::from_secs(3)) };
+    let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &o);
+    print_report("shm kill", &r);
+    cleanup(&bus);
+    let fault = r.fault.expect("a fault after the plant died");
+    assert!(matches!(fault, BusFault::FeedbackDeadline { misses: 3, .. }), "{fault:?}");
+    assert_eq!(fault.kind(), ErrorKind::Timeout);
+    assert!(r.fault_after.unwrap() < o.cfg.heartbeat_timeout, "{:?}", r.fault_after);
+}
+
+#[test]
+fn killing_the_plant_is_a_heartbeat_timeout_when_deadlines_are_lenient() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = bus_name("hb");
+    let mut plant = spawn_plant(&bus, &[]);
+    let cfg = JointBusConfig { deadline_misses: 100_000, heartbeat_timeout: Duration::from_millis(250), ..Default::default() };
+    let o = LoopOptions { kill_after: Some(Duration::from_millis(300)), cfg, ..opts(Duration::from_secs(3)) };
+    let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &o);
+    print_report("shm heartbeat", &r);
+    cleanup(&bus);
+    let fault = r.fault.expect("a fault after the plant died");
+    assert!(matches!(fault, BusFault::HeartbeatLost { .. }), "{fault:?}");
+    assert_eq!(fault.kind(), ErrorKind::Disconnected);
+    // Detected within the timeout after the last heartbeat: at most timeout
+    // after the kill (the last heartbeat came before it), and not much before
+    // timeout − heartbeat period.
+    let after = r.fault_after.unwrap();
+    assert!(after <= Duration::from_millis(250 + 5), "{after:?}");
+    assert!(after >= Duration::from_millis(250 - 100 - 5), "{after:?}");
+}
+
+#[test]
+fn emcy_faults_with_the_drives_reason_and_quick_stops_the_rest() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = bus_name("emcy");
+    let mut plant = spawn_plant(&bus, &["--inject", "fault:2:400:0x2310"]);
+    let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &opts(Duration::from_secs(3)));
+    cleanup(&bus);
+    let fault = r.fault.expect("EMCY fault");
+    assert_eq!(fault, BusFault::Emergency { joint: 2, code: emcy_code::OVER_CURRENT, register: 0x03 });
+    assert_eq!(fault.kind(), ErrorKind::Device);
+    assert!(fault.to_string().contains("over-current"), "{fault}");
+}
+
+#[test]
+fn a_silent_joint_misses_k_deadlines() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = bus_name("mute");
+    let mut plant = spawn_plant(&bus, &["--inject", "mute:1:300"]);
+    let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &opts(Duration::from_secs(3)));
+    cleanup(&bus);
+    assert_eq!(r.fault, Some(BusFault::FeedbackDeadline { joint: 1, misses: 3 }));
+}

@@ -1,0 +1,222 @@
+//! Shared pieces of the bus tests: the plant as a real child process, and a
+//! 1 kHz kernel-side loop over the HAL implementations.
+#![allow(dead_code)]
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use tandem_hal::{DriveRequest, ForceTorqueSensor, JointBus, JointCommand, JointFeedback};
+use tandem_host_sim::bus::ft::CanForceTorque;
+use tandem_host_sim::bus::joint_bus::{BusCounters, BusFault, CanJointBus, JointBusConfig, JointBusError};
+use tandem_host_sim::bus::{BusChoice, BusPort};
+
+/// The plant process; killed on drop.
+pub struct Plant(pub Child);
+
+impl Drop for Plant {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+pub fn spawn_plant(bus: &str, extra: &[&str]) -> Plant {
+    spawn_plant_env(bus, extra, &[])
+}
+
+pub fn spawn_plant_env(bus: &str, extra: &[&str], env: &[(&str, &str)]) -> Plant {
+    let child = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["plant", "--bus", bus])
+        .args(extra)
+        .envs(env.iter().copied())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn tandem plant");
+    Plant(child)
+}
+
+pub fn set_timer_slack() {
+    // SAFETY: PR_SET_TIMERSLACK takes an unsigned long and touches no memory.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong) };
+}
+
+/// One TPDO the kernel side received: (cycle, joint, position, velocity, effort).
+pub type FeedbackRecord = (u64, usize, f64, f64, f64);
+
+#[derive(Debug, Default)]
+pub struct RunReport {
+    pub cycles: u64,
+    pub counters: BusCounters,
+    pub fault: Option<BusFault>,
+    pub fault_after: Option<Duration>,
+    pub round_trips_ns: Vec<u64>,
+    pub elapsed: Duration,
+    pub max_tracking_error: f64,
+    pub ft_samples: u64,
+    pub ft_gaps: u64,
+    pub ft_bad: u64,
+    pub ft_mean_fz: f64,
+    pub feedback_log: Vec<FeedbackRecord>,
+    pub tick_overruns: u64,
+}
+
+impl RunReport {
+    pub fn percentile(&self, q: f64) -> u64 {
+        let mut v = self.round_trips_ns.clone();
+        v.sort_unstable();
+        if v.is_empty() {
+            return 0;
+        }
+        let i = ((v.len() - 1) as f64 * q).round() as usize;
+        v[i.min(v.len() - 1)]
+    }
+}
+
+pub struct LoopOptions {
+    pub joints: usize,
+    pub duration: Duration,
+    pub cfg: JointBusConfig,
+    /// Kill the plant after this long (and keep running until a fault or `duration`).
+    pub kill_after: Option<Duration>,
+    pub stop_on_fault: bool,
+    pub log_feedback: bool,
+    /// After each write, block until the feedback is in (measures the true
+    /// SYNC-to-feedback round trip; the loop's timing is otherwise unchanged).
+    pub measure_round_trip: bool,
+}
+
+/// Start the joint bus, then run the 1 kHz loop: read feedback and the F/T
+/// sample, command a slow 2 cm sine on every joint, write.
+/// One bus run at a time: parallel runs compete for the two cores and
+/// would measure each other.
+pub static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunReport {
+    set_timer_slack();
+    let rt = tandem_host_sim::bus::try_realtime(50);
+    eprintln!("kernel-side loop: SCHED_FIFO {}", if rt { "on" } else { "not permitted" });
+    let jport: Box<dyn BusPort> = choice.open().expect("open joint port");
+    let fport: Box<dyn BusPort> = choice.open().expect("open F/T port");
+    let mut jb = CanJointBus::new(jport, JointBusConfig { joints: o.joints, ..o.cfg }).unwrap();
+    let mut ft = CanForceTorque::new(fport, o.cfg.heartbeat_timeout);
+    jb.start().expect("start-up: NMT start and enable sequence");
+    let mut fb = vec![JointFeedback::default(); o.joints];
+    // The first read after start establishes the hold positions.
+    let mut report = RunReport::default();
+    let mut hold = vec![0.0; o.joints];
+    let period = Duration::from_millis(1);
+    let t0 = Instant::now();
+    let mut next = t0;
+    let mut cycle = 0u64;
+    let mut fz_sum = 0.0;
+    let mut killed_at = None;
+    loop {
+        let now = Instant::now();
+        if now < next {
+            std::thread::sleep(next - now);
+        } else if now > next + period {
+            report.tick_overruns += 1;
+        }
+        next += period;
+        let t = t0.elapsed();
+        if let Some(k) = o.kill_after {
+            if killed_at.is_none() && t >= k {
+                let _ = plant.0.kill();
+                killed_at = Some(Instant::now());
+            }
+        }
+        let r = jb.read(&mut fb);
+        if cycle == 0 {
+            for (h, f) in hold.iter_mut().zip(&fb) {
+                *h = f.position;
+            }
+        }
+        if o.log_feedback {
+            for (j, f) in fb.iter().enumerate() {
+                if f.fresh {
+                    report.feedback_log.push((cycle, j, f.position, f.velocity, f.effort));
+                }
+            }
+        }
+        match ft.read() {
+            Ok(Some(s)) => fz_sum += s.wrench.force[2],
+            Ok(None) => {}
+            Err(_) => {}
+        }
+        if let Err(JointBusError::Fault(f)) = r {
+            if report.fault.is_none() {
+                report.fault = Some(f);
+                report.fault_after = killed_at.map(|k| k.elapsed());
+            }
+            if o.stop_on_fault {
+                break;
+            }
+        }
+        let ts = t.as_secs_f64();
+        let w = 2.0 * std::f64::consts::PI * 0.5;
+        let commands: Vec<JointCommand> = hold
+            .iter()
+            .map(|h| JointCommand {
+                position: h + 0.02 * (w * ts).sin(),
+                velocity: 0.02 * w * (w * ts).cos(),
+                request: DriveRequest::EnableOperation,
+            })
+            .collect();
+        if cycle > 10 && report.fault.is_none() {
+            // Feedback lags the command by one cycle plus the drive's own loop.
+            let prev = ts - 1e-3;
+            for (f, h) in fb.iter().zip(&hold) {
+                let e = (f.position - (h + 0.02 * (w * prev).sin())).abs();
+                report.max_tracking_error = report.max_tracking_error.max(e);
+            }
+        }
+        let _ = jb.write(&commands);
+        if o.measure_round_trip {
+            jb.wait_feedback(Duration::from_micros(900));
+            report.round_trips_ns.extend(jb.round_trips().flatten());
+        }
+        cycle += 1;
+        if t >= o.duration {
+            break;
+        }
+    }
+    // Give the last feedback time to arrive, then account for it.
+    std::thread::sleep(Duration::from_millis(5));
+    let _ = jb.read(&mut fb);
+    report.cycles = cycle;
+    report.elapsed = t0.elapsed();
+    report.counters = jb.counters();
+    if report.fault.is_none() {
+        report.fault = jb.fault();
+    }
+    let c = ft.counters();
+    report.ft_samples = c.samples;
+    report.ft_gaps = c.gaps;
+    report.ft_bad = c.bad_frames;
+    report.ft_mean_fz = if c.samples > 0 { fz_sum / c.samples as f64 } else { f64::NAN };
+    report
+}
+
+pub fn print_report(tag: &str, r: &RunReport) {
+    let frames = r.counters.received + r.counters.cycles * 5; // received + sent (4 RPDO + SYNC)
+    eprintln!(
+        "{tag}: {} cycles in {:.2} s; SYNC→feedback round trip median {:.1} µs, p99 {:.1} µs, max {:.1} µs; \
+         {:.0} frames/s on the bus (kernel side rx {} + tx {}); misses {}; lost {}; tick overruns {}; fault {:?}",
+        r.cycles,
+        r.elapsed.as_secs_f64(),
+        r.percentile(0.5) as f64 / 1e3,
+        r.percentile(0.99) as f64 / 1e3,
+        r.percentile(1.0) as f64 / 1e3,
+        frames as f64 / r.elapsed.as_secs_f64(),
+        r.counters.received,
+        r.counters.cycles * 5,
+        r.counters.deadline_misses,
+        r.counters.lost,
+        r.tick_overruns,
+        r.fault
+    );
+}
+
+pub fn env_secs(var: &str, default: f64) -> Duration {
+    let s = std::env::var(var).ok().map(|v| v.parse::<f64>().unwrap_or_else(|_| panic!("{var}={v} is not a number")));
+    Duration::from_secs_f64(s.unwrap_or(default))
+}
