@@ -54,11 +54,37 @@ fn workspace_tests() -> Result<()> {
     run(cargo().args(["test", "--workspace", "--exclude", "xtask"]))
 }
 
+/// Python packages the bus tests use (cantools for the DBC, python-can for
+/// the SocketCAN interoperability check; canopen for users' own checks).
+const PY_PACKAGES: [&str; 3] = ["cantools==45.1.0", "python-can==4.6.1", "canopen==2.4.1"];
+
+/// Create `.venv/` with the bus tests' Python packages (idempotent).
+fn setup_python() -> Result<()> {
+    let venv = root().join(".venv");
+    let py = venv.join("bin/python");
+    if !py.exists() {
+        let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+        run(Command::new(python).args(["-m", "venv"]).arg(&venv))?;
+    }
+    let check = Command::new(&py).args(["-c", "import cantools, can, canopen"]).status();
+    if !check.map(|s| s.success()).unwrap_or(false) {
+        run(Command::new(&py).args(["-m", "pip", "install", "--quiet"]).args(PY_PACKAGES))?;
+    }
+    Ok(())
+}
+
+/// The DBC against the codec through cantools.
+fn dbc_tests() -> Result<()> {
+    run(cargo().args(["test", "-p", "tandem-host-sim", "--features", "python-tests", "--test", "dbc"]))
+}
+
 fn test() -> Result<()> {
     setup_targets()?;
     build_embedded()?;
     clippy()?;
     workspace_tests()?;
+    setup_python()?;
+    dbc_tests()?;
     eprintln!("xtask: all test steps passed");
     Ok(())
 }
@@ -67,12 +93,13 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("test") => test(),
+        Some("python") => setup_python(),
         Some("build-embedded") => {
             setup_targets()?;
             build_embedded()
         }
         _ => {
-            eprintln!("usage: cargo xtask <test|build-embedded>");
+            eprintln!("usage: cargo xtask <test|python|build-embedded>");
             bail!("unknown or missing xtask command")
         }
     }

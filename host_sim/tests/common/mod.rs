@@ -220,3 +220,97 @@ pub fn env_secs(var: &str, default: f64) -> Duration {
     let s = std::env::var(var).ok().map(|v| v.parse::<f64>().unwrap_or_else(|_| panic!("{var}={v} is not a number")));
     Duration::from_secs_f64(s.unwrap_or(default))
 }
+
+pub fn repo_root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// The venv's python (created by `cargo xtask test` / `cargo xtask python`),
+/// or `TANDEM_PYTHON`. Missing is a failure, never a skip.
+pub fn python() -> std::path::PathBuf {
+    if let Ok(p) = std::env::var("TANDEM_PYTHON") {
+        return p.into();
+    }
+    let p = repo_root().join(".venv/bin/python");
+    assert!(p.exists(), "{} missing: run `cargo xtask python` (creates .venv with cantools, python-can, canopen)", p.display());
+    p
+}
+
+/// Run `bus/dbc_tool.py ARGS` with `stdin`; the JSON lines it prints.
+pub fn dbc_tool(args: &[&str], stdin: &str) -> Vec<serde_json::Value> {
+    use std::io::Write;
+    let root = repo_root();
+    let mut child = Command::new(python())
+        .arg(root.join("bus/dbc_tool.py"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn python");
+    child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "dbc_tool {args:?} failed");
+    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+pub fn dbc_path() -> String {
+    repo_root().join("bus/tandem.dbc").display().to_string()
+}
+
+/// Physical signal values of a decoded Rust message, named as in the DBC.
+pub fn signals_of(m: &tandem_hal::canopen::Message) -> (String, Vec<(&'static str, f64)>) {
+    use tandem_hal::canopen::{Message, Node};
+    let node_name = |n: Node| match n {
+        Node::Joint(j) => format!("J{}", j + 1),
+        Node::ForceTorque => "FT".to_string(),
+    };
+    match *m {
+        Message::Nmt { command, node } => ("NMT".into(), vec![("NMT_Command", command as u8 as f64), ("NMT_Node", node as f64)]),
+        Message::Sync(_) => ("SYNC".into(), vec![]),
+        Message::Emcy { node, emcy } => {
+            let mut b = [0u8; 8];
+            b[..5].copy_from_slice(&emcy.manufacturer);
+            (
+                format!("EMCY_{}", node_name(node)),
+                vec![("ErrorCode", emcy.code as f64), ("ErrorRegister", emcy.register as f64), ("Manufacturer", u64::from_le_bytes(b) as f64)],
+            )
+        }
+        Message::Heartbeat { node, state } => (format!("HEARTBEAT_{}", node_name(node)), vec![("NmtState", state as u8 as f64)]),
+        Message::Rpdo { joint, pdo } => (
+            format!("RPDO1_J{}", joint + 1),
+            vec![
+                ("Controlword", pdo.controlword as f64),
+                ("TargetPosition", pdo.target_position),
+                ("VelocityOffset", pdo.velocity_offset),
+                ("TorqueOffset", pdo.torque_offset),
+            ],
+        ),
+        Message::Tpdo { joint, pdo } => (
+            format!("TPDO1_J{}", joint + 1),
+            vec![
+                ("Statusword", pdo.statusword as f64),
+                ("ActualPosition", pdo.position),
+                ("ActualVelocity", pdo.velocity),
+                ("ActualEffort", pdo.effort),
+            ],
+        ),
+        Message::Wrench(w) => (
+            "TPDO1_FT".into(),
+            vec![
+                ("ForceX", w.wrench.force[0]),
+                ("ForceY", w.wrench.force[1]),
+                ("ForceZ", w.wrench.force[2]),
+                ("TorqueX", w.wrench.torque[0]),
+                ("TorqueY", w.wrench.torque[1]),
+                ("TorqueZ", w.wrench.torque[2]),
+                ("Status", w.status as f64),
+                ("Counter", w.counter as f64),
+            ],
+        ),
+    }
+}
+
+/// |a − b| within a relative 1e-12 or an absolute 1e-9.
+pub fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9_f64.max(1e-12 * a.abs().max(b.abs()))
+}
