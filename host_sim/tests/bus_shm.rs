@@ -51,10 +51,13 @@ fn run_at_1khz_loses_no_frame_and_tracks() {
     // The drives follow a 2 cm, 0.5 Hz sine: the lag of one cycle plus the drive
     // loop (ω = 150 rad/s, ζ = 1: following error ≈ 2ζ/ω · v_max = 0.84 mm) stays below 2 mm.
     assert!(r.max_tracking_error < 2e-3, "tracking error {}", r.max_tracking_error);
-    // The F/T node: one sample per SYNC, tool weight 1.2 kg · 9.81 along −z.
+    // The F/T node: one sample per SYNC; z holds still, so the mean F_z is the
+    // object's weight plus the sensor's bias (sim defaults), noise σ 0.3 N / √N.
     assert_eq!(r.ft_gaps, 0);
     assert!(r.ft_samples + 2 >= r.cycles, "{} samples / {} cycles", r.ft_samples, r.cycles);
-    assert!((r.ft_mean_fz + 1.2 * 9.81).abs() < 0.05, "mean F_z {}", r.ft_mean_fz);
+    let p = tandem_host_sim::sim::PlantParams::default();
+    let expected = -p.object_mass * tandem_kernel::force::GRAVITY + p.sensor.bias[2];
+    assert!((r.ft_mean_fz - expected).abs() < 0.05, "mean F_z {} expected {expected}", r.ft_mean_fz);
 }
 
 #[test]

@@ -24,6 +24,7 @@
 //! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | SPEC §5–6 |
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | SPEC §2 |
 //! | [`kinematics`] | joint ↔ task space | — |
+//! | [`trust`] | trust model, gate, assist, hand-over trust | seed 000 eq. 8–17, seed 001, SPEC §7 |
 //! | [`executive`] | the tick, the state machine, timing | SPEC §2 |
 //!
 //! All arithmetic of the control chain is `f64`.
@@ -32,14 +33,29 @@
 #![warn(missing_docs)]
 #![cfg_attr(
     not(test),
-    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
 )]
 
+pub mod admittance;
+pub mod blend;
 pub mod config;
+pub mod executive;
+pub mod force;
+pub mod kinematics;
 pub mod ramp;
 pub mod reason;
+pub mod safety;
+pub mod setpoint;
+pub mod trust;
 
 pub use config::ConfigError;
+pub use executive::{Counters, Kernel, KernelConfig, TickReport};
+pub use kinematics::{Gantry, GantryConfig, Kinematics};
 pub use reason::Reason;
 pub use tandem_hal as hal;
 pub use tandem_hal::{TaskVector, AXES};

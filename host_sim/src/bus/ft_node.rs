@@ -2,7 +2,8 @@
 //! wrench it is given (from the plant physics) plus white Gaussian noise of
 //! standard deviation `σ_F` (N) and `σ_τ` (N·m), as its TPDO1, with a
 //! wrapping sample counter; readings beyond the range set the status fault
-//! bit and are clamped to the range.
+//! bit and are clamped to the range. [`FtNode::encode`] takes a sample that
+//! already carries its noise and bias (the plant's `sim::sensor::FtSensor`).
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -31,7 +32,24 @@ impl FtNode {
         })
     }
 
-    /// The TPDO for this SYNC given the true wrench at the sensor.
+    /// The TPDO for a sample measured elsewhere (no noise added): clamped to
+    /// the range, non-finite components zeroed; either sets the fault bit,
+    /// as does the sample's own fault flag.
+    pub fn encode(&mut self, sample: &tandem_hal::WrenchSample) -> WrenchTpdo {
+        let mut a = sample.wrench.to_array();
+        let mut fault = sample.sensor_fault;
+        for (i, v) in a.iter_mut().enumerate() {
+            let range = if i < 3 { self.range.0 } else { self.range.1 };
+            if !v.is_finite() || v.abs() > range {
+                fault = true;
+            }
+            *v = if v.is_finite() { v.clamp(-range, range) } else { 0.0 };
+        }
+        self.counter = self.counter.wrapping_add(1);
+        WrenchTpdo { wrench: Wrench::from_array(a), status: if fault { FT_STATUS_FAULT } else { 0 }, counter: self.counter }
+    }
+
+    /// The TPDO for this SYNC given the true wrench at the sensor (adds this node's noise).
     pub fn sample(&mut self, truth: &Wrench) -> WrenchTpdo {
         let mut a = truth.to_array();
         let mut fault = false;

@@ -6,6 +6,15 @@
 //! Per SYNC: every drive applies the newest RPDO, steps its dynamics by
 //! `dt` and answers with its TPDO1 (only in NMT operational, as CANopen
 //! requires); a new fault sends an EMCY; the F/T node sends its wrench.
+//!
+//! Physics (the integrator's `sim` module): joints 0–3 are the gantry's x,
+//! y, z, yaw; the carried object (mass m_o, [`crate::sim::PlantParams`]) is
+//! rigidly held and the human partner ([`crate::sim::human::Human`]) pushes
+//! on it with f_h(t, x, ẋ). What the object exerts on the robot,
+//! `f_w = f_h − m_o ẍ − m_o g e_z` (world frame), loads the drives (their
+//! effort is `m ẍ + b ẋ − f_w`) and, rotated into the sensor frame by the yaw
+//! joint, is what the F/T sensor ([`crate::sim::sensor::FtSensor`]: bias,
+//! noise) measures, exactly as `sim::Plant::sample` does in-process.
 //! Heartbeats go out every `heartbeat_period` and immediately on an NMT
 //! state change. Test hooks (`--inject`) fault a drive, silence a node's
 //! TPDOs, or kill the process at a given SYNC count.
@@ -85,6 +94,8 @@ pub struct PlantOptions {
     pub initial_positions: Vec<f64>,
     /// Noise seed.
     pub seed: u64,
+    /// The human partner (default: idle, holding the object where it starts).
+    pub human: crate::sim::human::HumanParams,
 }
 
 impl Default for PlantOptions {
@@ -98,6 +109,7 @@ impl Default for PlantOptions {
             injections: vec![],
             initial_positions: vec![],
             seed: 1,
+            human: crate::sim::human::HumanParams::default(),
         }
     }
 }
@@ -123,8 +135,8 @@ struct NodeState {
     muted: bool,
 }
 
-/// Gravity, m/s².
-const G: f64 = 9.81;
+/// Gravity, m/s² (the kernel's value).
+const G: f64 = tandem_kernel::force::GRAVITY;
 
 /// Run the plant on `bus` until `duration` passes (or forever).
 pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
@@ -140,7 +152,12 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
         .chain(opts.ft.then_some(Node::ForceTorque))
         .map(|node| NodeState { node, nmt: NmtState::PreOperational, muted: false })
         .collect();
-    let mut ft = FtNode::new(0.05, 0.002, opts.seed)?;
+    let mut ft = FtNode::new(0.0, 0.0, opts.seed)?;
+    let physics = crate::sim::PlantParams::default();
+    let origin: [f64; 4] = std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.position()));
+    let human = crate::sim::human::Human::new(opts.human.clone(), origin);
+    let mut sensor = crate::sim::sensor::FtSensor::new(physics.sensor, opts.seed);
+    let mut sim_t = 0.0f64;
     let mut stats = PlantStats::default();
     let send = |port: &mut Box<dyn BusPort>, m: Message, stats: &mut PlantStats| {
         match m.to_frame::<tandem_hal::canopen::BusFrame>().map_err(anyhow::Error::from).and_then(|f| Ok(port.send(&f)?)) {
@@ -153,8 +170,6 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
     }
     let start = Instant::now();
     let mut next_heartbeat = start;
-    // The tool on the sensor: 1.2 kg, hanging along −z.
-    let tool_weight = Wrench { force: [0.0, 0.0, -1.2 * G], torque: [0.0; 3] };
     loop {
         port.wait(Duration::from_millis(2))?;
         while let Some(frame) = port.try_recv().unwrap_or(None) {
@@ -212,12 +227,19 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
                             _ => {}
                         }
                     }
+                    let m_o = physics.object_mass;
+                    let pose: [f64; 4] = std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.position()));
+                    let vel: [f64; 4] = std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.velocity()));
+                    let fh = human.force(sim_t, &pose, &vel);
+                    let accel: [f64; 4] = std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.acceleration()));
+                    let fw = [fh[0] - m_o * accel[0], fh[1] - m_o * accel[1], fh[2] - m_o * G - m_o * accel[2], fh[3]];
+                    sim_t += opts.dt;
                     for (j, d) in drives.iter_mut().enumerate() {
                         let Some(n) = nodes.get(j) else { continue };
                         if n.nmt != NmtState::Operational {
                             continue;
                         }
-                        let (tpdo, emcy) = d.on_sync(opts.dt, 0.0);
+                        let (tpdo, emcy) = d.on_sync(opts.dt, -fw.get(j).copied().unwrap_or(0.0));
                         // EMCY first: a drive reports the fault as it happens, before its next TPDO.
                         if let Some(e) = emcy {
                             send(&mut port, Message::Emcy { node: n.node, emcy: e }, &mut stats);
@@ -228,7 +250,14 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
                     }
                     if let Some(n) = nodes.iter().find(|n| n.node == Node::ForceTorque) {
                         if n.nmt == NmtState::Operational && !n.muted {
-                            let w = ft.sample(&tool_weight);
+                            let yaw = pose[3];
+                            let (sn, c) = (yaw.sin(), yaw.cos());
+                            let truth = Wrench {
+                                force: [c * fw[0] + sn * fw[1], -sn * fw[0] + c * fw[1], fw[2]],
+                                torque: [0.0, 0.0, fw[3]],
+                            };
+                            let sample = sensor.measure(tandem_hal::Instant::from_nanos((sim_t * 1e9) as u64), truth);
+                            let w = ft.encode(&sample);
                             send(&mut port, Message::Wrench(w), &mut stats);
                         }
                     }

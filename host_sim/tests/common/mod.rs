@@ -153,19 +153,22 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
         }
         let ts = t.as_secs_f64();
         let w = 2.0 * std::f64::consts::PI * 0.5;
+        // x and y move; z and yaw hold (so F_z is the object's weight plus the sensor bias).
+        let amp = |j: usize| if j < 2 { 0.02 } else { 0.0 };
         let commands: Vec<JointCommand> = hold
             .iter()
-            .map(|h| JointCommand {
-                position: h + 0.02 * (w * ts).sin(),
-                velocity: 0.02 * w * (w * ts).cos(),
+            .enumerate()
+            .map(|(j, h)| JointCommand {
+                position: h + amp(j) * (w * ts).sin(),
+                velocity: amp(j) * w * (w * ts).cos(),
                 request: DriveRequest::EnableOperation,
             })
             .collect();
         if cycle > 10 && report.fault.is_none() {
             // Feedback lags the command by one cycle plus the drive's own loop.
             let prev = ts - 1e-3;
-            for (f, h) in fb.iter().zip(&hold) {
-                let e = (f.position - (h + 0.02 * (w * prev).sin())).abs();
+            for (j, (f, h)) in fb.iter().zip(&hold).enumerate() {
+                let e = (f.position - (h + amp(j) * (w * prev).sin())).abs();
                 report.max_tracking_error = report.max_tracking_error.max(e);
             }
         }
