@@ -6,7 +6,10 @@
 //! natively. Also needs `candump` (can-utils) and the repository's `.venv`
 //! (or `TANDEM_PYTHON`) with cantools and python-can.
 //!
-//! `TANDEM_VCAN_RUN_SECS` (default 60) sets the length of the long run.
+//! `TANDEM_VCAN_RUN_SECS` (default 60) sets the length of the long run;
+//! `TANDEM_BUS_CYCLE_US` (default 1000 = 1 kHz) the control cycle, for hosts
+//! that cannot hold 1 kHz (the emulated TCG VM); `TANDEM_VCAN_DEADLINE_MISSES`
+//! (default 3) K.
 
 mod common;
 
@@ -24,11 +27,15 @@ fn iface() -> String {
     })
 }
 
+fn deadline_misses() -> u32 {
+    std::env::var("TANDEM_VCAN_DEADLINE_MISSES").ok().map_or(3, |v| v.parse().expect("TANDEM_VCAN_DEADLINE_MISSES: integer"))
+}
+
 fn opts(duration: Duration) -> LoopOptions {
     LoopOptions {
         joints: 4,
         duration,
-        cfg: JointBusConfig::default(),
+        cfg: JointBusConfig { deadline_misses: deadline_misses(), ..Default::default() },
         kill_after: None,
         stop_on_fault: true,
         log_feedback: false,
@@ -71,7 +78,7 @@ fn vcan_killing_the_plant_faults_within_the_heartbeat_timeout() {
 
     // With lenient deadlines the heartbeat consumer is what notices.
     let mut plant = spawn_plant(&iface, &[]);
-    let cfg = JointBusConfig { deadline_misses: 100_000, ..Default::default() };
+    let cfg = JointBusConfig { deadline_misses: 100_000, ..o.cfg };
     let o = LoopOptions { kill_after: Some(Duration::from_millis(500)), cfg, ..opts(Duration::from_secs(3)) };
     let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &o);
     let fault = r.fault.expect("heartbeat fault after the plant died");
@@ -85,7 +92,7 @@ fn vcan_emcy_is_a_fault_with_the_drives_code() {
     let iface = iface();
     let mut plant = spawn_plant(&iface, &["--inject", "fault:1:300:0x8611"]);
     let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &opts(Duration::from_secs(2)));
-    assert_eq!(r.fault, Some(BusFault::Emergency { joint: 1, code: 0x8611, register: 0x01 }));
+    assert_eq!(r.fault, Some(BusFault::Emergency { joint: 1, code: 0x8611, register: 0x01 }), "{r:?}");
 }
 
 fn sigint(child: &std::process::Child) {
@@ -150,7 +157,9 @@ fn vcan_python_can_sees_the_heartbeats_and_pdos() {
         .stdout(Stdio::piped())
         .spawn()
         .expect("spawn python-can listener");
-    let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &opts(Duration::from_millis(2500)));
+    let o = opts(Duration::from_millis(2500));
+    let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &o);
+    let per_window = (2.0 / cycle().as_secs_f64() * 0.5) as u64;
     let out = listener.wait_with_output().unwrap();
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -162,7 +171,7 @@ fn vcan_python_can_sees_the_heartbeats_and_pdos() {
         assert!(n(node) >= 10, "heartbeat {node}: {counts:?}");
     }
     for id in ["181", "182", "183", "184", "190", "201", "202", "203", "204", "080"] {
-        assert!(n(id) >= 1000, "{id}: {counts:?}");
+        assert!(n(id) >= per_window, "{id}: {counts:?} (expected ≥ {per_window})");
     }
     for id in ["181", "190", "201"] {
         assert_eq!(v["fd"][id].as_bool(), Some(true), "{id} should be CAN FD");

@@ -181,6 +181,9 @@ pub struct PlantArgs {
     /// Scripted events: `fault:J:SYNC[:CODE]`, `mute:J:SYNC`, `exit:SYNC`.
     #[arg(long)]
     pub inject: Vec<plant::Injection>,
+    /// SYNC period the drive dynamics assume, s (the kernel's cycle time).
+    #[arg(long, default_value_t = 1e-3)]
+    pub dt: f64,
     /// SCHED_FIFO priority of the plant's loop (0 = normal scheduling).
     #[arg(long, default_value_t = 40)]
     pub rt_priority: i32,
@@ -208,6 +211,7 @@ pub fn run_plant(args: PlantArgs) -> anyhow::Result<()> {
         heartbeat_period: Duration::from_millis(args.heartbeat_ms.max(1)),
         duration: args.duration.map(Duration::from_secs_f64),
         injections: args.inject,
+        dt: args.dt,
         ..Default::default()
     };
     let stats = plant::run(&choice, &opts)?;

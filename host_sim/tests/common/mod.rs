@@ -23,9 +23,20 @@ pub fn spawn_plant(bus: &str, extra: &[&str]) -> Plant {
     spawn_plant_env(bus, extra, &[])
 }
 
+/// The control cycle of the test loops: `TANDEM_BUS_CYCLE_US` (default
+/// 1000 µs = 1 kHz). Only for hosts that cannot hold 1 kHz (an emulated VM).
+pub fn cycle() -> Duration {
+    let us = std::env::var("TANDEM_BUS_CYCLE_US")
+        .ok()
+        .map(|v| v.parse::<u64>().unwrap_or_else(|_| panic!("TANDEM_BUS_CYCLE_US={v} is not an integer")))
+        .unwrap_or(1000);
+    Duration::from_micros(us.max(100))
+}
+
 pub fn spawn_plant_env(bus: &str, extra: &[&str], env: &[(&str, &str)]) -> Plant {
+    let dt = format!("{}", cycle().as_secs_f64());
     let child = Command::new(env!("CARGO_BIN_EXE_tandem"))
-        .args(["plant", "--bus", bus])
+        .args(["plant", "--bus", bus, "--dt", &dt])
         .args(extra)
         .envs(env.iter().copied())
         .stdout(Stdio::null())
@@ -103,7 +114,7 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
     // The first read after start establishes the hold positions.
     let mut report = RunReport::default();
     let mut hold = vec![0.0; o.joints];
-    let period = Duration::from_millis(1);
+    let period = cycle();
     let t0 = Instant::now();
     let mut next = t0;
     let mut cycle = 0u64;
@@ -166,7 +177,7 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
             .collect();
         if cycle > 10 && report.fault.is_none() {
             // Feedback lags the command by one cycle plus the drive's own loop.
-            let prev = ts - 1e-3;
+            let prev = ts - period.as_secs_f64();
             for (j, (f, h)) in fb.iter().zip(&hold).enumerate() {
                 let e = (f.position - (h + amp(j) * (w * prev).sin())).abs();
                 report.max_tracking_error = report.max_tracking_error.max(e);
@@ -174,7 +185,7 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
         }
         let _ = jb.write(&commands);
         if o.measure_round_trip {
-            jb.wait_feedback(Duration::from_micros(900));
+            jb.wait_feedback(period.mul_f64(0.9));
             report.round_trips_ns.extend(jb.round_trips().flatten());
         }
         cycle += 1;
@@ -202,8 +213,9 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
 pub fn print_report(tag: &str, r: &RunReport) {
     let frames = r.counters.received + r.counters.cycles * 5; // received + sent (4 RPDO + SYNC)
     eprintln!(
-        "{tag}: {} cycles in {:.2} s; SYNC→feedback round trip median {:.1} µs, p99 {:.1} µs, max {:.1} µs; \
+        "{tag}: cycle {} µs; {} cycles in {:.2} s; SYNC→feedback round trip median {:.1} µs, p99 {:.1} µs, max {:.1} µs; \
          {:.0} frames/s on the bus (kernel side rx {} + tx {}); misses {}; lost {}; tick overruns {}; fault {:?}",
+        cycle().as_micros(),
         r.cycles,
         r.elapsed.as_secs_f64(),
         r.percentile(0.5) as f64 / 1e3,
