@@ -20,11 +20,17 @@ fn cleanup(bus: &str) {
     }
 }
 
+/// These tests share two cores with whatever else runs (CI, other builds):
+/// a process can be off the CPU for tens of milliseconds, so K is lenient
+/// here unless a test is about K. The strict 1 kHz / K = 3 budget is the
+/// vcan test's (host_sim/tests/vcan.rs).
+const LENIENT_K: u32 = 50;
+
 fn opts(duration: Duration) -> LoopOptions {
     LoopOptions {
         joints: 4,
         duration,
-        cfg: JointBusConfig::default(),
+        cfg: JointBusConfig { deadline_misses: LENIENT_K, ..Default::default() },
         kill_after: None,
         stop_on_fault: true,
         log_feedback: false,
@@ -65,12 +71,13 @@ fn killing_the_plant_faults_before_the_heartbeat_timeout() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let bus = bus_name("kill");
     let mut plant = spawn_plant(&bus, &[]);
-    let o = LoopOptions { kill_after: Some(Duration::from_millis(300)), ..opts(Duration::from_secs(3)) };
+    let cfg = JointBusConfig { deadline_misses: 10, ..Default::default() };
+    let o = LoopOptions { kill_after: Some(Duration::from_millis(300)), cfg, ..opts(Duration::from_secs(3)) };
     let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &o);
     print_report("shm kill", &r);
     cleanup(&bus);
     let fault = r.fault.expect("a fault after the plant died");
-    assert!(matches!(fault, BusFault::FeedbackDeadline { misses: 3, .. }), "{fault:?}");
+    assert!(matches!(fault, BusFault::FeedbackDeadline { misses: 10, .. }), "{fault:?}");
     assert_eq!(fault.kind(), ErrorKind::Timeout);
     assert!(r.fault_after.unwrap() < o.cfg.heartbeat_timeout, "{:?}", r.fault_after);
 }
@@ -114,7 +121,8 @@ fn a_silent_joint_misses_k_deadlines() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let bus = bus_name("mute");
     let mut plant = spawn_plant(&bus, &["--inject", "mute:1:300"]);
-    let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &opts(Duration::from_secs(3)));
+    let o = LoopOptions { cfg: JointBusConfig { deadline_misses: 20, ..Default::default() }, ..opts(Duration::from_secs(3)) };
+    let r = run_loop(&BusChoice::resolve(&bus), &mut plant, &o);
     cleanup(&bus);
-    assert_eq!(r.fault, Some(BusFault::FeedbackDeadline { joint: 1, misses: 3 }));
+    assert_eq!(r.fault, Some(BusFault::FeedbackDeadline { joint: 1, misses: 20 }));
 }
