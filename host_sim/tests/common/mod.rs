@@ -107,7 +107,8 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
     eprintln!("kernel-side loop: SCHED_FIFO {}", if rt { "on" } else { "not permitted" });
     let jport: Box<dyn BusPort> = choice.open().expect("open joint port");
     let fport: Box<dyn BusPort> = choice.open().expect("open F/T port");
-    let mut jb = CanJointBus::new(jport, JointBusConfig { joints: o.joints, ..o.cfg }).unwrap();
+    // Start-up is bounded generously: an emulated VM on a busy host is slow to schedule.
+    let mut jb = CanJointBus::new(jport, JointBusConfig { joints: o.joints, start_timeout: Duration::from_secs(30), ..o.cfg }).unwrap();
     let mut ft = CanForceTorque::new(fport, o.cfg.heartbeat_timeout);
     jb.start().expect("start-up: NMT start and enable sequence");
     let mut fb = vec![JointFeedback::default(); o.joints];
