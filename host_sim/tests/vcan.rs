@@ -116,7 +116,9 @@ fn vcan_candump_log_decodes_with_cantools_to_the_kernels_values() {
         .expect("spawn candump (Debian package can-utils)");
     std::thread::sleep(Duration::from_millis(200));
     let mut plant = spawn_plant(&iface, &[]);
-    let o = LoopOptions { log_feedback: true, ..opts(Duration::from_secs(2)) };
+    // Interoperability, not timing: only heartbeat/EMCY faults end this run.
+    let lenient = JointBusConfig { deadline_misses: 100_000, ..Default::default() };
+    let o = LoopOptions { log_feedback: true, cfg: lenient, ..opts(Duration::from_secs(2)) };
     let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &o);
     drop(plant);
     std::thread::sleep(Duration::from_millis(100));
@@ -158,7 +160,8 @@ fn vcan_python_can_sees_the_heartbeats_and_pdos() {
         .stdout(Stdio::piped())
         .spawn()
         .expect("spawn python-can listener");
-    let o = opts(Duration::from_millis(2500));
+    // Interoperability, not timing: only heartbeat/EMCY faults end this run.
+    let o = LoopOptions { cfg: JointBusConfig { deadline_misses: 100_000, ..Default::default() }, ..opts(Duration::from_millis(2500)) };
     let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &o);
     let per_window = (2.0 / cycle().as_secs_f64() * 0.5) as u64;
     let out = listener.wait_with_output().unwrap();
