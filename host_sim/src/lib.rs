@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod benchhal;
+pub mod bus;
 pub mod inproc;
 pub mod link;
 pub mod nodes;

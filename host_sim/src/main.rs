@@ -23,6 +23,10 @@ enum Command {
     /// Host processes over iceoryx2 (vision, planner, truth-sim, host-link, telemetry, ipc-bench).
     #[command(flatten)]
     Ipc(tandem_host_sim::nodes::IpcCommand),
+    /// The simulated drives and F/T sensor node on a CAN bus (a separate process).
+    Plant(tandem_host_sim::bus::PlantArgs),
+    /// Worst-case bus load per control cycle of a bus configuration.
+    BusLoad(tandem_host_sim::bus::BusLoadArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -32,6 +36,8 @@ fn main() -> std::process::ExitCode {
         Command::Run(args) => tandem_host_sim::run::run(&args),
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
         Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
+        Command::Plant(args) => tandem_host_sim::bus::run_plant(args),
+        Command::BusLoad(args) => tandem_host_sim::bus::run_bus_load(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -220,5 +220,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
 /// The partner of the default scenario.
 pub fn default_human() -> crate::sim::human::HumanParams {
-    Scenario::from_toml(DEFAULT_SCENARIO, "default scenario").map(|s| s.human).unwrap_or_default()
+    Scenario::from_toml(DEFAULT_SCENARIO, "default scenario")
+        .map(|s| s.human)
+        .unwrap_or_default()
 }

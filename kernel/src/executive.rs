@@ -30,7 +30,9 @@ use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::safety::{SafetyConfig, SafetyInput, SafetyLimiter, SafetyTrip};
 use crate::setpoint::{Setpoint, TargetHold};
-use crate::trust::{HandoverAssessment, HandoverConfig, HandoverEpisode, HandoverTrust, TrustConfig, TrustStage};
+use crate::trust::{
+    HandoverAssessment, HandoverConfig, HandoverEpisode, HandoverTrust, TrustConfig, TrustStage,
+};
 use crate::{TaskVector, AXES, SLOW_DIVIDER, TICK_PERIOD_NS, TICK_PERIOD_S};
 use heapless::Vec;
 use tandem_hal::msg::{
@@ -722,7 +724,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             KernelState::Active if !gate.is_open() && gate.holding() => {
                 self.transition(KernelState::Hold, Reason::GateClosed);
             }
-            KernelState::Hold if gate.is_open() && self.last_transition.reason == Reason::GateClosed => {
+            KernelState::Hold
+                if gate.is_open() && self.last_transition.reason == Reason::GateClosed =>
+            {
                 self.transition(KernelState::Active, Reason::GateOpened);
             }
             _ => {}

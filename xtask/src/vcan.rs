@@ -59,10 +59,17 @@ fn vcan_targets() -> Result<BTreeSet<(String, String)>> {
     for pkg in meta["packages"].as_array().into_iter().flatten() {
         let name = pkg["name"].as_str().unwrap_or_default();
         for t in pkg["targets"].as_array().into_iter().flatten() {
-            let is_test = t["kind"].as_array().is_some_and(|k| k.iter().any(|k| k == "test"));
-            let needs = t["required-features"].as_array().is_some_and(|f| f.iter().any(|f| f == FEATURE));
+            let is_test = t["kind"]
+                .as_array()
+                .is_some_and(|k| k.iter().any(|k| k == "test"));
+            let needs = t["required-features"]
+                .as_array()
+                .is_some_and(|f| f.iter().any(|f| f == FEATURE));
             if is_test && needs {
-                set.insert((name.to_string(), t["name"].as_str().unwrap_or_default().to_string()));
+                set.insert((
+                    name.to_string(),
+                    t["name"].as_str().unwrap_or_default().to_string(),
+                ));
             }
         }
     }
@@ -77,7 +84,11 @@ pub fn build() -> Result<Vec<TestBinary>> {
     }
     let packages: BTreeSet<&str> = targets.iter().map(|(p, _)| p.as_str()).collect();
     let mut cmd = cargo();
-    cmd.args(["test", "--no-run", "--message-format=json-render-diagnostics"]);
+    cmd.args([
+        "test",
+        "--no-run",
+        "--message-format=json-render-diagnostics",
+    ]);
     for p in &packages {
         cmd.args(["-p", p]);
     }
@@ -87,7 +98,10 @@ pub fn build() -> Result<Vec<TestBinary>> {
         cmd.args(["--test", t]);
     }
     eprintln!("xtask: $ {cmd:?}");
-    let out = cmd.stderr(Stdio::inherit()).output().context("spawning cargo test --no-run")?;
+    let out = cmd
+        .stderr(Stdio::inherit())
+        .output()
+        .context("spawning cargo test --no-run")?;
     if !out.status.success() {
         bail!("building the vcan test targets failed ({})", out.status);
     }
@@ -99,19 +113,33 @@ pub fn build() -> Result<Vec<TestBinary>> {
         if msg["reason"] != "compiler-artifact" || msg["profile"]["test"] != true {
             continue;
         }
-        let (Some(exe), Some(target), Some(src)) =
-            (msg["executable"].as_str(), msg["target"]["name"].as_str(), msg["target"]["src_path"].as_str())
+        let (Some(exe), Some(target), Some(src)) = (
+            msg["executable"].as_str(),
+            msg["target"]["name"].as_str(),
+            msg["target"]["src_path"].as_str(),
+        ) else {
+            continue;
+        };
+        let Some((package, _)) = targets
+            .iter()
+            .find(|(p, t)| t == target && msg_package_is(&msg, p))
         else {
             continue;
         };
-        let Some((package, _)) = targets.iter().find(|(p, t)| t == target && msg_package_is(&msg, p)) else {
-            continue;
-        };
         let manifest_dir = manifest_dir_of(Path::new(src)).unwrap_or_else(crate::root);
-        bins.push(TestBinary { package: package.clone(), target: target.into(), exe: exe.into(), manifest_dir });
+        bins.push(TestBinary {
+            package: package.clone(),
+            target: target.into(),
+            exe: exe.into(),
+            manifest_dir,
+        });
     }
     if bins.len() != targets.len() {
-        bail!("vcan-tests: expected {} test binaries ({targets:?}), cargo built {}", targets.len(), bins.len());
+        bail!(
+            "vcan-tests: expected {} test binaries ({targets:?}), cargo built {}",
+            targets.len(),
+            bins.len()
+        );
     }
     Ok(bins)
 }
@@ -123,7 +151,10 @@ fn msg_package_is(msg: &Value, package: &str) -> bool {
 }
 
 fn manifest_dir_of(src: &Path) -> Option<PathBuf> {
-    src.ancestors().skip(1).find(|d| d.join("Cargo.toml").exists()).map(Path::to_path_buf)
+    src.ancestors()
+        .skip(1)
+        .find(|d| d.join("Cargo.toml").exists())
+        .map(Path::to_path_buf)
 }
 
 /// How the tests reach a vcan.
@@ -145,13 +176,18 @@ pub fn mode() -> Result<(Mode, String)> {
         Some("native") => bail!("TANDEM_VCAN_MODE=native but the host has no {IFACE}"),
         Some(other) => bail!("TANDEM_VCAN_MODE={other}: expected vm or native"),
         None if host_has => Ok((Mode::Native, format!("the host has {IFACE}"))),
-        None => Ok((Mode::Vm, format!("the host has no {IFACE} (its kernel lacks CAN)"))),
+        None => Ok((
+            Mode::Vm,
+            format!("the host has no {IFACE} (its kernel lacks CAN)"),
+        )),
     }
 }
 
 fn timeout() -> Result<Duration> {
     match std::env::var("TANDEM_VM_TIMEOUT") {
-        Ok(s) => Ok(Duration::from_secs_f64(s.parse().context("TANDEM_VM_TIMEOUT: seconds")?)),
+        Ok(s) => Ok(Duration::from_secs_f64(
+            s.parse().context("TANDEM_VM_TIMEOUT: seconds")?,
+        )),
         Err(_) => Ok(Duration::from_secs(600)),
     }
 }
@@ -172,7 +208,11 @@ fn run_native(bin: &TestBinary, limit: Duration) -> Result<i32> {
         if start.elapsed() > limit {
             let _ = child.kill();
             let _ = child.wait();
-            eprintln!("vcan-tests: {} killed after {:.0} s", bin.exe.display(), limit.as_secs_f64());
+            eprintln!(
+                "vcan-tests: {} killed after {:.0} s",
+                bin.exe.display(),
+                limit.as_secs_f64()
+            );
             return Ok(vm::run::TIMEOUT_EXIT);
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -191,10 +231,16 @@ pub fn vcan_tests() -> Result<()> {
     let bins = build()?;
     let limit = timeout()?;
     let how = match &image {
-        Some(i) => format!("in the QEMU VM (Debian kernel {}, TCG) on its {IFACE}", i.release),
+        Some(i) => format!(
+            "in the QEMU VM (Debian kernel {}, TCG) on its {IFACE}",
+            i.release
+        ),
         None => format!("natively on the host's {IFACE}"),
     };
-    eprintln!("vcan-tests: {why}: running {} SocketCAN test binaries {how}", bins.len());
+    eprintln!(
+        "vcan-tests: {why}: running {} SocketCAN test binaries {how}",
+        bins.len()
+    );
     let mut failed = Vec::new();
     for bin in &bins {
         let name = format!("{}/{}", bin.package, bin.target);
@@ -203,13 +249,19 @@ pub fn vcan_tests() -> Result<()> {
         let start = Instant::now();
         let (code, detail) = match &image {
             Some(image) => {
-                let mut spec =
-                    vm::run::RunSpec::new(vec![bin.exe.to_string_lossy().into_owned(), "--test-threads=1".into()]);
+                let mut spec = vm::run::RunSpec::new(vec![
+                    bin.exe.to_string_lossy().into_owned(),
+                    "--test-threads=1".into(),
+                ]);
                 spec.cwd = bin.manifest_dir.clone();
                 spec.timeout = limit;
-                spec.env.push(("CARGO_MANIFEST_DIR".into(), bin.manifest_dir.to_string_lossy().into_owned()));
+                spec.env.push((
+                    "CARGO_MANIFEST_DIR".into(),
+                    bin.manifest_dir.to_string_lossy().into_owned(),
+                ));
                 spec.env.push(("RUST_BACKTRACE".into(), "1".into()));
-                let o = vm::run::run(image, &spec).with_context(|| format!("running {name} in the VM"))?;
+                let o = vm::run::run(image, &spec)
+                    .with_context(|| format!("running {name} in the VM"))?;
                 (o.code, format!(" — {}", vm::summary(&o)))
             }
             None => (run_native(bin, limit)?, String::new()),
@@ -224,8 +276,15 @@ pub fn vcan_tests() -> Result<()> {
         }
     }
     if !failed.is_empty() {
-        bail!("vcan-tests: {} of {} SocketCAN test binaries failed: {failed:?}", failed.len(), bins.len());
+        bail!(
+            "vcan-tests: {} of {} SocketCAN test binaries failed: {failed:?}",
+            failed.len(),
+            bins.len()
+        );
     }
-    eprintln!("vcan-tests: all {} SocketCAN test binaries passed {how}", bins.len());
+    eprintln!(
+        "vcan-tests: all {} SocketCAN test binaries passed {how}",
+        bins.len()
+    );
     Ok(())
 }

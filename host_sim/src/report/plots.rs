@@ -153,12 +153,36 @@ pub fn all(dir: &Path, records: &[Record]) -> anyhow::Result<()> {
         "human and robot forces",
         "N",
         &[
-            ("f_h x (kernel)", RGBColor(200, 30, 30), pick(&|r| r.telemetry.human_force[0])),
-            ("f_h y (kernel)", RGBColor(230, 130, 30), pick(&|r| r.telemetry.human_force[1])),
-            ("f_h x (true)", RGBColor(120, 60, 60), pick(&|r| r.human_force[0])),
-            ("f_h y (true)", RGBColor(120, 100, 60), pick(&|r| r.human_force[1])),
-            ("f_a x", RGBColor(30, 30, 200), pick(&|r| r.telemetry.autonomous_force[0])),
-            ("f_a y", RGBColor(30, 150, 200), pick(&|r| r.telemetry.autonomous_force[1])),
+            (
+                "f_h x (kernel)",
+                RGBColor(200, 30, 30),
+                pick(&|r| r.telemetry.human_force[0]),
+            ),
+            (
+                "f_h y (kernel)",
+                RGBColor(230, 130, 30),
+                pick(&|r| r.telemetry.human_force[1]),
+            ),
+            (
+                "f_h x (true)",
+                RGBColor(120, 60, 60),
+                pick(&|r| r.human_force[0]),
+            ),
+            (
+                "f_h y (true)",
+                RGBColor(120, 100, 60),
+                pick(&|r| r.human_force[1]),
+            ),
+            (
+                "f_a x",
+                RGBColor(30, 30, 200),
+                pick(&|r| r.telemetry.autonomous_force[0]),
+            ),
+            (
+                "f_a y",
+                RGBColor(30, 150, 200),
+                pick(&|r| r.telemetry.autonomous_force[1]),
+            ),
         ],
     )?;
     // x_d / y_d only while a target is active.
@@ -176,8 +200,16 @@ pub fn all(dir: &Path, records: &[Record]) -> anyhow::Result<()> {
         &[
             ("x true", RGBColor(200, 30, 30), pick(&|r| r.pose[0])),
             ("y true", RGBColor(30, 30, 200), pick(&|r| r.pose[1])),
-            ("x intent", RGBColor(230, 150, 150), pick(&|r| r.intended[0])),
-            ("y intent", RGBColor(150, 150, 230), pick(&|r| r.intended[1])),
+            (
+                "x intent",
+                RGBColor(230, 150, 150),
+                pick(&|r| r.intended[0]),
+            ),
+            (
+                "y intent",
+                RGBColor(150, 150, 230),
+                pick(&|r| r.intended[1]),
+            ),
             ("x_d", RGBColor(120, 0, 0), des(0)),
             ("y_d", RGBColor(0, 0, 120), des(1)),
         ],

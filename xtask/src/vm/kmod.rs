@@ -23,7 +23,9 @@ pub struct ModuleIndex {
 }
 
 fn module_stem(file: &str) -> Option<&str> {
-    [".ko", ".ko.xz", ".ko.zst", ".ko.gz"].iter().find_map(|ext| file.strip_suffix(ext))
+    [".ko", ".ko.xz", ".ko.zst", ".ko.gz"]
+        .iter()
+        .find_map(|ext| file.strip_suffix(ext))
 }
 
 fn walk(dir: &Path, out: &mut BTreeMap<String, PathBuf>) -> Result<()> {
@@ -32,7 +34,11 @@ fn walk(dir: &Path, out: &mut BTreeMap<String, PathBuf>) -> Result<()> {
         let path = entry.path();
         if entry.file_type()?.is_dir() {
             walk(&path, out)?;
-        } else if let Some(stem) = path.file_name().and_then(|n| n.to_str()).and_then(module_stem) {
+        } else if let Some(stem) = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(module_stem)
+        {
             out.insert(normalize(stem), path.clone());
         }
     }
@@ -52,7 +58,11 @@ fn read_module(path: &Path) -> Result<Vec<u8>> {
     } else {
         "gzip"
     };
-    let out = Command::new(tool).arg("-dc").arg(path).output().with_context(|| format!("spawning {tool}"))?;
+    let out = Command::new(tool)
+        .arg("-dc")
+        .arg(path)
+        .output()
+        .with_context(|| format!("spawning {tool}"))?;
     if !out.status.success() {
         bail!("{tool} -dc {} failed", path.display());
     }
@@ -79,7 +89,8 @@ impl ModuleIndex {
     /// Index an unpacked `lib/modules/<release>` tree.
     pub fn scan(tree: &Path) -> Result<Self> {
         let mut paths = BTreeMap::new();
-        walk(&tree.join("kernel"), &mut paths).with_context(|| format!("no modules under {}", tree.display()))?;
+        walk(&tree.join("kernel"), &mut paths)
+            .with_context(|| format!("no modules under {}", tree.display()))?;
         let builtin = fs::read_to_string(tree.join("modules.builtin"))
             .unwrap_or_default()
             .lines()
@@ -92,7 +103,11 @@ impl ModuleIndex {
     pub fn scan_plain(dir: &Path) -> Result<Self> {
         let mut paths = BTreeMap::new();
         walk(dir, &mut paths)?;
-        let builtin = fs::read_to_string(dir.join("builtin")).unwrap_or_default().lines().map(normalize).collect();
+        let builtin = fs::read_to_string(dir.join("builtin"))
+            .unwrap_or_default()
+            .lines()
+            .map(normalize)
+            .collect();
         Ok(Self { paths, builtin })
     }
 
@@ -107,7 +122,13 @@ impl ModuleIndex {
         let mut order = Vec::new();
         let mut done: BTreeSet<String> = loaded.iter().map(|s| normalize(s)).collect();
         for root in roots {
-            self.visit(&normalize(root), "the VM", &mut done, &mut BTreeSet::new(), &mut order)?;
+            self.visit(
+                &normalize(root),
+                "the VM",
+                &mut done,
+                &mut BTreeSet::new(),
+                &mut order,
+            )?;
         }
         Ok(order)
     }
@@ -126,10 +147,9 @@ impl ModuleIndex {
         if !stack.insert(name.to_string()) {
             bail!("kernel module dependency cycle at {name}");
         }
-        let path = self
-            .paths
-            .get(name)
-            .with_context(|| format!("kernel module {name} (needed by {needed_by}) is neither a .ko nor built in"))?;
+        let path = self.paths.get(name).with_context(|| {
+            format!("kernel module {name} (needed by {needed_by}) is neither a .ko nor built in")
+        })?;
         for dep in depends(&read_module(path)?) {
             self.visit(&dep, name, done, stack, order)?;
         }
@@ -141,8 +161,13 @@ impl ModuleIndex {
 
     /// Copy (decompressing) a module to `dir/<name>.ko`.
     pub fn copy_plain(&self, name: &str, dir: &Path) -> Result<()> {
-        let path = self.path(name).with_context(|| format!("kernel module {name} not found"))?;
-        fs::write(dir.join(format!("{}.ko", normalize(name))), read_module(&path)?)?;
+        let path = self
+            .path(name)
+            .with_context(|| format!("kernel module {name} not found"))?;
+        fs::write(
+            dir.join(format!("{}.ko", normalize(name))),
+            read_module(&path)?,
+        )?;
         Ok(())
     }
 
@@ -177,10 +202,19 @@ mod tests {
         fs::write(dir.join("can.ko"), b"\0depends=\0").unwrap();
         fs::write(dir.join("builtin"), "virtio\n").unwrap();
         let index = ModuleIndex::scan_plain(&dir).unwrap();
-        assert_eq!(index.load_order(&["vcan", "virtio"], &[]).unwrap(), vec!["can_dev", "vcan"]);
-        assert_eq!(index.load_order(&["vcan"], &["can-dev".into()]).unwrap(), vec!["vcan"]);
+        assert_eq!(
+            index.load_order(&["vcan", "virtio"], &[]).unwrap(),
+            vec!["can_dev", "vcan"]
+        );
+        assert_eq!(
+            index.load_order(&["vcan"], &["can-dev".into()]).unwrap(),
+            vec!["vcan"]
+        );
         let err = index.load_order(&["can-raw"], &[]).unwrap_err().to_string();
-        assert!(err.contains("missing_mod") && err.contains("needed by can_raw"), "{err}");
+        assert!(
+            err.contains("missing_mod") && err.contains("needed by can_raw"),
+            "{err}"
+        );
         fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -38,7 +38,11 @@ pub fn parse_run_args(args: &[String]) -> Result<run::RunSpec> {
     let mut vcans = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        let mut value = |name: &str| it.next().cloned().with_context(|| format!("{name} needs a value\n{RUN_USAGE}"));
+        let mut value = |name: &str| {
+            it.next()
+                .cloned()
+                .with_context(|| format!("{name} needs a value\n{RUN_USAGE}"))
+        };
         match a.as_str() {
             "--" => break,
             "--timeout" => {
@@ -53,7 +57,9 @@ pub fn parse_run_args(args: &[String]) -> Result<run::RunSpec> {
             "--vcan" => vcans.push(value("--vcan")?),
             "--env" => {
                 let kv = value("--env")?;
-                let (k, v) = kv.split_once('=').with_context(|| format!("--env {kv}: expected K=V"))?;
+                let (k, v) = kv
+                    .split_once('=')
+                    .with_context(|| format!("--env {kv}: expected K=V"))?;
                 spec.env.push((k.into(), v.into()));
             }
             other => bail!("vm-run: unknown option {other}\n{RUN_USAGE}"),
@@ -101,13 +107,19 @@ mod tests {
 
     #[test]
     fn run_args() {
-        let spec = parse_run_args(&args("--timeout 7.5 --smp 1 --env A=b=c --vcan vcan1 -- ls -l --color")).unwrap();
+        let spec = parse_run_args(&args(
+            "--timeout 7.5 --smp 1 --env A=b=c --vcan vcan1 -- ls -l --color",
+        ))
+        .unwrap();
         assert_eq!(spec.timeout, Duration::from_millis(7500));
         assert_eq!(spec.smp, 1);
         assert_eq!(spec.env, vec![("A".to_string(), "b=c".to_string())]);
         assert_eq!(spec.vcans, vec!["vcan1".to_string()]);
         assert_eq!(spec.argv, args("ls -l --color"));
-        assert_eq!(parse_run_args(&args("-- true")).unwrap().vcans, vec!["vcan0".to_string()]);
+        assert_eq!(
+            parse_run_args(&args("-- true")).unwrap().vcans,
+            vec!["vcan0".to_string()]
+        );
         assert!(parse_run_args(&args("--timeout 5")).is_err());
         assert!(parse_run_args(&args("--timeout -1 -- true")).is_err());
         assert!(parse_run_args(&args("--bogus -- true")).is_err());

@@ -83,13 +83,20 @@ fn debug() -> bool {
 }
 
 fn kernel_cmdline() -> String {
-    let verbosity = if debug() { "loglevel=7 printk.time=1" } else { "quiet loglevel=3" };
+    let verbosity = if debug() {
+        "loglevel=7 printk.time=1"
+    } else {
+        "quiet loglevel=3"
+    };
     format!("console=ttyS0 {verbosity} panic=-1 mitigations=off i8042.noaux i8042.nokbd")
 }
 
 /// Quote for POSIX sh.
 pub fn sh_quote(s: &str) -> String {
-    if !s.is_empty() && s.bytes().all(|b| b.is_ascii_alphanumeric() || b"-_./=:,+@%".contains(&b)) {
+    if !s.is_empty()
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"-_./=:,+@%".contains(&b))
+    {
         return s.to_string();
     }
     format!("'{}'", s.replace('\'', "'\\''"))
@@ -99,15 +106,19 @@ pub fn sh_quote(s: &str) -> String {
 fn passed_env() -> Vec<(String, String)> {
     std::env::vars()
         .filter(|(k, _)| {
-            matches!(k.as_str(), "HOME" | "USER" | "LANG" | "LC_ALL" | "RUST_BACKTRACE" | "RUST_LOG" | "VIRTUAL_ENV")
-                || k.starts_with("TANDEM_")
+            matches!(
+                k.as_str(),
+                "HOME" | "USER" | "LANG" | "LC_ALL" | "RUST_BACKTRACE" | "RUST_LOG" | "VIRTUAL_ENV"
+            ) || k.starts_with("TANDEM_")
         })
         .collect()
 }
 
 fn cmd_script(spec: &RunSpec) -> String {
-    let mut env: Vec<(String, String)> =
-        vec![("PATH".into(), "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin".into())];
+    let mut env: Vec<(String, String)> = vec![(
+        "PATH".into(),
+        "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin".into(),
+    )];
     if let Some(p) = std::env::var_os("PATH") {
         env[0].1 = p.to_string_lossy().into_owned();
     }
@@ -119,9 +130,16 @@ fn cmd_script(spec: &RunSpec) -> String {
     env.extend(spec.env.iter().cloned());
     // Later entries win; keep the last of each key.
     let mut seen = std::collections::BTreeSet::new();
-    let mut uniq: Vec<&(String, String)> = env.iter().rev().filter(|(k, _)| seen.insert(k.clone())).collect();
+    let mut uniq: Vec<&(String, String)> = env
+        .iter()
+        .rev()
+        .filter(|(k, _)| seen.insert(k.clone()))
+        .collect();
     uniq.reverse();
-    let mut s = format!("cd {} || exit 125\nexec env -i", sh_quote(&spec.cwd.to_string_lossy()));
+    let mut s = format!(
+        "cd {} || exit 125\nexec env -i",
+        sh_quote(&spec.cwd.to_string_lossy())
+    );
     for (k, v) in uniq {
         s.push(' ');
         s.push_str(&sh_quote(&format!("{k}={v}")));
@@ -165,7 +183,11 @@ fn last_lines(path: &Path, n: usize) -> String {
 
 fn new_run_dir() -> Result<PathBuf> {
     static N: AtomicU32 = AtomicU32::new(0);
-    let dir = cache_dir().join("runs").join(format!("{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
+    let dir = cache_dir().join("runs").join(format!(
+        "{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
     let _ = fs::remove_dir_all(&dir);
     fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     Ok(dir)
@@ -179,21 +201,39 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
     let dir = new_run_dir()?;
     let dir = fs::canonicalize(&dir)?;
     let vcans: Vec<String> = spec.vcans.iter().map(|v| sh_quote(v)).collect();
-    fs::write(dir.join("vm.conf"), format!("VCANS={}\nVCAN_MTU=72\n", sh_quote(&vcans.join(" "))))?;
+    fs::write(
+        dir.join("vm.conf"),
+        format!("VCANS={}\nVCAN_MTU=72\n", sh_quote(&vcans.join(" "))),
+    )?;
     let mut mounts = String::new();
     let mut qemu = Command::new("qemu-system-x86_64");
-    qemu.args(["-accel", "tcg", "-nographic", "-no-reboot", "-nodefaults", "-no-user-config"])
-        .args(["-serial", "stdio", "-monitor", "none"])
-        .args(["-m", &spec.mem_mib.to_string(), "-smp", &spec.smp.to_string()])
-        .arg("-kernel")
-        .arg(&image.kernel)
-        .arg("-initrd")
-        .arg(&image.initramfs)
-        .args(["-append", &kernel_cmdline()]);
+    qemu.args([
+        "-accel",
+        "tcg",
+        "-nographic",
+        "-no-reboot",
+        "-nodefaults",
+        "-no-user-config",
+    ])
+    .args(["-serial", "stdio", "-monitor", "none"])
+    .args([
+        "-m",
+        &spec.mem_mib.to_string(),
+        "-smp",
+        &spec.smp.to_string(),
+    ])
+    .arg("-kernel")
+    .arg(&image.kernel)
+    .arg("-initrd")
+    .arg(&image.initramfs)
+    .args(["-append", &kernel_cmdline()]);
     let mut share = |tag: &str, path: &Path, readonly: bool| {
         let ro = if readonly { ",readonly=on" } else { "" };
         qemu.arg("-fsdev")
-            .arg(format!("local,id={tag},path={},security_model=none,multidevs=remap{ro}", path.display()))
+            .arg(format!(
+                "local,id={tag},path={},security_model=none,multidevs=remap{ro}",
+                path.display()
+            ))
             .arg("-device")
             .arg(format!("virtio-9p-pci,fsdev={tag},mount_tag={tag}"));
     };
@@ -202,7 +242,10 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
     for (i, w) in spec.writable.iter().enumerate() {
         let w = fs::canonicalize(w).with_context(|| format!("writable share {}", w.display()))?;
         if w.to_string_lossy().contains([',', ' ', '\n']) {
-            bail!("vm-run: cannot share {} over 9p (comma, space or newline in the path)", w.display());
+            bail!(
+                "vm-run: cannot share {} over 9p (comma, space or newline in the path)",
+                w.display()
+            );
         }
         let tag = format!("rw{i}");
         share(&tag, &w, false);
@@ -211,12 +254,22 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
     fs::write(dir.join("mounts"), mounts)?;
     fs::write(dir.join("cmd.sh"), cmd_script(spec))?;
     let console = dir.join("console.log");
-    qemu.stdin(Stdio::null()).stdout(File::create(&console)?).stderr(File::create(dir.join("qemu.stderr"))?);
+    qemu.stdin(Stdio::null())
+        .stdout(File::create(&console)?)
+        .stderr(File::create(dir.join("qemu.stderr"))?);
 
     let start = Instant::now();
-    let mut child = qemu.spawn().context("spawning qemu-system-x86_64 (run `cargo xtask vm-setup`)")?;
-    let mut out = Tail { path: dir.join("stdout"), pos: 0 };
-    let mut err = Tail { path: dir.join("stderr"), pos: 0 };
+    let mut child = qemu
+        .spawn()
+        .context("spawning qemu-system-x86_64 (run `cargo xtask vm-setup`)")?;
+    let mut out = Tail {
+        path: dir.join("stdout"),
+        pos: 0,
+    };
+    let mut err = Tail {
+        path: dir.join("stderr"),
+        pos: 0,
+    };
     let mut timed_out = false;
     let status = loop {
         out.pump(&mut std::io::stdout());
@@ -237,7 +290,10 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
 
     let (guest_boot_s, guest_cmd_s) = match fs::read_to_string(dir.join("timing")) {
         Ok(t) => {
-            let v: Vec<f64> = t.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+            let v: Vec<f64> = t
+                .split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect();
             match v.as_slice() {
                 [a, b] => (Some(*a), Some(b - a)),
                 _ => (None, None),
@@ -252,11 +308,20 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
             console.display(),
             last_lines(&console, 10)
         );
-        return Ok(RunOutcome { code: TIMEOUT_EXIT, timed_out, wall, guest_boot_s, guest_cmd_s });
+        return Ok(RunOutcome {
+            code: TIMEOUT_EXIT,
+            timed_out,
+            wall,
+            guest_boot_s,
+            guest_cmd_s,
+        });
     }
-    let rc = fs::read_to_string(dir.join("rc")).ok().and_then(|s| s.trim().parse::<i32>().ok());
+    let rc = fs::read_to_string(dir.join("rc"))
+        .ok()
+        .and_then(|s| s.trim().parse::<i32>().ok());
     let Some(code) = rc else {
-        let why = fs::read_to_string(dir.join("vm-error")).unwrap_or_else(|_| "no exit code came back".into());
+        let why = fs::read_to_string(dir.join("vm-error"))
+            .unwrap_or_else(|_| "no exit code came back".into());
         bail!(
             "vm-run: the VM failed before the command finished: {}\nQEMU {status}; qemu stderr: {}\nlast console lines ({}):\n{}",
             why.trim(),
@@ -266,11 +331,20 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
         );
     };
     if debug() {
-        eprintln!("vm-run: TANDEM_VM_DEBUG: run folder kept: {}", dir.display());
+        eprintln!(
+            "vm-run: TANDEM_VM_DEBUG: run folder kept: {}",
+            dir.display()
+        );
     } else {
         let _ = fs::remove_dir_all(&dir);
     }
-    Ok(RunOutcome { code, timed_out, wall, guest_boot_s, guest_cmd_s })
+    Ok(RunOutcome {
+        code,
+        timed_out,
+        wall,
+        guest_boot_s,
+        guest_cmd_s,
+    })
 }
 
 #[cfg(test)]

@@ -60,7 +60,11 @@ pub fn cache_dir() -> PathBuf {
 
 fn is_root() -> bool {
     // `id -u` is coreutils; no libc dependency needed.
-    Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0").unwrap_or(false)
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
 }
 
 struct Apt {
@@ -108,10 +112,16 @@ fn ensure_host_packages(apt: &Apt) -> Result<()> {
         return Ok(());
     }
     if !is_root() {
-        bail!("vm-setup: missing Debian packages {missing:?}; run as root or `apt-get install {}`", missing.join(" "));
+        bail!(
+            "vm-setup: missing Debian packages {missing:?}; run as root or `apt-get install {}`",
+            missing.join(" ")
+        );
     }
     apt.update_once()?;
-    eprintln!("vm-setup: $ apt-get install -y --no-install-recommends {}", missing.join(" "));
+    eprintln!(
+        "vm-setup: $ apt-get install -y --no-install-recommends {}",
+        missing.join(" ")
+    );
     let st = Command::new("apt-get")
         .args(["install", "-y", "-q", "--no-install-recommends"])
         .args(&missing)
@@ -148,7 +158,10 @@ fn kernel_package(apt: &Apt) -> Result<(String, String)> {
     }
     let found = kernel_package_query(apt)?;
     fs::create_dir_all(cache_dir())?;
-    fs::write(&memo, format!("{}\n{}\n{}\n", apt_lists_fingerprint(), found.0, found.1))?;
+    fs::write(
+        &memo,
+        format!("{}\n{}\n{}\n", apt_lists_fingerprint(), found.0, found.1),
+    )?;
     Ok(found)
 }
 
@@ -160,8 +173,18 @@ fn apt_lists_fingerprint() -> String {
         .flatten()
         .filter_map(|e| {
             let m = e.metadata().ok()?;
-            let t = m.modified().ok()?.duration_since(std::time::UNIX_EPOCH).ok()?.as_secs();
-            Some(format!("{}:{}:{}", e.file_name().to_string_lossy(), m.len(), t))
+            let t = m
+                .modified()
+                .ok()?
+                .duration_since(std::time::UNIX_EPOCH)
+                .ok()?
+                .as_secs();
+            Some(format!(
+                "{}:{}:{}",
+                e.file_name().to_string_lossy(),
+                m.len(),
+                t
+            ))
         })
         .collect();
     entries.sort();
@@ -170,7 +193,10 @@ fn apt_lists_fingerprint() -> String {
 
 fn kernel_package_query(apt: &Apt) -> Result<(String, String)> {
     let query = || -> Option<(String, String)> {
-        let out = Command::new("apt-cache").args(["depends", KERNEL_META]).output().ok()?;
+        let out = Command::new("apt-cache")
+            .args(["depends", KERNEL_META])
+            .output()
+            .ok()?;
         let text = String::from_utf8_lossy(&out.stdout);
         let name = text
             .lines()
@@ -178,16 +204,23 @@ fn kernel_package_query(apt: &Apt) -> Result<(String, String)> {
             .map(str::trim)
             .find(|p| p.starts_with("linux-image-"))?
             .to_string();
-        let out = Command::new("apt-cache").args(["show", "--no-all-versions", &name]).output().ok()?;
-        let version =
-            String::from_utf8_lossy(&out.stdout).lines().find_map(|l| l.strip_prefix("Version:"))?.trim().to_string();
+        let out = Command::new("apt-cache")
+            .args(["show", "--no-all-versions", &name])
+            .output()
+            .ok()?;
+        let version = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .find_map(|l| l.strip_prefix("Version:"))?
+            .trim()
+            .to_string();
         Some((name, version))
     };
     if let Some(found) = query() {
         return Ok(found);
     }
     apt.update_once()?;
-    query().with_context(|| format!("`apt-cache depends {KERNEL_META}` names no linux-image package"))
+    query()
+        .with_context(|| format!("`apt-cache depends {KERNEL_META}` names no linux-image package"))
 }
 
 fn download_deb(apt: &Apt, name: &str, version: &str, dl: &Path) -> Result<PathBuf> {
@@ -195,9 +228,15 @@ fn download_deb(apt: &Apt, name: &str, version: &str, dl: &Path) -> Result<PathB
     let find = || -> Option<PathBuf> {
         // apt-get download names it NAME_VERSION_ARCH.deb with ':' escaped as %3a.
         let prefix = format!("{name}_{}_", version.replace(':', "%3a"));
-        fs::read_dir(dl).ok()?.flatten().map(|e| e.path()).find(|p| {
-            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with(&prefix) && n.ends_with(".deb"))
-        })
+        fs::read_dir(dl)
+            .ok()?
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with(&prefix) && n.ends_with(".deb"))
+            })
     };
     if let Some(deb) = find() {
         return Ok(deb);
@@ -219,7 +258,12 @@ fn download_deb(apt: &Apt, name: &str, version: &str, dl: &Path) -> Result<PathB
             bail!("`apt-get download {name}={version}` failed");
         }
     }
-    find().with_context(|| format!("apt-get download {name} produced no .deb in {}", dl.display()))
+    find().with_context(|| {
+        format!(
+            "apt-get download {name} produced no .deb in {}",
+            dl.display()
+        )
+    })
 }
 
 /// Extract the xz payload of a bzImage: the first xz stream inside it.
@@ -229,7 +273,12 @@ pub fn extract_vmlinux(vmlinuz: &Path, out: &Path) -> Result<()> {
     let offset = image
         .windows(XZ_MAGIC.len())
         .position(|w| w == XZ_MAGIC)
-        .with_context(|| format!("{} has no xz payload (kernel compressed otherwise?)", vmlinuz.display()))?;
+        .with_context(|| {
+            format!(
+                "{} has no xz payload (kernel compressed otherwise?)",
+                vmlinuz.display()
+            )
+        })?;
     let payload = image.get(offset..).unwrap_or_default();
     let mut child = Command::new("xz")
         .args(["-dc", "--single-stream"])
@@ -273,7 +322,9 @@ fn initramfs_stamp(busybox: &Path, modules: &[(String, PathBuf)]) -> Result<Stri
 
 /// Install what is missing and return the cached image; fast when cached.
 pub fn setup() -> Result<VmImage> {
-    let apt = Apt { updated: Cell::new(false) };
+    let apt = Apt {
+        updated: Cell::new(false),
+    };
     ensure_host_packages(&apt)?;
     let (name, version) = kernel_package(&apt)?;
     let cache = cache_dir();
@@ -290,7 +341,12 @@ pub fn setup() -> Result<VmImage> {
         let _ = fs::remove_dir_all(&unpack);
         fs::create_dir_all(&unpack)?;
         eprintln!("vm-setup: $ dpkg -x {} {}", deb.display(), unpack.display());
-        let st = Command::new("dpkg").arg("-x").arg(&deb).arg(&unpack).status().context("spawning dpkg -x")?;
+        let st = Command::new("dpkg")
+            .arg("-x")
+            .arg(&deb)
+            .arg(&unpack)
+            .status()
+            .context("spawning dpkg -x")?;
         if !st.success() {
             bail!("`dpkg -x {}` failed with {st}", deb.display());
         }
@@ -309,7 +365,11 @@ pub fn setup() -> Result<VmImage> {
         let index = kmod::ModuleIndex::scan(&tree)?;
         let _ = fs::remove_dir_all(&modules_dir);
         fs::create_dir_all(&modules_dir)?;
-        let wanted: Vec<&str> = STAGE1_MODULES.iter().chain(STAGE2_MODULES).copied().collect();
+        let wanted: Vec<&str> = STAGE1_MODULES
+            .iter()
+            .chain(STAGE2_MODULES)
+            .copied()
+            .collect();
         let order = index.load_order(&wanted, &[])?;
         for m in &order {
             index.copy_plain(m, &modules_dir)?;
@@ -323,17 +383,30 @@ pub fn setup() -> Result<VmImage> {
     let stage1 = index.load_order(STAGE1_MODULES, &[])?;
     let stage2 = index.load_order(STAGE2_MODULES, &stage1)?;
     let busybox = PathBuf::from("/bin/busybox");
-    let all: Vec<(String, PathBuf)> =
-        stage1.iter().chain(&stage2).map(|m| (m.clone(), index.path(m).unwrap_or_default())).collect();
+    let all: Vec<(String, PathBuf)> = stage1
+        .iter()
+        .chain(&stage2)
+        .map(|m| (m.clone(), index.path(m).unwrap_or_default()))
+        .collect();
     let stamp = initramfs_stamp(&busybox, &all)?;
     let initramfs = dir.join("initramfs.cpio");
     let stamp_path = dir.join("initramfs.stamp");
-    if !(initramfs.exists() && fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str())) {
-        eprintln!("vm-setup: building {} (busybox + {} modules)", initramfs.display(), all.len());
+    if !(initramfs.exists()
+        && fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str()))
+    {
+        eprintln!(
+            "vm-setup: building {} (busybox + {} modules)",
+            initramfs.display(),
+            all.len()
+        );
         build_initramfs(&busybox, &index, &stage1, &stage2, &initramfs)?;
         fs::write(&stamp_path, &stamp)?;
     }
-    Ok(VmImage { kernel: vmlinux, initramfs, release })
+    Ok(VmImage {
+        kernel: vmlinux,
+        initramfs,
+        release,
+    })
 }
 
 fn build_initramfs(
@@ -344,14 +417,29 @@ fn build_initramfs(
     out: &Path,
 ) -> Result<()> {
     let mut a = cpio::Archive::default();
-    for d in ["bin", "dev", "proc", "sys", "tmp", "host", "share", "lib", "lib/modules", "etc"] {
+    for d in [
+        "bin",
+        "dev",
+        "proc",
+        "sys",
+        "tmp",
+        "host",
+        "share",
+        "lib",
+        "lib/modules",
+        "etc",
+    ] {
         a.dir(d);
     }
     a.char_dev("dev/console", 5, 1);
     a.char_dev("dev/null", 1, 3);
-    let bb = fs::read(busybox).with_context(|| format!("reading {} (package busybox-static)", busybox.display()))?;
+    let bb = fs::read(busybox)
+        .with_context(|| format!("reading {} (package busybox-static)", busybox.display()))?;
     a.file("bin/busybox", 0o755, bb);
-    let list = Command::new(busybox).arg("--list").output().context("running busybox --list")?;
+    let list = Command::new(busybox)
+        .arg("--list")
+        .output()
+        .context("running busybox --list")?;
     let applets = String::from_utf8_lossy(&list.stdout);
     let mut n = 0;
     for applet in applets.lines().map(str::trim) {
@@ -363,14 +451,22 @@ fn build_initramfs(
         n += 1;
     }
     if n < 50 {
-        bail!("busybox --list gave only {n} applets; is {} the static busybox?", busybox.display());
+        bail!(
+            "busybox --list gave only {n} applets; is {} the static busybox?",
+            busybox.display()
+        );
     }
     a.symlink("sbin", "bin");
-    for (list_name, mods) in [("etc/modules.stage1", stage1), ("etc/modules.stage2", stage2)] {
+    for (list_name, mods) in [
+        ("etc/modules.stage1", stage1),
+        ("etc/modules.stage2", stage2),
+    ] {
         let mut text = String::new();
         for m in mods {
             let file = format!("{m}.ko");
-            let path = index.path(m).with_context(|| format!("module {m} missing from the cache"))?;
+            let path = index
+                .path(m)
+                .with_context(|| format!("module {m} missing from the cache"))?;
             a.file(&format!("lib/modules/{file}"), 0o644, fs::read(&path)?);
             text.push_str(&file);
             text.push('\n');
