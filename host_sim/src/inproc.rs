@@ -179,6 +179,43 @@ pub struct Record {
     pub intended: [f64; 4],
 }
 
+/// The simulated camera in process: it watches the partner's hands (their
+/// intended motion plus any shake) at a fixed frame rate and sends the
+/// tracker's summary to the kernel, as the `tandem vision` node does over
+/// iceoryx2. Watching the hands rather than the held object matters: a
+/// robot holding still would otherwise hide the partner's motion.
+pub struct VisionSim {
+    camera: crate::nodes::camera::SimCamera<rand::rngs::StdRng>,
+    tracker: crate::nodes::camera::TrackerConfig,
+    period_ticks: u64,
+    sequence: u32,
+}
+
+impl VisionSim {
+    /// A camera at `rate_hz` (frames per second, ≤ 1000).
+    pub fn new(config: &crate::nodes::vision::VisionConfig, seed: u64) -> anyhow::Result<Self> {
+        use rand::SeedableRng;
+        config.validate()?;
+        let rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_c0de);
+        let camera = crate::nodes::camera::SimCamera::new(config.camera, &config.tracker, rng)?;
+        let period_ticks = ((1.0 / config.rate_hz) / tandem_kernel::TICK_PERIOD_S).round().max(1.0) as u64;
+        Ok(VisionSim { camera, tracker: config.tracker, period_ticks, sequence: 0 })
+    }
+
+    fn frame(&mut self, plant: &Plant) -> HostMessage {
+        let t = plant.time();
+        let (p, v) = plant.human().intended(t);
+        let (sp, sv) = plant.human().shake(t);
+        let pose = [p[0] + sp[0], p[1] + sp[1], p[2], p[3]];
+        let vel = [v[0] + sv[0], v[1] + sv[1], v[2], v[3]];
+        let dt = self.period_ticks as f64 * tandem_kernel::TICK_PERIOD_S;
+        let frame = self.camera.observe(&pose, &vel, dt);
+        let summary = crate::nodes::camera::summarise(&frame.flows, &self.tracker);
+        self.sequence = self.sequence.wrapping_add(1);
+        HostMessage::Vision(summary.to_message(Instant(plant.time_ns()), self.sequence))
+    }
+}
+
 /// Kernel + plant + in-process HAL.
 pub struct Simulation {
     /// The plant.
@@ -191,6 +228,8 @@ pub struct Simulation {
     pub records: Vec<Record>,
     /// Recording decimation.
     pub record_every: u64,
+    /// The in-process camera, if the scenario has vision.
+    pub vision: Option<VisionSim>,
     ticks: u64,
 }
 
@@ -219,6 +258,7 @@ impl Simulation {
             hal,
             records: Vec::new(),
             record_every: 1,
+            vision: None,
             ticks: 0,
         })
     }
@@ -230,6 +270,12 @@ impl Simulation {
 
     /// One 1 ms step.
     pub fn step(&mut self) -> TickReport {
+        if let Some(v) = self.vision.as_mut() {
+            if self.ticks % v.period_ticks == 0 {
+                let msg = v.frame(&self.plant);
+                self.hal.host.inbox.push_back(msg);
+            }
+        }
         self.hal.joints.feedback = self.plant.feedback();
         self.hal.sensor.pending = Some(self.plant.sample());
         self.hal.clock.begin_tick(self.plant.time_ns());

@@ -41,6 +41,9 @@ pub const METRICS: &[(&str, &str)] = &[
         "time from the partner's first motion to the first gate opening, s (∞ if never)",
     ),
     ("max_exec_us", "worst tick execution time, µs"),
+    ("gate_openings", "number of times the trust gate opened"),
+    ("trust_zero_after_stop", "longest time from a stop of the partner's motion until T = 0, s (∞ if it never dropped)"),
+    ("final_target_error", "xy distance of the object at the end from the last target of the last plan, m"),
 ];
 
 /// The metric names, comma-separated.
@@ -52,8 +55,8 @@ fn norm2(a: f64, b: f64) -> f64 {
     (a * a + b * b).sqrt()
 }
 
-/// Compute every metric.
-pub fn compute(records: &[Record], dt: f64) -> BTreeMap<String, f64> {
+/// Compute every metric; `goal` is the last target of the scenario's plans.
+pub fn compute(records: &[Record], dt: f64, goal: Option<[f64; 2]>) -> BTreeMap<String, f64> {
     let mut m = BTreeMap::new();
     let Some(first) = records.first() else {
         return m;
@@ -99,6 +102,40 @@ pub fn compute(records: &[Record], dt: f64) -> BTreeMap<String, f64> {
     }
     let last = records.last().unwrap_or(first);
     let n = records.len() as f64;
+    // Gate openings and trust after stops of the partner.
+    let mut openings = 0u32;
+    let mut worst_drop: f64 = 0.0;
+    let mut stop_at: Option<f64> = None;
+    let moving = |i: usize| {
+        i >= 1 && {
+            let (r, p) = (&records[i], &records[i - 1]);
+            norm2(r.intended[0] - p.intended[0], r.intended[1] - p.intended[1]) / dt > 0.01
+        }
+    };
+    for i in 1..records.len() {
+        let (a, b) = (&records[i - 1], &records[i]);
+        if a.telemetry.gate_open == 0 && b.telemetry.gate_open != 0 {
+            openings += 1;
+        }
+        if moving(i - 1) && !moving(i) {
+            stop_at = Some(b.t);
+        }
+        if let Some(t0) = stop_at {
+            if b.telemetry.trust == 0.0 {
+                worst_drop = worst_drop.max(b.t - t0);
+                stop_at = None;
+            }
+        }
+    }
+    if stop_at.is_some() {
+        worst_drop = f64::INFINITY;
+    }
+    m.insert("gate_openings".into(), f64::from(openings));
+    m.insert("trust_zero_after_stop".into(), worst_drop);
+    m.insert(
+        "final_target_error".into(),
+        goal.map(|g| norm2(last.pose[0] - g[0], last.pose[1] - g[1])).unwrap_or(f64::NAN),
+    );
     m.insert("max_displacement".into(), max_disp);
     m.insert(
         "final_displacement".into(),

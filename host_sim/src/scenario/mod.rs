@@ -29,6 +29,8 @@ pub struct KernelSection {
     pub damping: Option<f64>,
     /// Admittance mass (kg) of the translational axes.
     pub mass: Option<f64>,
+    /// Gate the follower by the trust gate (seed 000).
+    pub trust_gating: bool,
 }
 
 impl Default for KernelSection {
@@ -39,6 +41,7 @@ impl Default for KernelSection {
             follower: "admittance".into(),
             damping: None,
             mass: None,
+            trust_gating: false,
         }
     }
 }
@@ -154,6 +157,8 @@ pub struct Scenario {
     /// The partner.
     #[serde(default)]
     pub human: HumanParams,
+    /// The simulated camera (absent: no vision).
+    pub vision: Option<crate::nodes::vision::VisionConfig>,
     /// Timed events.
     #[serde(default)]
     pub events: Vec<Event>,
@@ -280,6 +285,9 @@ impl Scenario {
             anyhow::bail!("plant.object_mass: must be finite and >= 0");
         }
         self.human.validate().map_err(anyhow::Error::msg)?;
+        if let Some(v) = &self.vision {
+            v.validate().map_err(|e| anyhow::anyhow!("vision: {e}"))?;
+        }
         for (i, e) in self.events.iter().enumerate() {
             if !(e.at.is_finite() && e.at >= 0.0 && e.at <= self.duration) {
                 anyhow::bail!("events[{i}].at: must be within [0, duration]");

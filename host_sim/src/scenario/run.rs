@@ -73,6 +73,9 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
         s.seed,
     )?;
     sim.record_every = s.record_every;
+    if let Some(v) = &s.vision {
+        sim.vision = Some(crate::inproc::VisionSim::new(v, s.seed)?);
+    }
     let mut events: Vec<_> = s.events.iter().collect();
     events.sort_by(|a, b| a.at.total_cmp(&b.at));
     let mut next = 0;
@@ -118,7 +121,14 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
         }
     }
     let dt = tandem_kernel::TICK_PERIOD_S * s.record_every as f64;
-    let metrics = metrics::compute(&sim.records, dt);
+    let goal = s
+        .events
+        .iter()
+        .filter_map(|e| e.plan.as_ref())
+        .filter_map(|p| p.targets.iter().rev().find(|t| t.enabled))
+        .last()
+        .map(|t| [t.position[0], t.position[1]]);
+    let metrics = metrics::compute(&sim.records, dt, goal);
     let verdicts = metrics::judge(s, &metrics);
     Ok(Outcome {
         records: std::mem::take(&mut sim.records),
