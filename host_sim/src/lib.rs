@@ -12,7 +12,10 @@
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
+pub mod benchhal;
 pub mod inproc;
 pub mod replay;
+pub mod report;
 pub mod run;
+pub mod scenario;
 pub mod sim;

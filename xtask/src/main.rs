@@ -2,12 +2,20 @@
 //!
 //! - `cargo xtask test`: every test, with its own set-up. Steps run in order
 //!   and stop at the first failure; each prints what it does.
+//! - `cargo xtask vm-setup` / `vm-run [opts] -- CMD…` / `vcan-tests`: the QEMU
+//!   VM with a real vcan0 (see `vm` and `vcan`).
+
+mod bench_kernel;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn root() -> PathBuf {
+mod vcan;
+mod vm;
+
+/// The workspace root.
+pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .map(Path::to_path_buf)
@@ -27,7 +35,8 @@ pub fn run(cmd: &mut Command) -> Result<()> {
     Ok(())
 }
 
-fn cargo() -> Command {
+/// A `cargo` command (the one running xtask).
+pub fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
@@ -97,6 +106,7 @@ fn test() -> Result<()> {
     build_embedded()?;
     clippy()?;
     workspace_tests()?;
+    vcan::vcan_tests()?;
     eprintln!("xtask: all test steps passed");
     Ok(())
 }
@@ -105,12 +115,19 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("test") => test(),
+        Some("bench-kernel") => bench_kernel::bench_kernel(),
         Some("build-embedded") => {
             setup_targets()?;
             build_embedded()
         }
+        Some("vm-setup") => vm::cli_setup(),
+        Some("vm-run") => {
+            let code = vm::cli_run(args.get(1..).unwrap_or_default())?;
+            std::process::exit(code)
+        }
+        Some("vcan-tests") => vcan::vcan_tests(),
         _ => {
-            eprintln!("usage: cargo xtask <test|build-embedded>");
+            eprintln!("usage: cargo xtask <test|build-embedded|bench-kernel|vm-setup|vm-run|vcan-tests>");
             bail!("unknown or missing xtask command")
         }
     }
