@@ -145,3 +145,41 @@ fn a_smooth_partner_is_followed_once_the_gate_opens() {
     assert_eq!(s.kernel.state(), KernelState::Hold);
     assert_eq!(s.kernel.trust().gate().reason(), GateReason::Stopped);
 }
+
+#[test]
+fn handover_cues_reach_the_telemetry() {
+    use tandem_hal::msg::HandoverCues;
+    use tandem_kernel::trust::{HandoverDecision, TrustLevel};
+    let mut s = sim(true, HumanParams::default());
+    s.run_for(0.5);
+    assert_eq!(s.kernel.telemetry().handover_level, 0);
+    let cues = |stamp: u64, sequence: u32, arm: u8, force: f64| HandoverCues {
+        stamp: Instant::from_nanos(stamp),
+        sequence,
+        is_holding_object: 1,
+        arm_extended: arm,
+        palm_downward: 1,
+        held_at_end: 1,
+        force,
+    };
+    // Seed 001 Table III row 1: B = 1, z = 0.8 → very high, grab.
+    let c = cues(s.plant.time_ns(), 0, 1, 0.8);
+    s.send(HostMessage::Handover(c));
+    s.run_for(0.01);
+    let t = *s.kernel.telemetry();
+    assert_eq!((t.handover_level, t.handover_decision), (TrustLevel::VeryHigh.code(), HandoverDecision::Grab.code()));
+    // Row 3: B = 2/3, z = 0.25 → very low, recede.
+    let c = cues(s.plant.time_ns(), 1, 0, 0.25);
+    s.send(HostMessage::Handover(c));
+    s.run_for(0.01);
+    let t = *s.kernel.telemetry();
+    assert_eq!((t.handover_level, t.handover_decision), (TrustLevel::VeryLow.code(), HandoverDecision::Recede.code()));
+    // A bad cue is rejected and counted.
+    let rejects = t.host_rejects;
+    let c = HandoverCues { is_holding_object: 7, ..cues(s.plant.time_ns(), 2, 1, 0.8) };
+    s.send(HostMessage::Handover(c));
+    s.run_for(0.01);
+    let t = *s.kernel.telemetry();
+    assert_eq!(t.host_rejects, rejects + 1);
+    assert_eq!(t.handover_level, TrustLevel::TooLow.code());
+}
