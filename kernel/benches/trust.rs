@@ -34,7 +34,10 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let m = frame(k);
             k = k.wrapping_add(1);
-            black_box(s.on_vision(black_box(&m), Instant::from_nanos(m.stamp.as_nanos() + 2_000_000)))
+            black_box(s.on_vision(
+                black_box(&m),
+                Instant::from_nanos(m.stamp.as_nanos() + 2_000_000),
+            ))
         })
     });
     c.bench_function("trust_model_update (eq. 10 only)", |b| {
@@ -43,7 +46,10 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             k = k.wrapping_add(1);
             let direction = if k % 2 == 0 { 3.1 } else { -3.1 };
-            black_box(m.update(black_box(Observation::Moving { direction, coherence: 0.95 })))
+            black_box(m.update(black_box(Observation::Moving {
+                direction,
+                coherence: 0.95,
+            })))
         })
     });
     c.bench_function("trust_gain_step (1 kHz ramp)", |b| {

@@ -37,7 +37,10 @@ fn one_update(s: &mut TrustStage, m: &VisionSummary) -> TrustReport {
 }
 
 fn main() {
-    let n: u32 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(10_000);
+    let n: u32 = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(10_000);
     let frames: Vec<VisionSummary> = (0..n).map(frame).collect();
     let mut s = TrustStage::new(TrustConfig::default()).unwrap();
     let mut acc = 0.0;

@@ -8,8 +8,8 @@ use proptest::prelude::*;
 use tandem_kernel::hal::msg::VisionSummary;
 use tandem_kernel::hal::{Duration, Instant};
 use tandem_kernel::trust::{
-    AngleDifference, Discriminant, GateConfig, GatePolicy, GateReason, ModelConfig, NullCause, PerformanceTerm,
-    TrustConfig, TrustStage, VisionReject,
+    AngleDifference, Discriminant, GateConfig, GatePolicy, GateReason, ModelConfig, NullCause,
+    PerformanceTerm, TrustConfig, TrustStage, VisionReject,
 };
 
 /// The fixed point of T = 1 − 1/(½T + ½C + 1) in closed form: multiplying
@@ -57,7 +57,11 @@ fn arrival(m: &VisionSummary) -> Instant {
 }
 
 fn stage(model: ModelConfig) -> TrustStage {
-    TrustStage::new(TrustConfig { model, ..TrustConfig::default() }).unwrap()
+    TrustStage::new(TrustConfig {
+        model,
+        ..TrustConfig::default()
+    })
+    .unwrap()
 }
 
 /// Run directions through a stage; return T after each frame.
@@ -93,7 +97,10 @@ fn steady_rightward_converges_to_0_281() {
 fn steady_leftward_with_noise_converges_to_sqrt2_minus_1() {
     // σ = 0.2 rad on Ō, as in SPEC §7's check: Ō flips between +π and −π.
     let dirs = noisy_leftward(400, 0.2, 7);
-    let flips = dirs.windows(2).filter(|w| (w[0] > PI) != (w[1] > PI)).count();
+    let flips = dirs
+        .windows(2)
+        .filter(|w| (w[0] > PI) != (w[1] > PI))
+        .count();
     assert!(flips > 100, "the noise must cross ±π often ({flips})");
     let mut s = stage(ModelConfig::default());
     let t = run(&mut s, &dirs);
@@ -113,7 +120,10 @@ fn steady_leftward_with_noise_converges_to_sqrt2_minus_1() {
 #[test]
 fn raw_difference_zeroes_noisy_leftward_trust_wrapped_does_not() {
     let dirs = noisy_leftward(400, 0.2, 11);
-    let raw = ModelConfig { difference: AngleDifference::Raw, ..ModelConfig::default() };
+    let raw = ModelConfig {
+        difference: AngleDifference::Raw,
+        ..ModelConfig::default()
+    };
     let t_raw = run(&mut stage(raw), &dirs);
     let t_wrapped = run(&mut stage(ModelConfig::default()), &dirs);
     let zeros = |t: &[f64]| t.iter().skip(1).filter(|&&x| x == 0.0).count();
@@ -131,7 +141,10 @@ fn literal_eq9_jumps_at_pi_and_halves_leftward_trust() {
     // Why the default evaluates eq. 9 on its continuous branch: with
     // Ō ∈ (−π, π] as printed, C̃ flips between ≈ 1 and ≈ 0 on the noise.
     let dirs = noisy_leftward(400, 0.2, 5);
-    let lit = ModelConfig { performance: PerformanceTerm::IntentionLiteral, ..ModelConfig::default() };
+    let lit = ModelConfig {
+        performance: PerformanceTerm::IntentionLiteral,
+        ..ModelConfig::default()
+    };
     let t = run(&mut stage(lit), &dirs);
     let mean = t[50..].iter().sum::<f64>() / 350.0;
     assert!(mean < 0.33, "literal mean {mean}");
@@ -143,7 +156,10 @@ fn literal_eq9_jumps_at_pi_and_halves_leftward_trust() {
 
 #[test]
 fn coherence_term_is_direction_independent() {
-    let coh = ModelConfig { performance: PerformanceTerm::Coherence, ..ModelConfig::default() };
+    let coh = ModelConfig {
+        performance: PerformanceTerm::Coherence,
+        ..ModelConfig::default()
+    };
     let right = run(&mut stage(coh), &[0.0; 200]);
     let left = run(&mut stage(coh), &[PI; 200]);
     assert_eq!(right, left);
@@ -153,7 +169,13 @@ fn coherence_term_is_direction_independent() {
 #[test]
 fn shaking_keeps_trust_zero_and_gate_closed() {
     for policy in [GatePolicy::Hysteresis, GatePolicy::SeedStrict] {
-        let cfg = TrustConfig { gate: GateConfig { policy, ..GateConfig::default() }, ..TrustConfig::default() };
+        let cfg = TrustConfig {
+            gate: GateConfig {
+                policy,
+                ..GateConfig::default()
+            },
+            ..TrustConfig::default()
+        };
         let mut s = TrustStage::new(cfg).unwrap();
         let mut g = Noise(3);
         for k in 0..300u32 {
@@ -180,7 +202,10 @@ fn a_stop_drops_trust_to_zero_within_one_update() {
     m.moving = 0;
     let r = s.on_vision(&m, arrival(&m));
     assert_eq!(r.update.trust, 0.0);
-    assert_eq!(r.update.discriminant, Discriminant::Null(NullCause::Stopped));
+    assert_eq!(
+        r.update.discriminant,
+        Discriminant::Null(NullCause::Stopped)
+    );
     assert!(!r.gate.open && r.gate.changed);
     assert_eq!(r.gate.reason, GateReason::Stopped);
     // A "moving" frame whose flow is below the minimum speed is a stop too.
@@ -212,10 +237,15 @@ fn stale_vision_closes_the_gate_within_the_timeout() {
     }
     let at = closed_at.expect("gate closed");
     let age = at.saturating_since(last);
-    assert!(age > timeout && age <= Duration::from_nanos(timeout.as_nanos() + 5_000_000), "{age:?}");
+    assert!(
+        age > timeout && age <= Duration::from_nanos(timeout.as_nanos() + 5_000_000),
+        "{age:?}"
+    );
     assert!(!s.gate().is_open());
     // Only once.
-    assert!(s.poll(Instant::from_nanos(at.as_nanos() + 5_000_000)).is_none());
+    assert!(s
+        .poll(Instant::from_nanos(at.as_nanos() + 5_000_000))
+        .is_none());
     // The gain ramps to zero and the robot holds.
     for _ in 0..1000 {
         s.step();
@@ -253,11 +283,21 @@ fn three_confirmations_keep_a_6hz_shake_out_two_do_not() {
         .map(|k| {
             let t = k as f64 / 30.0 + 0.03;
             let d = (2.0 * PI * 6.0 * t).sin() - (2.0 * PI * 6.0 * (t - 1.0 / 30.0)).sin();
-            if d > 0.0 { 0.0 } else { PI }
+            if d > 0.0 {
+                0.0
+            } else {
+                PI
+            }
         })
         .collect();
     let opens = |confirm: u8| {
-        let cfg = TrustConfig { gate: GateConfig { confirm, ..GateConfig::default() }, ..TrustConfig::default() };
+        let cfg = TrustConfig {
+            gate: GateConfig {
+                confirm,
+                ..GateConfig::default()
+            },
+            ..TrustConfig::default()
+        };
         let mut s = TrustStage::new(cfg).unwrap();
         dirs.iter()
             .enumerate()
@@ -273,7 +313,13 @@ fn three_confirmations_keep_a_6hz_shake_out_two_do_not() {
 
 #[test]
 fn seed_strict_shuts_assistance_off_once_trust_converges() {
-    let cfg = TrustConfig { gate: GateConfig { policy: GatePolicy::SeedStrict, ..GateConfig::default() }, ..TrustConfig::default() };
+    let cfg = TrustConfig {
+        gate: GateConfig {
+            policy: GatePolicy::SeedStrict,
+            ..GateConfig::default()
+        },
+        ..TrustConfig::default()
+    };
     let mut s = TrustStage::new(cfg).unwrap();
     let mut open = Vec::new();
     for k in 0..200u32 {
@@ -289,13 +335,25 @@ fn seed_strict_shuts_assistance_off_once_trust_converges() {
 fn every_kind_of_bad_input_is_rejected_counted_and_nulls_trust() {
     type Corrupt = fn(&mut VisionSummary);
     let cases: [(Corrupt, VisionReject); 9] = [
-        (|m| m.mean_flow = [f64::NAN, 0.0], VisionReject::NonFiniteFlow),
-        (|m| m.mean_flow = [0.0, f64::NEG_INFINITY], VisionReject::NonFiniteFlow),
+        (
+            |m| m.mean_flow = [f64::NAN, 0.0],
+            VisionReject::NonFiniteFlow,
+        ),
+        (
+            |m| m.mean_flow = [0.0, f64::NEG_INFINITY],
+            VisionReject::NonFiniteFlow,
+        ),
         (|m| m.inliers = 0, VisionReject::NoPoints),
         (|m| m.tracked = 0, VisionReject::NoPoints),
         (|m| m.inliers = 99, VisionReject::InliersExceedTracked),
-        (|m| m.mean_direction = 4.0, VisionReject::DirectionOutOfRange),
-        (|m| m.stamp = Instant::from_nanos(5), VisionReject::TimestampBackwards),
+        (
+            |m| m.mean_direction = 4.0,
+            VisionReject::DirectionOutOfRange,
+        ),
+        (
+            |m| m.stamp = Instant::from_nanos(5),
+            VisionReject::TimestampBackwards,
+        ),
         (|m| m.sequence -= 1, VisionReject::DuplicateSequence),
         (|m| m.sequence += 3, VisionReject::MissingSequence),
     ];
@@ -306,7 +364,11 @@ fn every_kind_of_bad_input_is_rejected_counted_and_nulls_trust() {
         let mut m = frame(30, 0.0);
         corrupt(&mut m);
         let r = s.on_vision(&m, arrival(&m));
-        assert_eq!(r.update.discriminant, Discriminant::Null(NullCause::Rejected(*reason)), "case {i}");
+        assert_eq!(
+            r.update.discriminant,
+            Discriminant::Null(NullCause::Rejected(*reason)),
+            "case {i}"
+        );
         assert_eq!(r.update.trust, 0.0, "case {i}");
         assert!(!r.gate.open, "case {i}");
         assert_eq!(r.gate.reason, GateReason::Rejected);

@@ -20,7 +20,11 @@ const FRAME_S: f64 = 1.0 / 30.0;
 const PX_PER_M: f64 = 1000.0;
 
 fn config(gating: bool) -> KernelConfig {
-    let mut c = KernelConfig { auto_enable: true, trust_gating: gating, ..KernelConfig::default() };
+    let mut c = KernelConfig {
+        auto_enable: true,
+        trust_gating: gating,
+        ..KernelConfig::default()
+    };
     c.force.deadband = [0.05, 0.05, 0.05, 0.005, 0.005, 0.005];
     c
 }
@@ -46,7 +50,10 @@ fn run(s: &mut Simulation, seconds: f64, seq: &mut u32) -> (f64, Option<f64>) {
         let t = s.plant.time();
         if t >= next_frame {
             let (p0, p1) = (hand(s, t - FRAME_S), hand(s, t));
-            let flow = [(p1[0] - p0[0]) / FRAME_S * PX_PER_M, (p1[1] - p0[1]) / FRAME_S * PX_PER_M];
+            let flow = [
+                (p1[0] - p0[0]) / FRAME_S * PX_PER_M,
+                (p1[1] - p0[1]) / FRAME_S * PX_PER_M,
+            ];
             let speed = flow[0].hypot(flow[1]);
             let msg = VisionSummary {
                 stamp: Instant::from_nanos(s.plant.time_ns()),
@@ -56,7 +63,11 @@ fn run(s: &mut Simulation, seconds: f64, seq: &mut u32) -> (f64, Option<f64>) {
                 moving: (speed > 5.0) as u8,
                 reserved: [0; 3],
                 mean_flow: flow,
-                mean_direction: if speed > 0.0 { flow[1].atan2(flow[0]) } else { 0.0 },
+                mean_direction: if speed > 0.0 {
+                    flow[1].atan2(flow[0])
+                } else {
+                    0.0
+                },
                 coherence: 0.95,
             };
             *seq += 1;
@@ -74,13 +85,26 @@ fn run(s: &mut Simulation, seconds: f64, seq: &mut u32) -> (f64, Option<f64>) {
 }
 
 fn sim(gating: bool, human: HumanParams) -> Simulation {
-    Simulation::new(config(gating), GantryConfig::default(), PlantParams::default(), human, 3).unwrap()
+    Simulation::new(
+        config(gating),
+        GantryConfig::default(),
+        PlantParams::default(),
+        human,
+        3,
+    )
+    .unwrap()
 }
 
 fn shaking(frequency: f64) -> HumanParams {
     HumanParams {
         intent: Intent::Idle,
-        shake: Some(Shake { amplitude: 0.04, frequency, start: 1.0, duration: 4.0, direction: 0.0 }),
+        shake: Some(Shake {
+            amplitude: 0.04,
+            frequency,
+            start: 1.0,
+            duration: 4.0,
+            direction: 0.0,
+        }),
         tremor_amplitude: 0.5,
         ..HumanParams::default()
     }
@@ -100,9 +124,20 @@ fn a_shaking_partner_moves_the_robot_less_than_a_millimetre() {
             assert_eq!(s.kernel.state(), KernelState::Hold);
             assert_eq!(s.kernel.last_transition().reason, Reason::GateClosed);
             let (dist, opened) = run(&mut s, 4.0, &mut seq);
-            assert_eq!(opened, None, "{frequency} Hz, lead {lead}: the gate opened on a shaking partner");
-            assert!(dist < 1e-3, "{frequency} Hz, lead {lead}: the robot moved {dist} m");
-            assert_eq!(s.kernel.state(), KernelState::Hold, "{frequency} Hz, lead {lead}: {:?}", s.kernel.fault_reason());
+            assert_eq!(
+                opened, None,
+                "{frequency} Hz, lead {lead}: the gate opened on a shaking partner"
+            );
+            assert!(
+                dist < 1e-3,
+                "{frequency} Hz, lead {lead}: the robot moved {dist} m"
+            );
+            assert_eq!(
+                s.kernel.state(),
+                KernelState::Hold,
+                "{frequency} Hz, lead {lead}: {:?}",
+                s.kernel.fault_reason()
+            );
             assert_eq!(s.kernel.telemetry().follow_gain, 0.0);
             assert!(s.kernel.trust().validator().accepted() > 100);
         }
@@ -112,15 +147,23 @@ fn a_shaking_partner_moves_the_robot_less_than_a_millimetre() {
         let mut seq = 0;
         run(&mut s, 1.0, &mut seq);
         let (dist, _) = run(&mut s, 4.0, &mut seq);
-        assert!(dist > 1.2e-3, "{frequency} Hz: ungated robot moved only {dist} m");
+        assert!(
+            dist > 1.2e-3,
+            "{frequency} Hz: ungated robot moved only {dist} m"
+        );
     }
 }
 
 #[test]
 fn a_smooth_partner_is_followed_once_the_gate_opens() {
-    let w = |t: f64, x: f64| Waypoint { t, pose: [x, 0.0, 0.0, 0.0] };
+    let w = |t: f64, x: f64| Waypoint {
+        t,
+        pose: [x, 0.0, 0.0, 0.0],
+    };
     let human = HumanParams {
-        intent: Intent::Path { waypoints: vec![w(1.0, 0.0), w(4.0, 0.3)] },
+        intent: Intent::Path {
+            waypoints: vec![w(1.0, 0.0), w(4.0, 0.3)],
+        },
         tremor_amplitude: 0.5,
         ..HumanParams::default()
     };
@@ -139,7 +182,11 @@ fn a_smooth_partner_is_followed_once_the_gate_opens() {
     // Shortly before the partner arrives at 0.3 m (4 s), the robot is with them.
     let x = s.plant.pose()[0];
     let (xh, _) = s.plant.human().intended(s.plant.time());
-    assert!((x - xh[0]).abs() < 0.02 && x > 0.25, "robot at {x} m, partner at {} m", xh[0]);
+    assert!(
+        (x - xh[0]).abs() < 0.02 && x > 0.25,
+        "robot at {x} m, partner at {} m",
+        xh[0]
+    );
     // After the partner stops, the gate closes (stop → w_d = 0) and the robot holds.
     run(&mut s, 1.5, &mut seq);
     assert_eq!(s.kernel.state(), KernelState::Hold);
@@ -167,16 +214,25 @@ fn handover_cues_reach_the_telemetry() {
     s.send(HostMessage::Handover(c));
     s.run_for(0.01);
     let t = *s.kernel.telemetry();
-    assert_eq!((t.handover_level, t.handover_decision), (TrustLevel::VeryHigh.code(), HandoverDecision::Grab.code()));
+    assert_eq!(
+        (t.handover_level, t.handover_decision),
+        (TrustLevel::VeryHigh.code(), HandoverDecision::Grab.code())
+    );
     // Row 3: B = 2/3, z = 0.25 → very low, recede.
     let c = cues(s.plant.time_ns(), 1, 0, 0.25);
     s.send(HostMessage::Handover(c));
     s.run_for(0.01);
     let t = *s.kernel.telemetry();
-    assert_eq!((t.handover_level, t.handover_decision), (TrustLevel::VeryLow.code(), HandoverDecision::Recede.code()));
+    assert_eq!(
+        (t.handover_level, t.handover_decision),
+        (TrustLevel::VeryLow.code(), HandoverDecision::Recede.code())
+    );
     // A bad cue is rejected and counted.
     let rejects = t.host_rejects;
-    let c = HandoverCues { is_holding_object: 7, ..cues(s.plant.time_ns(), 2, 1, 0.8) };
+    let c = HandoverCues {
+        is_holding_object: 7,
+        ..cues(s.plant.time_ns(), 2, 1, 0.8)
+    };
     s.send(HostMessage::Handover(c));
     s.run_for(0.01);
     let t = *s.kernel.telemetry();

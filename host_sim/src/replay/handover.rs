@@ -127,7 +127,9 @@ pub fn replay(cfg: HandoverConfig, rows: &[CuesRow]) -> anyhow::Result<Vec<Hando
 
 /// `tandem replay handover`.
 pub fn run(args: &HandoverArgs) -> anyhow::Result<()> {
-    let cfg = HandoverConfig { observation_ratio: args.observation_ratio };
+    let cfg = HandoverConfig {
+        observation_ratio: args.observation_ratio,
+    };
     let mut rd = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_path(&args.input)
@@ -137,11 +139,16 @@ pub fn run(args: &HandoverArgs) -> anyhow::Result<()> {
         rows.push(r.with_context(|| format!("{}: data row {}", args.input.display(), i + 1))?);
     }
     let out = replay(cfg, &rows)?;
-    let mut wr = csv::Writer::from_path(&args.output).with_context(|| format!("writing {}", args.output.display()))?;
+    let mut wr = csv::Writer::from_path(&args.output)
+        .with_context(|| format!("writing {}", args.output.display()))?;
     for r in &out {
         wr.serialize(r)?;
     }
     wr.flush()?;
-    log::info!("replay handover: {} observations, wrote {}", rows.len(), args.output.display());
+    log::info!(
+        "replay handover: {} observations, wrote {}",
+        rows.len(),
+        args.output.display()
+    );
     Ok(())
 }

@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 use tandem_hal::msg::VisionSummary;
 use tandem_hal::{Duration, Instant};
 use tandem_kernel::trust::{
-    AngleDifference, Discriminant, GateConfig, GatePolicy, ModelConfig, NullCause, PerformanceTerm, TrustConfig,
-    TrustReport, TrustStage, VisionConfig,
+    AngleDifference, Discriminant, GateConfig, GatePolicy, ModelConfig, NullCause, PerformanceTerm,
+    TrustConfig, TrustReport, TrustStage, VisionConfig,
 };
 
 /// Column documentation shown by `--help`.
@@ -240,7 +240,13 @@ fn discriminant_name(d: Discriminant) -> &'static str {
     }
 }
 
-fn row(event: &str, time_ns: u64, sequence: Option<u32>, r: &TrustReport, stage: &TrustStage) -> TrustRow {
+fn row(
+    event: &str,
+    time_ns: u64,
+    sequence: Option<u32>,
+    r: &TrustReport,
+    stage: &TrustStage,
+) -> TrustRow {
     let reject = match r.update.discriminant {
         Discriminant::Null(NullCause::Rejected(reason)) => reason.name().to_string(),
         _ => String::new(),
@@ -251,8 +257,10 @@ fn row(event: &str, time_ns: u64, sequence: Option<u32>, r: &TrustReport, stage:
         sequence,
         accepted: r.sample.is_some() as u8,
         reject,
-        moving: matches!(r.update.discriminant, Discriminant::Continuous | Discriminant::Reversal | Discriminant::FirstFrame)
-            as u8,
+        moving: matches!(
+            r.update.discriminant,
+            Discriminant::Continuous | Discriminant::Reversal | Discriminant::FirstFrame
+        ) as u8,
         performance: r.update.performance,
         w_d: r.update.w_d() as u8,
         discriminant: discriminant_name(r.update.discriminant).to_string(),
@@ -312,12 +320,16 @@ pub fn run(args: &TrustArgs) -> anyhow::Result<()> {
         rows.push(r.with_context(|| format!("{}: data row {}", args.input.display(), i + 1))?);
     }
     let out = replay(cfg, &rows)?;
-    let mut wr = csv::Writer::from_path(&args.output).with_context(|| format!("writing {}", args.output.display()))?;
+    let mut wr = csv::Writer::from_path(&args.output)
+        .with_context(|| format!("writing {}", args.output.display()))?;
     for r in &out {
         wr.serialize(r)?;
     }
     wr.flush()?;
-    let rejected = out.iter().filter(|r| r.event == "vision" && r.accepted == 0).count();
+    let rejected = out
+        .iter()
+        .filter(|r| r.event == "vision" && r.accepted == 0)
+        .count();
     let opened = out.iter().filter(|r| r.gate_open == 1).count();
     log::info!(
         "replay trust: {} summaries, {} rejected, gate open after {} updates, wrote {}",

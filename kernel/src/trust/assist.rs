@@ -49,9 +49,15 @@ impl VisionCalibration {
         let n2 = b * b + d * d - 1.0;
         let o = a * b + c * d;
         if libm::fabs(n1) > tol || libm::fabs(n2) > tol || libm::fabs(o) > tol {
-            return Err(ConfigError::new("trust.assist.rotation", "must be orthonormal"));
+            return Err(ConfigError::new(
+                "trust.assist.rotation",
+                "must be orthonormal",
+            ));
         }
-        Ok(VisionCalibration { metres_per_pixel, rotation })
+        Ok(VisionCalibration {
+            metres_per_pixel,
+            rotation,
+        })
     }
 
     /// Image scale in m/px.
@@ -69,7 +75,12 @@ impl VisionCalibration {
     pub fn velocity(&self, flow: [f64; 2]) -> TaskVector {
         let [[a, b], [c, d]] = self.rotation;
         let s = self.metres_per_pixel;
-        [s * (a * flow[0] + b * flow[1]), s * (c * flow[0] + d * flow[1]), 0.0, 0.0]
+        [
+            s * (a * flow[0] + b * flow[1]),
+            s * (c * flow[0] + d * flow[1]),
+            0.0,
+            0.0,
+        ]
     }
 }
 
@@ -120,7 +131,12 @@ impl Assist {
     /// The gated follow velocity g_f · v (eq. 17 with the gate of eq. 14).
     /// A non-finite component of the signal, or a gain outside [0, 1], gives
     /// zero (hold).
-    pub fn follow(&self, gain: f64, force_follower: &TaskVector, flow: Option<[f64; 2]>) -> TaskVector {
+    pub fn follow(
+        &self,
+        gain: f64,
+        force_follower: &TaskVector,
+        flow: Option<[f64; 2]>,
+    ) -> TaskVector {
         let v = self.signal(force_follower, flow);
         if !(gain.is_finite() && (0.0..=1.0).contains(&gain) && v.iter().all(|x| x.is_finite())) {
             return [0.0; 4];
@@ -146,9 +162,24 @@ mod tests {
 
     #[test]
     fn rejects_bad_calibration() {
-        assert_eq!(VisionCalibration::new(0.0, [[1.0, 0.0], [0.0, 1.0]]).unwrap_err().field, "trust.assist.metres_per_pixel");
-        assert_eq!(VisionCalibration::new(1e-3, [[1.0, 0.1], [0.0, 1.0]]).unwrap_err().field, "trust.assist.rotation");
-        assert_eq!(VisionCalibration::new(1e-3, [[2.0, 0.0], [0.0, 2.0]]).unwrap_err().field, "trust.assist.rotation");
+        assert_eq!(
+            VisionCalibration::new(0.0, [[1.0, 0.0], [0.0, 1.0]])
+                .unwrap_err()
+                .field,
+            "trust.assist.metres_per_pixel"
+        );
+        assert_eq!(
+            VisionCalibration::new(1e-3, [[1.0, 0.1], [0.0, 1.0]])
+                .unwrap_err()
+                .field,
+            "trust.assist.rotation"
+        );
+        assert_eq!(
+            VisionCalibration::new(1e-3, [[2.0, 0.0], [0.0, 2.0]])
+                .unwrap_err()
+                .field,
+            "trust.assist.rotation"
+        );
         assert!(VisionCalibration::new(1e-3, [[f64::NAN, 0.0], [0.0, 1.0]]).is_err());
     }
 
@@ -162,7 +193,9 @@ mod tests {
         assert_eq!(a.follow(f64::NAN, &f, None), [0.0; 4]);
         assert_eq!(a.follow(1.0, &[f64::NAN, 0.0, 0.0, 0.0], None), [0.0; 4]);
         let cal = VisionCalibration::new(0.001, [[1.0, 0.0], [0.0, 1.0]]).unwrap();
-        let a = Assist::new(AssistConfig { source: FollowSource::Vision(cal) });
+        let a = Assist::new(AssistConfig {
+            source: FollowSource::Vision(cal),
+        });
         assert_eq!(a.follow(1.0, &f, Some([200.0, 0.0])), [0.2, 0.0, 0.0, 0.0]);
         assert_eq!(a.follow(1.0, &f, None), [0.0; 4]);
     }

@@ -98,7 +98,10 @@ impl GateConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         in_range("trust.gate.t_open", self.t_open, 0.0, 0.5)?;
         if self.t_open <= 0.0 || self.t_open >= 0.5 {
-            return Err(ConfigError::new("trust.gate.t_open", "must be in (0, 0.5): T < 0.5 by construction"));
+            return Err(ConfigError::new(
+                "trust.gate.t_open",
+                "must be in (0, 0.5): T < 0.5 by construction",
+            ));
         }
         in_range("trust.gate.t_close", self.t_close, 0.0, 0.5)?;
         if self.t_close >= self.t_open {
@@ -208,7 +211,13 @@ impl TrustGate {
     pub fn new(config: GateConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let ramp = JerkLimitedRamp::new(&config.ramp, config.step_period, 0.0)?;
-        Ok(TrustGate { config, open: false, above: 0, reason: GateReason::Initial, ramp })
+        Ok(TrustGate {
+            config,
+            open: false,
+            above: 0,
+            reason: GateReason::Initial,
+            ramp,
+        })
     }
 
     /// The configuration.
@@ -267,7 +276,11 @@ impl TrustGate {
                 }
             }
         }
-        GateEvent { open: self.open, changed: self.open != was_open, reason: self.reason }
+        GateEvent {
+            open: self.open,
+            changed: self.open != was_open,
+            reason: self.reason,
+        }
     }
 
     /// Close the gate now (e.g. when the kernel leaves Active). Returns true
@@ -298,12 +311,21 @@ mod tests {
     use super::*;
 
     fn upd(previous: f64, trust: f64, d: Discriminant) -> TrustUpdate {
-        TrustUpdate { trust, previous, performance: 0.5, discriminant: d }
+        TrustUpdate {
+            trust,
+            previous,
+            performance: 0.5,
+            discriminant: d,
+        }
     }
 
     #[test]
     fn hysteresis_needs_two_confirmations_and_closes_at_once() {
-        let mut g = TrustGate::new(GateConfig { confirm: 2, ..GateConfig::default() }).unwrap();
+        let mut g = TrustGate::new(GateConfig {
+            confirm: 2,
+            ..GateConfig::default()
+        })
+        .unwrap();
         let c = Discriminant::Continuous;
         assert!(!g.update(&upd(0.0, 0.2, c)).open);
         assert!(!g.update(&upd(0.2, 0.26, c)).open);
@@ -322,7 +344,11 @@ mod tests {
 
     #[test]
     fn interrupted_confirmation_restarts() {
-        let mut g = TrustGate::new(GateConfig { confirm: 2, ..GateConfig::default() }).unwrap();
+        let mut g = TrustGate::new(GateConfig {
+            confirm: 2,
+            ..GateConfig::default()
+        })
+        .unwrap();
         let c = Discriminant::Continuous;
         g.update(&upd(0.0, 0.3, c));
         g.update(&upd(0.3, 0.2, c));
@@ -332,7 +358,10 @@ mod tests {
 
     #[test]
     fn seed_strict_opens_only_while_rising() {
-        let cfg = GateConfig { policy: GatePolicy::SeedStrict, ..GateConfig::default() };
+        let cfg = GateConfig {
+            policy: GatePolicy::SeedStrict,
+            ..GateConfig::default()
+        };
         let mut g = TrustGate::new(cfg).unwrap();
         let c = Discriminant::Continuous;
         assert!(g.update(&upd(0.0, 0.2, c)).open);
@@ -343,7 +372,11 @@ mod tests {
 
     #[test]
     fn gain_ramps_up_when_open_and_down_to_hold_when_closed() {
-        let mut g = TrustGate::new(GateConfig { confirm: 2, ..GateConfig::default() }).unwrap();
+        let mut g = TrustGate::new(GateConfig {
+            confirm: 2,
+            ..GateConfig::default()
+        })
+        .unwrap();
         assert!(g.holding());
         let c = Discriminant::Continuous;
         g.update(&upd(0.0, 0.3, c));
@@ -367,13 +400,25 @@ mod tests {
 
     #[test]
     fn rejects_bad_config() {
-        let c = GateConfig { t_open: 0.5, ..GateConfig::default() };
+        let c = GateConfig {
+            t_open: 0.5,
+            ..GateConfig::default()
+        };
         assert_eq!(TrustGate::new(c).unwrap_err().field, "trust.gate.t_open");
-        let c = GateConfig { t_close: 0.3, ..GateConfig::default() };
+        let c = GateConfig {
+            t_close: 0.3,
+            ..GateConfig::default()
+        };
         assert_eq!(TrustGate::new(c).unwrap_err().field, "trust.gate.t_close");
-        let c = GateConfig { confirm: 0, ..GateConfig::default() };
+        let c = GateConfig {
+            confirm: 0,
+            ..GateConfig::default()
+        };
         assert_eq!(TrustGate::new(c).unwrap_err().field, "trust.gate.confirm");
-        let c = GateConfig { step_period: 0.0, ..GateConfig::default() };
+        let c = GateConfig {
+            step_period: 0.0,
+            ..GateConfig::default()
+        };
         assert_eq!(TrustGate::new(c).unwrap_err().field, "ramp.dt");
     }
 }

@@ -203,7 +203,9 @@ pub struct HandoverConfig {
 
 impl Default for HandoverConfig {
     fn default() -> Self {
-        HandoverConfig { observation_ratio: 1.0 }
+        HandoverConfig {
+            observation_ratio: 1.0,
+        }
     }
 }
 
@@ -240,7 +242,11 @@ pub fn grade(belief: f64, force: f64) -> (f64, TrustLevel, HandoverDecision) {
     }
     let tau = force * belief.clamp(0.0, 1.0);
     let level = TrustLevel::of(tau);
-    let decision = if level >= TrustLevel::High { HandoverDecision::Grab } else { HandoverDecision::Recede };
+    let decision = if level >= TrustLevel::High {
+        HandoverDecision::Grab
+    } else {
+        HandoverDecision::Recede
+    };
     (tau, level, decision)
 }
 
@@ -265,7 +271,12 @@ impl HandoverTrust {
     /// A new evaluator.
     pub fn new(config: HandoverConfig) -> Result<Self, ConfigError> {
         config.validate()?;
-        Ok(HandoverTrust { config, last_sequence: None, last_stamp: None, rejects: 0 })
+        Ok(HandoverTrust {
+            config,
+            last_sequence: None,
+            last_stamp: None,
+            rejects: 0,
+        })
     }
 
     /// Rejected cue sets so far.
@@ -275,7 +286,10 @@ impl HandoverTrust {
 
     /// B(s') = (O/pr) · ΣC_i / k for the pose cues, capped at 1.
     pub fn belief(&self, arm_extended: bool, palm_downward: bool, held_at_end: bool) -> f64 {
-        let sum = [arm_extended, palm_downward, held_at_end].iter().filter(|&&c| c).count() as f64;
+        let sum = [arm_extended, palm_downward, held_at_end]
+            .iter()
+            .filter(|&&c| c)
+            .count() as f64;
         (self.config.observation_ratio * sum / POSE_CUES as f64).min(1.0)
     }
 
@@ -290,7 +304,9 @@ impl HandoverTrust {
     /// Validate the order of `cues` and assess them; a rejection is counted
     /// and graded too-low / recede.
     pub fn update(&mut self, cues: &HandoverCues) -> HandoverAssessment {
-        let r = self.check_order(cues).and_then(|()| self.assess_inner(cues));
+        let r = self
+            .check_order(cues)
+            .and_then(|()| self.assess_inner(cues));
         match r {
             Ok(a) => a,
             Err(reason) => {
@@ -350,14 +366,30 @@ impl HandoverTrust {
                 tau: 0.0,
                 level: TrustLevel::TooLow,
                 decision: HandoverDecision::Recede,
-                estimate: if holding { HandoverState::HumanHoldingNoIntent } else { HandoverState::NoOneHolding },
+                estimate: if holding {
+                    HandoverState::HumanHoldingNoIntent
+                } else {
+                    HandoverState::NoOneHolding
+                },
                 rejected: None,
             });
         }
         let b = self.belief(arm, palm, end);
         let (tau, level, decision) = grade(b, z);
-        let estimate = if b >= 0.5 { HandoverState::HumanHoldingIntent } else { HandoverState::HumanHoldingNoIntent };
-        Ok(HandoverAssessment { belief: Some(b), force: z, tau, level, decision, estimate, rejected: None })
+        let estimate = if b >= 0.5 {
+            HandoverState::HumanHoldingIntent
+        } else {
+            HandoverState::HumanHoldingNoIntent
+        };
+        Ok(HandoverAssessment {
+            belief: Some(b),
+            force: z,
+            tau,
+            level,
+            decision,
+            estimate,
+            rejected: None,
+        })
     }
 }
 
@@ -445,9 +477,16 @@ mod tests {
         for (i, &(_, b, z, product, level)) in TABLE_III.iter().enumerate() {
             let (tau, l, d) = grade(b, z);
             // The table prints the product to three decimals.
-            assert!((tau - product).abs() <= 5e-4 + 1e-9, "row {i}: {tau} vs {product}");
+            assert!(
+                (tau - product).abs() <= 5e-4 + 1e-9,
+                "row {i}: {tau} vs {product}"
+            );
             assert_eq!(l, level, "row {i}");
-            assert_eq!(d == HandoverDecision::Grab, level >= TrustLevel::High, "row {i}");
+            assert_eq!(
+                d == HandoverDecision::Grab,
+                level >= TrustLevel::High,
+                "row {i}"
+            );
         }
     }
 
@@ -463,7 +502,11 @@ mod tests {
             let belief = a.belief.unwrap();
             assert!((belief - b).abs() <= 0.005, "row {i}: B {belief}");
             // The product differs from the table only by B's rounding (≤ 0.005 z).
-            assert!((a.tau - product).abs() <= 0.005 * z + 5e-4, "row {i}: {} vs {product}", a.tau);
+            assert!(
+                (a.tau - product).abs() <= 0.005 * z + 5e-4,
+                "row {i}: {} vs {product}",
+                a.tau
+            );
             assert_eq!(a.level, level, "row {i}");
         }
     }
@@ -481,7 +524,11 @@ mod tests {
     #[test]
     fn not_holding_or_bad_force_is_too_low() {
         let h = HandoverTrust::new(HandoverConfig::default()).unwrap();
-        for c in [cues(0, 1, 1, 1, 0.9), cues(1, 1, 1, 1, -0.1), cues(1, 1, 1, 1, 1.2)] {
+        for c in [
+            cues(0, 1, 1, 1, 0.9),
+            cues(1, 1, 1, 1, -0.1),
+            cues(1, 1, 1, 1, 1.2),
+        ] {
             let a = h.assess(&c);
             assert_eq!(a.level, TrustLevel::TooLow);
             assert_eq!(a.decision, HandoverDecision::Recede);
@@ -493,7 +540,10 @@ mod tests {
     #[test]
     fn rejects_bad_cues_and_order() {
         let mut h = HandoverTrust::new(HandoverConfig::default()).unwrap();
-        assert_eq!(h.update(&cues(2, 1, 1, 1, 0.9)).rejected, Some(CuesReject::BadCue));
+        assert_eq!(
+            h.update(&cues(2, 1, 1, 1, 0.9)).rejected,
+            Some(CuesReject::BadCue)
+        );
         let mut c = cues(1, 1, 1, 1, f64::NAN);
         c.sequence = 1;
         c.stamp = Instant::from_nanos(10);
@@ -511,12 +561,18 @@ mod tests {
         assert_eq!(a.rejected, None);
         assert_eq!(a.decision, HandoverDecision::Grab);
         assert_eq!(h.rejects(), 5);
-        assert!(HandoverTrust::new(HandoverConfig { observation_ratio: 0.0 }).is_err());
+        assert!(HandoverTrust::new(HandoverConfig {
+            observation_ratio: 0.0
+        })
+        .is_err());
     }
 
     #[test]
     fn observation_ratio_scales_and_caps_the_belief() {
-        let h = HandoverTrust::new(HandoverConfig { observation_ratio: 1.2 }).unwrap();
+        let h = HandoverTrust::new(HandoverConfig {
+            observation_ratio: 1.2,
+        })
+        .unwrap();
         assert!((h.belief(true, true, false) - 0.8).abs() < 1e-12);
         assert_eq!(h.belief(true, true, true), 1.0);
     }

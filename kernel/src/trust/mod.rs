@@ -42,10 +42,12 @@ use crate::config::ConfigError;
 pub use assist::{Assist, AssistConfig, FollowSource, VisionCalibration};
 pub use gate::{GateConfig, GateEvent, GatePolicy, GateReason, TrustGate};
 pub use handover::{
-    HandoverAssessment, HandoverConfig, HandoverDecision, HandoverEpisode, HandoverState, HandoverTrust, TrustLevel,
+    HandoverAssessment, HandoverConfig, HandoverDecision, HandoverEpisode, HandoverState,
+    HandoverTrust, TrustLevel,
 };
 pub use model::{
-    AngleDifference, Discriminant, ModelConfig, NullCause, Observation, PerformanceTerm, TrustModel, TrustUpdate,
+    AngleDifference, Discriminant, ModelConfig, NullCause, Observation, PerformanceTerm,
+    TrustModel, TrustUpdate,
 };
 pub use vision::{RejectCounts, VisionConfig, VisionReject, VisionSample, VisionValidator};
 
@@ -141,7 +143,13 @@ impl TrustStage {
                 self.last_valid = Some(s.stamp);
                 self.stale = false;
                 if s.moving {
-                    (Observation::Moving { direction: s.direction, coherence: s.coherence }, Some(s))
+                    (
+                        Observation::Moving {
+                            direction: s.direction,
+                            coherence: s.coherence,
+                        },
+                        Some(s),
+                    )
                 } else {
                     (Observation::Null(NullCause::Stopped), Some(s))
                 }
@@ -176,7 +184,11 @@ impl TrustStage {
         };
         let update = self.model.update(observation);
         let gate = self.gate.update(&update);
-        let report = TrustReport { update, gate, sample };
+        let report = TrustReport {
+            update,
+            gate,
+            sample,
+        };
         self.last_report = Some(report);
         report
     }
@@ -189,7 +201,8 @@ impl TrustStage {
     /// The gated follow velocity g_f · v, with v the force follower's output
     /// (`force_follower`) or the calibrated flow velocity, by configuration.
     pub fn follow(&self, force_follower: &TaskVector) -> TaskVector {
-        self.assist.follow(self.gate.follow_gain(), force_follower, self.flow)
+        self.assist
+            .follow(self.gate.follow_gain(), force_follower, self.flow)
     }
 
     /// Close the gate now (the kernel left Active, operator hold, …).

@@ -118,7 +118,10 @@ impl ModelConfig {
         in_range("trust.model.w_h", self.w_h, 0.0, 1.0)?;
         in_range("trust.model.w_p", self.w_p, 0.0, 1.0)?;
         if libm::fabs(self.w_h + self.w_p - 1.0) > Self::WEIGHT_SUM_TOLERANCE {
-            return Err(ConfigError::new("trust.model.w_p", "w_h + w_p must equal 1"));
+            return Err(ConfigError::new(
+                "trust.model.w_p",
+                "w_h + w_p must equal 1",
+            ));
         }
         Ok(())
     }
@@ -225,7 +228,12 @@ impl TrustModel {
     /// A model with T = 0 and no history.
     pub fn new(config: ModelConfig) -> Result<Self, ConfigError> {
         config.validate()?;
-        Ok(TrustModel { config, trust: 0.0, last_direction: None, last: TrustUpdate::INITIAL })
+        Ok(TrustModel {
+            config,
+            trust: 0.0,
+            last_direction: None,
+            last: TrustUpdate::INITIAL,
+        })
     }
 
     /// The configuration.
@@ -258,7 +266,10 @@ impl TrustModel {
                 self.last_direction = None;
                 (Discriminant::Null(cause), 0.0)
             }
-            Observation::Moving { direction, coherence } => {
+            Observation::Moving {
+                direction,
+                coherence,
+            } => {
                 let performance = self.config.performance.evaluate(direction, coherence);
                 let d = match self.last_direction {
                     None => Discriminant::FirstFrame,
@@ -275,13 +286,28 @@ impl TrustModel {
                         }
                     }
                 };
-                self.last_direction = if direction.is_finite() { Some(direction) } else { None };
+                self.last_direction = if direction.is_finite() {
+                    Some(direction)
+                } else {
+                    None
+                };
                 (d, performance)
             }
         };
-        let trust = trust_step(discriminant.w_d(), self.config.w_h, previous, self.config.w_p, performance);
+        let trust = trust_step(
+            discriminant.w_d(),
+            self.config.w_h,
+            previous,
+            self.config.w_p,
+            performance,
+        );
         self.trust = trust;
-        self.last = TrustUpdate { trust, previous, performance, discriminant };
+        self.last = TrustUpdate {
+            trust,
+            previous,
+            performance,
+            discriminant,
+        };
         self.last
     }
 }
@@ -291,7 +317,10 @@ mod tests {
     use super::*;
 
     fn moving(direction: f64) -> Observation {
-        Observation::Moving { direction, coherence: 1.0 }
+        Observation::Moving {
+            direction,
+            coherence: 1.0,
+        }
     }
 
     #[test]
@@ -319,13 +348,28 @@ mod tests {
 
     #[test]
     fn weights_must_sum_to_one() {
-        let c = ModelConfig { w_h: 0.5, w_p: 0.6, ..ModelConfig::default() };
+        let c = ModelConfig {
+            w_h: 0.5,
+            w_p: 0.6,
+            ..ModelConfig::default()
+        };
         assert_eq!(TrustModel::new(c).unwrap_err().field, "trust.model.w_p");
-        let c = ModelConfig { w_h: -0.1, w_p: 1.1, ..ModelConfig::default() };
+        let c = ModelConfig {
+            w_h: -0.1,
+            w_p: 1.1,
+            ..ModelConfig::default()
+        };
         assert_eq!(TrustModel::new(c).unwrap_err().field, "trust.model.w_h");
-        let c = ModelConfig { w_h: f64::NAN, ..ModelConfig::default() };
+        let c = ModelConfig {
+            w_h: f64::NAN,
+            ..ModelConfig::default()
+        };
         assert!(TrustModel::new(c).is_err());
-        let c = ModelConfig { w_h: 0.0, w_p: 1.0, ..ModelConfig::default() };
+        let c = ModelConfig {
+            w_h: 0.0,
+            w_p: 1.0,
+            ..ModelConfig::default()
+        };
         assert!(TrustModel::new(c).is_ok());
     }
 

@@ -151,7 +151,10 @@ impl VisionConfig {
         non_negative("trust.vision.min_speed", self.min_speed)?;
         positive("trust.vision.direction_tolerance", self.direction_tolerance)?;
         if self.stale_timeout.as_nanos() == 0 {
-            return Err(ConfigError::new("trust.vision.stale_timeout", "must be > 0"));
+            return Err(ConfigError::new(
+                "trust.vision.stale_timeout",
+                "must be > 0",
+            ));
         }
         Ok(())
     }
@@ -183,7 +186,10 @@ pub struct RejectCounts {
 impl RejectCounts {
     /// Rejections for `reason`.
     pub fn get(&self, reason: VisionReject) -> u32 {
-        self.counts.get(reason.code() as usize).copied().unwrap_or(0)
+        self.counts
+            .get(reason.code() as usize)
+            .copied()
+            .unwrap_or(0)
     }
 
     /// All rejections.
@@ -222,7 +228,13 @@ impl VisionValidator {
     /// A validator that has seen no frame yet.
     pub fn new(config: VisionConfig) -> Result<Self, ConfigError> {
         config.validate()?;
-        Ok(VisionValidator { config, last_sequence: None, last_stamp: None, rejects: RejectCounts::default(), accepted: 0 })
+        Ok(VisionValidator {
+            config,
+            last_sequence: None,
+            last_stamp: None,
+            rejects: RejectCounts::default(),
+            accepted: 0,
+        })
     }
 
     /// The configuration.
@@ -247,7 +259,11 @@ impl VisionValidator {
     }
 
     /// Validate `msg`, received at kernel time `now`. A rejection is counted.
-    pub fn check(&mut self, msg: &VisionSummary, now: Instant) -> Result<VisionSample, VisionReject> {
+    pub fn check(
+        &mut self,
+        msg: &VisionSummary,
+        now: Instant,
+    ) -> Result<VisionSample, VisionReject> {
         let r = self.check_inner(msg, now);
         match r {
             Ok(_) => self.accepted = self.accepted.saturating_add(1),
@@ -256,7 +272,11 @@ impl VisionValidator {
         r
     }
 
-    fn check_inner(&mut self, msg: &VisionSummary, now: Instant) -> Result<VisionSample, VisionReject> {
+    fn check_inner(
+        &mut self,
+        msg: &VisionSummary,
+        now: Instant,
+    ) -> Result<VisionSample, VisionReject> {
         // 1. Sequence.
         if let Some(last) = self.last_sequence {
             let d = msg.sequence.wrapping_sub(last);
@@ -360,7 +380,9 @@ mod tests {
     fn accepts_a_clean_stream_and_maps_minus_pi() {
         let mut v = VisionValidator::new(VisionConfig::default()).unwrap();
         for k in 0..10u32 {
-            let s = v.check(&frame(k, 33 * k as u64, 0.2), now(33 * k as u64)).unwrap();
+            let s = v
+                .check(&frame(k, 33 * k as u64, 0.2), now(33 * k as u64))
+                .unwrap();
             assert!(s.moving);
         }
         let s = v.check(&frame(10, 330, -PI), now(330)).unwrap();
@@ -374,12 +396,24 @@ mod tests {
         type Corrupt = fn(&mut VisionSummary);
         let cases: [(Corrupt, VisionReject); 10] = [
             (|m| m.mean_flow[0] = f64::NAN, VisionReject::NonFiniteFlow),
-            (|m| m.mean_flow[1] = f64::INFINITY, VisionReject::NonFiniteFlow),
+            (
+                |m| m.mean_flow[1] = f64::INFINITY,
+                VisionReject::NonFiniteFlow,
+            ),
             (|m| m.tracked = 0, VisionReject::NoPoints),
             (|m| m.inliers = 0, VisionReject::NoPoints),
-            (|m| m.inliers = m.tracked + 1, VisionReject::InliersExceedTracked),
-            (|m| m.mean_direction = 3.5, VisionReject::DirectionOutOfRange),
-            (|m| m.mean_direction = f64::NAN, VisionReject::DirectionOutOfRange),
+            (
+                |m| m.inliers = m.tracked + 1,
+                VisionReject::InliersExceedTracked,
+            ),
+            (
+                |m| m.mean_direction = 3.5,
+                VisionReject::DirectionOutOfRange,
+            ),
+            (
+                |m| m.mean_direction = f64::NAN,
+                VisionReject::DirectionOutOfRange,
+            ),
             (|m| m.coherence = 1.5, VisionReject::CoherenceOutOfRange),
             (|m| m.moving = 2, VisionReject::BadMovingFlag),
             (|m| m.mean_direction = 1.0, VisionReject::DirectionMismatch),
@@ -392,7 +426,10 @@ mod tests {
             assert_eq!(v.rejects().get(*reason), 1);
             assert_eq!(v.rejects().total(), 1);
             // The stream goes on: the next frame is accepted.
-            assert!(v.check(&frame(2, 43, 0.0), now(43)).is_ok(), "case {i} recovers");
+            assert!(
+                v.check(&frame(2, 43, 0.0), now(43)).is_ok(),
+                "case {i} recovers"
+            );
         }
     }
 
@@ -400,14 +437,32 @@ mod tests {
     fn rejects_order_and_time_faults() {
         let mut v = VisionValidator::new(VisionConfig::default()).unwrap();
         assert!(v.check(&frame(5, 100, 0.0), now(100)).is_ok());
-        assert_eq!(v.check(&frame(5, 133, 0.0), now(133)), Err(VisionReject::DuplicateSequence));
-        assert_eq!(v.check(&frame(4, 133, 0.0), now(133)), Err(VisionReject::OutOfOrderSequence));
-        assert_eq!(v.check(&frame(6, 90, 0.0), now(133)), Err(VisionReject::TimestampBackwards));
-        assert_eq!(v.check(&frame(9, 166, 0.0), now(166)), Err(VisionReject::MissingSequence));
+        assert_eq!(
+            v.check(&frame(5, 133, 0.0), now(133)),
+            Err(VisionReject::DuplicateSequence)
+        );
+        assert_eq!(
+            v.check(&frame(4, 133, 0.0), now(133)),
+            Err(VisionReject::OutOfOrderSequence)
+        );
+        assert_eq!(
+            v.check(&frame(6, 90, 0.0), now(133)),
+            Err(VisionReject::TimestampBackwards)
+        );
+        assert_eq!(
+            v.check(&frame(9, 166, 0.0), now(166)),
+            Err(VisionReject::MissingSequence)
+        );
         // Resynchronised on 9.
         assert!(v.check(&frame(10, 200, 0.0), now(200)).is_ok());
-        assert_eq!(v.check(&frame(11, 300, 0.0), now(210)), Err(VisionReject::FutureStamp));
-        assert_eq!(v.check(&frame(12, 233, 0.0), now(600)), Err(VisionReject::Stale));
+        assert_eq!(
+            v.check(&frame(11, 300, 0.0), now(210)),
+            Err(VisionReject::FutureStamp)
+        );
+        assert_eq!(
+            v.check(&frame(12, 233, 0.0), now(600)),
+            Err(VisionReject::Stale)
+        );
         assert_eq!(v.rejects().total(), 6);
         // Sequence numbers wrap.
         let mut w = VisionValidator::new(VisionConfig::default()).unwrap();
@@ -427,9 +482,21 @@ mod tests {
 
     #[test]
     fn rejects_bad_config() {
-        let c = VisionConfig { min_speed: -1.0, ..VisionConfig::default() };
-        assert_eq!(VisionValidator::new(c).unwrap_err().field, "trust.vision.min_speed");
-        let c = VisionConfig { stale_timeout: Duration::ZERO, ..VisionConfig::default() };
-        assert_eq!(VisionValidator::new(c).unwrap_err().field, "trust.vision.stale_timeout");
+        let c = VisionConfig {
+            min_speed: -1.0,
+            ..VisionConfig::default()
+        };
+        assert_eq!(
+            VisionValidator::new(c).unwrap_err().field,
+            "trust.vision.min_speed"
+        );
+        let c = VisionConfig {
+            stale_timeout: Duration::ZERO,
+            ..VisionConfig::default()
+        };
+        assert_eq!(
+            VisionValidator::new(c).unwrap_err().field,
+            "trust.vision.stale_timeout"
+        );
     }
 }
