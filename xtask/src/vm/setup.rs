@@ -29,6 +29,9 @@ pub const HOST_PACKAGES: &[(&str, &str)] = &[
     ("xz-utils", "/usr/bin/xz"),
 ];
 
+/// Wait for a concurrent apt/dpkg (another job on the machine) instead of failing.
+const APT_LOCK_WAIT: &str = "DPkg::Lock::Timeout=300";
+
 /// The metapackage whose dependency names the stock kernel package.
 const KERNEL_META: &str = "linux-image-amd64";
 
@@ -77,7 +80,7 @@ impl Apt {
         }
         eprintln!("vm-setup: $ apt-get update");
         let st = Command::new("apt-get")
-            .args(["update", "-q"])
+            .args(["update", "-q", "-o", APT_LOCK_WAIT])
             .stdout(Stdio::null())
             .status()
             .context("spawning apt-get update (is this a Debian/Ubuntu host?)")?;
@@ -113,7 +116,7 @@ fn ensure_host_packages(apt: &Apt) -> Result<()> {
     apt.update_once()?;
     eprintln!("vm-setup: $ apt-get install -y --no-install-recommends {}", missing.join(" "));
     let st = Command::new("apt-get")
-        .args(["install", "-y", "-q", "--no-install-recommends"])
+        .args(["install", "-y", "-q", "--no-install-recommends", "-o", APT_LOCK_WAIT])
         .args(&missing)
         .env("DEBIAN_FRONTEND", "noninteractive")
         .stdout(Stdio::null())
