@@ -76,6 +76,7 @@ pub struct RunOutcome {
     pub guest_cmd_s: Option<f64>,
 }
 
+/// `TANDEM_VM_APPEND`: extra kernel command-line arguments.
 /// `TANDEM_VM_DEBUG=1`: kernel messages on the console, and the run folder
 /// (console.log, qemu.stderr, outputs) kept.
 fn debug() -> bool {
@@ -84,7 +85,8 @@ fn debug() -> bool {
 
 fn kernel_cmdline() -> String {
     let verbosity = if debug() { "loglevel=7 printk.time=1" } else { "quiet loglevel=3" };
-    format!("console=ttyS0 {verbosity} panic=-1 mitigations=off i8042.noaux i8042.nokbd")
+    let extra = std::env::var("TANDEM_VM_APPEND").unwrap_or_default();
+    format!("console=ttyS0 {verbosity} panic=-1 mitigations=off i8042.noaux i8042.nokbd {extra}")
 }
 
 /// Quote for POSIX sh.

@@ -56,9 +56,31 @@ pub fn root() -> PathBuf {
     crate::root()
 }
 
-/// `.vm/` cache folder in the workspace root (git-ignored).
+/// `.vm/` cache folder in the workspace root (git-ignored), or `TANDEM_VM_CACHE`.
 pub fn cache_dir() -> PathBuf {
-    root().join(".vm")
+    match std::env::var_os("TANDEM_VM_CACHE") {
+        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
+        _ => root().join(".vm"),
+    }
+}
+
+/// Remove images and .debs of other kernel versions (superseded by an update).
+fn prune_other_kernels(cache: &Path, key: &str, keep_deb: &Path) {
+    let Ok(entries) = fs::read_dir(cache) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("linux-image-") && name != key {
+            eprintln!("vm-setup: removing superseded {}", e.path().display());
+            let _ = fs::remove_dir_all(e.path());
+        }
+    }
+    let Ok(debs) = fs::read_dir(cache.join("dl")) else { return };
+    for e in debs.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".deb") && Some(e.file_name().as_os_str()) != keep_deb.file_name() {
+            let _ = fs::remove_file(e.path());
+        }
+    }
 }
 
 fn is_root() -> bool {
@@ -208,7 +230,7 @@ fn download_deb(apt: &Apt, name: &str, version: &str, dl: &Path) -> Result<PathB
     let try_download = || -> Result<bool> {
         eprintln!("vm-setup: $ apt-get download {name}={version}");
         let st = Command::new("apt-get")
-            .args(["download", "-q", &format!("{name}={version}")])
+            .args(["download", "-q", "-o", "APT::Sandbox::User=root", &format!("{name}={version}")])
             .current_dir(dl)
             .stdout(Stdio::null())
             .status()
@@ -320,6 +342,7 @@ pub fn setup() -> Result<VmImage> {
         index.write_builtin(&modules_dir.join("builtin"))?;
         fs::remove_dir_all(&unpack)?;
         fs::write(&modules_done, "")?;
+        prune_other_kernels(&cache, &key, &deb);
     }
 
     let index = kmod::ModuleIndex::scan_plain(&modules_dir)?;
