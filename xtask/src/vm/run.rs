@@ -37,7 +37,7 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    /// Defaults: 512 MiB, 2 CPUs, vcan0, the repository (and `target/`) writable.
+    /// Defaults: 512 MiB (`TANDEM_VM_MEM`), 2 CPUs (`TANDEM_VM_SMP`), vcan0, the repository (and `target/`) writable.
     pub fn new(argv: Vec<String>) -> Self {
         let root = super::setup::root();
         let mut writable = vec![root.clone()];
@@ -53,12 +53,16 @@ impl RunSpec {
             env: Vec::new(),
             cwd: std::env::current_dir().unwrap_or(root),
             timeout: Duration::from_secs(300),
-            mem_mib: 512,
-            smp: 2,
+            mem_mib: env_u32("TANDEM_VM_MEM").unwrap_or(512),
+            smp: env_u32("TANDEM_VM_SMP").unwrap_or(2),
             vcans: vec!["vcan0".into()],
             writable,
         }
     }
+}
+
+fn env_u32(name: &str) -> Option<u32> {
+    std::env::var(name).ok()?.parse().ok().filter(|&v| v > 0)
 }
 
 /// How a run ended.
