@@ -238,6 +238,7 @@ impl IoxHostLink {
     }
 }
 
+#[allow(clippy::large_enum_variant)] // short-lived, on the stack; boxing would allocate per message
 enum Incoming {
     Vision(Received<VisionSummary>),
     Plan(Received<PlannerMessage>),

@@ -364,7 +364,8 @@ mod tests {
     fn a_good_summary_passes_and_each_defect_is_named() {
         let l = Limits::default();
         assert_eq!(check_vision(&good_vision(), &l), Ok(()));
-        let cases: [(fn(&mut VisionSummary), RejectReason); 9] = [
+        type Case = (fn(&mut VisionSummary), RejectReason);
+        let cases: [Case; 9] = [
             (|v| v.mean_flow[0] = f64::NAN, RejectReason::NonFinite),
             (|v| v.coherence = f64::INFINITY, RejectReason::NonFinite),
             (|v| v.mean_direction = 3.2, RejectReason::OutOfRange),

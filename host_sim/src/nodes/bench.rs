@@ -237,7 +237,7 @@ fn run_latency(
                     Ok(Some(_)) => {}
                     Ok(None) => break,
                     Err(e) => {
-                        log::warn!("bench: {e}");
+                        log::debug!("bench: {e}");
                         break;
                     }
                 }
@@ -281,23 +281,36 @@ fn run_latency(
     })
 }
 
-fn empty_poll_cost(link: &mut IoxHostLink, n: u32) -> f64 {
-    let t0 = monotonic_now();
-    for _ in 0..n {
-        let _ = std::hint::black_box(link.poll());
-    }
-    monotonic_now().saturating_since(t0).as_nanos() as f64 / f64::from(n)
+/// Per-call cost in ns of `f`, from `batches` batches of `per` calls:
+/// (minimum batch, median batch). The median is robust to preemption on a
+/// shared machine; the minimum is the cost when nothing interferes.
+fn per_call_ns(batches: usize, per: u32, mut f: impl FnMut()) -> (f64, f64) {
+    let mut v: Vec<f64> = (0..batches)
+        .map(|_| {
+            let t0 = monotonic_now();
+            for _ in 0..per {
+                f();
+            }
+            monotonic_now().saturating_since(t0).as_nanos() as f64 / f64::from(per)
+        })
+        .collect();
+    v.sort_by(f64::total_cmp);
+    (v.first().copied().unwrap_or(f64::NAN), v.get(v.len() / 2).copied().unwrap_or(f64::NAN))
 }
 
-fn empty_udp_cost(n: u32) -> Result<f64> {
+fn empty_poll_cost(link: &mut IoxHostLink) -> (f64, f64) {
+    per_call_ns(400, 500, || {
+        let _ = std::hint::black_box(link.poll());
+    })
+}
+
+fn empty_udp_cost() -> Result<(f64, f64)> {
     let sock = UdpSocket::bind("127.0.0.1:0")?;
     sock.set_nonblocking(true)?;
     let mut buf = [0u8; 256];
-    let t0 = monotonic_now();
-    for _ in 0..n {
+    Ok(per_call_ns(400, 500, || {
         let _ = std::hint::black_box(sock.recv(&mut buf));
-    }
-    Ok(monotonic_now().saturating_since(t0).as_nanos() as f64 / f64::from(n))
+    }))
 }
 
 /// Run the whole benchmark and print a Markdown report.
@@ -305,9 +318,8 @@ pub fn run_ipc_bench(count: u32, tick_count: u32, period_us: u64) -> Result<()> 
     let instance = format!("bench-{}", std::process::id());
     let ipc = IpcConfig::new(&instance)?;
     let mut link = IoxHostLink::open(&ipc, HostLinkConfig::default())?;
-    let polls = 200_000;
-    let iox_empty = empty_poll_cost(&mut link, polls);
-    let udp_empty = empty_udp_cost(polls)?;
+    let (iox_min, iox_empty) = empty_poll_cost(&mut link);
+    let (udp_min, udp_empty) = empty_udp_cost()?;
     let warmup = 200;
     let mut runs = Vec::new();
     for (mode, n, p) in [
@@ -325,12 +337,10 @@ pub fn run_ipc_bench(count: u32, tick_count: u32, period_us: u64) -> Result<()> 
             .map(|n| n.get())
             .unwrap_or(0)
     );
-    println!("Per-tick cost of polling with nothing pending (mean of {polls} calls):\n");
-    println!("| what | ns per call |\n| --- | ---: |");
-    println!(
-        "| `IoxHostLink::poll()` (3 subscribers: operator, planner, vision) | {iox_empty:.0} |"
-    );
-    println!("| UDP `recv` on a non-blocking socket (1 socket, `WouldBlock`) | {udp_empty:.0} |\n");
+    println!("Per-tick cost of polling with nothing pending (400 batches of 500 calls):\n");
+    println!("| what | median batch, ns/call | best batch, ns/call |\n| --- | ---: | ---: |");
+    println!("| `IoxHostLink::poll()` (3 subscribers: operator, planner, vision) | {iox_empty:.0} | {iox_min:.0} |");
+    println!("| UDP `recv` on a non-blocking socket (1 socket, `WouldBlock`) | {udp_empty:.0} | {udp_min:.0} |\n");
     println!(
         "Vision-to-kernel latency, publisher stamp to validated message in the receiver (µs):\n"
     );
