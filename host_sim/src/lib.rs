@@ -19,5 +19,7 @@ pub mod inproc;
 pub mod link;
 pub mod nodes;
 pub mod replay;
+pub mod report;
 pub mod run;
+pub mod scenario;
 pub mod sim;
