@@ -137,6 +137,7 @@ impl Consumer {
                 Ok(Some(HostMessage::Vision(v))) => self.vision.push((StdInstant::now(), v)),
                 Ok(Some(HostMessage::Plan(p))) => self.plans.push((StdInstant::now(), p)),
                 Ok(Some(HostMessage::Operator(o))) => self.operator.push(o),
+                Ok(Some(_)) => {}
                 Ok(None) => break,
                 Err(e @ LinkError::Rejected { .. }) => self.rejected.push(e),
                 Err(e) => {
