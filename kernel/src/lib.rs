@@ -21,6 +21,7 @@
 //! | [`admittance`] | M ẍ + D ẋ + K (x − x_rest) = f, exact ZOH | seed 003 eq. 6, SPEC §4 |
 //! | [`blend`] | f_tot = f_h + g_a f_a, modes | seed 003 eq. 7, SPEC §5 |
 //! | [`ramp`] | jerk-limited ramp for gains | SPEC §5 |
+//! | [`trajectory`] | minimum-jerk receding horizon, full/partial constraints | seed 002 §V, SPEC §6 |
 //! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | SPEC §5–6 |
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | SPEC §2 |
 //! | [`kinematics`] | joint ↔ task space | — |
@@ -37,6 +38,7 @@
 
 pub mod config;
 pub mod ramp;
+pub mod trajectory;
 pub mod reason;
 
 pub use config::ConfigError;

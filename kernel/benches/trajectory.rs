@@ -1,0 +1,42 @@
+//! Criterion benches of the trajectory generator: one 200 Hz re-solve for
+//! 6 DoF with 4 constraints, and one 1 kHz sample (see README, "Trajectory").
+//!
+//! Run: `cargo bench -p tandem-kernel --bench trajectory`
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+use tandem_kernel::trajectory::bench_support::{bench_generator, fresh_plan};
+
+fn benches(c: &mut Criterion) {
+    let mut g = bench_generator();
+    c.bench_function("trajectory/resolve_6dof_4c", |b| {
+        b.iter(|| {
+            // steady receding-horizon re-solve; re-arm the plan when it runs out
+            if g.plan().len() < 4 {
+                g = bench_generator();
+            }
+            black_box(g.step())
+        })
+    });
+    let mut g = bench_generator();
+    let mut k = 0u32;
+    c.bench_function("trajectory/new_plan_6dof_4c", |b| {
+        b.iter(|| {
+            // a new plan every cycle (validation + solve + exact peaks + limit check)
+            k = k.wrapping_add(1);
+            let _ = g.set_plan(fresh_plan(k));
+            black_box(g.step())
+        })
+    });
+    let g = bench_generator();
+    let mut i = 0u32;
+    c.bench_function("trajectory/sample_6dof", |b| {
+        b.iter(|| {
+            i = (i + 1) % 5;
+            black_box(g.sample(black_box(i as f64 * 1e-3)))
+        })
+    });
+}
+
+criterion_group!(trajectory, benches);
+criterion_main!(trajectory);

@@ -1,0 +1,259 @@
+//! The exact minimum-jerk solve for one DoF (SPEC §6, seed 002 §V).
+//!
+//! Knots t₀ = 0 < t₁ < … < t_m with states q_k = (p_k, v_k, a_k). The anchor
+//! q₀ and full knots are known; at a partial knot only p_k is, and u_k =
+//! (v_k, a_k) is unknown. With J = Σ ∫ x‴² over the quintic Hermite pieces
+//! (see [`quintic`](super::quintic)), integration by parts gives
+//!
+//! ```text
+//! ½ ∂J/∂v_k = x⁗_R(t_k⁺) − x⁗_L(t_k⁻),   ½ ∂J/∂a_k = x‴_L(t_k⁻) − x‴_R(t_k⁺)
+//! ```
+//!
+//! so stationarity is exactly the C⁴ condition at interior partial knots and,
+//! at a last partial knot (no right piece), the natural end x‴ = x⁗ = 0.
+//! For a left piece of length h (D_L = p_k − p_{k−1}) and a right piece of
+//! length g (D_R = p_{k+1} − p_k) the equations are
+//!
+//! ```text
+//! A_k u_{k−1} + B_k u_k + C_k u_{k+1} = r_k
+//! A_k = [ 168/h³  24/h² ;  −24/h²  −3/h ]
+//! B_k = [ 192/h³ + 192/g³   36/g² − 36/h² ;  36/g² − 36/h²   9/h + 9/g ]
+//! C_k = [ 168/g³  −24/g² ;  24/g²  −3/g ]
+//! r_k = [ 360 (D_L/h⁴ + D_R/g⁴) ;  60 (D_R/g³ − D_L/h³) ]
+//! ```
+//!
+//! (the g terms vanish at a last partial knot). The matrix is ½ the Hessian
+//! of J in the unknowns — symmetric positive definite — so block Gaussian
+//! elimination without pivoting (the block Thomas algorithm) is stable. Known
+//! neighbours (the anchor, full knots) move to the right-hand side, which
+//! splits the system into independent chains. Cost: O(m), no heap.
+
+use super::quintic::Quintic;
+use super::DofState;
+
+/// One knot of one DoF.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Knot {
+    /// Time in s after the anchor (strictly increasing, > 0).
+    pub time: f64,
+    /// The state; velocity and acceleration are outputs at partial knots.
+    pub state: DofState,
+    /// True for a full constraint.
+    pub full: bool,
+}
+
+type M2 = [f64; 4]; // row-major [m00, m01, m10, m11]
+type V2 = [f64; 2];
+
+#[inline]
+fn mul_mv(m: &M2, v: &V2) -> V2 {
+    [m[0] * v[0] + m[1] * v[1], m[2] * v[0] + m[3] * v[1]]
+}
+#[inline]
+fn mul_mm(a: &M2, b: &M2) -> M2 {
+    [
+        a[0] * b[0] + a[1] * b[2],
+        a[0] * b[1] + a[1] * b[3],
+        a[2] * b[0] + a[3] * b[2],
+        a[2] * b[1] + a[3] * b[3],
+    ]
+}
+
+/// Solve v, a at the partial knots of `knots` in place. `C` sizes the
+/// workspace; knots beyond it are ignored. Returns false if a pivot is
+/// singular or a value non-finite (the knots are then unspecified).
+#[allow(clippy::indexing_slicing)] // fixed-size 2×2 arrays, constant indices only
+pub fn solve_knots<const C: usize>(anchor: &DofState, knots: &mut [Knot]) -> bool {
+    let m = knots.len().min(C);
+    let mut ms = [[0.0f64; 4]; C];
+    let mut ys = [[0.0f64; 2]; C];
+    let mut prev_t = 0.0;
+    let mut prev_p = anchor.position;
+    let mut prev_u: V2 = [anchor.velocity, anchor.acceleration];
+    let mut prev_partial = false;
+    let mut prev_m: M2 = [0.0; 4];
+    let mut prev_y: V2 = [0.0; 2];
+    for k in 0..m {
+        let (Some(knot), Some(mk), Some(yk)) = (knots.get(k).copied(), ms.get_mut(k), ys.get_mut(k)) else {
+            return false;
+        };
+        if knot.full {
+            prev_t = knot.time;
+            prev_p = knot.state.position;
+            prev_u = [knot.state.velocity, knot.state.acceleration];
+            prev_partial = false;
+            continue;
+        }
+        let ih = 1.0 / (knot.time - prev_t);
+        let (ih2, dl) = (ih * ih, knot.state.position - prev_p);
+        let ih3 = ih2 * ih;
+        let a: M2 = [168.0 * ih3, 24.0 * ih2, -24.0 * ih2, -3.0 * ih];
+        let mut b: M2 = [192.0 * ih3, -36.0 * ih2, -36.0 * ih2, 9.0 * ih];
+        let mut r: V2 = [360.0 * dl * ih3 * ih, -60.0 * dl * ih3];
+        let mut c: M2 = [0.0; 4];
+        if let Some(nx) = knots.get(k + 1).filter(|_| k + 1 < m) {
+            let ig = 1.0 / (nx.time - knot.time);
+            let (ig2, dr) = (ig * ig, nx.state.position - knot.state.position);
+            let ig3 = ig2 * ig;
+            b[0] += 192.0 * ig3;
+            b[1] += 36.0 * ig2;
+            b[2] += 36.0 * ig2;
+            b[3] += 9.0 * ig;
+            r[0] += 360.0 * dr * ig3 * ig;
+            r[1] += 60.0 * dr * ig3;
+            c = [168.0 * ig3, -24.0 * ig2, 24.0 * ig2, -3.0 * ig];
+            if nx.full {
+                let cu = mul_mv(&c, &[nx.state.velocity, nx.state.acceleration]);
+                r = [r[0] - cu[0], r[1] - cu[1]];
+                c = [0.0; 4];
+            }
+        }
+        if prev_partial {
+            let am = mul_mm(&a, &prev_m);
+            let ay = mul_mv(&a, &prev_y);
+            b = [b[0] - am[0], b[1] - am[1], b[2] - am[2], b[3] - am[3]];
+            r = [r[0] - ay[0], r[1] - ay[1]];
+        } else {
+            let au = mul_mv(&a, &prev_u);
+            r = [r[0] - au[0], r[1] - au[1]];
+        }
+        let det = b[0] * b[3] - b[1] * b[2];
+        if !(det.is_finite() && det != 0.0) {
+            return false;
+        }
+        let id = 1.0 / det;
+        let binv: M2 = [b[3] * id, -b[1] * id, -b[2] * id, b[0] * id];
+        *mk = mul_mm(&binv, &c);
+        *yk = mul_mv(&binv, &r);
+        prev_m = *mk;
+        prev_y = *yk;
+        prev_t = knot.time;
+        prev_p = knot.state.position;
+        prev_partial = true;
+    }
+    // back substitution: u_k = y_k − M_k u_{k+1}
+    let mut next_u: V2 = [0.0; 2];
+    for ((knot, mk), yk) in knots.iter_mut().take(m).zip(ms.iter()).zip(ys.iter()).rev() {
+        if knot.full {
+            next_u = [0.0; 2];
+            continue;
+        }
+        let mu = mul_mv(mk, &next_u);
+        let u = [yk[0] - mu[0], yk[1] - mu[1]];
+        if !(u[0].is_finite() && u[1].is_finite()) {
+            return false;
+        }
+        knot.state.velocity = u[0];
+        knot.state.acceleration = u[1];
+        next_u = u;
+    }
+    true
+}
+
+/// The solution for one DoF: one quintic per interval, then the zero-jerk
+/// continuation of the last knot's state (the exact optimum beyond the last
+/// constraint; for a last partial knot it is the C⁴ continuation, since the
+/// natural end has x‴ = x⁗ = 0 there).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DofSolution<const C: usize> {
+    pieces: [Quintic; C],
+    ends: [f64; C],
+    n: usize,
+    tail: Quintic,
+    tail_start: f64,
+}
+
+impl<const C: usize> DofSolution<C> {
+    /// Hold (or coast from) `state`: no knots.
+    pub fn coast(state: &DofState) -> Self {
+        DofSolution {
+            pieces: [Quintic::default(); C],
+            ends: [0.0; C],
+            n: 0,
+            tail: Quintic::coast(state),
+            tail_start: 0.0,
+        }
+    }
+
+    /// Rebuild from the anchor and solved knots.
+    pub fn build(&mut self, anchor: &DofState, knots: &[Knot]) {
+        let mut prev_t = 0.0;
+        let mut prev = *anchor;
+        let mut n = 0;
+        for ((knot, piece), end) in knots.iter().zip(self.pieces.iter_mut()).zip(self.ends.iter_mut()) {
+            *piece = Quintic::hermite(&prev, &knot.state, knot.time - prev_t);
+            *end = knot.time;
+            prev_t = knot.time;
+            prev = knot.state;
+            n += 1;
+        }
+        self.n = n;
+        self.tail = Quintic::coast(&prev);
+        self.tail_start = prev_t;
+    }
+
+    /// The pieces before the tail.
+    pub fn pieces(&self) -> &[Quintic] {
+        self.pieces.get(..self.n).unwrap_or(&[])
+    }
+
+    /// The zero-jerk tail after the last knot, and its start time.
+    pub fn tail(&self) -> (&Quintic, f64) {
+        (&self.tail, self.tail_start)
+    }
+
+    /// Time of the last knot (0 when there is none).
+    pub fn end_time(&self) -> f64 {
+        self.tail_start
+    }
+
+    /// Number of knots.
+    pub fn knots(&self) -> usize {
+        self.n
+    }
+
+    /// Position, velocity and acceleration at time `t ≥ 0`.
+    #[inline]
+    pub fn state_at(&self, t: f64) -> DofState {
+        let mut start = 0.0;
+        for (piece, &end) in self.pieces.iter().zip(self.ends.iter()).take(self.n) {
+            if t < end {
+                return piece.state(t - start);
+            }
+            start = end;
+        }
+        self.tail.state(t - self.tail_start)
+    }
+
+    /// Position, velocity, acceleration and jerk at time `t ≥ 0`.
+    pub fn derivatives_at(&self, t: f64) -> super::quintic::Derivatives {
+        let mut start = 0.0;
+        for (piece, &end) in self.pieces.iter().zip(self.ends.iter()).take(self.n) {
+            if t < end {
+                return piece.derivatives(t - start);
+            }
+            start = end;
+        }
+        self.tail.derivatives(t - self.tail_start)
+    }
+
+    /// Peak |v|, |a|, |jerk| from now to the last knot (the tail contributes
+    /// its initial state, and zero jerk).
+    pub fn peaks(&self) -> super::Peaks {
+        let mut out = self.tail.peaks(0.0);
+        for piece in self.pieces() {
+            out = out.max(&piece.peaks(f64::INFINITY));
+        }
+        out
+    }
+
+    /// ∫ x‴² from now to the last knot.
+    pub fn jerk_cost(&self) -> f64 {
+        self.pieces().iter().map(Quintic::jerk_cost).sum()
+    }
+
+    /// True when every coefficient is finite.
+    pub fn is_finite(&self) -> bool {
+        self.pieces().iter().chain(core::iter::once(&self.tail)).all(|q| q.coeffs.iter().all(|c| c.is_finite()))
+    }
+}
