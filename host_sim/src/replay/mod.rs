@@ -5,11 +5,18 @@
 
 use clap::Subcommand;
 
+pub mod trajectory;
+
 /// The replay commands.
 #[derive(Debug, Subcommand)]
-pub enum ReplayCommand {}
+pub enum ReplayCommand {
+    /// Sample the minimum-jerk trajectory of a constraint file at 1 kHz.
+    Trajectory(trajectory::TrajectoryArgs),
+}
 
 /// Run a replay command.
 pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
-    match cmd {}
+    match cmd {
+        ReplayCommand::Trajectory(args) => trajectory::run(&args),
+    }
 }
