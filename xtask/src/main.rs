@@ -4,6 +4,7 @@
 //!   and stop at the first failure; each prints what it does.
 
 mod bench_kernel;
+mod bench_trajectory;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -110,12 +111,13 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("test") => test(),
         Some("bench-kernel") => bench_kernel::bench_kernel(),
+        Some("bench-trajectory") => bench_trajectory::bench_trajectory(),
         Some("build-embedded") => {
             setup_targets()?;
             build_embedded()
         }
         _ => {
-            eprintln!("usage: cargo xtask <test|build-embedded|bench-kernel>");
+            eprintln!("usage: cargo xtask <test|build-embedded|bench-kernel|bench-trajectory>");
             bail!("unknown or missing xtask command")
         }
     }

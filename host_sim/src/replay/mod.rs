@@ -11,6 +11,7 @@ pub mod trajectory;
 #[derive(Debug, Subcommand)]
 pub enum ReplayCommand {
     /// Sample the minimum-jerk trajectory of a constraint file at 1 kHz.
+    #[command(long_about = trajectory::LONG_ABOUT)]
     Trajectory(trajectory::TrajectoryArgs),
 }
 

@@ -12,23 +12,8 @@ use tandem_kernel::trajectory::{
 };
 use tandem_kernel::{AXES, SLOW_DIVIDER, TICK_PERIOD_S};
 
-/// Constraint capacity of the offline replay.
-pub const REPLAY_CAPACITY: usize = 32;
-
-/// What to do when the plan exceeds a limit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum PolicyArg {
-    /// Reject the plan (the replay then holds the initial state).
-    Reject,
-    /// Stretch all constraint times by the smallest factor that satisfies the limits.
-    Stretch,
-}
-
-/// Arguments of `tandem replay trajectory`.
-#[derive(Debug, Args)]
-#[command(
-    about = "Sample the minimum-jerk trajectory of a constraint file at 1 kHz",
-    long_about = "Sample the minimum-jerk receding-horizon trajectory (SPEC §6) of a constraint \
+/// The `--help` text: the file formats.
+pub const LONG_ABOUT: &str = "Sample the minimum-jerk receding-horizon trajectory (SPEC §6) of a constraint \
 file at 1 kHz, re-solving every 5 ms exactly as the kernel does.
 
 INPUT (CSV, '#' starts a comment, header optional), one row per constraint and DoF:
@@ -43,8 +28,22 @@ INPUT (CSV, '#' starts a comment, header optional), one row per constraint and D
   Rows with the same time form one constraint.
 
 OUTPUT (CSV, header line), one row per 1 kHz tick from t = 0 to --duration:
-  t_s,p0,v0,a0,p1,v1,a1,...   position, velocity, acceleration of each DoF at t_s"
-)]
+  t_s,p0,v0,a0,p1,v1,a1,...   position, velocity, acceleration of each DoF at t_s";
+
+/// Constraint capacity of the offline replay.
+pub const REPLAY_CAPACITY: usize = 32;
+
+/// What to do when the plan exceeds a limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PolicyArg {
+    /// Reject the plan (the replay then holds the initial state).
+    Reject,
+    /// Stretch all constraint times by the smallest factor that satisfies the limits.
+    Stretch,
+}
+
+/// Arguments of `tandem replay trajectory`.
+#[derive(Debug, Args)]
 pub struct TrajectoryArgs {
     /// Constraint file (CSV, see above).
     #[arg(long)]
