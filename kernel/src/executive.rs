@@ -29,11 +29,12 @@ use crate::force::{yaw_quaternion, ForceConfig, ForceFault, ForcePipeline, Sampl
 use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::safety::{SafetyConfig, SafetyInput, SafetyLimiter, SafetyTrip};
-use crate::setpoint::{Setpoint, TargetHold};
+use crate::setpoint::Setpoint;
+use crate::trajectory::{TrajectoryConfig, TrajectorySource};
 use crate::{TaskVector, AXES, SLOW_DIVIDER, TICK_PERIOD_NS, TICK_PERIOD_S};
 use heapless::Vec;
 use tandem_hal::msg::{
-    constraint_kind, HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage,
+    HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage,
     Telemetry, VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS, MAX_TELEMETRY_JOINTS,
     TELEMETRY_VERSION,
 };
@@ -118,6 +119,8 @@ pub struct KernelConfig {
     pub reach_tolerance: f64,
     /// … and below this speed (m/s).
     pub reach_speed: f64,
+    /// The minimum-jerk trajectory generator (the setpoint source).
+    pub trajectory: TrajectoryConfig,
 }
 
 impl Default for KernelConfig {
@@ -134,6 +137,7 @@ impl Default for KernelConfig {
             telemetry_every: 1,
             reach_tolerance: 0.01,
             reach_speed: 0.02,
+            trajectory: TrajectoryConfig::default(),
         }
     }
 }
@@ -198,7 +202,7 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     admittance: Admittance,
     blender: Blender,
     safety: SafetyLimiter,
-    hold: TargetHold,
+    hold: TrajectorySource,
     targets: Vec<PlanTarget, MAX_TARGETS>,
     target_index: Option<usize>,
     last_vision: Option<VisionSummary>,
@@ -272,7 +276,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             admittance,
             blender,
             safety,
-            hold: TargetHold::new(),
+            hold: TrajectorySource::new(&cfg.trajectory)?,
             targets: Vec::new(),
             target_index: None,
             last_vision: None,
@@ -479,7 +483,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         match next.and_then(|i| self.targets.get(i)) {
             Some(t) => {
                 let p = t.position;
-                self.hold.set(p);
+                let from = self.commanded_setpoint();
+                self.hold.set_target(p, &from);
             }
             None => self.hold.clear(),
         }
@@ -512,30 +517,16 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             }
         }
         if n_c > 0 {
-            // Target-hold stand-in for the trajectory generator: hold the last
-            // constraint's positions (free DoFs keep the current command).
-            let Some(last) = plan.constraints.get(n_c - 1) else {
-                return false;
-            };
-            let (x, _, _) = self.safety.state();
-            let mut target = x;
-            for i in 0..AXES {
-                if let (Some(k), Some(p), Some(t)) =
-                    (last.kind.get(i), last.position.get(i), target.get_mut(i))
-                {
-                    match *k {
-                        constraint_kind::FREE => {}
-                        constraint_kind::PARTIAL | constraint_kind::FULL => {
-                            if !p.is_finite() {
-                                return false;
-                            }
-                            *t = *p;
-                        }
-                        _ => return false,
-                    }
+            // The constraint set goes to the trajectory generator (applied at
+            // the next 200 Hz step; invalid plans are refused and counted).
+            let from = self.commanded_setpoint();
+            match self.hold.set_plan_message(plan, &from) {
+                Ok(_) => {}
+                Err(e) => {
+                    log::warn!("tandem: plan rejected: {e}");
+                    return false;
                 }
             }
-            self.hold.set(target);
             self.target_index = None;
         }
         if let Some(m) = mode {
@@ -648,6 +639,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
     }
 
+    /// The commanded state as a setpoint (where an idle trajectory starts).
+    fn commanded_setpoint(&self) -> Setpoint {
+        let (x, v, a) = self.safety.state();
+        Setpoint { position: x, velocity: v, acceleration: a }
+    }
+
     fn joints_ready(&self) -> bool {
         self.seen.iter().all(|s| *s)
     }
@@ -657,10 +654,15 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if self.state != KernelState::Active {
             return;
         }
-        let Some(sp) = self.hold.sample() else { return };
+        if let Some(r) = self.hold.step() {
+            if let crate::trajectory::PlanEvent::Rejected(e) | crate::trajectory::PlanEvent::Dropped(e) = r.plan {
+                log::warn!("tandem: trajectory plan not applied: {e}");
+            }
+        }
+        let Some(goal) = self.hold.target() else { return };
         let (x, v, _) = self.safety.state();
         let mut d = [0.0; AXES];
-        for ((di, a), b) in d.iter_mut().zip(sp.position.iter()).zip(x.iter()) {
+        for ((di, a), b) in d.iter_mut().zip(goal.iter()).zip(x.iter()) {
             *di = a - b;
         }
         if norm3(&d) < self.cfg.reach_tolerance
@@ -791,7 +793,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
         let active = self.state == KernelState::Active;
         let (x_c, v_c, _) = self.safety.state();
-        let sp: Option<Setpoint> = if active { self.hold.sample() } else { None };
+        // 1 kHz sample of the trajectory, (tick mod 5) ms after its last step
+        let phase_dt = (tick % u64::from(SLOW_DIVIDER)) as f64 * TICK_PERIOD_S;
+        let sp: Option<Setpoint> = if active { self.hold.sample(phase_dt) } else { None };
         let blend = self.blender.step(&BlendInput {
             position: &x_c,
             velocity: &v_c,
@@ -925,7 +929,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         t.x_meas = self.x_meas;
         let spd = self
             .hold
-            .sample()
+            .sample(phase_dt)
             .unwrap_or(Setpoint::at_rest(out.position));
         t.x_des = spd.position;
         t.v_des = spd.velocity;

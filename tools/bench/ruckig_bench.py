@@ -58,23 +58,32 @@ def fresh(cycles):
     return calc_us, wall_ns
 
 
-def steady(cycles):
+def steady(cycles, bare=False):
     """Nothing changes: update only advances along the current trajectory.
 
-    Timed as one bulk loop of bare `update` calls (divided by the count), so
-    the figure is the call itself plus the thin binding, without per-call
-    timer overhead.
+    The standard Ruckig loop (`update`, then `out.pass_to_input(inp)`; with
+    the Python binding, `update` without `pass_to_input` recalculates every
+    time). Timed as one bulk loop; the same loop with `pass_to_input` alone
+    is subtracted, so the figure is the `update` call (C++ plus the thin
+    binding). Returns ns per update.
     """
     otg, inp, out = make()
     inp.target_position = [1000.0 + i for i in range(DOF)]  # far: stays Working
     otg.update(inp, out)
-    update = otg.update
+    out.pass_to_input(inp)
+    update, passing = otg.update, out.pass_to_input
     t0 = time.perf_counter_ns()
     for _ in range(cycles):
         res = update(inp, out)
+        passing(inp)
     t1 = time.perf_counter_ns()
     assert res == Result.Working and not out.new_calculation
-    return (t1 - t0) / cycles
+    if bare:
+        return None
+    for _ in range(cycles):
+        passing(inp)
+    t2 = time.perf_counter_ns()
+    return ((t1 - t0) - (t2 - t1)) / cycles
 
 
 def main():
@@ -86,7 +95,7 @@ def main():
         fresh(args.cycles)
         return
     if args.mode == "steady":
-        steady(args.cycles)
+        steady(args.cycles, bare=True)
         return
     fresh(1000)  # warm-up
     calc_us, fresh_wall = fresh(args.cycles)

@@ -220,7 +220,8 @@ fn violation<const N: usize>(peaks: &[Peaks; N], limits: &[DofLimits; N]) -> Opt
             (Quantity::Acceleration, p.acceleration, l.acceleration),
             (Quantity::Jerk, p.jerk, l.jerk),
         ] {
-            if !(peak <= limit * (1.0 + LIMIT_SLACK)) {
+            let within = peak <= limit * (1.0 + LIMIT_SLACK); // false for NaN
+            if !within {
                 return Some(PlanError::LimitExceeded { dof, quantity, peak, limit });
             }
         }

@@ -45,11 +45,13 @@ pub mod generator;
 pub mod plan;
 pub mod quintic;
 pub mod solve;
+pub mod source;
 
 pub use generator::{
     DofLimits, Generator, GeneratorConfig, LimitPolicy, Motion, PlanEvent, StepReport, MIN_KNOT_GAP, STRETCH_SCAN,
 };
 pub use plan::{Constraint, DofConstraint, Plan, PlanError, Quantity};
+pub use source::{TrajectoryConfig, TrajectorySource};
 
 /// Position, velocity and acceleration of one DoF.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

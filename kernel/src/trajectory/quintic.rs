@@ -44,11 +44,12 @@ impl Quintic {
         let (p0, v0, a0) = (start.position, start.velocity, start.acceleration);
         let (p1, v1, a1) = (end.position, end.velocity, end.acceleration);
         let d = p1 - p0;
-        let h2 = h * h;
-        let h3 = h2 * h;
-        let c3 = (20.0 * d - (12.0 * v0 + 8.0 * v1) * h - (3.0 * a0 - a1) * h2) / (2.0 * h3);
-        let c4 = (-30.0 * d + (16.0 * v0 + 14.0 * v1) * h + (3.0 * a0 - 2.0 * a1) * h2) / (2.0 * h3 * h);
-        let c5 = (12.0 * d - 6.0 * (v0 + v1) * h + (a1 - a0) * h2) / (2.0 * h3 * h2);
+        let ih = 1.0 / h;
+        let q = 0.5 * ih * ih; // 1 / (2 h²)
+        let di = d * ih;
+        let c3 = (20.0 * di - (12.0 * v0 + 8.0 * v1) - (3.0 * a0 - a1) * h) * q;
+        let c4 = (-30.0 * di + (16.0 * v0 + 14.0 * v1) + (3.0 * a0 - 2.0 * a1) * h) * q * ih;
+        let c5 = (12.0 * di - 6.0 * (v0 + v1) + (a1 - a0) * h) * q * ih * ih;
         Quintic { coeffs: [p0, v0, 0.5 * a0, c3, c4, c5], duration: h }
     }
 
@@ -111,7 +112,7 @@ impl Quintic {
     pub fn peaks(&self, until: f64) -> super::Peaks {
         let h = if self.duration < until { self.duration } else { until };
         let mut out = super::Peaks::default();
-        if !(h >= 0.0) || !h.is_finite() {
+        if h.is_nan() || h < 0.0 || !h.is_finite() {
             return out;
         }
         let [_, _, _, c3, c4, c5] = self.coeffs;
@@ -144,7 +145,8 @@ impl Quintic {
         // x″ is monotone between consecutive cuts: bisection for its root.
         for (mut lo, mut hi) in [(0.0, lo_cut), (lo_cut, hi_cut), (hi_cut, h)] {
             let (flo, fhi) = (acc(lo), acc(hi));
-            if !(flo * fhi < 0.0) {
+            let brackets = flo * fhi < 0.0; // false for NaN
+            if !brackets {
                 continue;
             }
             let rising = flo < 0.0;
