@@ -6,6 +6,7 @@
 //!   VM with a real vcan0 (see `vm` and `vcan`).
 
 mod bench_kernel;
+mod bench_trajectory;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -195,6 +196,7 @@ fn main() -> Result<()> {
         Some("test") => test(),
         Some("python") => setup_python(),
         Some("bench-kernel") => bench_kernel::bench_kernel(),
+        Some("bench-trajectory") => bench_trajectory::bench_trajectory(),
         Some("build-embedded") => {
             setup_targets()?;
             build_embedded()
@@ -206,7 +208,7 @@ fn main() -> Result<()> {
         }
         Some("vcan-tests") => vcan::vcan_tests(),
         _ => {
-            eprintln!("usage: cargo xtask <test|python|build-embedded|bench-kernel|vm-setup|vm-run|vcan-tests>");
+            eprintln!("usage: cargo xtask <test|python|build-embedded|bench-kernel|bench-trajectory|vm-setup|vm-run|vcan-tests>");
             bail!("unknown or missing xtask command")
         }
     }

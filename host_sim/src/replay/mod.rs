@@ -8,6 +8,8 @@ use clap::Subcommand;
 pub mod handover;
 pub mod trust;
 
+pub mod trajectory;
+
 /// The replay commands.
 #[derive(Debug, Subcommand)]
 pub enum ReplayCommand {
@@ -15,6 +17,10 @@ pub enum ReplayCommand {
     Trust(trust::TrustArgs),
     /// Hand-over trust (seed 001): cues in, tau / level / grab-recede out.
     Handover(handover::HandoverArgs),
+
+    /// Sample the minimum-jerk trajectory of a constraint file at 1 kHz.
+    #[command(long_about = trajectory::LONG_ABOUT)]
+    Trajectory(trajectory::TrajectoryArgs),
 }
 
 /// Run a replay command.
@@ -22,5 +28,7 @@ pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
     match cmd {
         ReplayCommand::Trust(a) => trust::run(&a),
         ReplayCommand::Handover(a) => handover::run(&a),
+
+        ReplayCommand::Trajectory(args) => trajectory::run(&args),
     }
 }
