@@ -25,6 +25,8 @@
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | SPEC §2 |
 //! | [`kinematics`] | joint ↔ task space | — |
 //! | [`executive`] | the tick, the state machine, timing | SPEC §2 |
+//! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, SPEC §8 |
+//! | [`regulator`] | PI on the predicted velocity, gross/fine gains | seed 004 Table 1, SPEC §8 |
 //!
 //! All arithmetic of the control chain is `f64`.
 #![no_std]
@@ -36,8 +38,10 @@
 )]
 
 pub mod config;
+pub mod forest;
 pub mod ramp;
 pub mod reason;
+pub mod regulator;
 
 pub use config::ConfigError;
 pub use reason::Reason;

@@ -1,0 +1,161 @@
+//! The loadable table file, version 1 (all integers and floats little-endian).
+//!
+//! ```text
+//! header, 16 bytes:
+//!   0  magic    b"TDFR"
+//!   4  version  u16 = 1
+//!   6  kind     u8: 1 = per-axis (3 forests, 1 output each), 2 = multi-output (1 forest, 3 outputs)
+//!   7  reserved u8 = 0
+//!   8  body_len u32: bytes after the header
+//!  12  crc32    u32: CRC-32 (IEEE, as zlib.crc32) of the body
+//! body: the forests one after another, each:
+//!   n_trees u32, n_nodes u32, n_leaves u32, n_outputs u32
+//!   c0          f32 × n_outputs
+//!   node_offset u32 × (n_trees + 1)
+//!   leaf_offset u32 × (n_trees + 1)
+//!   root        u16 × n_trees
+//!   feature     u8  × n_nodes
+//!   threshold   f32 × n_nodes
+//!   left        u16 × n_nodes
+//!   right       u16 × n_nodes
+//!   leaf        f32 × n_leaves × n_outputs
+//!   weight      f32 × n_trees × n_outputs
+//! ```
+//!
+//! [`Model::from_bytes`](super::Model::from_bytes) checks the header, the
+//! checksum and every section once; the columns then read straight from the
+//! buffer (no copy, no alignment requirement).
+
+use super::column::{Le, LittleEndian};
+use super::table::{Forest, Parts, TableError, MAX_OUTPUTS};
+
+/// Magic bytes at the start of a table file.
+pub const MAGIC: [u8; 4] = *b"TDFR";
+/// The format version this kernel reads.
+pub const VERSION: u16 = 1;
+/// Header length in bytes.
+pub const HEADER_LEN: usize = 16;
+/// Kind byte: three single-output forests (x, y, z).
+pub const KIND_PER_AXIS: u8 = 1;
+/// Kind byte: one forest with three outputs.
+pub const KIND_MULTI: u8 = 2;
+
+/// CRC-32 (IEEE 802.3, reflected, as zlib's `crc32`), bitwise: run once at load.
+pub fn crc32(data: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in data {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            let mask = (crc & 1).wrapping_neg();
+            crc = (crc >> 1) ^ (0xEDB8_8320 & mask);
+        }
+    }
+    !crc
+}
+
+fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+    let s = b.get(at..at.checked_add(4)?)?;
+    Some(u32::from_le_bytes([*s.first()?, *s.get(1)?, *s.get(2)?, *s.get(3)?]))
+}
+
+/// Check the header; return `(kind, body)`.
+pub(super) fn header(bytes: &[u8]) -> Result<(u8, &[u8]), TableError> {
+    if bytes.get(0..4) != Some(&MAGIC[..]) {
+        return Err(TableError::BadMagic);
+    }
+    let version = match bytes.get(4..6) {
+        Some(&[a, b]) => u16::from_le_bytes([a, b]),
+        _ => return Err(TableError::BadMagic),
+    };
+    if version != VERSION {
+        return Err(TableError::BadVersion { found: version });
+    }
+    let kind = bytes.get(6).copied().unwrap_or(0);
+    if kind != KIND_PER_AXIS && kind != KIND_MULTI {
+        return Err(TableError::BadKind { found: kind });
+    }
+    let declared = u32_at(bytes, 8).ok_or(TableError::BadLength { declared: 0, actual: 0 })? as usize;
+    let body = bytes.get(HEADER_LEN..).unwrap_or(&[]);
+    if declared != body.len() {
+        return Err(TableError::BadLength { declared, actual: body.len() });
+    }
+    let expected = u32_at(bytes, 12).unwrap_or(0);
+    let computed = crc32(body);
+    if expected != computed {
+        return Err(TableError::BadChecksum { expected, computed });
+    }
+    Ok((kind, body))
+}
+
+/// Cursor over the body.
+pub(super) struct Reader<'a> {
+    body: &'a [u8],
+    pos: usize,
+    forest: usize,
+}
+
+impl<'a> Reader<'a> {
+    pub(super) fn new(body: &'a [u8]) -> Self {
+        Reader { body, pos: 0, forest: 0 }
+    }
+
+    fn take(&mut self, section: &'static str, count: usize, size: usize) -> Result<&'a [u8], TableError> {
+        let err = TableError::Truncated { forest: self.forest, section };
+        let len = count.checked_mul(size).ok_or(err)?;
+        let end = self.pos.checked_add(len).ok_or(err)?;
+        let s = self.body.get(self.pos..end).ok_or(err)?;
+        self.pos = end;
+        Ok(s)
+    }
+
+    fn count(&mut self, section: &'static str) -> Result<usize, TableError> {
+        let s = self.take(section, 1, 4)?;
+        Ok(u32_at(s, 0).unwrap_or(0) as usize)
+    }
+
+    /// Read and check the next forest.
+    pub(super) fn forest(&mut self) -> Result<Forest<'a, LittleEndian>, TableError> {
+        let n_trees = self.count("n_trees")?;
+        let n_nodes = self.count("n_nodes")?;
+        let n_leaves = self.count("n_leaves")?;
+        let n_outputs = self.count("n_outputs")?;
+        if n_outputs == 0 || n_outputs > MAX_OUTPUTS {
+            return Err(TableError::BadOutputs { found: n_outputs });
+        }
+        let c0 = Le::new(self.take("c0", n_outputs, 4)?);
+        let t1 = n_trees.checked_add(1).ok_or(TableError::NoTrees)?;
+        let node_offset = Le::new(self.take("node_offset", t1, 4)?);
+        let leaf_offset = Le::new(self.take("leaf_offset", t1, 4)?);
+        let root = Le::new(self.take("root", n_trees, 2)?);
+        let feature = self.take("feature", n_nodes, 1)?;
+        let threshold = Le::new(self.take("threshold", n_nodes, 4)?);
+        let left = Le::new(self.take("left", n_nodes, 2)?);
+        let right = Le::new(self.take("right", n_nodes, 2)?);
+        let n_leaf_values = n_leaves.checked_mul(n_outputs).ok_or(TableError::Truncated { forest: self.forest, section: "leaf" })?;
+        let leaf = Le::new(self.take("leaf", n_leaf_values, 4)?);
+        let n_weights = n_trees.checked_mul(n_outputs).ok_or(TableError::Truncated { forest: self.forest, section: "weight" })?;
+        let weight = Le::new(self.take("weight", n_weights, 4)?);
+        self.forest += 1;
+        Forest::new(Parts {
+            n_outputs,
+            node_offset,
+            leaf_offset,
+            root,
+            feature,
+            threshold,
+            left,
+            right,
+            leaf,
+            weight,
+            c0,
+        })
+    }
+
+    /// Fail if bytes remain.
+    pub(super) fn finish(&self) -> Result<(), TableError> {
+        match self.body.len() - self.pos.min(self.body.len()) {
+            0 => Ok(()),
+            count => Err(TableError::TrailingBytes { count }),
+        }
+    }
+}

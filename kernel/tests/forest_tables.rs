@@ -1,0 +1,350 @@
+//! The forest table check: one test per defect, plus hand-computed
+//! predictions of a small forest in both forms.
+
+use tandem_kernel::forest::format::{crc32, KIND_MULTI, KIND_PER_AXIS};
+use tandem_kernel::forest::{Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF};
+
+#[derive(Clone)]
+struct F {
+    n_out: u32,
+    c0: Vec<f32>,
+    node_off: Vec<u32>,
+    leaf_off: Vec<u32>,
+    root: Vec<u16>,
+    feature: Vec<u8>,
+    thr: Vec<f32>,
+    left: Vec<u16>,
+    right: Vec<u16>,
+    leaf: Vec<f32>,
+    weight: Vec<f32>,
+}
+
+/// Tree 0: x0 <= 0.5 ? (x1 <= -1 ? a : b) : c. Tree 1: a single leaf d.
+fn small(n_out: usize, scale: f32) -> F {
+    let vals = |v: f32| (0..n_out).map(|o| v * scale + o as f32).collect::<Vec<_>>();
+    let mut leaf = vec![];
+    for v in [1.0, 2.0, 3.0, 7.0] {
+        leaf.extend(vals(v));
+    }
+    F {
+        n_out: n_out as u32,
+        c0: (0..n_out).map(|o| 0.5 + o as f32).collect(),
+        node_off: vec![0, 2, 2],
+        leaf_off: vec![0, 3, 4],
+        root: vec![0, LEAF],
+        feature: vec![0, 1],
+        thr: vec![0.5, -1.0],
+        left: vec![1, LEAF],
+        right: vec![LEAF | 2, LEAF | 1],
+        leaf,
+        weight: (0..2 * n_out).map(|i| 0.25 + i as f32 * 0.125).collect(),
+    }
+}
+
+fn body(f: &F, out: &mut Vec<u8>) {
+    let n_trees = f.root.len() as u32;
+    for v in [n_trees, f.feature.len() as u32, (f.leaf.len() / f.n_out.max(1) as usize) as u32, f.n_out] {
+        out.extend(v.to_le_bytes());
+    }
+    f.c0.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.node_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.leaf_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.root.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    out.extend(&f.feature);
+    f.thr.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.left.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.right.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.leaf.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.weight.iter().for_each(|v| out.extend(v.to_le_bytes()));
+}
+
+fn encode(kind: u8, forests: &[F]) -> Vec<u8> {
+    let mut b = vec![];
+    forests.iter().for_each(|f| body(f, &mut b));
+    let mut out = b"TDFR".to_vec();
+    out.extend(1u16.to_le_bytes());
+    out.extend([kind, 0]);
+    out.extend((b.len() as u32).to_le_bytes());
+    out.extend(crc32(&b).to_le_bytes());
+    out.extend(b);
+    out
+}
+
+fn multi(f: F) -> Vec<u8> {
+    encode(KIND_MULTI, &[f])
+}
+
+fn load(bytes: &[u8]) -> Result<Model<'_, tandem_kernel::forest::LittleEndian>, TableError> {
+    Model::from_bytes(bytes, Combine::Mean)
+}
+
+fn rejects(f: F) -> TableError {
+    load(&multi(f)).unwrap_err()
+}
+
+#[test]
+fn crc32_matches_the_standard_check_value() {
+    assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+}
+
+#[test]
+fn small_forest_predicts_by_hand_both_combines_both_shapes() {
+    let bytes = multi(small(3, 1.0));
+    let m = load(&bytes).unwrap();
+    let f = m.forest(0).unwrap();
+    assert_eq!((f.n_trees(), f.n_nodes(), f.n_leaves(), f.depth()), (2, 2, 4, 2));
+    // x0 = 0.5 (equal to the threshold) goes left; x1 = -1 goes left: leaf a=1
+    let p = m.predict(&[0.5, -1.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(p, [(1.0 + 7.0) / 2.0, (2.0 + 8.0) / 2.0, (3.0 + 9.0) / 2.0]);
+    // x0 just above 0.5 in f32 goes right: c=3
+    let above = f64::from(f32::from_bits(0.5f32.to_bits() + 1));
+    assert_eq!(m.predict(&[above, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap()[0], (3.0 + 7.0) / 2.0);
+    // x1 = -0.9 goes right at node 1: b=2
+    assert_eq!(m.predict(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0]).unwrap()[0], (2.0 + 7.0) / 2.0);
+    // Weighted: w = [0.25, 0.375, 0.5 | 0.625, 0.75, 0.875] (tree-major), c0 = 0.5, 1.5, 2.5
+    let w = m.with_combine(Combine::Weighted).predict(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(w, [0.25 * 2.0 + 0.625 * 7.0 + 0.5, 0.375 * 3.0 + 0.75 * 8.0 + 1.5, 0.5 * 4.0 + 0.875 * 9.0 + 2.5]);
+    let mut leaves = [0u16; 2];
+    f.apply(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0], &mut leaves);
+    assert_eq!(leaves, [1, 0]);
+
+    // per-axis: three single-output forests with different scales
+    let bytes = encode(KIND_PER_AXIS, &[small(1, 1.0), small(1, 10.0), small(1, 100.0)]);
+    let m = load(&bytes).unwrap();
+    assert_eq!(m.predict(&[0.0, -2.0, 0.0, 0.0, 0.0, 0.0]).unwrap(), [4.0, 40.0, 400.0]);
+}
+
+#[test]
+fn static_form_equals_byte_form() {
+    let s = small(3, 1.0);
+    let native = Forest::<Native>::new(Parts {
+        n_outputs: 3,
+        node_offset: &s.node_off,
+        leaf_offset: &s.leaf_off,
+        root: &s.root,
+        feature: &s.feature,
+        threshold: &s.thr,
+        left: &s.left,
+        right: &s.right,
+        leaf: &s.leaf,
+        weight: &s.weight,
+        c0: &s.c0,
+    })
+    .unwrap();
+    let a = Model::multi(native, Combine::Weighted).unwrap();
+    let bytes = multi(s.clone());
+    let b = Model::from_bytes(&bytes, Combine::Weighted).unwrap();
+    for x0 in [-1.0, 0.5, 0.6] {
+        for x1 in [-2.0, -1.0, 0.0] {
+            let x = [x0, x1, 0.0, 0.0, 0.0, 0.0];
+            assert_eq!(a.predict(&x).unwrap(), b.predict(&x).unwrap());
+        }
+    }
+}
+
+#[test]
+fn non_finite_input_rejected_before_inference() {
+    let bytes = multi(small(3, 1.0));
+    let m = load(&bytes).unwrap();
+    assert_eq!(m.predict(&[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0]), Err(InputError::NonFinite { feature: 1 }));
+    assert_eq!(m.predict(&[0.0, 0.0, 0.0, 0.0, 0.0, f64::INFINITY]), Err(InputError::NonFinite { feature: 5 }));
+    // finite in f64 but overflows f32
+    assert_eq!(m.predict(&[1e300, 0.0, 0.0, 0.0, 0.0, 0.0]), Err(InputError::NonFinite { feature: 0 }));
+}
+
+// ---- header defects ------------------------------------------------------
+
+#[test]
+fn rejects_bad_magic() {
+    let mut b = multi(small(3, 1.0));
+    b[0] = b'X';
+    assert_eq!(load(&b).unwrap_err(), TableError::BadMagic);
+    assert_eq!(load(&[]).unwrap_err(), TableError::BadMagic);
+}
+
+#[test]
+fn rejects_bad_version() {
+    let mut b = multi(small(3, 1.0));
+    b[4] = 2;
+    assert_eq!(load(&b).unwrap_err(), TableError::BadVersion { found: 2 });
+}
+
+#[test]
+fn rejects_bad_kind() {
+    let b = encode(9, &[small(3, 1.0)]);
+    assert_eq!(load(&b).unwrap_err(), TableError::BadKind { found: 9 });
+}
+
+#[test]
+fn rejects_bad_length() {
+    let mut b = multi(small(3, 1.0));
+    b.pop();
+    assert!(matches!(load(&b).unwrap_err(), TableError::BadLength { .. }));
+}
+
+#[test]
+fn rejects_bad_checksum() {
+    let mut b = multi(small(3, 1.0));
+    let n = b.len();
+    b[n - 1] ^= 1; // flip a bit in the last weight
+    assert!(matches!(load(&b).unwrap_err(), TableError::BadChecksum { .. }));
+}
+
+#[test]
+fn rejects_truncated_section() {
+    let mut f = small(3, 1.0);
+    f.weight.pop(); // header still consistent, the body ends inside `weight`
+    assert_eq!(rejects(f), TableError::Truncated { forest: 0, section: "weight" });
+}
+
+#[test]
+fn rejects_trailing_bytes() {
+    // a multi-output file carrying two forests
+    let b = encode(KIND_MULTI, &[small(3, 1.0), small(3, 1.0)]);
+    assert!(matches!(load(&b).unwrap_err(), TableError::TrailingBytes { .. }));
+}
+
+#[test]
+fn rejects_wrong_outputs_for_kind() {
+    let b = encode(KIND_MULTI, &[small(1, 1.0)]);
+    assert_eq!(load(&b).unwrap_err(), TableError::BadOutputs { found: 1 });
+    let mut f = small(3, 1.0);
+    f.n_out = 4;
+    assert_eq!(rejects(f), TableError::BadOutputs { found: 4 });
+}
+
+// ---- table defects -------------------------------------------------------
+
+#[test]
+fn rejects_no_trees() {
+    let mut f = small(3, 1.0);
+    f.root.clear();
+    f.node_off = vec![0];
+    f.leaf_off = vec![0];
+    f.feature.clear();
+    f.thr.clear();
+    f.left.clear();
+    f.right.clear();
+    f.leaf.clear();
+    f.weight.clear();
+    assert_eq!(rejects(f), TableError::NoTrees);
+}
+
+#[test]
+fn rejects_bad_offsets() {
+    let mut f = small(3, 1.0);
+    f.node_off = vec![0, 3, 2];
+    assert!(matches!(rejects(f), TableError::BadOffsets { column: "node_offset", .. }));
+    let mut f = small(3, 1.0);
+    f.leaf_off = vec![1, 3, 4];
+    assert!(matches!(rejects(f), TableError::BadOffsets { column: "leaf_offset", .. }));
+}
+
+#[test]
+fn rejects_tree_without_leaf() {
+    let mut f = small(3, 1.0);
+    f.leaf_off = vec![0, 4, 4];
+    assert_eq!(rejects(f), TableError::BadTreeSize { tree: 1 });
+}
+
+#[test]
+fn rejects_leaf_child_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.right[0] = LEAF | 3; // tree 0 has leaves 0..3
+    assert_eq!(rejects(f), TableError::ChildOutOfRange { tree: 0, node: Some(0), child: LEAF | 3 });
+}
+
+#[test]
+fn rejects_node_child_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.left[1] = 2; // tree 0 has internal nodes 0..2
+    assert_eq!(rejects(f), TableError::ChildOutOfRange { tree: 0, node: Some(1), child: 2 });
+}
+
+#[test]
+fn rejects_root_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.root[1] = 0; // tree 1 has no internal node
+    assert_eq!(rejects(f), TableError::ChildOutOfRange { tree: 1, node: None, child: 0 });
+}
+
+#[test]
+fn rejects_cycle() {
+    let mut f = small(3, 1.0);
+    f.left[1] = 0; // node 1 -> node 0 -> node 1 ...
+    assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 1 });
+    let mut f = small(3, 1.0);
+    f.right[0] = 0; // self-loop
+    assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 0 });
+}
+
+#[test]
+fn rejects_shared_nodes() {
+    // Both children of node 0 are node 1: a DAG, not a tree.
+    let mut f = small(3, 1.0);
+    f.right[0] = 1;
+    assert_eq!(rejects(f), TableError::NotATree { tree: 0 });
+}
+
+#[test]
+fn rejects_feature_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.feature[1] = 6;
+    assert_eq!(rejects(f), TableError::BadFeature { tree: 0, node: 1, feature: 6 });
+}
+
+#[test]
+fn rejects_non_finite_threshold() {
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let mut f = small(3, 1.0);
+        f.thr[0] = bad;
+        assert_eq!(rejects(f), TableError::NonFiniteThreshold { tree: 0, node: 0 });
+    }
+}
+
+#[test]
+fn rejects_non_finite_leaf() {
+    let mut f = small(3, 1.0);
+    f.leaf[3 * 2 + 1] = f32::NAN;
+    assert_eq!(rejects(f), TableError::NonFiniteLeaf { leaf: 2 });
+}
+
+#[test]
+fn rejects_non_finite_weight_and_c0() {
+    let mut f = small(3, 1.0);
+    f.weight[4] = f32::INFINITY;
+    assert_eq!(rejects(f), TableError::NonFiniteWeight { index: 4 });
+    let mut f = small(3, 1.0);
+    f.c0[2] = f32::NAN;
+    assert_eq!(rejects(f), TableError::NonFiniteWeight { index: 8 });
+}
+
+#[test]
+fn rejects_size_mismatch_in_static_form() {
+    let s = small(3, 1.0);
+    let short = &s.thr[..1];
+    let e = Forest::<Native>::new(Parts {
+        n_outputs: 3,
+        node_offset: &s.node_off,
+        leaf_offset: &s.leaf_off,
+        root: &s.root,
+        feature: &s.feature,
+        threshold: short,
+        left: &s.left,
+        right: &s.right,
+        leaf: &s.leaf,
+        weight: &s.weight,
+        c0: &s.c0,
+    })
+    .unwrap_err();
+    assert_eq!(e, TableError::SizeMismatch { column: "threshold", expected: 2, found: 1 });
+    assert!(e.to_string().contains("threshold"));
+}
+
+#[test]
+fn errors_say_what_and_where() {
+    let mut f = small(3, 1.0);
+    f.feature[1] = 9;
+    let msg = rejects(f).to_string();
+    assert!(msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 9"), "{msg}");
+}
