@@ -7,8 +7,11 @@
 //! - [`inproc`]: an in-process HAL that joins the kernel to the plant
 //!   directly (no bus, no shared memory), for closed-loop tests and the
 //!   default run;
+//! - [`demos`]: synthetic co-manipulation demonstrations (seed 004 protocol)
+//!   for the forest follower;
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
+pub mod demos;
 pub mod replay;

@@ -14,6 +14,18 @@ enum Command {
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
+    /// Write synthetic co-manipulation demonstrations (seed 004 protocol) as CSV.
+    Demos {
+        /// Output directory (human_1.csv … robot_5.csv).
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Random seed.
+        #[arg(long, default_value_t = 4)]
+        seed: u64,
+        /// Demonstrations per follower.
+        #[arg(long, default_value_t = 5)]
+        count: u32,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -21,6 +33,11 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
+        Command::Demos { out, seed, count } => tandem_host_sim::demos::write_all(&out, seed, count).map(|paths| {
+            for p in paths {
+                println!("{}", p.display());
+            }
+        }),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -5,11 +5,18 @@
 
 use clap::Subcommand;
 
+pub mod forest;
+
 /// The replay commands.
 #[derive(Debug, Subcommand)]
-pub enum ReplayCommand {}
+pub enum ReplayCommand {
+    /// Run a forest table file (RF/WRF) over a wrench CSV, write velocities.
+    Forest(forest::ForestArgs),
+}
 
 /// Run a replay command.
 pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
-    match cmd {}
+    match cmd {
+        ReplayCommand::Forest(a) => forest::run(a),
+    }
 }
