@@ -9,9 +9,11 @@
 //!   default run;
 //! - [`demos`]: synthetic co-manipulation demonstrations (seed 004 protocol)
 //!   for the forest follower;
+//! - [`forest_model`]: the default trained forest follower shipped in `data/`;
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
 pub mod demos;
+pub mod forest_model;
 pub mod replay;

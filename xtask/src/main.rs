@@ -54,11 +54,67 @@ fn workspace_tests() -> Result<()> {
     run(cargo().args(["test", "--workspace", "--exclude", "xtask"]))
 }
 
+// ---- forest (issue 5) -------------------------------------------------------
+
+fn venv_python() -> PathBuf {
+    root().join(".venv").join("bin").join("python")
+}
+
+/// Create `.venv` and install the pinned tools/forest requirements (once per
+/// requirements file content).
+fn setup_python() -> Result<()> {
+    let req = root().join("tools/forest/requirements.txt");
+    let want = std::fs::read_to_string(&req).context("reading tools/forest/requirements.txt")?;
+    let stamp = root().join(".venv/.tandem-requirements");
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str()) && venv_python().exists() {
+        return Ok(());
+    }
+    if !venv_python().exists() {
+        let py = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+        run(Command::new(py).args(["-m", "venv", ".venv"]))?;
+    }
+    run(Command::new(venv_python()).args(["-m", "pip", "install", "-q", "--upgrade", "pip"]))?;
+    run(Command::new(venv_python()).args(["-m", "pip", "install", "-q", "-r"]).arg(&req))?;
+    std::fs::write(&stamp, want)?;
+    Ok(())
+}
+
+/// The scikit-learn agreement, WRF and table-file tests (pytest), against
+/// the release `tandem` binary.
+fn forest_python_tests() -> Result<()> {
+    setup_python()?;
+    run(cargo().args(["build", "--release", "-p", "tandem-host-sim", "--bin", "tandem"]))?;
+    run(Command::new(venv_python())
+        .args(["-m", "pytest", "-q", "tools/forest/tests"])
+        .env("TANDEM_BIN", root().join("target/release/tandem")))
+}
+
+/// Regenerate the shipped default forest (host_sim/data/default_forest.tdf).
+fn forest_default() -> Result<()> {
+    setup_python()?;
+    run(cargo().args(["build", "--release", "-p", "tandem-host-sim", "--bin", "tandem"]))?;
+    let demos = root().join("target/forest-demos");
+    run(Command::new(root().join("target/release/tandem")).args(["demos", "--seed", "4", "--out"]).arg(&demos))?;
+    run(Command::new(venv_python())
+        .args(["tools/forest/train.py", "--follower", "human", "--trees", "20", "--depth", "8", "--shape", "per-axis"])
+        .arg("--demos")
+        .arg(&demos)
+        .args(["--bytes", "host_sim/data/default_forest.tdf"]))
+}
+
+/// The forest benchmark table (tools/forest/bench.py drives criterion,
+/// callgrind, emlearn and scikit-learn).
+fn bench_forest() -> Result<()> {
+    setup_python()?;
+    run(Command::new(venv_python()).args(["tools/forest/bench.py"]))
+}
+
 fn test() -> Result<()> {
     setup_targets()?;
     build_embedded()?;
     clippy()?;
     workspace_tests()?;
+    forest_python_tests()?;
     eprintln!("xtask: all test steps passed");
     Ok(())
 }
@@ -67,12 +123,16 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("test") => test(),
+        Some("setup-python") => setup_python(),
+        Some("test-forest") => forest_python_tests(),
+        Some("forest-default") => forest_default(),
+        Some("bench-forest") => bench_forest(),
         Some("build-embedded") => {
             setup_targets()?;
             build_embedded()
         }
         _ => {
-            eprintln!("usage: cargo xtask <test|build-embedded>");
+            eprintln!("usage: cargo xtask <test|build-embedded|setup-python|test-forest|forest-default|bench-forest>");
             bail!("unknown or missing xtask command")
         }
     }

@@ -1,0 +1,40 @@
+//! The default trained forest shipped with the repository, so the main job
+//! runs without Python.
+//!
+//! `host_sim/data/default_forest.tdf` (table format v1, per-axis, 20 trees of
+//! depth ≤ 8 per axis, WRF weights): trained by `tools/forest/train.py` on the
+//! synthetic human-like demonstrations of `tandem demos --seed 4` with the
+//! dataset roles of seed 004 Fig. 9. Regenerate with
+//! `cargo xtask forest-default`.
+
+use tandem_kernel::forest::{Combine, LittleEndian, Model, TableError};
+
+/// The shipped table file.
+pub static DEFAULT_TABLES: &[u8] = include_bytes!("../data/default_forest.tdf");
+
+/// The shipped model, checked.
+pub fn default_model(combine: Combine) -> Result<Model<'static, LittleEndian>, TableError> {
+    Model::from_bytes(DEFAULT_TABLES, combine)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_forest_loads_and_follows_a_push() {
+        for combine in [Combine::Mean, Combine::Weighted] {
+            let m = default_model(combine).unwrap();
+            assert_eq!(m.forest(0).unwrap().n_trees(), 20);
+            let rest = m.predict(&[0.0; 6]).unwrap();
+            assert!(rest.iter().all(|v| v.abs() < 0.01), "{rest:?}");
+            // a 20 N push along +x, with the torque the handle offset gives (r × F)
+            let f = 20.0;
+            let push = m.predict(&[f, 0.0, 0.0, 0.0, 0.05 * f, -0.15 * f]).unwrap();
+            assert!(push[0] > 0.02 && push[1].abs() < push[0] / 3.0, "{push:?}");
+            let pull = m.predict(&[0.0, -f, 0.0, 0.0, 0.0, 0.0]).unwrap();
+            assert!(pull[1] < -0.01, "{pull:?}");
+            assert!(m.predict(&[f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0]).is_err());
+        }
+    }
+}

@@ -1,0 +1,269 @@
+"""Export scikit-learn random forests to tandem's flattened tables, fit WRF
+weights (seed 004 Algorithm 4.1) and evaluate NRMSE (eq. 9-10).
+
+Table layout and file format: kernel/src/forest/table.rs and format.rs.
+"""
+from __future__ import annotations
+
+import csv
+import struct
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+LEAF = 0x8000
+MAX_TREE_NODES = 0x7FFF
+FEATURES = ["fx", "fy", "fz", "tx", "ty", "tz"]
+TARGETS = ["vx", "vy", "vz"]
+KIND_PER_AXIS = 1
+KIND_MULTI = 2
+VERSION = 1
+
+
+class WrfDiverged(RuntimeError):
+    """Algorithm 4.1's cost became non-finite."""
+
+
+def load_demo(path):
+    """(X, Y) of a demonstration CSV: X = wrench (N, 6), Y = velocity (N, 3)."""
+    with open(path, newline="") as f:
+        rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
+    head, body = rows[0], rows[1:]
+    cols = [head.index(c) for c in FEATURES + TARGETS]
+    a = np.array([[float(r[c]) for c in cols] for r in body], dtype=np.float64)
+    return a[:, :6], a[:, 6:]
+
+
+def f32_not_above(t64):
+    """Largest float32 not above each float64 threshold (SPEC section 8)."""
+    t64 = np.asarray(t64, dtype=np.float64)
+    t32 = t64.astype(np.float32)
+    up = t32.astype(np.float64) > t64
+    t32[up] = np.nextafter(t32[up], np.float32(-np.inf))
+    assert np.all(t32.astype(np.float64) <= t64)
+    return t32
+
+
+@dataclass
+class Flat:
+    """One flattened forest (tables as numpy arrays) plus the leaf map."""
+
+    n_outputs: int
+    node_offset: np.ndarray
+    leaf_offset: np.ndarray
+    root: np.ndarray
+    feature: np.ndarray
+    threshold: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    leaf: np.ndarray  # (L, O) float32
+    weight: np.ndarray  # (T, O) float32
+    c0: np.ndarray  # (O,) float32
+    leaf_map: list = field(default_factory=list)  # per tree: sklearn node id -> tree-local leaf
+
+    @property
+    def n_trees(self):
+        return len(self.root)
+
+
+def flatten(rf, weights=None, c0=None):
+    """Flatten a fitted RandomForestRegressor. weights: (T, O) or None (1/T)."""
+    est = rf.estimators_
+    n_out = rf.n_outputs_
+    node_off, leaf_off = [0], [0]
+    roots, feats, thrs, lefts, rights, leaves, maps = [], [], [], [], [], [], []
+    for e in est:
+        t = e.tree_
+        is_leaf = t.children_left == -1
+        internal = np.flatnonzero(~is_leaf)
+        leafs = np.flatnonzero(is_leaf)
+        if len(internal) > MAX_TREE_NODES or len(leafs) > MAX_TREE_NODES:
+            raise ValueError("tree too large for 15-bit tree-local references")
+        ref = np.zeros(t.node_count, dtype=np.int64)
+        ref[internal] = np.arange(len(internal))
+        ref[leafs] = LEAF | np.arange(len(leafs))
+        roots.append(ref[0])
+        feats.append(t.feature[internal].astype(np.uint8))
+        thrs.append(f32_not_above(t.threshold[internal]))
+        lefts.append(ref[t.children_left[internal]].astype(np.uint16))
+        rights.append(ref[t.children_right[internal]].astype(np.uint16))
+        leaves.append(t.value[leafs, :, 0].astype(np.float32).reshape(len(leafs), n_out))
+        maps.append({int(n): int(i) for i, n in enumerate(leafs)})
+        node_off.append(node_off[-1] + len(internal))
+        leaf_off.append(leaf_off[-1] + len(leafs))
+    T = len(est)
+    w = np.full((T, n_out), 1.0 / T) if weights is None else np.asarray(weights).reshape(T, n_out)
+    c = np.zeros(n_out) if c0 is None else np.asarray(c0, dtype=np.float64).reshape(n_out)
+    return Flat(
+        n_outputs=n_out,
+        node_offset=np.array(node_off, dtype=np.uint32),
+        leaf_offset=np.array(leaf_off, dtype=np.uint32),
+        root=np.array(roots, dtype=np.uint16),
+        feature=np.concatenate(feats),
+        threshold=np.concatenate(thrs),
+        left=np.concatenate(lefts),
+        right=np.concatenate(rights),
+        leaf=np.concatenate(leaves),
+        weight=w.astype(np.float32),
+        c0=c.astype(np.float32),
+        leaf_map=maps,
+    )
+
+
+def _body(f: Flat) -> bytes:
+    parts = [
+        struct.pack("<4I", f.n_trees, len(f.feature), len(f.leaf), f.n_outputs),
+        f.c0.astype("<f4").tobytes(),
+        f.node_offset.astype("<u4").tobytes(),
+        f.leaf_offset.astype("<u4").tobytes(),
+        f.root.astype("<u2").tobytes(),
+        f.feature.astype("u1").tobytes(),
+        f.threshold.astype("<f4").tobytes(),
+        f.left.astype("<u2").tobytes(),
+        f.right.astype("<u2").tobytes(),
+        f.leaf.astype("<f4").tobytes(),
+        f.weight.astype("<f4").tobytes(),
+    ]
+    return b"".join(parts)
+
+
+def to_bytes(forests: list[Flat]) -> bytes:
+    """The table file (format v1) for 3 per-axis forests or 1 multi-output forest."""
+    kind = KIND_PER_AXIS if len(forests) == 3 else KIND_MULTI
+    if kind == KIND_MULTI and (len(forests) != 1 or forests[0].n_outputs != 3):
+        raise ValueError("need 3 single-output forests or 1 three-output forest")
+    body = b"".join(_body(f) for f in forests)
+    return b"TDFR" + struct.pack("<HBBII", VERSION, kind, 0, len(body), zlib.crc32(body)) + body
+
+
+def _arr(name, ty, values, fmt):
+    items = ",".join(fmt(v) for v in values)
+    return f"pub static {name}: [{ty}; {len(values)}] = [{items}];\n"
+
+
+def _f32(v):
+    r = repr(float(v))
+    return r if ("." in r or "e" in r or "inf" in r or "nan" in r) else r + ".0"
+
+
+def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header="") -> str:
+    """Rust source: one module per forest (x, y, z or multi) with `pub static`
+    arrays, and (unless data_only) `parts()` / `model()` constructors."""
+    names = ["x", "y", "z"] if len(forests) == 3 else ["multi"]
+    out = [f"// @generated by tools/forest — do not edit.\n{header}"]
+    out.append("#![allow(missing_docs, clippy::all)]\n" if data_only else "")
+    for name, f in zip(names, forests):
+        out.append(f"/// Forest `{name}`: {f.n_trees} trees, {len(f.feature)} nodes, {len(f.leaf)} leaves.\npub mod {name} {{\n")
+        out.append(f"pub const N_OUTPUTS: usize = {f.n_outputs};\n")
+        out.append(_arr("NODE_OFFSET", "u32", f.node_offset, str))
+        out.append(_arr("LEAF_OFFSET", "u32", f.leaf_offset, str))
+        out.append(_arr("ROOT", "u16", f.root, str))
+        out.append(_arr("FEATURE", "u8", f.feature, str))
+        out.append(_arr("THRESHOLD", "f32", f.threshold, _f32))
+        out.append(_arr("LEFT", "u16", f.left, str))
+        out.append(_arr("RIGHT", "u16", f.right, str))
+        out.append(_arr("LEAF", "f32", f.leaf.reshape(-1), _f32))
+        out.append(_arr("WEIGHT", "f32", f.weight.reshape(-1), _f32))
+        out.append(_arr("C0", "f32", f.c0, _f32))
+        if not data_only:
+            out.append(
+                f"/// The columns of this forest.\npub fn parts() -> {kernel}::forest::Parts<'static, {kernel}::forest::Native> {{\n"
+                f"    {kernel}::forest::Parts {{ n_outputs: N_OUTPUTS, node_offset: &NODE_OFFSET, leaf_offset: &LEAF_OFFSET, "
+                "root: &ROOT, feature: &FEATURE, threshold: &THRESHOLD, left: &LEFT, right: &RIGHT, leaf: &LEAF, "
+                "weight: &WEIGHT, c0: &C0 }\n}\n"
+            )
+        out.append("}\n")
+    if not data_only:
+        k = kernel
+        sig = f"pub fn model(combine: {k}::forest::Combine) -> Result<{k}::forest::Model<'static, {k}::forest::Native>, {k}::forest::TableError>"
+        if len(forests) == 3:
+            body = (
+                f"    {k}::forest::Model::per_axis([{k}::forest::Forest::new(x::parts())?, "
+                f"{k}::forest::Forest::new(y::parts())?, {k}::forest::Forest::new(z::parts())?], combine)\n"
+            )
+        else:
+            body = f"    {k}::forest::Model::multi({k}::forest::Forest::new(multi::parts())?, combine)\n"
+        out.append(f"/// The checked model.\n{sig} {{\n{body}}}\n")
+    return "".join(out)
+
+
+# ---- WRF ------------------------------------------------------------------
+
+
+def tree_predictions(rf, X):
+    """h_j(X) for every tree: (N, T, O), computed as scikit-learn does (float32 input)."""
+    X32 = np.asarray(X, dtype=np.float32)
+    return np.stack([e.predict(X32).reshape(len(X32), -1) for e in rf.estimators_], axis=1)
+
+
+def wrf_cost(H, y, w, c0):
+    """Eq. 8: J(W) = 1/2 (Y - W H)^T (Y - W H)."""
+    r = y - (H @ w + c0)
+    return 0.5 * float(r @ r)
+
+
+def fit_wrf(H, y, alpha=None, k_max=8, c_th=0.0, seed=0, history=None):
+    """Algorithm 4.1 (stochastic LMS) for one output.
+
+    H: (N, T) tree predictions on a dataset the trees did not see, y: (N,).
+    Start from the plain RF (w_j = 1/T, C_0 = 0); C_0 is w_0 with h_0 = 1.
+    Loop while k < K_max and J(W) > C_th (the seed's "k <= K_max OR J <= C_th"
+    is a typo, SPEC section 8). Inner loop as written: for each sample i,
+    for each tree j, w_j <- w_j + alpha (Y_i - W.H_i) h_j with the residual
+    re-evaluated after every single-weight update (Gauss-Seidel order); the
+    sequence of residuals has the closed form r_{j+1} = r_j (1 - alpha h_j^2),
+    used here to vectorise over j. The samples of a demonstration are a
+    time series; each pass visits them in a fresh random order (seeded), the
+    usual stochastic choice, so that the weights do not drift to the last
+    motion. alpha defaults to 0.0005 / mean ||[1, h]||^2. Returns
+    (w, c0, costs): costs[k] is J after k passes. If `history` is a list,
+    (w, c0) after every pass is appended to it. Raises WrfDiverged on a
+    non-finite cost.
+    """
+    H = np.asarray(H, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    N, T = H.shape
+    Hb = np.hstack([np.ones((N, 1)), H])  # h_0 = 1 for C_0
+    if alpha is None:
+        alpha = 0.0005 / float(np.mean(np.sum(Hb * Hb, axis=1)))
+    rng = np.random.default_rng(seed)
+    w = np.concatenate([[0.0], np.full(T, 1.0 / T)])
+    J = wrf_cost(H, y, w[1:], w[0])
+    costs = [J]
+    k = 0
+    if history is not None:
+        history.append((w[1:].copy(), w[0]))
+    while k < k_max and J > c_th:
+        k += 1
+        with np.errstate(over="ignore", invalid="ignore"):
+            _pass(Hb, y, w, alpha, rng.permutation(N))
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            J = wrf_cost(H, y, w[1:], w[0])
+        if not np.isfinite(J):
+            raise WrfDiverged(f"Algorithm 4.1 diverged at iteration {k} (alpha={alpha})")
+        costs.append(J)
+        if history is not None:
+            history.append((w[1:].copy(), w[0]))
+    return w[1:], w[0], costs
+
+
+def _pass(Hb, y, w, alpha, order):
+    for i in order:
+        h = Hb[i]
+        r0 = y[i] - h @ w
+        decay = np.cumprod(np.concatenate([[1.0], 1.0 - alpha * h[:-1] * h[:-1]]))
+        w += alpha * r0 * decay * h
+
+
+def wrf_predict(H, w, c0):
+    return H @ w + c0
+
+
+def nrmse(y, yhat):
+    """Eq. 9-10 per column: sqrt(MSE) / (Y_max - Y_min)."""
+    y = np.asarray(y, dtype=np.float64).reshape(len(y), -1)
+    yhat = np.asarray(yhat, dtype=np.float64).reshape(len(y), -1)
+    mse = np.mean((y - yhat) ** 2, axis=0)
+    return np.sqrt(mse) / (y.max(axis=0) - y.min(axis=0))
