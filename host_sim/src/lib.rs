@@ -11,9 +11,19 @@
 //!   for the forest follower;
 //! - [`forest_model`]: the default trained forest follower shipped in `data/`;
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
+//! - [`run`]: `tandem run`;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
+<<<<<<< HEAD
 pub mod demos;
 pub mod forest_model;
+=======
+pub mod benchhal;
+pub mod inproc;
+>>>>>>> main
 pub mod replay;
+pub mod report;
+pub mod run;
+pub mod scenario;
+pub mod sim;

@@ -3,7 +3,11 @@
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
-#[command(name = "tandem", version, about = "tandem: physical human-robot collaboration kernel, host side")]
+#[command(
+    name = "tandem",
+    version,
+    about = "tandem: physical human-robot collaboration kernel, host side"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -11,6 +15,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run a co-carry session with the simulated plant and print a summary.
+    Run(tandem_host_sim::run::RunArgs),
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
@@ -32,6 +38,7 @@ fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => tandem_host_sim::run::run(&args),
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
         Command::Demos { out, seed, count } => tandem_host_sim::demos::write_all(&out, seed, count).map(|paths| {
             for p in paths {

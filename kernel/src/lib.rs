@@ -24,6 +24,7 @@
 //! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | SPEC §5–6 |
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | SPEC §2 |
 //! | [`kinematics`] | joint ↔ task space | — |
+//! | [`trust`] | trust model, gate, assist, hand-over trust | seed 000 eq. 8–17, seed 001, SPEC §7 |
 //! | [`executive`] | the tick, the state machine, timing | SPEC §2 |
 //! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, SPEC §8 |
 //! | [`regulator`] | PI on the predicted velocity, gross/fine gains | seed 004 Table 1, SPEC §8 |
@@ -34,16 +35,31 @@
 #![warn(missing_docs)]
 #![cfg_attr(
     not(test),
-    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
 )]
 
+pub mod admittance;
+pub mod blend;
 pub mod config;
+pub mod executive;
+pub mod force;
 pub mod forest;
+pub mod kinematics;
 pub mod ramp;
 pub mod reason;
 pub mod regulator;
+pub mod safety;
+pub mod setpoint;
+pub mod trust;
 
 pub use config::ConfigError;
+pub use executive::{Counters, Kernel, KernelConfig, TickReport};
+pub use kinematics::{Gantry, GantryConfig, Kinematics};
 pub use reason::Reason;
 pub use tandem_hal as hal;
 pub use tandem_hal::{TaskVector, AXES};

@@ -2,35 +2,53 @@
 //!
 //! - `cargo xtask test`: every test, with its own set-up. Steps run in order
 //!   and stop at the first failure; each prints what it does.
+//! - `cargo xtask vm-setup` / `vm-run [opts] -- CMD…` / `vcan-tests`: the QEMU
+//!   VM with a real vcan0 (see `vm` and `vcan`).
+
+mod bench_kernel;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+mod vcan;
+mod vm;
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
 }
 
 /// Run a command in the workspace root, echoing it; fail on non-zero exit.
 pub fn run(cmd: &mut Command) -> Result<()> {
     cmd.current_dir(root());
     eprintln!("xtask: $ {:?}", cmd);
-    let status = cmd.status().with_context(|| format!("spawning {:?}", cmd))?;
+    let status = cmd
+        .status()
+        .with_context(|| format!("spawning {:?}", cmd))?;
     if !status.success() {
         bail!("{:?} failed with {}", cmd, status);
     }
     Ok(())
 }
 
-fn cargo() -> Command {
+/// A `cargo` command (the one running xtask).
+pub fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
 const EMBEDDED_TARGET: &str = "thumbv7em-none-eabihf";
 
 fn setup_targets() -> Result<()> {
-    let out = Command::new("rustup").args(["target", "list", "--installed"]).output();
-    let installed = out.map(|o| String::from_utf8_lossy(&o.stdout).contains(EMBEDDED_TARGET)).unwrap_or(false);
+    let out = Command::new("rustup")
+        .args(["target", "list", "--installed"])
+        .output();
+    let installed = out
+        .map(|o| String::from_utf8_lossy(&o.stdout).contains(EMBEDDED_TARGET))
+        .unwrap_or(false);
     if !installed {
         run(Command::new("rustup").args(["target", "add", EMBEDDED_TARGET]))?;
     }
@@ -38,15 +56,44 @@ fn setup_targets() -> Result<()> {
 }
 
 fn build_embedded() -> Result<()> {
-    run(cargo().args(["build", "--release", "-p", "tandem-kernel", "-p", "tandem-hal", "--target", EMBEDDED_TARGET]))
+    run(cargo().args([
+        "build",
+        "--release",
+        "-p",
+        "tandem-kernel",
+        "-p",
+        "tandem-hal",
+        "--target",
+        EMBEDDED_TARGET,
+    ]))
 }
 
 fn clippy() -> Result<()> {
     // The kernel's lint wall (no unwrap/expect/panic/unchecked indexing) is
     // enforced here, for the host and the embedded target.
-    run(cargo().args(["clippy", "-p", "tandem-kernel", "-p", "tandem-hal", "--lib", "--", "-D", "warnings"]))?;
     run(cargo().args([
-        "clippy", "-p", "tandem-kernel", "-p", "tandem-hal", "--lib", "--target", EMBEDDED_TARGET, "--", "-D", "warnings",
+        "clippy",
+        "-p",
+        "tandem-kernel",
+        "-p",
+        "tandem-hal",
+        "--lib",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
+    run(cargo().args([
+        "clippy",
+        "-p",
+        "tandem-kernel",
+        "-p",
+        "tandem-hal",
+        "--lib",
+        "--target",
+        EMBEDDED_TARGET,
+        "--",
+        "-D",
+        "warnings",
     ]))
 }
 
@@ -114,6 +161,7 @@ fn test() -> Result<()> {
     build_embedded()?;
     clippy()?;
     workspace_tests()?;
+    vcan::vcan_tests()?;
     forest_python_tests()?;
     eprintln!("xtask: all test steps passed");
     Ok(())
@@ -127,12 +175,19 @@ fn main() -> Result<()> {
         Some("test-forest") => forest_python_tests(),
         Some("forest-default") => forest_default(),
         Some("bench-forest") => bench_forest(),
+        Some("bench-kernel") => bench_kernel::bench_kernel(),
         Some("build-embedded") => {
             setup_targets()?;
             build_embedded()
         }
+        Some("vm-setup") => vm::cli_setup(),
+        Some("vm-run") => {
+            let code = vm::cli_run(args.get(1..).unwrap_or_default())?;
+            std::process::exit(code)
+        }
+        Some("vcan-tests") => vcan::vcan_tests(),
         _ => {
-            eprintln!("usage: cargo xtask <test|build-embedded|setup-python|test-forest|forest-default|bench-forest>");
+            eprintln!("usage: cargo xtask <test|build-embedded|bench-kernel|vm-setup|vm-run|vcan-tests|setup-python|test-forest|forest-default|bench-forest>");
             bail!("unknown or missing xtask command")
         }
     }
