@@ -15,13 +15,10 @@
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
-<<<<<<< HEAD
-pub mod demos;
-pub mod forest_model;
-=======
 pub mod benchhal;
 pub mod inproc;
->>>>>>> main
+pub mod demos;
+pub mod forest_model;
 pub mod replay;
 pub mod report;
 pub mod run;

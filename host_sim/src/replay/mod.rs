@@ -5,35 +5,26 @@
 
 use clap::Subcommand;
 
-<<<<<<< HEAD
-pub mod forest;
-=======
 pub mod handover;
 pub mod trust;
->>>>>>> main
+pub mod forest;
 
 /// The replay commands.
 #[derive(Debug, Subcommand)]
 pub enum ReplayCommand {
-<<<<<<< HEAD
-    /// Run a forest table file (RF/WRF) over a wrench CSV, write velocities.
-    Forest(forest::ForestArgs),
-=======
     /// Co-carry trust (seed 000): vision summaries in, T / w_d / gate out.
     Trust(trust::TrustArgs),
     /// Hand-over trust (seed 001): cues in, tau / level / grab-recede out.
     Handover(handover::HandoverArgs),
->>>>>>> main
+    /// Run a forest table file (RF/WRF) over a wrench CSV, write velocities.
+    Forest(forest::ForestArgs),
 }
 
 /// Run a replay command.
 pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
     match cmd {
-<<<<<<< HEAD
-        ReplayCommand::Forest(a) => forest::run(a),
-=======
         ReplayCommand::Trust(a) => trust::run(&a),
         ReplayCommand::Handover(a) => handover::run(&a),
->>>>>>> main
+        ReplayCommand::Forest(a) => forest::run(a),
     }
 }
