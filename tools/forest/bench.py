@@ -171,6 +171,7 @@ def main():
             for r in rfs:
                 r.predict(rows[k : k + 1])
         res[name] = {"ns": (time.perf_counter() - t) / n * 1e9}
+    (OUT / "results.json").write_text(json.dumps({"results": res, "nodes": nodes}, indent=1))
     # ---- flash size of the static form (thumbv7em-none-eabihf)
     sizes = {}
     for form in ["axis", "multi"]:
