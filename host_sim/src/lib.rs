@@ -9,6 +9,10 @@
 //!   default run;
 //! - [`link`]: the host link over iceoryx2 (vision, planner, operator in;
 //!   telemetry out) and the nodes that use it (`tandem vision`, `planner`);
+
+//! - [`demos`]: synthetic co-manipulation demonstrations (seed 004 protocol)
+//!   for the forest follower;
+//! - [`forest_model`]: the default trained forest follower shipped in `data/`;
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
 //! - [`run`]: `tandem run`;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
@@ -19,6 +23,9 @@ pub mod bus;
 pub mod inproc;
 pub mod link;
 pub mod nodes;
+
+pub mod demos;
+pub mod forest_model;
 pub mod replay;
 pub mod report;
 pub mod run;

@@ -27,6 +27,19 @@ enum Command {
     Plant(tandem_host_sim::bus::PlantArgs),
     /// Worst-case bus load per control cycle of a bus configuration.
     BusLoad(tandem_host_sim::bus::BusLoadArgs),
+
+    /// Write synthetic co-manipulation demonstrations (seed 004 protocol) as CSV.
+    Demos {
+        /// Output directory (human_1.csv … robot_5.csv).
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Random seed.
+        #[arg(long, default_value_t = 4)]
+        seed: u64,
+        /// Demonstrations per follower.
+        #[arg(long, default_value_t = 5)]
+        count: u32,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -38,6 +51,12 @@ fn main() -> std::process::ExitCode {
         Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
         Command::Plant(args) => tandem_host_sim::bus::run_plant(args),
         Command::BusLoad(args) => tandem_host_sim::bus::run_bus_load(args),
+
+        Command::Demos { out, seed, count } => tandem_host_sim::demos::write_all(&out, seed, count).map(|paths| {
+            for p in paths {
+                println!("{}", p.display());
+            }
+        }),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

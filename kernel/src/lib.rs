@@ -27,6 +27,8 @@
 //! | [`kinematics`] | joint ↔ task space | — |
 //! | [`trust`] | trust model, gate, assist, hand-over trust | seed 000 eq. 8–17, seed 001, SPEC §7 |
 //! | [`executive`] | the tick, the state machine, timing | SPEC §2 |
+//! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, SPEC §8 |
+//! | [`regulator`] | PI on the predicted velocity, gross/fine gains | seed 004 Table 1, SPEC §8 |
 //!
 //! All arithmetic of the control chain is `f64`.
 #![no_std]
@@ -47,10 +49,12 @@ pub mod blend;
 pub mod config;
 pub mod executive;
 pub mod force;
+pub mod forest;
 pub mod kinematics;
 pub mod ramp;
 pub mod trajectory;
 pub mod reason;
+pub mod regulator;
 pub mod safety;
 pub mod setpoint;
 pub mod trust;

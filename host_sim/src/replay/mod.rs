@@ -7,6 +7,7 @@ use clap::Subcommand;
 
 pub mod handover;
 pub mod trust;
+pub mod forest;
 
 pub mod trajectory;
 
@@ -21,6 +22,9 @@ pub enum ReplayCommand {
     /// Sample the minimum-jerk trajectory of a constraint file at 1 kHz.
     #[command(long_about = trajectory::LONG_ABOUT)]
     Trajectory(trajectory::TrajectoryArgs),
+
+    /// Run a forest table file (RF/WRF) over a wrench CSV, write velocities.
+    Forest(forest::ForestArgs),
 }
 
 /// Run a replay command.
@@ -30,5 +34,7 @@ pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
         ReplayCommand::Handover(a) => handover::run(&a),
 
         ReplayCommand::Trajectory(args) => trajectory::run(&args),
+
+        ReplayCommand::Forest(a) => forest::run(a),
     }
 }
