@@ -7,6 +7,8 @@
 //! - [`inproc`]: an in-process HAL that joins the kernel to the plant
 //!   directly (no bus, no shared memory), for closed-loop tests and the
 //!   default run;
+//! - [`link`]: the host link over iceoryx2 (vision, planner, operator in;
+//!   telemetry out) and the nodes that use it (`tandem vision`, `planner`);
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
 //! - [`run`]: `tandem run`;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
@@ -14,6 +16,8 @@
 
 pub mod benchhal;
 pub mod inproc;
+pub mod link;
+pub mod nodes;
 pub mod replay;
 pub mod bus;
 pub mod report;

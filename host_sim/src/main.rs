@@ -24,6 +24,9 @@ enum Command {
     Plant(tandem_host_sim::bus::PlantArgs),
     /// Worst-case bus load per control cycle of a bus configuration.
     BusLoad(tandem_host_sim::bus::BusLoadArgs),
+    /// Host processes over iceoryx2 (vision, planner, truth-sim, host-link, telemetry, ipc-bench).
+    #[command(flatten)]
+    Ipc(tandem_host_sim::nodes::IpcCommand),
 }
 
 fn main() -> std::process::ExitCode {
@@ -34,6 +37,7 @@ fn main() -> std::process::ExitCode {
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
         Command::Plant(args) => tandem_host_sim::bus::run_plant(args),
         Command::BusLoad(args) => tandem_host_sim::bus::run_bus_load(args),
+        Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -217,3 +217,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// The partner of the default scenario.
+pub fn default_human() -> crate::sim::human::HumanParams {
+    Scenario::from_toml(DEFAULT_SCENARIO, "default scenario").map(|s| s.human).unwrap_or_default()
+}
