@@ -1,10 +1,9 @@
 //! The joint bus between two real processes over the shared-memory bus (no
 //! CAN needed): `tandem plant` as a child process, the kernel-side HAL here.
 
-#[path = "buscommon/mod.rs"]
-mod common;
+mod bus_common;
 
-use common::*;
+use bus_common::*;
 use std::time::Duration;
 use tandem_hal::canopen::emcy_code;
 use tandem_hal::ErrorKind;

@@ -2,10 +2,9 @@
 //! repository's `.venv` (feature `python-tests`; `cargo xtask test` creates
 //! the venv and runs this target).
 
-#[path = "buscommon/mod.rs"]
-mod common;
+mod bus_common;
 
-use common::*;
+use bus_common::*;
 use rand::{Rng, SeedableRng};
 use tandem_hal::canopen::cia402::statusword_for_state;
 use tandem_hal::canopen::*;

@@ -11,10 +11,9 @@
 //! that cannot hold 1 kHz (the emulated TCG VM); `TANDEM_VCAN_DEADLINE_MISSES`
 //! (default 3) K.
 
-#[path = "buscommon/mod.rs"]
-mod common;
+mod bus_common;
 
-use common::*;
+use bus_common::*;
 use std::collections::HashMap;
 use std::process::{Command, Stdio};
 use std::time::Duration;
