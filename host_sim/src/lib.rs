@@ -9,11 +9,13 @@
 //!   default run;
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
 //! - [`run`]: `tandem run`;
+//! - [`jitter`]: `tandem jitter`, the kernel loop's timing jitter against cyclictest;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
 pub mod benchhal;
 pub mod inproc;
+pub mod jitter;
 pub mod replay;
 pub mod run;
 pub mod sim;

@@ -20,6 +20,8 @@ enum Command {
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
+    /// Measure the kernel loop's timing jitter (SCHED_FIFO, clock_nanosleep) against cyclictest.
+    Jitter(tandem_host_sim::jitter::JitterArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -28,6 +30,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Run(args) => tandem_host_sim::run::run(&args),
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
+        Command::Jitter(args) => tandem_host_sim::jitter::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

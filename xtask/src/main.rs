@@ -92,12 +92,48 @@ fn clippy() -> Result<()> {
     ]))
 }
 
+/// `cyclictest` (Debian package `rt-tests`) for the `tandem jitter` tests:
+/// installed with apt when missing (as root, or through `sudo -n`), and
+/// required from then on (`TANDEM_REQUIRE_CYCLICTEST`), so that its test
+/// cannot skip silently.
+fn setup_rt_tests() -> Result<()> {
+    let have = || Command::new("cyclictest").arg("--help").output().is_ok();
+    if !have() {
+        let root = Command::new("id")
+            .arg("-u")
+            .output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+            .unwrap_or(false);
+        let apt = |args: &[&str]| -> Result<()> {
+            let mut c = if root {
+                Command::new("apt-get")
+            } else {
+                let mut c = Command::new("sudo");
+                c.args(["-n", "apt-get"]);
+                c
+            };
+            c.args(args).env("DEBIAN_FRONTEND", "noninteractive");
+            run(&mut c)
+        };
+        if apt(&["install", "-y", "-q", "rt-tests"]).is_err() {
+            apt(&["update", "-q"])?;
+            apt(&["install", "-y", "-q", "rt-tests"])?;
+        }
+        if !have() {
+            bail!("rt-tests installed but cyclictest is not on PATH");
+        }
+    }
+    std::env::set_var("TANDEM_REQUIRE_CYCLICTEST", "1");
+    Ok(())
+}
+
 fn workspace_tests() -> Result<()> {
     run(cargo().args(["test", "--workspace", "--exclude", "xtask"]))
 }
 
 fn test() -> Result<()> {
     setup_targets()?;
+    setup_rt_tests()?;
     build_embedded()?;
     clippy()?;
     workspace_tests()?;
