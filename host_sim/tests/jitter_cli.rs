@@ -74,6 +74,15 @@ fn check_tandem(v: &Value, stdout: &str, periods: u64) {
     }
     assert_eq!(stdout.contains("NOT real-time figures"), !essential_ok, "{stdout}");
 
+    // Machine share during the loop (when /proc/stat is readable): fractions.
+    if let Some(c) = v["cpu_during_tandem"].as_object() {
+        for k in ["busy", "steal"] {
+            let x = c[k].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&x), "{k} = {x}");
+        }
+        assert!(stdout.contains("all CPUs during the tandem loop: "), "{stdout}");
+    }
+
     // The printed table.
     for heading in ["wake-up latency, µs", "tick execution time, µs", "p50", "p99", "p99.9", "max"] {
         assert!(stdout.contains(heading), "missing {heading:?} in\n{stdout}");

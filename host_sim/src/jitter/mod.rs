@@ -182,6 +182,10 @@ pub struct JitterReport {
     pub load_before: Option<[f64; 3]>,
     /// Load averages after the run.
     pub load_after: Option<[f64; 3]>,
+    /// Machine busy/steal share during the tandem loop.
+    pub cpu_during_tandem: Option<CpuShare>,
+    /// Machine busy/steal share during cyclictest.
+    pub cpu_during_cyclictest: Option<CpuShare>,
     /// The tandem loop.
     pub tandem: TandemFigures,
     /// cyclictest, when it ran.
@@ -190,6 +194,36 @@ pub struct JitterReport {
     pub cyclictest_error: Option<String>,
     /// Wake-up latency ratio tandem / cyclictest.
     pub ratio: Option<Ratio>,
+}
+
+/// How busy the machine was during one measurement, from the aggregate
+/// `cpu` line of `/proc/stat` (all CPUs, all processes).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CpuShare {
+    /// Fraction of CPU time not idle (user, system, irq, steal, …), 0..=1.
+    pub busy: f64,
+    /// Fraction of CPU time stolen by the hypervisor, 0..=1.
+    pub steal: f64,
+}
+
+/// `/proc/stat` jiffies: (total, idle + iowait, steal).
+fn cpu_times() -> Option<(u64, u64, u64)> {
+    let s = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = s.lines().next()?.strip_prefix("cpu ")?;
+    let v: Vec<u64> = line.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    // user nice system idle iowait irq softirq steal (guest is inside user)
+    let total: u64 = v.iter().take(8).sum();
+    Some((total, v.get(3)? + v.get(4)?, *v.get(7)?))
+}
+
+fn cpu_share(before: Option<(u64, u64, u64)>) -> Option<CpuShare> {
+    let (t0, i0, s0) = before?;
+    let (t1, i1, s1) = cpu_times()?;
+    let dt = t1.checked_sub(t0).filter(|d| *d > 0)? as f64;
+    Some(CpuShare {
+        busy: 1.0 - i1.saturating_sub(i0) as f64 / dt,
+        steal: s1.saturating_sub(s0) as f64 / dt,
+    })
 }
 
 fn load_average() -> Option<[f64; 3]> {
@@ -221,7 +255,10 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
     };
     let load_before = load_average();
     eprintln!("tandem jitter: kernel loop, {} periods of {} µs …", cfg.periods, args.period_us);
+    let t = cpu_times();
     let lr = cycle::run(cfg)?;
+    let cpu_during_tandem = cpu_share(t);
+    let mut cpu_during_cyclictest = None;
     let realtime = lr.settings.iter().filter(|s| s.essential).all(|s| s.applied);
     let tandem = TandemFigures {
         policy: lr.policy.to_string(),
@@ -238,7 +275,10 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
         (None, Some("not run (--no-cyclictest)".to_string()))
     } else {
         eprintln!("tandem jitter: cyclictest, {} periods of {} µs …", cfg.periods, args.period_us);
-        match cyclictest::run(&cfg) {
+        let t = cpu_times();
+        let result = cyclictest::run(&cfg);
+        cpu_during_cyclictest = cpu_share(t);
+        match result {
             Ok(c) => (
                 Some(CyclictestFigures {
                     wakeup_latency: Percentiles::of(&c.wakeup, c.max_reported_ns),
@@ -262,6 +302,8 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
         settings: lr.settings,
         load_before,
         load_after: load_average(),
+        cpu_during_tandem,
+        cpu_during_cyclictest,
         tandem,
         cyclictest,
         cyclictest_error,
@@ -288,6 +330,16 @@ pub fn render(r: &JitterReport) -> String {
     );
     let _ = writeln!(s, "machine: {} CPUs, Linux {}", r.cpus, r.linux);
     let _ = writeln!(s, "load average (1, 5, 15 min): before {}, after {}", load(r.load_before), load(r.load_after));
+    let share = |c: Option<CpuShare>| {
+        c.map(|c| format!("{:.0} % busy, {:.1} % steal", 100.0 * c.busy, 100.0 * c.steal))
+            .unwrap_or_else(|| "not measured".into())
+    };
+    let _ = writeln!(
+        s,
+        "all CPUs during the tandem loop: {}; during cyclictest: {}",
+        share(r.cpu_during_tandem),
+        share(r.cpu_during_cyclictest)
+    );
     let _ = writeln!(s);
     let _ = writeln!(s, "real-time settings of the measuring thread:");
     for st in &r.settings {
