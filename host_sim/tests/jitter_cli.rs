@@ -46,7 +46,7 @@ fn check_percentiles(v: &Value, at: &str) -> u64 {
 fn check_tandem(v: &Value, stdout: &str, periods: u64) {
     assert_eq!(u(v, "/tandem/periods"), periods);
     let cycles = u(v, "/tandem/cycles");
-    assert!(cycles >= 1 && cycles <= periods, "{v}");
+    assert!((1..=periods).contains(&cycles), "{v}");
     assert_eq!(cycles + u(v, "/tandem/skipped_periods"), periods, "every period is either run or skipped");
     assert!(u(v, "/tandem/late_cycles") <= u(v, "/tandem/skipped_periods"), "a late cycle skips ≥ 1 period");
     assert_eq!(check_percentiles(v, "/tandem/wakeup_latency"), cycles);
@@ -135,7 +135,7 @@ fn jitter_with_cyclictest() {
         assert_eq!(u(&v, "/cyclictest/cycles_reported"), 1000);
         let n = check_percentiles(&v, "/cyclictest/wakeup_latency");
         // -v can drop the last few samples at exit, never add any.
-        assert!(n >= 1 && n <= 1000, "{n}");
+        assert!((1..=1000).contains(&n), "{n}");
         for (r, p) in [("p50", "p50_ns"), ("p99", "p99_ns"), ("p99_9", "p99_9_ns"), ("max", "max_ns")] {
             let t = u(&v, &format!("/tandem/wakeup_latency/{p}")) as f64;
             let cy = u(&v, &format!("/cyclictest/wakeup_latency/{p}")) as f64;
