@@ -17,5 +17,7 @@ pub mod benchhal;
 pub mod inproc;
 pub mod jitter;
 pub mod replay;
+pub mod report;
 pub mod run;
+pub mod scenario;
 pub mod sim;
