@@ -22,6 +22,9 @@ enum Command {
     Replay(tandem_host_sim::replay::ReplayCommand),
     /// Measure the kernel loop's timing jitter (SCHED_FIFO, clock_nanosleep) against cyclictest.
     Jitter(tandem_host_sim::jitter::JitterArgs),
+    /// Host processes over iceoryx2 (vision, planner, truth-sim, host-link, telemetry, ipc-bench).
+    #[command(flatten)]
+    Ipc(tandem_host_sim::nodes::IpcCommand),
 }
 
 fn main() -> std::process::ExitCode {
@@ -31,6 +34,7 @@ fn main() -> std::process::ExitCode {
         Command::Run(args) => tandem_host_sim::run::run(&args),
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
         Command::Jitter(args) => tandem_host_sim::jitter::run(&args),
+        Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
