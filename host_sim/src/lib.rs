@@ -15,12 +15,14 @@
 //! - [`forest_model`]: the default trained forest follower shipped in `data/`;
 //! - [`replay`]: offline tools that run one kernel module over a CSV file;
 //! - [`run`]: `tandem run`;
+//! - [`jitter`]: `tandem jitter`, the kernel loop's timing jitter against cyclictest;
 //! - the `tandem` binary (`src/main.rs`) exposing all of it.
 #![warn(missing_docs)]
 
 pub mod benchhal;
 pub mod bus;
 pub mod inproc;
+pub mod jitter;
 pub mod link;
 pub mod nodes;
 

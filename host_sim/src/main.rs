@@ -20,6 +20,8 @@ enum Command {
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(tandem_host_sim::replay::ReplayCommand),
+    /// Measure the kernel loop's timing jitter (SCHED_FIFO, clock_nanosleep) against cyclictest.
+    Jitter(tandem_host_sim::jitter::JitterArgs),
     /// Host processes over iceoryx2 (vision, planner, truth-sim, host-link, telemetry, ipc-bench).
     #[command(flatten)]
     Ipc(tandem_host_sim::nodes::IpcCommand),
@@ -48,6 +50,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Run(args) => tandem_host_sim::run::run(&args),
         Command::Replay(cmd) => tandem_host_sim::replay::run(cmd),
+        Command::Jitter(args) => tandem_host_sim::jitter::run(&args),
         Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
         Command::Plant(args) => tandem_host_sim::bus::run_plant(args),
         Command::BusLoad(args) => tandem_host_sim::bus::run_bus_load(args),
