@@ -25,6 +25,7 @@ pub fn kernel_config(s: &Scenario) -> anyhow::Result<KernelConfig> {
     let mut c = KernelConfig {
         auto_enable: s.kernel.auto_enable,
         mode: parse_mode(&s.kernel.mode)?,
+        trust_gating: s.kernel.trust_gating,
         ..KernelConfig::default()
     };
     for axis in c.admittance.axes.iter_mut().take(3) {
