@@ -93,8 +93,24 @@ struct Law {
 
 fn law(f: Follower) -> Law {
     match f {
-        Follower::Human => Law { damping: 320.0, exponent: 0.9, deadband: 0.0, vmax: 0.2, delay_s: 0.12, tau: 0.12, tremor: 0.004 },
-        Follower::Robot => Law { damping: 900.0, exponent: 1.0, deadband: 12.0, vmax: 0.06, delay_s: 0.25, tau: 0.3, tremor: 0.0 },
+        Follower::Human => Law {
+            damping: 320.0,
+            exponent: 0.9,
+            deadband: 0.0,
+            vmax: 0.2,
+            delay_s: 0.12,
+            tau: 0.12,
+            tremor: 0.004,
+        },
+        Follower::Robot => Law {
+            damping: 900.0,
+            exponent: 1.0,
+            deadband: 12.0,
+            vmax: 0.06,
+            delay_s: 0.25,
+            tau: 0.3,
+            tremor: 0.0,
+        },
     }
 }
 
@@ -117,17 +133,41 @@ struct Leg {
 /// Generate demonstration `index` (1-based) for `follower`.
 pub fn generate(follower: Follower, seed: u64, index: u32) -> Vec<Sample> {
     let mut rng = StdRng::seed_from_u64(seed ^ (u64::from(index) << 32) ^ (follower as u64) << 48);
-    let mut order: Vec<(usize, f64)> = vec![(0, -1.0), (0, 1.0), (1, -1.0), (1, 1.0), (2, -1.0), (2, 1.0)];
+    let mut order: Vec<(usize, f64)> = vec![
+        (0, -1.0),
+        (0, 1.0),
+        (1, -1.0),
+        (1, 1.0),
+        (2, -1.0),
+        (2, 1.0),
+    ];
     order.shuffle(&mut rng);
     let law = law(follower);
     let mut legs = vec![];
     let mut t = rng.random_range(0.5..1.0);
     for &(axis, sign) in &order {
         let dist = sign * rng.random_range(0.20..0.40);
-        let dur = rng.random_range(2.5..4.5) * if follower == Follower::Robot { 1.5 } else { 1.0 };
-        legs.push(Leg { start: t, duration: dur, axis, from: 0.0, to: dist });
+        let dur = rng.random_range(2.5..4.5)
+            * if follower == Follower::Robot {
+                1.5
+            } else {
+                1.0
+            };
+        legs.push(Leg {
+            start: t,
+            duration: dur,
+            axis,
+            from: 0.0,
+            to: dist,
+        });
         t += dur + rng.random_range(0.4..1.0);
-        legs.push(Leg { start: t, duration: dur, axis, from: dist, to: 0.0 });
+        legs.push(Leg {
+            start: t,
+            duration: dur,
+            axis,
+            from: dist,
+            to: 0.0,
+        });
         t += dur + rng.random_range(0.6..1.5);
     }
     let total = t;
@@ -169,8 +209,10 @@ pub fn generate(follower: Follower, seed: u64, index: u32) -> Vec<Sample> {
         let felt = history[delay];
         for i in 0..3 {
             let mag = (felt[i].abs() - law.deadband).max(0.0);
-            let g = (felt[i].signum() * mag.powf(law.exponent) / law.damping).clamp(-law.vmax, law.vmax);
-            tremor[i] += -tremor[i] * DT / 0.05 + law.tremor * unit.sample(&mut rng) * (2.0 * DT / 0.05).sqrt();
+            let g = (felt[i].signum() * mag.powf(law.exponent) / law.damping)
+                .clamp(-law.vmax, law.vmax);
+            tremor[i] += -tremor[i] * DT / 0.05
+                + law.tremor * unit.sample(&mut rng) * (2.0 * DT / 0.05).sqrt();
             v[i] += (g - v[i]) * DT / law.tau;
             x[i] += (v[i] + tremor[i]) * DT;
         }
@@ -182,7 +224,13 @@ pub fn generate(follower: Follower, seed: u64, index: u32) -> Vec<Sample> {
                 w[3 + i] = tau[i] + noise_t.sample(&mut rng);
             }
             let vel = [v[0] + tremor[0], v[1] + tremor[1], v[2] + tremor[2]];
-            out.push(Sample { t, wrench: w, position: x, velocity: vel, motion });
+            out.push(Sample {
+                t,
+                wrench: w,
+                position: x,
+                velocity: vel,
+                motion,
+            });
         }
     }
     out
@@ -195,14 +243,24 @@ fn unreachable_normal() -> Normal<f64> {
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// The CSV header row.
 pub const CSV_HEADER: &str = "t,fx,fy,fz,tx,ty,tz,x,y,z,vx,vy,vz,motion";
 
 /// Write samples as CSV (a `#` comment line first, then [`CSV_HEADER`]).
-pub fn write_csv(path: &Path, follower: Follower, seed: u64, index: u32, samples: &[Sample]) -> anyhow::Result<()> {
+pub fn write_csv(
+    path: &Path,
+    follower: Follower,
+    seed: u64,
+    index: u32,
+    samples: &[Sample],
+) -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
         w,
@@ -218,7 +276,11 @@ pub fn write_csv(path: &Path, follower: Follower, seed: u64, index: u32, samples
         let [fx, fy, fz, tx, ty, tz] = s.wrench;
         let [x, y, z] = s.position;
         let [vx, vy, vz] = s.velocity;
-        writeln!(w, "{},{fx},{fy},{fz},{tx},{ty},{tz},{x},{y},{z},{vx},{vy},{vz},{m}", s.t)?;
+        writeln!(
+            w,
+            "{},{fx},{fy},{fz},{tx},{ty},{tz},{x},{y},{z},{vx},{vy},{vz},{m}",
+            s.t
+        )?;
     }
     w.flush()?;
     Ok(())
@@ -265,22 +327,47 @@ mod tests {
         assert_eq!(outs.len(), 6);
         assert_ne!(oa, ob, "order is randomised per demonstration");
         let end = a.last().unwrap();
-        assert!(end.position.iter().all(|p| p.abs() < 0.03), "{:?}", end.position);
+        assert!(
+            end.position.iter().all(|p| p.abs() < 0.03),
+            "{:?}",
+            end.position
+        );
     }
 
     #[test]
     fn robot_is_stiffer_than_human() {
         let h = generate(Follower::Human, 3, 1);
         let r = generate(Follower::Robot, 3, 1);
-        let fmax = |s: &[Sample]| s.iter().map(|s| s.wrench[..3].iter().fold(0.0f64, |m, v| m.max(v.abs()))).fold(0.0, f64::max);
-        let vmax = |s: &[Sample]| s.iter().map(|s| s.velocity.iter().fold(0.0f64, |m, v| m.max(v.abs()))).fold(0.0, f64::max);
-        assert!(fmax(&r) > 1.5 * fmax(&h), "robot {} human {}", fmax(&r), fmax(&h));
-        assert!(vmax(&r) <= 0.06 + 1e-9 && vmax(&h) > 0.06, "{} {}", vmax(&r), vmax(&h));
+        let fmax = |s: &[Sample]| {
+            s.iter()
+                .map(|s| s.wrench[..3].iter().fold(0.0f64, |m, v| m.max(v.abs())))
+                .fold(0.0, f64::max)
+        };
+        let vmax = |s: &[Sample]| {
+            s.iter()
+                .map(|s| s.velocity.iter().fold(0.0f64, |m, v| m.max(v.abs())))
+                .fold(0.0, f64::max)
+        };
+        assert!(
+            fmax(&r) > 1.5 * fmax(&h),
+            "robot {} human {}",
+            fmax(&r),
+            fmax(&h)
+        );
+        assert!(
+            vmax(&r) <= 0.06 + 1e-9 && vmax(&h) > 0.06,
+            "{} {}",
+            vmax(&r),
+            vmax(&h)
+        );
         assert!(h.len() > 5000, "{}", h.len());
     }
 
     #[test]
     fn deterministic_for_a_seed() {
-        assert_eq!(generate(Follower::Robot, 11, 4), generate(Follower::Robot, 11, 4));
+        assert_eq!(
+            generate(Follower::Robot, 11, 4),
+            generate(Follower::Robot, 11, 4)
+        );
     }
 }

@@ -198,8 +198,15 @@ impl VisionSim {
         config.validate()?;
         let rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_c0de);
         let camera = crate::nodes::camera::SimCamera::new(config.camera, &config.tracker, rng)?;
-        let period_ticks = ((1.0 / config.rate_hz) / tandem_kernel::TICK_PERIOD_S).round().max(1.0) as u64;
-        Ok(VisionSim { camera, tracker: config.tracker, period_ticks, sequence: 0 })
+        let period_ticks = ((1.0 / config.rate_hz) / tandem_kernel::TICK_PERIOD_S)
+            .round()
+            .max(1.0) as u64;
+        Ok(VisionSim {
+            camera,
+            tracker: config.tracker,
+            period_ticks,
+            sequence: 0,
+        })
     }
 
     fn frame(&mut self, plant: &Plant) -> HostMessage {

@@ -55,11 +55,12 @@ fn main() -> std::process::ExitCode {
         Command::Plant(args) => tandem_host_sim::bus::run_plant(args),
         Command::BusLoad(args) => tandem_host_sim::bus::run_bus_load(args),
 
-        Command::Demos { out, seed, count } => tandem_host_sim::demos::write_all(&out, seed, count).map(|paths| {
-            for p in paths {
-                println!("{}", p.display());
-            }
-        }),
+        Command::Demos { out, seed, count } => tandem_host_sim::demos::write_all(&out, seed, count)
+            .map(|paths| {
+                for p in paths {
+                    println!("{}", p.display());
+                }
+            }),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -51,7 +51,9 @@ fn vision_of_the_simulated_plant_reaches_the_kernel_and_its_telemetry_comes_out(
         .any(|t| t.state == KernelState::Active as u8 || t.state == KernelState::Hold as u8));
     // The camera watched the plant's truth (summaries of the object).
     assert!(frames.len() > 100, "vision frames: {}", frames.len());
-    assert!(frames.iter().all(|v| v.inliers <= v.tracked && v.mean_direction.is_finite()));
+    assert!(frames
+        .iter()
+        .all(|v| v.inliers <= v.tracked && v.mean_direction.is_finite()));
     // The kernel itself consumed the summaries (its own report).
     let out = kernel.stdout_lines();
     let last = out.last().cloned().unwrap_or_default();

@@ -24,7 +24,9 @@ fn run(args: &[&str]) -> (Output, Duration) {
 }
 
 fn u(v: &Value, path: &str) -> u64 {
-    v.pointer(path).and_then(Value::as_u64).unwrap_or_else(|| panic!("{path} missing or not an integer in {v}"))
+    v.pointer(path)
+        .and_then(Value::as_u64)
+        .unwrap_or_else(|| panic!("{path} missing or not an integer in {v}"))
 }
 
 /// Percentiles present and ordered; returns the sample count.
@@ -34,9 +36,18 @@ fn check_percentiles(v: &Value, at: &str) -> u64 {
     let p99 = u(v, &format!("{at}/p99_ns"));
     let p999 = u(v, &format!("{at}/p99_9_ns"));
     let max = u(v, &format!("{at}/max_ns"));
-    let mean = v.pointer(&format!("{at}/mean_ns")).and_then(Value::as_f64).unwrap();
-    assert!(min <= p50 && p50 <= p99 && p99 <= p999 && p999 <= max, "{at} not ordered: {v}");
-    assert!(min as f64 <= mean * 1.001 && mean <= max as f64 * 1.001, "{at} mean outside [min, max]: {v}");
+    let mean = v
+        .pointer(&format!("{at}/mean_ns"))
+        .and_then(Value::as_f64)
+        .unwrap();
+    assert!(
+        min <= p50 && p50 <= p99 && p99 <= p999 && p999 <= max,
+        "{at} not ordered: {v}"
+    );
+    assert!(
+        min as f64 <= mean * 1.001 && mean <= max as f64 * 1.001,
+        "{at} mean outside [min, max]: {v}"
+    );
     // Below the histogram's ceiling (10 s): nothing saturated.
     assert!(max < 10_000_000_000, "{at} saturated: {v}");
     u(v, &format!("{at}/samples"))
@@ -47,8 +58,15 @@ fn check_tandem(v: &Value, stdout: &str, periods: u64) {
     assert_eq!(u(v, "/tandem/periods"), periods);
     let cycles = u(v, "/tandem/cycles");
     assert!((1..=periods).contains(&cycles), "{v}");
-    assert_eq!(cycles + u(v, "/tandem/skipped_periods"), periods, "every period is either run or skipped");
-    assert!(u(v, "/tandem/late_cycles") <= u(v, "/tandem/skipped_periods"), "a late cycle skips ≥ 1 period");
+    assert_eq!(
+        cycles + u(v, "/tandem/skipped_periods"),
+        periods,
+        "every period is either run or skipped"
+    );
+    assert!(
+        u(v, "/tandem/late_cycles") <= u(v, "/tandem/skipped_periods"),
+        "a late cycle skips ≥ 1 period"
+    );
     assert_eq!(check_percentiles(v, "/tandem/wakeup_latency"), cycles);
     assert_eq!(check_percentiles(v, "/tandem/tick_execution"), cycles);
     // A kernel tick does real work: it takes more than zero time.
@@ -59,20 +77,42 @@ fn check_tandem(v: &Value, stdout: &str, periods: u64) {
     // The settings: every one is reported, and "real-time" means the
     // essential ones (SCHED_FIFO, mlockall) were applied.
     let settings = v["settings"].as_array().unwrap();
-    let names: Vec<&str> = settings.iter().map(|s| s["name"].as_str().unwrap()).collect();
-    assert!(names.iter().any(|n| n.starts_with("SCHED_FIFO priority")), "{names:?}");
+    let names: Vec<&str> = settings
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        names.iter().any(|n| n.starts_with("SCHED_FIFO priority")),
+        "{names:?}"
+    );
     assert!(names.iter().any(|n| n.starts_with("mlockall")), "{names:?}");
-    let essential_ok =
-        settings.iter().filter(|s| s["essential"] == true).all(|s| s["applied"] == true);
+    let essential_ok = settings
+        .iter()
+        .filter(|s| s["essential"] == true)
+        .all(|s| s["applied"] == true);
     assert_eq!(v["realtime"], essential_ok);
-    let fifo = settings.iter().find(|s| s["name"].as_str().unwrap().starts_with("SCHED_FIFO")).unwrap();
-    assert_eq!(v["tandem"]["policy"] == "SCHED_FIFO", fifo["applied"] == true, "{v}");
+    let fifo = settings
+        .iter()
+        .find(|s| s["name"].as_str().unwrap().starts_with("SCHED_FIFO"))
+        .unwrap();
+    assert_eq!(
+        v["tandem"]["policy"] == "SCHED_FIFO",
+        fifo["applied"] == true,
+        "{v}"
+    );
     for s in settings {
         if s["applied"] == false && s["detail"] != "not requested" {
-            assert!(stdout.contains(&format!("REFUSED  {}", s["name"].as_str().unwrap())), "{stdout}");
+            assert!(
+                stdout.contains(&format!("REFUSED  {}", s["name"].as_str().unwrap())),
+                "{stdout}"
+            );
         }
     }
-    assert_eq!(stdout.contains("NOT real-time figures"), !essential_ok, "{stdout}");
+    assert_eq!(
+        stdout.contains("NOT real-time figures"),
+        !essential_ok,
+        "{stdout}"
+    );
 
     // Machine share during the loop (when /proc/stat is readable): fractions.
     if let Some(c) = v["cpu_during_tandem"].as_object() {
@@ -80,31 +120,64 @@ fn check_tandem(v: &Value, stdout: &str, periods: u64) {
             let x = c[k].as_f64().unwrap();
             assert!((0.0..=1.0).contains(&x), "{k} = {x}");
         }
-        assert!(stdout.contains("all CPUs during the tandem loop: "), "{stdout}");
+        assert!(
+            stdout.contains("all CPUs during the tandem loop: "),
+            "{stdout}"
+        );
     }
 
     // The printed table.
-    for heading in ["wake-up latency, µs", "tick execution time, µs", "p50", "p99", "p99.9", "max"] {
+    for heading in [
+        "wake-up latency, µs",
+        "tick execution time, µs",
+        "p50",
+        "p99",
+        "p99.9",
+        "max",
+    ] {
         assert!(stdout.contains(heading), "missing {heading:?} in\n{stdout}");
     }
-    assert!(stdout.contains(&format!("cycles: {cycles} of {periods} periods")), "{stdout}");
+    assert!(
+        stdout.contains(&format!("cycles: {cycles} of {periods} periods")),
+        "{stdout}"
+    );
 }
 
 #[test]
 fn jitter_without_cyclictest() {
     let json = tmp_json("no-ct.json");
-    let (out, elapsed) = run(&["jitter", "--seconds", "1", "--no-cyclictest", "--json", json.to_str().unwrap()]);
+    let (out, elapsed) = run(&[
+        "jitter",
+        "--seconds",
+        "1",
+        "--no-cyclictest",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // Absolute deadlines t0 + k·1 ms, k = 1..=1000: the loop cannot end
     // before its last deadline.
-    assert!(elapsed >= Duration::from_secs(1), "finished in {elapsed:?}: the loop did not sleep");
+    assert!(
+        elapsed >= Duration::from_secs(1),
+        "finished in {elapsed:?}: the loop did not sleep"
+    );
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     check_tandem(&v, &stdout, 1000);
     assert!(v["cyclictest"].is_null());
     assert!(v["ratio"].is_null());
-    assert!(v["cyclictest_error"].as_str().unwrap().contains("--no-cyclictest"));
-    assert!(stdout.contains("cyclictest: not run (--no-cyclictest)"), "{stdout}");
+    assert!(v["cyclictest_error"]
+        .as_str()
+        .unwrap()
+        .contains("--no-cyclictest"));
+    assert!(
+        stdout.contains("cyclictest: not run (--no-cyclictest)"),
+        "{stdout}"
+    );
 }
 
 fn cyclictest_installed() -> bool {
@@ -122,25 +195,49 @@ fn jitter_with_cyclictest() {
         return;
     }
     let json = tmp_json("ct.json");
-    let (out, _) = run(&["jitter", "--seconds", "0.5", "--period-us", "500", "--json", json.to_str().unwrap()]);
+    let (out, _) = run(&[
+        "jitter",
+        "--seconds",
+        "0.5",
+        "--period-us",
+        "500",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     check_tandem(&v, &stdout, 1000);
     if v["tandem"]["policy"] == "SCHED_FIFO" {
         // With the privileges tandem had, cyclictest must have run too.
         let c = &v["cyclictest"];
-        assert!(c.is_object(), "cyclictest did not run: {}", v["cyclictest_error"]);
+        assert!(
+            c.is_object(),
+            "cyclictest did not run: {}",
+            v["cyclictest_error"]
+        );
         assert_eq!(c["command"], "cyclictest -m -p 80 -i 500 -l 1000 -q -N -v");
         assert_eq!(u(&v, "/cyclictest/cycles_reported"), 1000);
         let n = check_percentiles(&v, "/cyclictest/wakeup_latency");
         // -v can drop the last few samples at exit, never add any.
         assert!((1..=1000).contains(&n), "{n}");
-        for (r, p) in [("p50", "p50_ns"), ("p99", "p99_ns"), ("p99_9", "p99_9_ns"), ("max", "max_ns")] {
+        for (r, p) in [
+            ("p50", "p50_ns"),
+            ("p99", "p99_ns"),
+            ("p99_9", "p99_9_ns"),
+            ("max", "max_ns"),
+        ] {
             let t = u(&v, &format!("/tandem/wakeup_latency/{p}")) as f64;
             let cy = u(&v, &format!("/cyclictest/wakeup_latency/{p}")) as f64;
             let ratio = v["ratio"][r].as_f64().unwrap();
-            assert!((ratio - t / cy).abs() <= 1e-9 * ratio.abs().max(1.0), "{r}: {ratio} vs {t}/{cy}");
+            assert!(
+                (ratio - t / cy).abs() <= 1e-9 * ratio.abs().max(1.0),
+                "{r}: {ratio} vs {t}/{cy}"
+            );
         }
         assert!(stdout.contains("ratio tandem/cyclictest"), "{stdout}");
         assert!(stdout.contains("  cyclictest  "), "{stdout}");
@@ -166,15 +263,31 @@ fn jitter_without_privileges_runs_and_says_so() {
         return;
     }
     let out = Command::new("setpriv")
-        .args(["--reuid=65534", "--regid=65534", "--clear-groups", "--inh-caps=-all", BIN])
+        .args([
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            "--inh-caps=-all",
+            BIN,
+        ])
         .args(["jitter", "--seconds", "0.2", "--no-cyclictest"])
         .current_dir("/")
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("REFUSED  SCHED_FIFO priority 80: Operation not permitted"), "{stdout}");
-    assert!(stdout.contains("policy in the loop: SCHED_OTHER"), "{stdout}");
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("REFUSED  SCHED_FIFO priority 80: Operation not permitted"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("policy in the loop: SCHED_OTHER"),
+        "{stdout}"
+    );
     assert!(stdout.contains("real-time: NO"), "{stdout}");
     assert!(stdout.contains("NOT real-time figures"), "{stdout}");
     assert!(stdout.contains("cycles: "), "{stdout}");

@@ -4,7 +4,10 @@
 use std::process::Command;
 
 fn root() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 #[test]
@@ -21,8 +24,13 @@ fn replay_trajectory_of_the_example_plan() {
     let text = std::fs::read_to_string(&out).unwrap();
     let _ = std::fs::remove_file(&out);
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t_s,p0,v0,a0,p1,v1,a1,p2,v2,a2,p3,v3,a3");
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t_s,p0,v0,a0,p1,v1,a1,p2,v2,a2,p3,v3,a3"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
     assert_eq!(rows.len(), 2101); // 0 … 2.1 s at 1 kHz
     for r in &rows {
         let t: f64 = r[0];
@@ -50,9 +58,15 @@ fn replay_trajectory_of_the_example_plan() {
 
 #[test]
 fn replay_trajectory_help_documents_the_columns() {
-    let out = Command::new(env!("CARGO_BIN_EXE_tandem")).args(["replay", "trajectory", "--help"]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["replay", "trajectory", "--help"])
+        .output()
+        .unwrap();
     let help = String::from_utf8_lossy(&out.stdout);
-    for col in ["time_s,dof,kind,position,velocity,acceleration", "t_s,p0,v0,a0,p1,v1,a1"] {
+    for col in [
+        "time_s,dof,kind,position,velocity,acceleration",
+        "t_s,p0,v0,a0,p1,v1,a1",
+    ] {
         assert!(help.contains(col), "{help}");
     }
 }

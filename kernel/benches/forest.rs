@@ -40,7 +40,11 @@ fn forest(c: &mut Criterion) {
     let lm = Model::from_bytes(MULTI_TDF, Combine::Mean).unwrap();
     run(c, "forest_static_per_axis", &sa);
     run(c, "forest_static_multi", &sm);
-    run(c, "forest_static_per_axis_wrf", &sa.with_combine(Combine::Weighted));
+    run(
+        c,
+        "forest_static_per_axis_wrf",
+        &sa.with_combine(Combine::Weighted),
+    );
     run(c, "forest_bytes_per_axis", &la);
     run(c, "forest_bytes_multi", &lm);
 }

@@ -38,7 +38,10 @@ fn main() {
         Some("bytes-axis") => go(&Model::from_bytes(AXIS_TDF, Combine::Mean).unwrap(), n),
         Some("bytes-multi") => go(&Model::from_bytes(MULTI_TDF, Combine::Mean).unwrap(), n),
         _ => {
-            println!("size_of Model<Native> = {}", std::mem::size_of::<Model<'static, tandem_kernel::forest::Native>>());
+            println!(
+                "size_of Model<Native> = {}",
+                std::mem::size_of::<Model<'static, tandem_kernel::forest::Native>>()
+            );
             0.0
         }
     };

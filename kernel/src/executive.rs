@@ -26,8 +26,10 @@ use crate::admittance::{Admittance, AdmittanceConfig};
 use crate::blend::{BlendConfig, BlendInput, Blender};
 use crate::config::{positive, ConfigError};
 use crate::force::{yaw_quaternion, ForceConfig, ForceFault, ForcePipeline, SampleOutcome};
+use crate::forest::{LittleEndian, Model};
 use crate::kinematics::Kinematics;
 use crate::reason::Reason;
+use crate::regulator::{Regulator, RegulatorConfig};
 use crate::safety::{SafetyConfig, SafetyInput, SafetyLimiter, SafetyTrip};
 
 use crate::trust::{
@@ -39,9 +41,8 @@ use crate::trajectory::{TrajectoryConfig, TrajectorySource};
 use crate::{TaskVector, AXES, SLOW_DIVIDER, TICK_PERIOD_NS, TICK_PERIOD_S};
 use heapless::Vec;
 use tandem_hal::msg::{
-    HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage,
-    Telemetry, VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS, MAX_TELEMETRY_JOINTS,
-    TELEMETRY_VERSION,
+    HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage, Telemetry,
+    VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS, MAX_TELEMETRY_JOINTS, TELEMETRY_VERSION,
 };
 use tandem_hal::{
     Clock, DriveRequest, DriveState, Error as _, ErrorKind, ForceTorqueSensor, Hal, HostLink,
@@ -249,6 +250,15 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     handover: HandoverTrust,
     handover_episode: HandoverEpisode,
     handover_last: Option<HandoverAssessment>,
+    forest: Option<ForestFollower>,
+}
+
+/// The learned follower (seed 004): a forest maps the wrench to a velocity,
+/// a PI regulator with gross/fine gains tracks it.
+struct ForestFollower {
+    model: Model<'static, LittleEndian>,
+    regulator: Regulator,
+    rejects: u32,
 }
 
 fn norm3(v: &TaskVector) -> f64 {
@@ -333,6 +343,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             handover,
             handover_episode: HandoverEpisode::new(),
             handover_last: None,
+            forest: None,
         })
     }
 
@@ -364,6 +375,34 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     /// The configuration.
     pub fn config(&self) -> &KernelConfig {
         &self.cfg
+    }
+
+    /// Use a (weighted) random forest as the follower law instead of the
+    /// admittance (seed 004 eq. 5–7, Table 1): the forest predicts the
+    /// velocity from the processed 6-D wrench `[F_x, F_y, F_z, τ_x, τ_y, τ_z]`
+    /// (forces and τ_z in the world frame), a PI regulator with gross/fine
+    /// gains switched at the XY distance to the active target tracks it, and
+    /// the result goes through the trust gate and the safety layer like the
+    /// admittance's output. `None` returns to the admittance.
+    pub fn set_forest_follower(
+        &mut self,
+        follower: Option<(Model<'static, LittleEndian>, RegulatorConfig)>,
+    ) {
+        self.forest = follower.map(|(model, cfg)| ForestFollower {
+            model,
+            regulator: Regulator::new(cfg),
+            rejects: 0,
+        });
+    }
+
+    /// True when the forest is the follower law.
+    pub fn forest_follower(&self) -> bool {
+        self.forest.is_some()
+    }
+
+    /// Wrench samples the forest follower refused (non-finite as f32).
+    pub fn forest_rejects(&self) -> u32 {
+        self.forest.as_ref().map(|f| f.rejects).unwrap_or(0)
     }
 
     /// The interaction mode.
@@ -700,7 +739,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     /// The commanded state as a setpoint (where an idle trajectory starts).
     fn commanded_setpoint(&self) -> Setpoint {
         let (x, v, a) = self.safety.state();
-        Setpoint { position: x, velocity: v, acceleration: a }
+        Setpoint {
+            position: x,
+            velocity: v,
+            acceleration: a,
+        }
     }
 
     fn joints_ready(&self) -> bool {
@@ -741,11 +784,15 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             return;
         }
         if let Some(r) = self.hold.step() {
-            if let crate::trajectory::PlanEvent::Rejected(e) | crate::trajectory::PlanEvent::Dropped(e) = r.plan {
+            if let crate::trajectory::PlanEvent::Rejected(e)
+            | crate::trajectory::PlanEvent::Dropped(e) = r.plan
+            {
                 log::warn!("tandem: trajectory plan not applied: {e}");
             }
         }
-        let Some(goal) = self.hold.target() else { return };
+        let Some(goal) = self.hold.target() else {
+            return;
+        };
         let (x, v, _) = self.safety.state();
         let mut d = [0.0; AXES];
         for ((di, a), b) in d.iter_mut().zip(goal.iter()).zip(x.iter()) {
@@ -881,7 +928,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         let (x_c, v_c, _) = self.safety.state();
         // 1 kHz sample of the trajectory, (tick mod 5) ms after its last step
         let phase_dt = (tick % u64::from(SLOW_DIVIDER)) as f64 * TICK_PERIOD_S;
-        let sp: Option<Setpoint> = if active { self.hold.sample(phase_dt) } else { None };
+        let sp: Option<Setpoint> = if active {
+            self.hold.sample(phase_dt)
+        } else {
+            None
+        };
         let blend = self.blender.step(&BlendInput {
             position: &x_c,
             velocity: &v_c,
@@ -889,9 +940,44 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             human_force: &f_h,
         });
         let follow_gain = self.trust.step();
+        let wrench6 = match &force {
+            Some(o) if o.tared => [
+                o.task[0],
+                o.task[1],
+                o.task[2],
+                o.wrench.torque[0],
+                o.wrench.torque[1],
+                o.task[3],
+            ],
+            _ => [0.0; 6],
+        };
+        let goal_xy = sp.as_ref().map(|s| {
+            let (dx, dy) = (s.position[0] - x_c[0], s.position[1] - x_c[1]);
+            libm::sqrt(dx * dx + dy * dy)
+        });
         let desired = if active {
             self.admittance.set_state(x_c, v_c);
-            let v = self.admittance.step(&blend.total_force).velocity;
+            let v = match self.forest.as_mut() {
+                None => self.admittance.step(&blend.total_force).velocity,
+                Some(ff) => match ff.model.predict(&wrench6) {
+                    Ok(vp) => {
+                        let measured = [v_c[0], v_c[1], v_c[2]];
+                        match ff.regulator.update(
+                            &vp,
+                            &measured,
+                            goal_xy.unwrap_or(f64::MAX),
+                            TICK_PERIOD_S,
+                        ) {
+                            Ok(u) => [u[0], u[1], u[2], 0.0],
+                            Err(_) => [0.0; AXES],
+                        }
+                    }
+                    Err(_) => {
+                        ff.rejects = ff.rejects.saturating_add(1);
+                        [0.0; AXES]
+                    }
+                },
+            };
             if self.cfg.trust_gating {
                 // SPEC §7: the gate's jerk-limited follower gain scales the
                 // follow signal (the admittance output, or the calibrated

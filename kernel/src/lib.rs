@@ -52,11 +52,11 @@ pub mod force;
 pub mod forest;
 pub mod kinematics;
 pub mod ramp;
-pub mod trajectory;
 pub mod reason;
 pub mod regulator;
 pub mod safety;
 pub mod setpoint;
+pub mod trajectory;
 pub mod trust;
 
 pub use config::ConfigError;

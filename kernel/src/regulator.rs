@@ -85,7 +85,14 @@ impl RegulatorConfig {
         config::non_negative("regulator.hysteresis", hysteresis)?;
         config::positive("regulator.bleed_time", bleed_time)?;
         config::positive("regulator.output_limit", output_limit)?;
-        Ok(RegulatorConfig { gross, fine, switch_distance, hysteresis, bleed_time, output_limit })
+        Ok(RegulatorConfig {
+            gross,
+            fine,
+            switch_distance,
+            hysteresis,
+            bleed_time,
+            output_limit,
+        })
     }
 
     /// Seed 004 defaults: Table 1 gains, 20 mm XY switch distance, 1 mm
@@ -150,7 +157,12 @@ pub struct Regulator {
 impl Regulator {
     /// A regulator at rest, in gross mode.
     pub fn new(cfg: RegulatorConfig) -> Self {
-        Regulator { cfg, mode: GainMode::Gross, integral: [0.0; AXES], switches: 0 }
+        Regulator {
+            cfg,
+            mode: GainMode::Gross,
+            integral: [0.0; AXES],
+            switches: 0,
+        }
     }
 
     /// Active gain set.
@@ -179,7 +191,11 @@ impl Regulator {
         xy_distance: f64,
         dt: f64,
     ) -> Result<[f64; AXES], RegulatorError> {
-        if !reference.iter().chain(measured.iter()).all(|v| v.is_finite()) {
+        if !reference
+            .iter()
+            .chain(measured.iter())
+            .all(|v| v.is_finite())
+        {
             return Err(RegulatorError::NonFiniteVelocity);
         }
         if !(xy_distance.is_finite() && xy_distance >= 0.0) {
@@ -194,7 +210,9 @@ impl Regulator {
         }
         let next = match self.mode {
             GainMode::Gross if xy_distance < self.cfg.switch_distance => GainMode::Fine,
-            GainMode::Fine if xy_distance > self.cfg.switch_distance + self.cfg.hysteresis => GainMode::Gross,
+            GainMode::Fine if xy_distance > self.cfg.switch_distance + self.cfg.hysteresis => {
+                GainMode::Gross
+            }
             m => m,
         };
         if next != self.mode {
@@ -292,7 +310,11 @@ mod tests {
                 let de = (e(k) - e(k - 1)).abs();
                 // plus the integrator's own step (gross) or its bleed (fine)
                 let bleed = held * (1.0 - libm::exp(-DT / 0.2));
-                assert!((u - last).abs() <= 41.0 * de + 0.5 * 0.05 * DT + bleed + 1e-12, "k={k} jump {}", u - last);
+                assert!(
+                    (u - last).abs() <= 41.0 * de + 0.5 * 0.05 * DT + bleed + 1e-12,
+                    "k={k} jump {}",
+                    u - last
+                );
             }
             held = r.integral()[0].abs();
             last = u;
@@ -333,7 +355,10 @@ mod tests {
         };
         // Fine (K_i = 0): u = K_p/(1+K_p) v_ref exactly.
         let v = run(0.0, 5.0);
-        assert!((v[0] - 0.05 * 2.5 / 3.5).abs() < 1e-9 && (v[1] + 0.02 * 2.5 / 3.5).abs() < 1e-9, "{v:?}");
+        assert!(
+            (v[0] - 0.05 * 2.5 / 3.5).abs() < 1e-9 && (v[1] + 0.02 * 2.5 / 3.5).abs() < 1e-9,
+            "{v:?}"
+        );
         // Gross: P alone gives 41/42 v_ref, the integrator removes the rest
         // with time constant (1 + K_p)/K_i = 84 s.
         let v = run(1.0, 5.0);
@@ -358,15 +383,42 @@ mod tests {
         let mut r = Regulator::new(RegulatorConfig::seed004());
         r.update(&[0.01, 0.0, 0.0], &[0.0; 3], 1.0, DT).unwrap();
         let before = r;
-        assert_eq!(r.update(&[f64::NAN, 0.0, 0.0], &[0.0; 3], 1.0, DT), Err(RegulatorError::NonFiniteVelocity));
-        assert_eq!(r.update(&[0.0; 3], &[0.0, f64::INFINITY, 0.0], 1.0, DT), Err(RegulatorError::NonFiniteVelocity));
-        assert_eq!(r.update(&[0.0; 3], &[0.0; 3], f64::NAN, DT), Err(RegulatorError::BadDistance));
-        assert_eq!(r.update(&[0.0; 3], &[0.0; 3], -1.0, DT), Err(RegulatorError::BadDistance));
-        assert_eq!(r.update(&[0.0; 3], &[0.0; 3], 1.0, 0.0), Err(RegulatorError::BadTimeStep));
+        assert_eq!(
+            r.update(&[f64::NAN, 0.0, 0.0], &[0.0; 3], 1.0, DT),
+            Err(RegulatorError::NonFiniteVelocity)
+        );
+        assert_eq!(
+            r.update(&[0.0; 3], &[0.0, f64::INFINITY, 0.0], 1.0, DT),
+            Err(RegulatorError::NonFiniteVelocity)
+        );
+        assert_eq!(
+            r.update(&[0.0; 3], &[0.0; 3], f64::NAN, DT),
+            Err(RegulatorError::BadDistance)
+        );
+        assert_eq!(
+            r.update(&[0.0; 3], &[0.0; 3], -1.0, DT),
+            Err(RegulatorError::BadDistance)
+        );
+        assert_eq!(
+            r.update(&[0.0; 3], &[0.0; 3], 1.0, 0.0),
+            Err(RegulatorError::BadTimeStep)
+        );
         assert_eq!(r, before);
         assert!(RegulatorConfig::new(GROSS, FINE, -1.0, 0.0, 0.2, 1.0).is_err());
         assert_eq!(
-            RegulatorConfig::new(Gains { kp: f64::NAN, ki: 0.0 }, FINE, 0.02, 0.0, 0.2, 1.0).unwrap_err().field,
+            RegulatorConfig::new(
+                Gains {
+                    kp: f64::NAN,
+                    ki: 0.0
+                },
+                FINE,
+                0.02,
+                0.0,
+                0.2,
+                1.0
+            )
+            .unwrap_err()
+            .field,
             "regulator.gross.kp"
         );
     }

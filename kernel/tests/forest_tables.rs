@@ -43,7 +43,12 @@ fn small(n_out: usize, scale: f32) -> F {
 
 fn body(f: &F, out: &mut Vec<u8>) {
     let n_trees = f.root.len() as u32;
-    for v in [n_trees, f.feature.len() as u32, (f.leaf.len() / f.n_out.max(1) as usize) as u32, f.n_out] {
+    for v in [
+        n_trees,
+        f.feature.len() as u32,
+        (f.leaf.len() / f.n_out.max(1) as usize) as u32,
+        f.n_out,
+    ] {
         out.extend(v.to_le_bytes());
     }
     f.c0.iter().for_each(|v| out.extend(v.to_le_bytes()));
@@ -92,26 +97,51 @@ fn small_forest_predicts_by_hand_both_combines_both_shapes() {
     let bytes = multi(small(3, 1.0));
     let m = load(&bytes).unwrap();
     let f = m.forest(0).unwrap();
-    assert_eq!((f.n_trees(), f.n_nodes(), f.n_leaves(), f.depth()), (2, 2, 4, 2));
+    assert_eq!(
+        (f.n_trees(), f.n_nodes(), f.n_leaves(), f.depth()),
+        (2, 2, 4, 2)
+    );
     // x0 = 0.5 (equal to the threshold) goes left; x1 = -1 goes left: leaf a=1
     let p = m.predict(&[0.5, -1.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
     assert_eq!(p, [(1.0 + 7.0) / 2.0, (2.0 + 8.0) / 2.0, (3.0 + 9.0) / 2.0]);
     // x0 just above 0.5 in f32 goes right: c=3
     let above = f64::from(f32::from_bits(0.5f32.to_bits() + 1));
-    assert_eq!(m.predict(&[above, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap()[0], (3.0 + 7.0) / 2.0);
+    assert_eq!(
+        m.predict(&[above, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap()[0],
+        (3.0 + 7.0) / 2.0
+    );
     // x1 = -0.9 goes right at node 1: b=2
-    assert_eq!(m.predict(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0]).unwrap()[0], (2.0 + 7.0) / 2.0);
+    assert_eq!(
+        m.predict(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0]).unwrap()[0],
+        (2.0 + 7.0) / 2.0
+    );
     // Weighted: w = [0.25, 0.375, 0.5 | 0.625, 0.75, 0.875] (tree-major), c0 = 0.5, 1.5, 2.5
-    let w = m.with_combine(Combine::Weighted).predict(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0]).unwrap();
-    assert_eq!(w, [0.25 * 2.0 + 0.625 * 7.0 + 0.5, 0.375 * 3.0 + 0.75 * 8.0 + 1.5, 0.5 * 4.0 + 0.875 * 9.0 + 2.5]);
+    let w = m
+        .with_combine(Combine::Weighted)
+        .predict(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0])
+        .unwrap();
+    assert_eq!(
+        w,
+        [
+            0.25 * 2.0 + 0.625 * 7.0 + 0.5,
+            0.375 * 3.0 + 0.75 * 8.0 + 1.5,
+            0.5 * 4.0 + 0.875 * 9.0 + 2.5
+        ]
+    );
     let mut leaves = [0u16; 2];
     f.apply(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0], &mut leaves);
     assert_eq!(leaves, [1, 0]);
 
     // per-axis: three single-output forests with different scales
-    let bytes = encode(KIND_PER_AXIS, &[small(1, 1.0), small(1, 10.0), small(1, 100.0)]);
+    let bytes = encode(
+        KIND_PER_AXIS,
+        &[small(1, 1.0), small(1, 10.0), small(1, 100.0)],
+    );
     let m = load(&bytes).unwrap();
-    assert_eq!(m.predict(&[0.0, -2.0, 0.0, 0.0, 0.0, 0.0]).unwrap(), [4.0, 40.0, 400.0]);
+    assert_eq!(
+        m.predict(&[0.0, -2.0, 0.0, 0.0, 0.0, 0.0]).unwrap(),
+        [4.0, 40.0, 400.0]
+    );
 }
 
 #[test]
@@ -146,10 +176,19 @@ fn static_form_equals_byte_form() {
 fn non_finite_input_rejected_before_inference() {
     let bytes = multi(small(3, 1.0));
     let m = load(&bytes).unwrap();
-    assert_eq!(m.predict(&[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0]), Err(InputError::NonFinite { feature: 1 }));
-    assert_eq!(m.predict(&[0.0, 0.0, 0.0, 0.0, 0.0, f64::INFINITY]), Err(InputError::NonFinite { feature: 5 }));
+    assert_eq!(
+        m.predict(&[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0]),
+        Err(InputError::NonFinite { feature: 1 })
+    );
+    assert_eq!(
+        m.predict(&[0.0, 0.0, 0.0, 0.0, 0.0, f64::INFINITY]),
+        Err(InputError::NonFinite { feature: 5 })
+    );
     // finite in f64 but overflows f32
-    assert_eq!(m.predict(&[1e300, 0.0, 0.0, 0.0, 0.0, 0.0]), Err(InputError::NonFinite { feature: 0 }));
+    assert_eq!(
+        m.predict(&[1e300, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        Err(InputError::NonFinite { feature: 0 })
+    );
 }
 
 // ---- header defects ------------------------------------------------------
@@ -179,7 +218,10 @@ fn rejects_bad_kind() {
 fn rejects_bad_length() {
     let mut b = multi(small(3, 1.0));
     b.pop();
-    assert!(matches!(load(&b).unwrap_err(), TableError::BadLength { .. }));
+    assert!(matches!(
+        load(&b).unwrap_err(),
+        TableError::BadLength { .. }
+    ));
 }
 
 #[test]
@@ -187,21 +229,33 @@ fn rejects_bad_checksum() {
     let mut b = multi(small(3, 1.0));
     let n = b.len();
     b[n - 1] ^= 1; // flip a bit in the last weight
-    assert!(matches!(load(&b).unwrap_err(), TableError::BadChecksum { .. }));
+    assert!(matches!(
+        load(&b).unwrap_err(),
+        TableError::BadChecksum { .. }
+    ));
 }
 
 #[test]
 fn rejects_truncated_section() {
     let mut f = small(3, 1.0);
     f.weight.pop(); // header still consistent, the body ends inside `weight`
-    assert_eq!(rejects(f), TableError::Truncated { forest: 0, section: "weight" });
+    assert_eq!(
+        rejects(f),
+        TableError::Truncated {
+            forest: 0,
+            section: "weight"
+        }
+    );
 }
 
 #[test]
 fn rejects_trailing_bytes() {
     // a multi-output file carrying two forests
     let b = encode(KIND_MULTI, &[small(3, 1.0), small(3, 1.0)]);
-    assert!(matches!(load(&b).unwrap_err(), TableError::TrailingBytes { .. }));
+    assert!(matches!(
+        load(&b).unwrap_err(),
+        TableError::TrailingBytes { .. }
+    ));
 }
 
 #[test]
@@ -234,10 +288,22 @@ fn rejects_no_trees() {
 fn rejects_bad_offsets() {
     let mut f = small(3, 1.0);
     f.node_off = vec![0, 3, 2];
-    assert!(matches!(rejects(f), TableError::BadOffsets { column: "node_offset", .. }));
+    assert!(matches!(
+        rejects(f),
+        TableError::BadOffsets {
+            column: "node_offset",
+            ..
+        }
+    ));
     let mut f = small(3, 1.0);
     f.leaf_off = vec![1, 3, 4];
-    assert!(matches!(rejects(f), TableError::BadOffsets { column: "leaf_offset", .. }));
+    assert!(matches!(
+        rejects(f),
+        TableError::BadOffsets {
+            column: "leaf_offset",
+            ..
+        }
+    ));
 }
 
 #[test]
@@ -251,21 +317,42 @@ fn rejects_tree_without_leaf() {
 fn rejects_leaf_child_out_of_range() {
     let mut f = small(3, 1.0);
     f.right[0] = LEAF | 3; // tree 0 has leaves 0..3
-    assert_eq!(rejects(f), TableError::ChildOutOfRange { tree: 0, node: Some(0), child: LEAF | 3 });
+    assert_eq!(
+        rejects(f),
+        TableError::ChildOutOfRange {
+            tree: 0,
+            node: Some(0),
+            child: LEAF | 3
+        }
+    );
 }
 
 #[test]
 fn rejects_node_child_out_of_range() {
     let mut f = small(3, 1.0);
     f.left[1] = 2; // tree 0 has internal nodes 0..2
-    assert_eq!(rejects(f), TableError::ChildOutOfRange { tree: 0, node: Some(1), child: 2 });
+    assert_eq!(
+        rejects(f),
+        TableError::ChildOutOfRange {
+            tree: 0,
+            node: Some(1),
+            child: 2
+        }
+    );
 }
 
 #[test]
 fn rejects_root_out_of_range() {
     let mut f = small(3, 1.0);
     f.root[1] = 0; // tree 1 has no internal node
-    assert_eq!(rejects(f), TableError::ChildOutOfRange { tree: 1, node: None, child: 0 });
+    assert_eq!(
+        rejects(f),
+        TableError::ChildOutOfRange {
+            tree: 1,
+            node: None,
+            child: 0
+        }
+    );
 }
 
 #[test]
@@ -290,7 +377,14 @@ fn rejects_shared_nodes() {
 fn rejects_feature_out_of_range() {
     let mut f = small(3, 1.0);
     f.feature[1] = 6;
-    assert_eq!(rejects(f), TableError::BadFeature { tree: 0, node: 1, feature: 6 });
+    assert_eq!(
+        rejects(f),
+        TableError::BadFeature {
+            tree: 0,
+            node: 1,
+            feature: 6
+        }
+    );
 }
 
 #[test]
@@ -298,7 +392,10 @@ fn rejects_non_finite_threshold() {
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let mut f = small(3, 1.0);
         f.thr[0] = bad;
-        assert_eq!(rejects(f), TableError::NonFiniteThreshold { tree: 0, node: 0 });
+        assert_eq!(
+            rejects(f),
+            TableError::NonFiniteThreshold { tree: 0, node: 0 }
+        );
     }
 }
 
@@ -337,7 +434,14 @@ fn rejects_size_mismatch_in_static_form() {
         c0: &s.c0,
     })
     .unwrap_err();
-    assert_eq!(e, TableError::SizeMismatch { column: "threshold", expected: 2, found: 1 });
+    assert_eq!(
+        e,
+        TableError::SizeMismatch {
+            column: "threshold",
+            expected: 2,
+            found: 1
+        }
+    );
     assert!(e.to_string().contains("threshold"));
 }
 
@@ -346,5 +450,8 @@ fn errors_say_what_and_where() {
     let mut f = small(3, 1.0);
     f.feature[1] = 9;
     let msg = rejects(f).to_string();
-    assert!(msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 9"), "{msg}");
+    assert!(
+        msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 9"),
+        "{msg}"
+    );
 }

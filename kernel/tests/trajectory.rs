@@ -7,7 +7,11 @@ use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use tandem_kernel::trajectory::*;
 
-const BIG: DofLimits = DofLimits { velocity: 1e12, acceleration: 1e12, jerk: 1e12 };
+const BIG: DofLimits = DofLimits {
+    velocity: 1e12,
+    acceleration: 1e12,
+    jerk: 1e12,
+};
 
 fn generator<const N: usize, const C: usize>(state: [DofState; N]) -> Generator<N, C> {
     let cfg = GeneratorConfig::new(100.0, [BIG; N], LimitPolicy::Reject).unwrap();
@@ -20,12 +24,14 @@ fn generator<const N: usize, const C: usize>(state: [DofState; N]) -> Generator<
 fn single_full_constraint_from_rest_is_the_closed_form_quintic() {
     for &(x0, xf, t_end) in &[(0.0, 1.0, 1.0), (0.3, -1.7, 2.5), (-2.0, 5.0, 0.37)] {
         let mut g = generator::<1, 4>([DofState::at(x0)]);
-        g.set_plan(Plan::new(&[Constraint::full(t_end, [DofState::at(xf)])]).unwrap()).unwrap();
+        g.set_plan(Plan::new(&[Constraint::full(t_end, [DofState::at(xf)])]).unwrap())
+            .unwrap();
         assert_eq!(g.step().plan, PlanEvent::Applied);
         for i in 0..=1000 {
             let t = t_end * i as f64 / 1000.0;
             let tau = t / t_end;
-            let want = x0 + (xf - x0) * (10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5));
+            let want =
+                x0 + (xf - x0) * (10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5));
             let got = g.sample(t)[0].position;
             assert!((got - want).abs() <= 1e-9, "t={t}: {got} vs {want}");
         }
@@ -71,7 +77,11 @@ fn dense_solve(anchor: DofState, knots: &[OKnot]) -> Vec<[f64; 6]> {
         }
     };
     // start
-    for (d, val) in [(0, anchor.position), (1, anchor.velocity), (2, anchor.acceleration)] {
+    for (d, val) in [
+        (0, anchor.position),
+        (1, anchor.velocity),
+        (2, anchor.acceleration),
+    ] {
         put(&mut a, r, 0, deriv(d, 0.0), 1.0);
         b[r] = val;
         r += 1;
@@ -121,13 +131,17 @@ fn dense_solve(anchor: DofState, knots: &[OKnot]) -> Vec<[f64; 6]> {
     }
     assert_eq!(r, 6 * n);
     let x = a.full_piv_lu().solve(&b).expect("dense system is regular");
-    (0..n).map(|j| core::array::from_fn(|i| x[6 * j + i])).collect()
+    (0..n)
+        .map(|j| core::array::from_fn(|i| x[6 * j + i]))
+        .collect()
 }
 
 fn eval(c: &[f64; 6], s: f64) -> (f64, f64, f64) {
     let p = (0..6).map(|i| c[i] * s.powi(i as i32)).sum();
     let v = (1..6).map(|i| i as f64 * c[i] * s.powi(i as i32 - 1)).sum();
-    let a = (2..6).map(|i| (i * (i - 1)) as f64 * c[i] * s.powi(i as i32 - 2)).sum();
+    let a = (2..6)
+        .map(|i| (i * (i - 1)) as f64 * c[i] * s.powi(i as i32 - 2))
+        .sum();
     (p, v, a)
 }
 
@@ -151,12 +165,20 @@ fn plan_strategy() -> impl Strategy<Value = (Vec<Constraint<NDOF>>, [DofState; N
                     dofs: dofs.map(|(k, p, v, a)| match k {
                         0 => DofConstraint::Free,
                         1 => DofConstraint::Partial { position: p },
-                        _ => DofConstraint::Full(DofState { position: p, velocity: v, acceleration: a }),
+                        _ => DofConstraint::Full(DofState {
+                            position: p,
+                            velocity: v,
+                            acceleration: a,
+                        }),
                     }),
                 }
             })
             .collect();
-        let anchor = anchor.map(|(p, v, a)| DofState { position: p, velocity: v, acceleration: a });
+        let anchor = anchor.map(|(p, v, a)| DofState {
+            position: p,
+            velocity: v,
+            acceleration: a,
+        });
         (cons, anchor)
     })
 }
@@ -165,15 +187,26 @@ fn knots_of(cons: &[Constraint<NDOF>], dof: usize) -> Vec<OKnot> {
     cons.iter()
         .filter_map(|c| match c.dofs[dof] {
             DofConstraint::Free => None,
-            DofConstraint::Partial { position } => Some(OKnot { t: c.time, p: position, va: None }),
-            DofConstraint::Full(s) => Some(OKnot { t: c.time, p: s.position, va: Some((s.velocity, s.acceleration)) }),
+            DofConstraint::Partial { position } => Some(OKnot {
+                t: c.time,
+                p: position,
+                va: None,
+            }),
+            DofConstraint::Full(s) => Some(OKnot {
+                t: c.time,
+                p: s.position,
+                va: Some((s.velocity, s.acceleration)),
+            }),
         })
         .collect()
 }
 
 /// The generator after applying `cons` from `anchor`. The anchor seen by the
 /// plan is the state 5 ms after the reset (the step's shift), read back.
-fn applied(cons: &[Constraint<NDOF>], anchor: [DofState; NDOF]) -> (Generator<NDOF, CAP>, [DofState; NDOF]) {
+fn applied(
+    cons: &[Constraint<NDOF>],
+    anchor: [DofState; NDOF],
+) -> (Generator<NDOF, CAP>, [DofState; NDOF]) {
     let mut g = generator::<NDOF, CAP>(anchor);
     g.set_plan(Plan::new(cons).unwrap()).unwrap();
     assert_eq!(g.step().plan, PlanEvent::Applied);
@@ -284,15 +317,47 @@ fn cost(anchor: DofState, knots: &[OKnot], states: &[DofState], bump: f64) -> f6
 fn receding_horizon_follows_the_original_solution() {
     // Bellman: the optimal tail from a state on the optimum is the optimum's tail.
     let cons = [
-        Constraint { time: 0.3, dofs: [DofConstraint::Partial { position: 0.5 }, DofConstraint::Free] },
+        Constraint {
+            time: 0.3,
+            dofs: [
+                DofConstraint::Partial { position: 0.5 },
+                DofConstraint::Free,
+            ],
+        },
         Constraint {
             time: 0.71,
-            dofs: [DofConstraint::Partial { position: -0.2 }, DofConstraint::Partial { position: 1.0 }],
+            dofs: [
+                DofConstraint::Partial { position: -0.2 },
+                DofConstraint::Partial { position: 1.0 },
+            ],
         },
-        Constraint::full(1.2, [DofState::at(1.0), DofState { position: 0.0, velocity: 0.5, acceleration: -1.0 }]),
-        Constraint { time: 1.5, dofs: [DofConstraint::Partial { position: 0.7 }, DofConstraint::Free] },
+        Constraint::full(
+            1.2,
+            [
+                DofState::at(1.0),
+                DofState {
+                    position: 0.0,
+                    velocity: 0.5,
+                    acceleration: -1.0,
+                },
+            ],
+        ),
+        Constraint {
+            time: 1.5,
+            dofs: [
+                DofConstraint::Partial { position: 0.7 },
+                DofConstraint::Free,
+            ],
+        },
     ];
-    let mut g = generator::<2, 4>([DofState { position: 0.0, velocity: 0.3, acceleration: 0.0 }, DofState::at(0.0)]);
+    let mut g = generator::<2, 4>([
+        DofState {
+            position: 0.0,
+            velocity: 0.3,
+            acceleration: 0.0,
+        },
+        DofState::at(0.0),
+    ]);
     g.set_plan(Plan::new(&cons).unwrap()).unwrap();
     g.step();
     let reference = g.clone();
@@ -305,9 +370,18 @@ fn receding_horizon_follows_the_original_solution() {
             let (got, want) = (g.sample(dt), reference.sample(t));
             for d in 0..2 {
                 let tol = 1e-9 * (1.0 + want[d].acceleration.abs());
-                assert!((got[d].position - want[d].position).abs() < 1e-9, "k {k} d {d}");
-                assert!((got[d].velocity - want[d].velocity).abs() < 1e-9, "k {k} d {d}");
-                assert!((got[d].acceleration - want[d].acceleration).abs() < tol.max(1e-8), "k {k} d {d}");
+                assert!(
+                    (got[d].position - want[d].position).abs() < 1e-9,
+                    "k {k} d {d}"
+                );
+                assert!(
+                    (got[d].velocity - want[d].velocity).abs() < 1e-9,
+                    "k {k} d {d}"
+                );
+                assert!(
+                    (got[d].acceleration - want[d].acceleration).abs() < tol.max(1e-8),
+                    "k {k} d {d}"
+                );
             }
         }
     }
@@ -319,10 +393,16 @@ fn assert_continuous(prev: &DofState, next: &DofState, jerk: f64, dt: f64, what:
     let da = (next.acceleration - prev.acceleration).abs();
     let dv = (next.velocity - prev.velocity).abs();
     let dp = (next.position - prev.position).abs();
-    assert!(da <= jerk * dt * (1.0 + slack) + 1e-12, "{what}: |Δa| {da} > {}", jerk * dt);
+    assert!(
+        da <= jerk * dt * (1.0 + slack) + 1e-12,
+        "{what}: |Δa| {da} > {}",
+        jerk * dt
+    );
     let bv = prev.acceleration.abs() * dt + jerk * dt * dt / 2.0;
     assert!(dv <= bv * (1.0 + slack) + 1e-12, "{what}: |Δv| {dv} > {bv}");
-    let bp = prev.velocity.abs() * dt + prev.acceleration.abs() * dt * dt / 2.0 + jerk * dt.powi(3) / 6.0;
+    let bp = prev.velocity.abs() * dt
+        + prev.acceleration.abs() * dt * dt / 2.0
+        + jerk * dt.powi(3) / 6.0;
     assert!(dp <= bp * (1.0 + slack) + 1e-12, "{what}: |Δp| {dp} > {bp}");
 }
 
@@ -369,10 +449,23 @@ proptest! {
 
 #[test]
 fn plan_replacement_mid_motion_is_continuous() {
-    let limits = DofLimits { velocity: 1.0, acceleration: 4.0, jerk: 40.0 };
-    let cfg = GeneratorConfig::new(10.0, [limits], LimitPolicy::Stretch { max_iterations: 40, max_factor: 20.0 }).unwrap();
+    let limits = DofLimits {
+        velocity: 1.0,
+        acceleration: 4.0,
+        jerk: 40.0,
+    };
+    let cfg = GeneratorConfig::new(
+        10.0,
+        [limits],
+        LimitPolicy::Stretch {
+            max_iterations: 40,
+            max_factor: 20.0,
+        },
+    )
+    .unwrap();
     let mut g = Generator::<1, 4>::new(cfg, [DofState::at(0.0)]);
-    g.set_plan(Plan::new(&[Constraint::full(2.0, [DofState::at(1.0)])]).unwrap()).unwrap();
+    g.set_plan(Plan::new(&[Constraint::full(2.0, [DofState::at(1.0)])]).unwrap())
+        .unwrap();
     let mut prev = g.sample(0.0);
     let mut changes = 0;
     for k in 0..600 {
@@ -380,8 +473,14 @@ fn plan_replacement_mid_motion_is_continuous() {
             // reverse while moving, then a partial-only plan, then back
             let target = [-0.5, 0.8, 0.2][changes];
             let plan = if changes == 1 {
-                Plan::new(&[Constraint { time: 0.6, dofs: [DofConstraint::Partial { position: 0.9 }] },
-                            Constraint::full(1.2, [DofState::at(target)])]).unwrap()
+                Plan::new(&[
+                    Constraint {
+                        time: 0.6,
+                        dofs: [DofConstraint::Partial { position: 0.9 }],
+                    },
+                    Constraint::full(1.2, [DofState::at(target)]),
+                ])
+                .unwrap()
             } else {
                 Plan::new(&[Constraint::full(0.8, [DofState::at(target)])]).unwrap()
             };
@@ -412,16 +511,52 @@ fn stretch_finds_the_closed_form_minimum_duration() {
     let d = 0.6;
     let t = 0.5;
     for (limits, t_min) in [
-        (DofLimits { velocity: 0.5, acceleration: 1e9, jerk: 1e9 }, 1.875 * d / 0.5),
-        (DofLimits { velocity: 1e9, acceleration: 2.0, jerk: 1e9 }, (10.0 / 3f64.sqrt() * d / 2.0).sqrt()),
-        (DofLimits { velocity: 1e9, acceleration: 1e9, jerk: 30.0 }, (60.0 * d / 30.0).cbrt()),
+        (
+            DofLimits {
+                velocity: 0.5,
+                acceleration: 1e9,
+                jerk: 1e9,
+            },
+            1.875 * d / 0.5,
+        ),
+        (
+            DofLimits {
+                velocity: 1e9,
+                acceleration: 2.0,
+                jerk: 1e9,
+            },
+            (10.0 / 3f64.sqrt() * d / 2.0).sqrt(),
+        ),
+        (
+            DofLimits {
+                velocity: 1e9,
+                acceleration: 1e9,
+                jerk: 30.0,
+            },
+            (60.0 * d / 30.0).cbrt(),
+        ),
     ] {
-        let cfg = GeneratorConfig::new(10.0, [limits], LimitPolicy::Stretch { max_iterations: 50, max_factor: 10.0 }).unwrap();
+        let cfg = GeneratorConfig::new(
+            10.0,
+            [limits],
+            LimitPolicy::Stretch {
+                max_iterations: 50,
+                max_factor: 10.0,
+            },
+        )
+        .unwrap();
         let mut g = Generator::<1, 2>::new(cfg, [DofState::at(0.0)]);
-        g.set_plan(Plan::new(&[Constraint::full(t, [DofState::at(d)])]).unwrap()).unwrap();
+        g.set_plan(Plan::new(&[Constraint::full(t, [DofState::at(d)])]).unwrap())
+            .unwrap();
         let r = g.step();
-        let PlanEvent::Stretched { factor } = r.plan else { panic!("{r:?}") };
-        assert!((factor * t - t_min).abs() < 1e-9 * t_min, "{limits:?}: {} vs {t_min}", factor * t);
+        let PlanEvent::Stretched { factor } = r.plan else {
+            panic!("{r:?}")
+        };
+        assert!(
+            (factor * t - t_min).abs() < 1e-9 * t_min,
+            "{limits:?}: {} vs {t_min}",
+            factor * t
+        );
         assert!((g.stretch_factor() - factor).abs() == 0.0);
         assert!((g.plan().last_time() - t_min).abs() < 1e-9);
     }
@@ -430,7 +565,14 @@ fn stretch_finds_the_closed_form_minimum_duration() {
 #[test]
 fn peaks_are_reported_per_dof() {
     let mut g = generator::<2, 2>([DofState::at(0.0); 2]);
-    g.set_plan(Plan::new(&[Constraint::full(2.0, [DofState::at(1.0), DofState::at(-3.0)])]).unwrap()).unwrap();
+    g.set_plan(
+        Plan::new(&[Constraint::full(
+            2.0,
+            [DofState::at(1.0), DofState::at(-3.0)],
+        )])
+        .unwrap(),
+    )
+    .unwrap();
     g.step();
     let p = g.peaks();
     for (d, dist) in [(0usize, 1.0f64), (1, 3.0)] {
@@ -444,10 +586,15 @@ fn peaks_are_reported_per_dof() {
 // ---------------------------------------------------------------- rejections
 
 fn limited(policy: LimitPolicy) -> Generator<1, 4> {
-    let limits = DofLimits { velocity: 1.0, acceleration: 10.0, jerk: 100.0 };
+    let limits = DofLimits {
+        velocity: 1.0,
+        acceleration: 10.0,
+        jerk: 100.0,
+    };
     let cfg = GeneratorConfig::new(5.0, [limits], policy).unwrap();
     let mut g = Generator::new(cfg, [DofState::at(0.0)]);
-    g.set_plan(Plan::new(&[Constraint::full(2.0, [DofState::at(0.5)])]).unwrap()).unwrap();
+    g.set_plan(Plan::new(&[Constraint::full(2.0, [DofState::at(0.5)])]).unwrap())
+        .unwrap();
     assert_eq!(g.step().plan, PlanEvent::Applied);
     g
 }
@@ -456,8 +603,19 @@ fn limited(policy: LimitPolicy) -> Generator<1, 4> {
 fn horizon_too_long_is_rejected_and_the_plan_continues() {
     let mut g = limited(LimitPolicy::Reject);
     let before = *g.plan();
-    let bad = Plan::new(&[Constraint::full(1.0, [DofState::at(0.1)]), Constraint::full(5.5, [DofState::at(0.2)])]).unwrap();
-    assert_eq!(g.set_plan(bad), Err(PlanError::HorizonTooLong { index: 1, time: 5.5, max: 5.0 }));
+    let bad = Plan::new(&[
+        Constraint::full(1.0, [DofState::at(0.1)]),
+        Constraint::full(5.5, [DofState::at(0.2)]),
+    ])
+    .unwrap();
+    assert_eq!(
+        g.set_plan(bad),
+        Err(PlanError::HorizonTooLong {
+            index: 1,
+            time: 5.5,
+            max: 5.0
+        })
+    );
     assert!(!g.has_staged_plan());
     assert_eq!(g.step().plan, PlanEvent::None);
     assert_eq!(g.plan().len(), before.len());
@@ -468,10 +626,16 @@ fn limit_exceeded_is_rejected_under_reject_and_the_plan_continues() {
     let mut g = limited(LimitPolicy::Reject);
     let expected = g.clone();
     // 1 m in 0.5 s: peak v = 3.75 > 1
-    g.set_plan(Plan::new(&[Constraint::full(0.5, [DofState::at(1.0)])]).unwrap()).unwrap();
+    g.set_plan(Plan::new(&[Constraint::full(0.5, [DofState::at(1.0)])]).unwrap())
+        .unwrap();
     let r = g.step();
     match r.plan {
-        PlanEvent::Rejected(PlanError::LimitExceeded { dof: 0, quantity: Quantity::Velocity, peak, limit }) => {
+        PlanEvent::Rejected(PlanError::LimitExceeded {
+            dof: 0,
+            quantity: Quantity::Velocity,
+            peak,
+            limit,
+        }) => {
             assert!((peak - 3.75).abs() < 0.05, "{peak}");
             assert_eq!(limit, 1.0);
         }
@@ -481,7 +645,11 @@ fn limit_exceeded_is_rejected_under_reject_and_the_plan_continues() {
     let mut reference = expected;
     reference.step();
     for i in 0..5 {
-        assert!((g.sample(i as f64 * 1e-3)[0].position - reference.sample(i as f64 * 1e-3)[0].position).abs() < 1e-12);
+        assert!(
+            (g.sample(i as f64 * 1e-3)[0].position - reference.sample(i as f64 * 1e-3)[0].position)
+                .abs()
+                < 1e-12
+        );
     }
     assert_eq!(g.plan().last_time(), reference.plan().last_time());
 }
@@ -489,12 +657,41 @@ fn limit_exceeded_is_rejected_under_reject_and_the_plan_continues() {
 #[test]
 fn limit_exceeded_is_rejected_when_stretch_cannot_help() {
     // already at 2 m/s > 1: no stretch can fix it
-    let limits = DofLimits { velocity: 1.0, acceleration: 10.0, jerk: 100.0 };
-    let cfg = GeneratorConfig::new(5.0, [limits], LimitPolicy::Stretch { max_iterations: 20, max_factor: 4.0 }).unwrap();
-    let mut g = Generator::<1, 4>::new(cfg, [DofState { position: 0.0, velocity: 2.0, acceleration: 0.0 }]);
-    g.set_plan(Plan::new(&[Constraint::full(1.0, [DofState::at(1.0)])]).unwrap()).unwrap();
+    let limits = DofLimits {
+        velocity: 1.0,
+        acceleration: 10.0,
+        jerk: 100.0,
+    };
+    let cfg = GeneratorConfig::new(
+        5.0,
+        [limits],
+        LimitPolicy::Stretch {
+            max_iterations: 20,
+            max_factor: 4.0,
+        },
+    )
+    .unwrap();
+    let mut g = Generator::<1, 4>::new(
+        cfg,
+        [DofState {
+            position: 0.0,
+            velocity: 2.0,
+            acceleration: 0.0,
+        }],
+    );
+    g.set_plan(Plan::new(&[Constraint::full(1.0, [DofState::at(1.0)])]).unwrap())
+        .unwrap();
     let r = g.step();
-    assert!(matches!(r.plan, PlanEvent::Rejected(PlanError::LimitExceeded { quantity: Quantity::Velocity, .. })), "{r:?}");
+    assert!(
+        matches!(
+            r.plan,
+            PlanEvent::Rejected(PlanError::LimitExceeded {
+                quantity: Quantity::Velocity,
+                ..
+            })
+        ),
+        "{r:?}"
+    );
     assert_eq!(r.motion, Motion::Coasting);
 }
 
@@ -502,13 +699,22 @@ fn limit_exceeded_is_rejected_when_stretch_cannot_help() {
 fn numerical_failure_is_rejected() {
     let mut g = generator::<1, 4>([DofState::at(0.0)]);
     let plan = Plan::new(&[
-        Constraint { time: 2e-5, dofs: [DofConstraint::Partial { position: 1e300 }] },
-        Constraint { time: 4e-5, dofs: [DofConstraint::Partial { position: -1e300 }] },
+        Constraint {
+            time: 2e-5,
+            dofs: [DofConstraint::Partial { position: 1e300 }],
+        },
+        Constraint {
+            time: 4e-5,
+            dofs: [DofConstraint::Partial { position: -1e300 }],
+        },
     ])
     .unwrap();
     g.set_plan(plan).unwrap();
     let r = g.step();
-    assert_eq!(r.plan, PlanEvent::Rejected(PlanError::NumericalFailure { dof: 0 }));
+    assert_eq!(
+        r.plan,
+        PlanEvent::Rejected(PlanError::NumericalFailure { dof: 0 })
+    );
     assert_eq!(r.motion, Motion::Finished);
     assert_eq!(g.sample(0.002)[0], DofState::at(0.0));
 }
@@ -522,7 +728,14 @@ fn planner_message_rejections_reach_the_generator() {
     m.n_constraints = 1;
     m.constraints[0].time = 0.5;
     m.constraints[0].kind = [constraint_kind::FULL, 9, 0, 0];
-    assert_eq!(g.set_plan_message(&m), Err(PlanError::UnknownKind { index: 0, dof: 1, code: 9 }));
+    assert_eq!(
+        g.set_plan_message(&m),
+        Err(PlanError::UnknownKind {
+            index: 0,
+            dof: 1,
+            code: 9
+        })
+    );
     m.constraints[0].kind = [constraint_kind::FULL, constraint_kind::PARTIAL, 0, 0];
     m.constraints[0].position = [0.1, 0.2, 0.0, 0.0];
     assert_eq!(g.set_plan_message(&m), Ok(true));
@@ -530,27 +743,78 @@ fn planner_message_rejections_reach_the_generator() {
     assert!((g.sample(0.5)[1].position - 0.2).abs() < 1e-12);
     assert_eq!(g.sample(0.5)[2].position, 0.0);
     m.constraints[0].time = -0.1;
-    assert_eq!(g.set_plan_message(&m), Err(PlanError::PastTime { index: 0, time: -0.1 }));
+    assert_eq!(
+        g.set_plan_message(&m),
+        Err(PlanError::PastTime {
+            index: 0,
+            time: -0.1
+        })
+    );
 }
 
 #[test]
 fn config_rejects_bad_values() {
-    let ok = DofLimits { velocity: 1.0, acceleration: 1.0, jerk: 1.0 };
-    assert_eq!(GeneratorConfig::new(0.0, [ok], LimitPolicy::Reject).unwrap_err().field, "trajectory.max_horizon");
-    let bad = DofLimits { jerk: f64::NAN, ..ok };
-    assert_eq!(GeneratorConfig::new(1.0, [bad], LimitPolicy::Reject).unwrap_err().field, "trajectory.limits.jerk");
-    let e = GeneratorConfig::new(1.0, [ok], LimitPolicy::Stretch { max_iterations: 0, max_factor: 2.0 }).unwrap_err();
+    let ok = DofLimits {
+        velocity: 1.0,
+        acceleration: 1.0,
+        jerk: 1.0,
+    };
+    assert_eq!(
+        GeneratorConfig::new(0.0, [ok], LimitPolicy::Reject)
+            .unwrap_err()
+            .field,
+        "trajectory.max_horizon"
+    );
+    let bad = DofLimits {
+        jerk: f64::NAN,
+        ..ok
+    };
+    assert_eq!(
+        GeneratorConfig::new(1.0, [bad], LimitPolicy::Reject)
+            .unwrap_err()
+            .field,
+        "trajectory.limits.jerk"
+    );
+    let e = GeneratorConfig::new(
+        1.0,
+        [ok],
+        LimitPolicy::Stretch {
+            max_iterations: 0,
+            max_factor: 2.0,
+        },
+    )
+    .unwrap_err();
     assert_eq!(e.field, "trajectory.policy.max_iterations");
-    let e = GeneratorConfig::new(1.0, [ok], LimitPolicy::Stretch { max_iterations: 10, max_factor: 1.0 }).unwrap_err();
+    let e = GeneratorConfig::new(
+        1.0,
+        [ok],
+        LimitPolicy::Stretch {
+            max_iterations: 10,
+            max_factor: 1.0,
+        },
+    )
+    .unwrap_err();
     assert_eq!(e.field, "trajectory.policy.max_factor");
     assert!(format!("{e}").contains("max_factor"));
 }
 
 #[test]
 fn errors_display_their_reason() {
-    let e = PlanError::LimitExceeded { dof: 2, quantity: Quantity::Jerk, peak: 5.0, limit: 1.0 };
+    let e = PlanError::LimitExceeded {
+        dof: 2,
+        quantity: Quantity::Jerk,
+        peak: 5.0,
+        limit: 1.0,
+    };
     assert_eq!(format!("{e}"), "dof 2: peak jerk 5 exceeds the limit 1");
-    assert!(format!("{}", PlanError::PastTime { index: 1, time: -0.5 }).contains("not after now"));
+    assert!(format!(
+        "{}",
+        PlanError::PastTime {
+            index: 1,
+            time: -0.5
+        }
+    )
+    .contains("not after now"));
 }
 
 // ---------------------------------------------------------------- degenerate cases
@@ -559,15 +823,24 @@ fn all_finite<const N: usize, const C: usize>(g: &Generator<N, C>) -> bool {
     (0..50).all(|i| {
         let t = i as f64 * 0.05;
         g.sample(t).iter().all(|s| s.is_finite()) && g.jerk(t).iter().all(|j| j.is_finite())
-    }) && g.peaks().iter().all(|p| p.velocity.is_finite() && p.jerk.is_finite())
+    }) && g
+        .peaks()
+        .iter()
+        .all(|p| p.velocity.is_finite() && p.jerk.is_finite())
 }
 
 #[test]
 fn near_coincident_times_are_merged_and_finite() {
     let mut g = generator::<1, 4>([DofState::at(0.0)]);
     let plan = Plan::new(&[
-        Constraint { time: 1.0, dofs: [DofConstraint::Partial { position: 0.5 }] },
-        Constraint { time: 1.0 + 1e-9, dofs: [DofConstraint::Partial { position: 0.6 }] },
+        Constraint {
+            time: 1.0,
+            dofs: [DofConstraint::Partial { position: 0.5 }],
+        },
+        Constraint {
+            time: 1.0 + 1e-9,
+            dofs: [DofConstraint::Partial { position: 0.6 }],
+        },
         Constraint::full(2.0, [DofState::at(1.0)]),
     ])
     .unwrap();
@@ -577,16 +850,36 @@ fn near_coincident_times_are_merged_and_finite() {
     assert_eq!(g.solution(0).unwrap().knots(), 2);
     assert!((g.sample(1.0 + 1e-9)[0].position - 0.6).abs() < 1e-9);
     // a knot closer than MIN_KNOT_GAP to now is dropped: the state wins
-    let plan = Plan::new(&[Constraint { time: 1e-8, dofs: [DofConstraint::Partial { position: 3.0 }] }]).unwrap();
+    let plan = Plan::new(&[Constraint {
+        time: 1e-8,
+        dofs: [DofConstraint::Partial { position: 3.0 }],
+    }])
+    .unwrap();
     g.set_plan(plan).unwrap();
     assert_eq!(g.step().plan, PlanEvent::Applied);
     assert!(all_finite(&g));
     // two DoFs at almost the same time are independent knots
     let mut g2 = generator::<2, 4>([DofState::at(0.0); 2]);
-    g2.set_plan(Plan::new(&[
-        Constraint { time: 0.5, dofs: [DofConstraint::Partial { position: 1.0 }, DofConstraint::Free] },
-        Constraint { time: 0.5 + 1e-12, dofs: [DofConstraint::Free, DofConstraint::Partial { position: 1.0 }] },
-    ]).unwrap()).unwrap();
+    g2.set_plan(
+        Plan::new(&[
+            Constraint {
+                time: 0.5,
+                dofs: [
+                    DofConstraint::Partial { position: 1.0 },
+                    DofConstraint::Free,
+                ],
+            },
+            Constraint {
+                time: 0.5 + 1e-12,
+                dofs: [
+                    DofConstraint::Free,
+                    DofConstraint::Partial { position: 1.0 },
+                ],
+            },
+        ])
+        .unwrap(),
+    )
+    .unwrap();
     g2.step();
     assert!(all_finite(&g2));
     assert!((g2.sample(0.5)[0].position - 1.0).abs() < 1e-9);
@@ -597,13 +890,21 @@ fn zero_moves_hold_only_and_empty_plans_hold_exactly() {
     let start = [DofState::at(0.25), DofState::at(-1.0)];
     let mut g = generator::<2, 4>(start);
     // zero-length move: full at the same place
-    g.set_plan(Plan::new(&[Constraint::full(1.0, start)]).unwrap()).unwrap();
+    g.set_plan(Plan::new(&[Constraint::full(1.0, start)]).unwrap())
+        .unwrap();
     assert_eq!(g.step().motion, Motion::Working);
     for i in 0..100 {
         assert_eq!(g.sample(i as f64 * 0.01), start);
     }
     // hold-only plan: partial constraints at the current positions
-    g.set_plan(Plan::new(&[Constraint::partial(0.3, [0.25, -1.0]), Constraint::partial(0.6, [0.25, -1.0])]).unwrap()).unwrap();
+    g.set_plan(
+        Plan::new(&[
+            Constraint::partial(0.3, [0.25, -1.0]),
+            Constraint::partial(0.6, [0.25, -1.0]),
+        ])
+        .unwrap(),
+    )
+    .unwrap();
     g.step();
     assert!(all_finite(&g));
     for i in 0..100 {
@@ -613,10 +914,26 @@ fn zero_moves_hold_only_and_empty_plans_hold_exactly() {
     // no constraints
     g.set_plan(Plan::empty()).unwrap();
     let r = g.step();
-    assert_eq!(r, StepReport { plan: PlanEvent::Applied, motion: Motion::Finished });
+    assert_eq!(
+        r,
+        StepReport {
+            plan: PlanEvent::Applied,
+            motion: Motion::Finished
+        }
+    );
     assert_eq!(g.sample(0.003), start);
     // a plan whose constraints are all free for a DoF leaves it holding
-    g.set_plan(Plan::new(&[Constraint { time: 0.5, dofs: [DofConstraint::Free, DofConstraint::Partial { position: 0.0 }] }]).unwrap()).unwrap();
+    g.set_plan(
+        Plan::new(&[Constraint {
+            time: 0.5,
+            dofs: [
+                DofConstraint::Free,
+                DofConstraint::Partial { position: 0.0 },
+            ],
+        }])
+        .unwrap(),
+    )
+    .unwrap();
     g.step();
     assert_eq!(g.sample(0.4)[0], start[0]);
 }
@@ -625,7 +942,14 @@ fn zero_moves_hold_only_and_empty_plans_hold_exactly() {
 fn times_on_the_step_grid_are_dropped_cleanly() {
     // 0.1 s is 20 steps; after 20 shifts the time is 0 ± round-off.
     let mut g = generator::<1, 4>([DofState::at(0.0)]);
-    g.set_plan(Plan::new(&[Constraint::full(0.1, [DofState::at(1.0)]), Constraint::full(0.2, [DofState::at(1.0)])]).unwrap()).unwrap();
+    g.set_plan(
+        Plan::new(&[
+            Constraint::full(0.1, [DofState::at(1.0)]),
+            Constraint::full(0.2, [DofState::at(1.0)]),
+        ])
+        .unwrap(),
+    )
+    .unwrap();
     g.step();
     let mut last = g.sample(0.0);
     for _ in 0..60 {
@@ -642,7 +966,14 @@ fn times_on_the_step_grid_are_dropped_cleanly() {
 #[test]
 fn partial_last_constraint_has_natural_end_and_coasts() {
     let mut g = generator::<1, 4>([DofState::at(0.0)]);
-    g.set_plan(Plan::new(&[Constraint { time: 1.0, dofs: [DofConstraint::Partial { position: 1.0 }] }]).unwrap()).unwrap();
+    g.set_plan(
+        Plan::new(&[Constraint {
+            time: 1.0,
+            dofs: [DofConstraint::Partial { position: 1.0 }],
+        }])
+        .unwrap(),
+    )
+    .unwrap();
     g.step();
     let sol = g.solution(0).unwrap();
     let d = sol.derivatives_at(1.0 - 1e-12);
@@ -661,14 +992,24 @@ fn partial_last_constraint_has_natural_end_and_coasts() {
 #[test]
 fn reset_holds_a_state_and_clears_plans() {
     let mut g = limited(LimitPolicy::Reject);
-    g.set_plan(Plan::new(&[Constraint::full(1.0, [DofState::at(0.1)])]).unwrap()).unwrap();
+    g.set_plan(Plan::new(&[Constraint::full(1.0, [DofState::at(0.1)])]).unwrap())
+        .unwrap();
     g.reset([DofState::at(0.7)]);
     assert!(!g.has_staged_plan());
     assert!(g.plan().is_empty());
-    assert_eq!(g.step(), StepReport { plan: PlanEvent::None, motion: Motion::Finished });
+    assert_eq!(
+        g.step(),
+        StepReport {
+            plan: PlanEvent::None,
+            motion: Motion::Finished
+        }
+    );
     assert_eq!(g.sample(0.002), [DofState::at(0.7)]);
-    g.reset([DofState { position: f64::NAN, velocity: 0.0, acceleration: 0.0 }]);
+    g.reset([DofState {
+        position: f64::NAN,
+        velocity: 0.0,
+        acceleration: 0.0,
+    }]);
     assert_eq!(g.sample(0.0), [DofState::at(0.0)]);
     assert_eq!(g.sample(f64::NAN), [DofState::at(0.0)]);
 }
-

@@ -350,3 +350,34 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn forest_follower_moves_with_the_push_and_stays_finite() {
+    use tandem_kernel::forest::Combine;
+    use tandem_kernel::regulator::RegulatorConfig;
+    let mut s = sim(config(), push([15.0, 0.0, 0.0, 0.0], 0.5, 10.0));
+    let model = tandem_host_sim::forest_model::default_model(Combine::Mean).unwrap();
+    s.kernel
+        .set_forest_follower(Some((model, RegulatorConfig::seed004())));
+    assert!(s.kernel.forest_follower());
+    s.run_for(0.5);
+    let x0 = s.plant.pose()[0];
+    s.run_for(2.0);
+    assert_eq!(
+        s.kernel.state(),
+        KernelState::Active,
+        "{:?}",
+        s.kernel.fault_reason()
+    );
+    let dx = s.plant.pose()[0] - x0;
+    assert!(
+        dx > 0.01,
+        "a +x push must move the object along +x with the forest follower: dx = {dx}"
+    );
+    assert!(
+        s.plant.pose()[1].abs() < 0.5 * dx,
+        "mostly along the push: {:?}",
+        s.plant.pose()
+    );
+    assert_eq!(s.kernel.forest_rejects(), 0);
+}

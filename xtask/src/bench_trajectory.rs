@@ -26,17 +26,27 @@ pub fn setup_ruckig() -> Result<()> {
 /// Total instructions of one process under callgrind, optionally collected
 /// only inside `toggle` (a function-name pattern).
 fn callgrind_total(cmd: &[String], toggle: Option<&str>) -> Result<u64> {
-    let out_file = std::env::temp_dir().join(format!("tandem-traj-callgrind-{}.out", std::process::id()));
+    let out_file =
+        std::env::temp_dir().join(format!("tandem-traj-callgrind-{}.out", std::process::id()));
     let mut c = Command::new("valgrind");
-    c.args(["--tool=callgrind", &format!("--callgrind-out-file={}", out_file.display())]);
+    c.args([
+        "--tool=callgrind",
+        &format!("--callgrind-out-file={}", out_file.display()),
+    ]);
     if let Some(t) = toggle {
         c.arg(format!("--toggle-collect={t}"));
     }
     c.args(cmd).current_dir(root());
-    let out = c.output().context("running valgrind (apt-get install valgrind)")?;
+    let out = c
+        .output()
+        .context("running valgrind (apt-get install valgrind)")?;
     let _ = std::fs::remove_file(&out_file);
     let text = String::from_utf8_lossy(&out.stderr);
-    match text.lines().find_map(|l| l.split("Collected :").nth(1)).and_then(|v| v.trim().parse().ok()) {
+    match text
+        .lines()
+        .find_map(|l| l.split("Collected :").nth(1))
+        .and_then(|v| v.trim().parse().ok())
+    {
         Some(n) => Ok(n),
         None => bail!("callgrind printed no total:\n{text}"),
     }
@@ -44,9 +54,14 @@ fn callgrind_total(cmd: &[String], toggle: Option<&str>) -> Result<u64> {
 
 /// The median point estimate (ns) criterion stored for `id`.
 fn criterion_median_ns(id: &str) -> Result<f64> {
-    let path = root().join("target/criterion").join(id).join("new/estimates.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    json_number(&text, "median", "point_estimate").with_context(|| format!("no median in {}", path.display()))
+    let path = root()
+        .join("target/criterion")
+        .join(id)
+        .join("new/estimates.json");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    json_number(&text, "median", "point_estimate")
+        .with_context(|| format!("no median in {}", path.display()))
 }
 
 /// The number after `"inner":` inside the object following `"outer":`, or
@@ -54,9 +69,15 @@ fn criterion_median_ns(id: &str) -> Result<f64> {
 /// flat files read here).
 fn json_number(text: &str, outer: &str, inner: &str) -> Option<f64> {
     let rest = text.split(&format!("\"{outer}\"")).nth(1)?;
-    let rest = if inner.is_empty() { rest } else { rest.split(&format!("\"{inner}\"")).nth(1)? };
+    let rest = if inner.is_empty() {
+        rest
+    } else {
+        rest.split(&format!("\"{inner}\"")).nth(1)?
+    };
     let rest = rest.trim_start().strip_prefix(':')?.trim_start();
-    let end = rest.find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c))).unwrap_or(rest.len());
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c)))
+        .unwrap_or(rest.len());
     rest.get(..end)?.parse().ok()
 }
 
@@ -65,7 +86,16 @@ pub fn bench_trajectory() -> Result<()> {
     setup_ruckig()?;
     // 1. criterion (short run)
     run(cargo().args([
-        "bench", "-p", "tandem-kernel", "--bench", "trajectory", "--", "--warm-up-time", "1", "--measurement-time", "3",
+        "bench",
+        "-p",
+        "tandem-kernel",
+        "--bench",
+        "trajectory",
+        "--",
+        "--warm-up-time",
+        "1",
+        "--measurement-time",
+        "3",
     ]))?;
     let resolve_ns = criterion_median_ns("trajectory_resolve_6dof_4c")?;
     let new_plan_ns = criterion_median_ns("trajectory_new_plan_6dof_4c")?;
@@ -73,19 +103,41 @@ pub fn bench_trajectory() -> Result<()> {
     // 2. Ruckig wall times (same machine, same run)
     let py = venv_python().display().to_string();
     let script = "tools/bench/ruckig_bench.py".to_string();
-    let out = Command::new(&py).args([&script, "--cycles", "20000"]).current_dir(root()).output()?;
+    let out = Command::new(&py)
+        .args([&script, "--cycles", "20000"])
+        .current_dir(root())
+        .output()?;
     if !out.status.success() {
-        bail!("ruckig_bench.py failed: {}", String::from_utf8_lossy(&out.stderr));
+        bail!(
+            "ruckig_bench.py failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let json = String::from_utf8_lossy(&out.stdout).to_string();
-    let ruckig_calc_us = json_number(&json, "fresh_calculation_us_median", "").context("ruckig json")?;
-    let ruckig_fresh_wall_ns = json_number(&json, "fresh_update_wall_ns_median", "").context("ruckig json")?;
-    let ruckig_steady_ns = json_number(&json, "steady_update_wall_ns_mean", "").context("ruckig json")?;
+    let ruckig_calc_us =
+        json_number(&json, "fresh_calculation_us_median", "").context("ruckig json")?;
+    let ruckig_fresh_wall_ns =
+        json_number(&json, "fresh_update_wall_ns_median", "").context("ruckig json")?;
+    let ruckig_steady_ns =
+        json_number(&json, "steady_update_wall_ns_mean", "").context("ruckig json")?;
     // 3. instruction counts
-    run(cargo().args(["build", "--release", "-p", "tandem-kernel", "--example", "trajectory_callgrind"]))?;
-    let exe = root().join("target/release/examples/trajectory_callgrind").display().to_string();
+    run(cargo().args([
+        "build",
+        "--release",
+        "-p",
+        "tandem-kernel",
+        "--example",
+        "trajectory_callgrind",
+    ]))?;
+    let exe = root()
+        .join("target/release/examples/trajectory_callgrind")
+        .display()
+        .to_string();
     let per = |what: &str, n: u64| -> Result<f64> {
-        let total = callgrind_total(&[exe.clone(), what.into(), n.to_string()], Some(&format!("trajectory_callgrind::measure_{what}")))?;
+        let total = callgrind_total(
+            &[exe.clone(), what.into(), n.to_string()],
+            Some(&format!("trajectory_callgrind::measure_{what}")),
+        )?;
         Ok(total as f64 / n as f64)
     };
     let ir_resolve = per("resolve", 1000)?;
@@ -94,14 +146,29 @@ pub fn bench_trajectory() -> Result<()> {
     // Ruckig: stripped wheel, so difference of two whole-process runs
     // (includes the Python loop and the binding).
     let ruckig_ir = |mode: &str, n1: u64, n2: u64| -> Result<f64> {
-        let run_n = |n: u64| callgrind_total(&[py.clone(), script.clone(), "--mode".into(), mode.into(), "--cycles".into(), n.to_string()], None);
+        let run_n = |n: u64| {
+            callgrind_total(
+                &[
+                    py.clone(),
+                    script.clone(),
+                    "--mode".into(),
+                    mode.into(),
+                    "--cycles".into(),
+                    n.to_string(),
+                ],
+                None,
+            )
+        };
         Ok((run_n(n2)? as f64 - run_n(n1)? as f64) / (n2 - n1) as f64)
     };
     let ir_ruckig_fresh = ruckig_ir("fresh", 200, 1200)?;
     let ir_ruckig_steady = ruckig_ir("steady", 2000, 22_000)?;
 
     println!();
-    println!("trajectory generator vs Ruckig {} (6 DoF; tandem: 4 constraints)", RUCKIG.trim_start_matches("ruckig=="));
+    println!(
+        "trajectory generator vs Ruckig {} (6 DoF; tandem: 4 constraints)",
+        RUCKIG.trim_start_matches("ruckig==")
+    );
     println!("| call | tandem | Ruckig | ratio tandem/Ruckig |");
     println!("|---|---|---|---|");
     println!(
@@ -128,13 +195,18 @@ pub fn bench_trajectory() -> Result<()> {
         ir_ruckig_fresh,
         ir_resolve / ir_ruckig_fresh
     );
-    println!("| new plan every cycle (instructions) | {:.0} | | |", ir_new_plan);
+    println!(
+        "| new plan every cycle (instructions) | {:.0} | | |",
+        ir_new_plan
+    );
     println!(
         "| sample vs steady (instructions) | {:.0} | {:.0} (incl. Python loop) | {:.3} |",
         ir_sample,
         ir_ruckig_steady,
         ir_sample / ir_ruckig_steady
     );
-    println!("targets: re-solve ≤ 0.25 × Ruckig fresh calculation; sample ≤ 1 × Ruckig steady update");
+    println!(
+        "targets: re-solve ≤ 0.25 × Ruckig fresh calculation; sample ≤ 1 × Ruckig steady update"
+    );
     Ok(())
 }

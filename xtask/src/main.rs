@@ -223,7 +223,9 @@ fn setup_python_forest() -> Result<()> {
     let req = root().join("tools/forest/requirements.txt");
     let want = std::fs::read_to_string(&req).context("reading tools/forest/requirements.txt")?;
     let stamp = root().join(".venv/.tandem-requirements");
-    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str()) && venv_python().exists() {
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
+        && venv_python().exists()
+    {
         return Ok(());
     }
     if !venv_python().exists() {
@@ -231,7 +233,9 @@ fn setup_python_forest() -> Result<()> {
         run(Command::new(py).args(["-m", "venv", ".venv"]))?;
     }
     run(Command::new(venv_python()).args(["-m", "pip", "install", "-q", "--upgrade", "pip"]))?;
-    run(Command::new(venv_python()).args(["-m", "pip", "install", "-q", "-r"]).arg(&req))?;
+    run(Command::new(venv_python())
+        .args(["-m", "pip", "install", "-q", "-r"])
+        .arg(&req))?;
     std::fs::write(&stamp, want)?;
     Ok(())
 }
@@ -240,7 +244,14 @@ fn setup_python_forest() -> Result<()> {
 /// the release `tandem` binary.
 fn forest_python_tests() -> Result<()> {
     setup_python_forest()?;
-    run(cargo().args(["build", "--release", "-p", "tandem-host-sim", "--bin", "tandem"]))?;
+    run(cargo().args([
+        "build",
+        "--release",
+        "-p",
+        "tandem-host-sim",
+        "--bin",
+        "tandem",
+    ]))?;
     run(Command::new(venv_python())
         .args(["-m", "pytest", "-q", "tools/forest/tests"])
         .env("TANDEM_BIN", root().join("target/release/tandem")))
@@ -249,11 +260,30 @@ fn forest_python_tests() -> Result<()> {
 /// Regenerate the shipped default forest (host_sim/data/default_forest.tdf).
 fn forest_default() -> Result<()> {
     setup_python_forest()?;
-    run(cargo().args(["build", "--release", "-p", "tandem-host-sim", "--bin", "tandem"]))?;
+    run(cargo().args([
+        "build",
+        "--release",
+        "-p",
+        "tandem-host-sim",
+        "--bin",
+        "tandem",
+    ]))?;
     let demos = root().join("target/forest-demos");
-    run(Command::new(root().join("target/release/tandem")).args(["demos", "--seed", "4", "--out"]).arg(&demos))?;
+    run(Command::new(root().join("target/release/tandem"))
+        .args(["demos", "--seed", "4", "--out"])
+        .arg(&demos))?;
     run(Command::new(venv_python())
-        .args(["tools/forest/train.py", "--follower", "human", "--trees", "20", "--depth", "8", "--shape", "per-axis"])
+        .args([
+            "tools/forest/train.py",
+            "--follower",
+            "human",
+            "--trees",
+            "20",
+            "--depth",
+            "8",
+            "--shape",
+            "per-axis",
+        ])
         .arg("--demos")
         .arg(&demos)
         .args(["--bytes", "host_sim/data/default_forest.tdf"]))
@@ -306,7 +336,6 @@ fn main() -> Result<()> {
         }
         Some("vcan-tests") => vcan::vcan_tests(),
         _ => {
-
             eprintln!("usage: cargo xtask <test|python|build-embedded|bench-kernel|bench-trajectory|vm-setup|vm-run|vcan-tests|setup-python|test-forest|forest-default|bench-forest>");
             bail!("unknown or missing xtask command")
         }

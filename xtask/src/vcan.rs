@@ -301,7 +301,10 @@ pub fn vcan_tests() -> Result<()> {
         );
     }
     if timing_failed.is_empty() {
-        eprintln!("vcan-tests: all {} SocketCAN test binaries passed {how}", bins.len());
+        eprintln!(
+            "vcan-tests: all {} SocketCAN test binaries passed {how}",
+            bins.len()
+        );
     } else {
         eprintln!(
             "vcan-tests: {} of {} SocketCAN test binaries passed {how}; timing-bound failures above",

@@ -68,11 +68,17 @@ pub fn run(cfg: LoopConfig) -> anyhow::Result<LoopResult> {
         .name("tandem-rt".into())
         .stack_size(4 * rt::PREFAULT_BYTES)
         .spawn(move || run_on_this_thread(cfg))?;
-    handle.join().map_err(|_| anyhow::anyhow!("the measuring thread panicked"))?
+    handle
+        .join()
+        .map_err(|_| anyhow::anyhow!("the measuring thread panicked"))?
 }
 
 fn run_on_this_thread(cfg: LoopConfig) -> anyhow::Result<LoopResult> {
-    let mut settings = vec![rt::set_affinity(cfg.cpu), rt::set_fifo(cfg.priority), rt::set_timer_slack()];
+    let mut settings = vec![
+        rt::set_affinity(cfg.cpu),
+        rt::set_fifo(cfg.priority),
+        rt::set_timer_slack(),
+    ];
 
     // Everything the loop touches is allocated before memory is locked.
     let mut wakeup = new_histogram()?;

@@ -72,7 +72,9 @@ pub fn parse(stdout: &str) -> Parsed {
             continue;
         }
         let mut parts = t.split(':').map(str::trim);
-        if let (Some(a), Some(b), Some(c), None) = (parts.next(), parts.next(), parts.next(), parts.next()) {
+        if let (Some(a), Some(b), Some(c), None) =
+            (parts.next(), parts.next(), parts.next(), parts.next())
+        {
             if let (Ok(_), Ok(_), Ok(v)) = (a.parse::<u64>(), b.parse::<u64>(), c.parse::<i64>()) {
                 p.samples.push(v.max(0) as u64);
             }
@@ -121,7 +123,8 @@ pub fn run(cfg: &LoopConfig) -> Result<CyclictestRun, String> {
         }
         s
     });
-    let limit = Duration::from_nanos(cfg.periods.saturating_mul(cfg.period_ns).saturating_mul(2)) + Duration::from_secs(15);
+    let limit = Duration::from_nanos(cfg.periods.saturating_mul(cfg.period_ns).saturating_mul(2))
+        + Duration::from_secs(15);
     let start = Instant::now();
     let status = loop {
         match child.try_wait() {
@@ -129,7 +132,10 @@ pub fn run(cfg: &LoopConfig) -> Result<CyclictestRun, String> {
             Ok(None) if start.elapsed() > limit => {
                 let _ = child.kill();
                 let _ = child.wait();
-                return Err(format!("cyclictest did not finish within {} s and was killed", limit.as_secs()));
+                return Err(format!(
+                    "cyclictest did not finish within {} s and was killed",
+                    limit.as_secs()
+                ));
             }
             Ok(None) => std::thread::sleep(Duration::from_millis(50)),
             Err(e) => return Err(format!("waiting for cyclictest: {e}")),
@@ -138,18 +144,28 @@ pub fn run(cfg: &LoopConfig) -> Result<CyclictestRun, String> {
     let stdout = out_reader.join().unwrap_or_default();
     let stderr = err_reader.join().unwrap_or_default();
     if !status.success() {
-        let why = stderr.lines().filter(|l| !l.trim().is_empty()).collect::<Vec<_>>().join(" / ");
+        let why = stderr
+            .lines()
+            .filter(|l| !l.trim().is_empty())
+            .collect::<Vec<_>>()
+            .join(" / ");
         return Err(format!("`{command}` failed ({status}): {why}"));
     }
     let parsed = parse(&stdout);
     if parsed.samples.is_empty() {
         return Err(format!("`{command}` printed no samples"));
     }
-    let mut wakeup = Histogram::new_with_bounds(1, HIST_MAX_NS, 3).map_err(|e| format!("histogram: {e}"))?;
+    let mut wakeup =
+        Histogram::new_with_bounds(1, HIST_MAX_NS, 3).map_err(|e| format!("histogram: {e}"))?;
     for v in &parsed.samples {
         wakeup.saturating_record(*v);
     }
-    Ok(CyclictestRun { command, wakeup, cycles_reported: parsed.cycles, max_reported_ns: parsed.max })
+    Ok(CyclictestRun {
+        command,
+        wakeup,
+        cycles_reported: parsed.cycles,
+        max_reported_ns: parsed.max,
+    })
 }
 
 #[cfg(test)]
@@ -176,7 +192,15 @@ mod tests {
 
     #[test]
     fn args_match_the_loop() {
-        let cfg = LoopConfig { periods: 5000, period_ns: 500_000, priority: 70, cpu: Some(1) };
-        assert_eq!(args(&cfg).join(" "), "-m -p 70 -i 500 -l 5000 -q -N -v -a 1");
+        let cfg = LoopConfig {
+            periods: 5000,
+            period_ns: 500_000,
+            priority: 70,
+            cpu: Some(1),
+        };
+        assert_eq!(
+            args(&cfg).join(" "),
+            "-m -p 70 -i 500 -l 5000 -q -N -v -a 1"
+        );
     }
 }

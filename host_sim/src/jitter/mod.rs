@@ -210,7 +210,10 @@ pub struct CpuShare {
 fn cpu_times() -> Option<(u64, u64, u64)> {
     let s = std::fs::read_to_string("/proc/stat").ok()?;
     let line = s.lines().next()?.strip_prefix("cpu ")?;
-    let v: Vec<u64> = line.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    let v: Vec<u64> = line
+        .split_whitespace()
+        .filter_map(|x| x.parse().ok())
+        .collect();
     // user nice system idle iowait irq softirq steal (guest is inside user)
     let total: u64 = v.iter().take(8).sum();
     Some((total, v.get(3)? + v.get(4)?, *v.get(7)?))
@@ -233,8 +236,16 @@ fn load_average() -> Option<[f64; 3]> {
 }
 
 fn linux() -> String {
-    let read = |p: &str| std::fs::read_to_string(p).map(|s| s.trim().to_string()).unwrap_or_default();
-    format!("{} {}", read("/proc/sys/kernel/osrelease"), read("/proc/sys/kernel/version"))
+    let read = |p: &str| {
+        std::fs::read_to_string(p)
+            .map(|s| s.trim().to_string())
+            .unwrap_or_default()
+    };
+    format!(
+        "{} {}",
+        read("/proc/sys/kernel/osrelease"),
+        read("/proc/sys/kernel/version")
+    )
 }
 
 /// Number of periods in `seconds` at `period_us` (at least 1).
@@ -245,7 +256,10 @@ pub fn periods(seconds: f64, period_us: u64) -> u64 {
 /// Run the measurement; the report is also returned for the caller.
 pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
     if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 86_400.0) {
-        anyhow::bail!("--seconds: must be a finite number in (0, 86400], got {}", args.seconds);
+        anyhow::bail!(
+            "--seconds: must be a finite number in (0, 86400], got {}",
+            args.seconds
+        );
     }
     let cfg = cycle::LoopConfig {
         periods: periods(args.seconds, args.period_us),
@@ -254,12 +268,19 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
         cpu: args.cpu,
     };
     let load_before = load_average();
-    eprintln!("tandem jitter: kernel loop, {} periods of {} µs …", cfg.periods, args.period_us);
+    eprintln!(
+        "tandem jitter: kernel loop, {} periods of {} µs …",
+        cfg.periods, args.period_us
+    );
     let t = cpu_times();
     let lr = cycle::run(cfg)?;
     let cpu_during_tandem = cpu_share(t);
     let mut cpu_during_cyclictest = None;
-    let realtime = lr.settings.iter().filter(|s| s.essential).all(|s| s.applied);
+    let realtime = lr
+        .settings
+        .iter()
+        .filter(|s| s.essential)
+        .all(|s| s.applied);
     let tandem = TandemFigures {
         policy: lr.policy.to_string(),
         wakeup_latency: Percentiles::of(&lr.wakeup, None),
@@ -274,7 +295,10 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
     let (cyclictest, cyclictest_error) = if args.no_cyclictest {
         (None, Some("not run (--no-cyclictest)".to_string()))
     } else {
-        eprintln!("tandem jitter: cyclictest, {} periods of {} µs …", cfg.periods, args.period_us);
+        eprintln!(
+            "tandem jitter: cyclictest, {} periods of {} µs …",
+            cfg.periods, args.period_us
+        );
         let t = cpu_times();
         let result = cyclictest::run(&cfg);
         cpu_during_cyclictest = cpu_share(t);
@@ -290,13 +314,17 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
             Err(e) => (None, Some(e)),
         }
     };
-    let ratio = cyclictest.as_ref().map(|c| Ratio::of(&tandem.wakeup_latency, &c.wakeup_latency));
+    let ratio = cyclictest
+        .as_ref()
+        .map(|c| Ratio::of(&tandem.wakeup_latency, &c.wakeup_latency));
     Ok(JitterReport {
         seconds: args.seconds,
         period_us: args.period_us,
         priority: args.priority,
         cpu: args.cpu,
-        cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        cpus: std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
         linux: linux(),
         realtime,
         settings: lr.settings,
@@ -316,7 +344,8 @@ fn us(ns: u64) -> String {
 }
 
 fn load(l: Option<[f64; 3]>) -> String {
-    l.map(|[a, b, c]| format!("{a:.2} {b:.2} {c:.2}")).unwrap_or_else(|| "unknown".into())
+    l.map(|[a, b, c]| format!("{a:.2} {b:.2} {c:.2}"))
+        .unwrap_or_else(|| "unknown".into())
 }
 
 /// The printed report.
@@ -329,10 +358,21 @@ pub fn render(r: &JitterReport) -> String {
         r.seconds, r.period_us, r.tandem.periods, r.priority, cpu
     );
     let _ = writeln!(s, "machine: {} CPUs, Linux {}", r.cpus, r.linux);
-    let _ = writeln!(s, "load average (1, 5, 15 min): before {}, after {}", load(r.load_before), load(r.load_after));
+    let _ = writeln!(
+        s,
+        "load average (1, 5, 15 min): before {}, after {}",
+        load(r.load_before),
+        load(r.load_after)
+    );
     let share = |c: Option<CpuShare>| {
-        c.map(|c| format!("{:.0} % busy, {:.1} % steal", 100.0 * c.busy, 100.0 * c.steal))
-            .unwrap_or_else(|| "not measured".into())
+        c.map(|c| {
+            format!(
+                "{:.0} % busy, {:.1} % steal",
+                100.0 * c.busy,
+                100.0 * c.steal
+            )
+        })
+        .unwrap_or_else(|| "not measured".into())
     };
     let _ = writeln!(
         s,
@@ -356,8 +396,12 @@ pub fn render(r: &JitterReport) -> String {
     if r.realtime {
         let _ = writeln!(s, "real-time: yes (SCHED_FIFO and locked memory applied)");
     } else {
-        let refused: Vec<&str> =
-            r.settings.iter().filter(|x| x.essential && !x.applied).map(|x| x.name.as_str()).collect();
+        let refused: Vec<&str> = r
+            .settings
+            .iter()
+            .filter(|x| x.essential && !x.applied)
+            .map(|x| x.name.as_str())
+            .collect();
         let _ = writeln!(
             s,
             "real-time: NO — {} could not be applied; these are NOT real-time figures (an ordinary time-shared thread)",
@@ -365,7 +409,11 @@ pub fn render(r: &JitterReport) -> String {
         );
     }
     let _ = writeln!(s);
-    let _ = writeln!(s, "{:<28}{:>10}{:>10}{:>10}{:>10}{:>10}", "wake-up latency, µs", "p50", "p99", "p99.9", "max", "samples");
+    let _ = writeln!(
+        s,
+        "{:<28}{:>10}{:>10}{:>10}{:>10}{:>10}",
+        "wake-up latency, µs", "p50", "p99", "p99.9", "max", "samples"
+    );
     let row = |s: &mut String, name: &str, p: &Percentiles| {
         let _ = writeln!(
             s,
@@ -393,11 +441,19 @@ pub fn render(r: &JitterReport) -> String {
             );
         }
         _ => {
-            let _ = writeln!(s, "  cyclictest: {}", r.cyclictest_error.as_deref().unwrap_or("not run"));
+            let _ = writeln!(
+                s,
+                "  cyclictest: {}",
+                r.cyclictest_error.as_deref().unwrap_or("not run")
+            );
         }
     }
     let _ = writeln!(s);
-    let _ = writeln!(s, "{:<28}{:>10}{:>10}{:>10}{:>10}{:>10}", "tick execution time, µs", "p50", "p99", "p99.9", "max", "samples");
+    let _ = writeln!(
+        s,
+        "{:<28}{:>10}{:>10}{:>10}{:>10}{:>10}",
+        "tick execution time, µs", "p50", "p99", "p99.9", "max", "samples"
+    );
     row(&mut s, "  tandem", &r.tandem.tick_execution);
     let _ = writeln!(s);
     let _ = writeln!(
@@ -425,7 +481,8 @@ pub fn run(args: &JitterArgs) -> anyhow::Result<()> {
     print!("{}", render(&report));
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n").map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        std::fs::write(path, text + "\n")
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
         println!("figures written to {}", path.display());
     }
     Ok(())
@@ -461,8 +518,22 @@ mod tests {
 
     #[test]
     fn ratio_divides() {
-        let a = Percentiles { samples: 1, min_ns: 1, mean_ns: 1.0, p50_ns: 20, p99_ns: 30, p99_9_ns: 40, max_ns: 50 };
-        let b = Percentiles { p50_ns: 10, p99_ns: 30, p99_9_ns: 80, max_ns: 0, ..a };
+        let a = Percentiles {
+            samples: 1,
+            min_ns: 1,
+            mean_ns: 1.0,
+            p50_ns: 20,
+            p99_ns: 30,
+            p99_9_ns: 40,
+            max_ns: 50,
+        };
+        let b = Percentiles {
+            p50_ns: 10,
+            p99_ns: 30,
+            p99_9_ns: 80,
+            max_ns: 0,
+            ..a
+        };
         let r = Ratio::of(&a, &b);
         assert_eq!((r.p50, r.p99, r.p99_9), (2.0, 1.0, 0.5));
         assert!(r.max.is_infinite());

@@ -26,10 +26,20 @@ pub struct Setting {
 
 impl Setting {
     fn ok(name: String, essential: bool) -> Self {
-        Self { name, applied: true, detail: "ok".into(), essential }
+        Self {
+            name,
+            applied: true,
+            detail: "ok".into(),
+            essential,
+        }
     }
     fn refused(name: String, detail: String, essential: bool) -> Self {
-        Self { name, applied: false, detail, essential }
+        Self {
+            name,
+            applied: false,
+            detail,
+            essential,
+        }
     }
 }
 
@@ -59,7 +69,12 @@ fn explain(err: &std::io::Error, what: &str) -> String {
 /// Pin the calling thread to one CPU.
 pub fn set_affinity(cpu: Option<usize>) -> Setting {
     let Some(cpu) = cpu else {
-        return Setting { name: "CPU affinity".into(), applied: false, detail: "not requested".into(), essential: false };
+        return Setting {
+            name: "CPU affinity".into(),
+            applied: false,
+            detail: "not requested".into(),
+            essential: false,
+        };
     };
     let name = format!("CPU affinity {cpu}");
     if cpu >= libc::CPU_SETSIZE as usize {
@@ -83,17 +98,28 @@ pub fn set_affinity(cpu: Option<usize>) -> Setting {
 pub fn set_fifo(priority: i32) -> Setting {
     let name = format!("SCHED_FIFO priority {priority}");
     // SAFETY: plain calls on the current thread with a valid sched_param.
-    let (min, max) = unsafe { (libc::sched_get_priority_min(libc::SCHED_FIFO), libc::sched_get_priority_max(libc::SCHED_FIFO)) };
+    let (min, max) = unsafe {
+        (
+            libc::sched_get_priority_min(libc::SCHED_FIFO),
+            libc::sched_get_priority_max(libc::SCHED_FIFO),
+        )
+    };
     if priority < min || priority > max {
         return Setting::refused(name, format!("priority outside {min}..={max}"), true);
     }
-    let param = libc::sched_param { sched_priority: priority };
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
     // SAFETY: pthread_self() is the calling thread; param outlives the call.
     let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     if rc == 0 {
         Setting::ok(name, true)
     } else {
-        Setting::refused(name, explain(&std::io::Error::from_raw_os_error(rc), "SCHED_FIFO"), true)
+        Setting::refused(
+            name,
+            explain(&std::io::Error::from_raw_os_error(rc), "SCHED_FIFO"),
+            true,
+        )
     }
 }
 
@@ -120,7 +146,10 @@ pub fn hold_cpu_dma_latency() -> (Setting, Option<File>) {
         .and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|()| f));
     match result {
         Ok(f) => (Setting::ok(name, false), Some(f)),
-        Err(e) => (Setting::refused(name, explain(&e, "cpu_dma_latency"), false), None),
+        Err(e) => (
+            Setting::refused(name, explain(&e, "cpu_dma_latency"), false),
+            None,
+        ),
     }
 }
 
@@ -160,16 +189,24 @@ pub fn prefault_stack() -> Setting {
         }
     }
     std::hint::black_box(&buf);
-    Setting::ok(format!("stack prefaulted ({} KiB)", PREFAULT_BYTES / 1024), false)
+    Setting::ok(
+        format!("stack prefaulted ({} KiB)", PREFAULT_BYTES / 1024),
+        false,
+    )
 }
 
 /// `CLOCK_MONOTONIC` now, ns.
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: ts is a valid out-pointer; CLOCK_MONOTONIC always exists.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec as u64).wrapping_mul(1_000_000_000).wrapping_add(ts.tv_nsec as u64)
+    (ts.tv_sec as u64)
+        .wrapping_mul(1_000_000_000)
+        .wrapping_add(ts.tv_nsec as u64)
 }
 
 /// Sleep until `CLOCK_MONOTONIC` reaches `deadline_ns` (absolute time:
@@ -183,7 +220,14 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     };
     loop {
         // SAFETY: ts is valid; the remainder pointer may be null for TIMER_ABSTIME.
-        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
         if rc != libc::EINTR {
             return;
         }

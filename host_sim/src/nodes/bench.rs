@@ -295,7 +295,10 @@ fn per_call_ns(batches: usize, per: u32, mut f: impl FnMut()) -> (f64, f64) {
         })
         .collect();
     v.sort_by(f64::total_cmp);
-    (v.first().copied().unwrap_or(f64::NAN), v.get(v.len() / 2).copied().unwrap_or(f64::NAN))
+    (
+        v.first().copied().unwrap_or(f64::NAN),
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN),
+    )
 }
 
 fn empty_poll_cost(link: &mut IoxHostLink) -> (f64, f64) {

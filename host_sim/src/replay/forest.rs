@@ -58,8 +58,13 @@ pub fn read_tables(path: &std::path::Path) -> Result<Vec<u8>> {
 }
 
 /// Check the bytes as a model.
-pub fn model<'a>(bytes: &'a [u8], path: &std::path::Path, combine: Combine) -> Result<Model<'a, LittleEndian>> {
-    Model::from_bytes(bytes, combine).map_err(|e| anyhow::anyhow!("forest tables {}: {e}", path.display()))
+pub fn model<'a>(
+    bytes: &'a [u8],
+    path: &std::path::Path,
+    combine: Combine,
+) -> Result<Model<'a, LittleEndian>> {
+    Model::from_bytes(bytes, combine)
+        .map_err(|e| anyhow::anyhow!("forest tables {}: {e}", path.display()))
 }
 
 /// Read the wrench columns of a CSV.
@@ -83,7 +88,9 @@ pub fn read_wrenches(path: &std::path::Path) -> Result<Vec<[f64; FEATURES]>> {
         let mut w = [0.0; FEATURES];
         for (i, (v, &c)) in w.iter_mut().zip(cols.iter()).enumerate() {
             let s = rec.get(c).unwrap_or("");
-            *v = s.parse::<f64>().with_context(|| format!("{} row {}: `{s}` in column {i}", path.display(), row + 1))?;
+            *v = s.parse::<f64>().with_context(|| {
+                format!("{} row {}: `{s}` in column {i}", path.display(), row + 1)
+            })?;
         }
         out.push(w);
     }
@@ -103,8 +110,11 @@ pub fn run(args: ForestArgs) -> Result<()> {
     };
     let forests: Vec<_> = (0..3).filter_map(|i| model.forest(i)).collect();
     if let Some(l) = leaves.as_mut() {
-        let names: Vec<String> =
-            forests.iter().enumerate().flat_map(|(f, fo)| (0..fo.n_trees()).map(move |t| format!("f{f}_t{t}"))).collect();
+        let names: Vec<String> = forests
+            .iter()
+            .enumerate()
+            .flat_map(|(f, fo)| (0..fo.n_trees()).map(move |t| format!("f{f}_t{t}")))
+            .collect();
         writeln!(l, "{}", names.join(","))?;
     }
     let mut buf = vec![0u16; forests.iter().map(|f| f.n_trees()).max().unwrap_or(0)];

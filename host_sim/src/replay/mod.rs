@@ -5,9 +5,9 @@
 
 use clap::Subcommand;
 
+pub mod forest;
 pub mod handover;
 pub mod trust;
-pub mod forest;
 
 pub mod trajectory;
 

@@ -8,12 +8,14 @@ use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
 use tandem_kernel::trajectory::{
-    Constraint, DofConstraint, DofLimits, DofState, Generator, GeneratorConfig, LimitPolicy, Plan, PlanEvent,
+    Constraint, DofConstraint, DofLimits, DofState, Generator, GeneratorConfig, LimitPolicy, Plan,
+    PlanEvent,
 };
 use tandem_kernel::{AXES, SLOW_DIVIDER, TICK_PERIOD_S};
 
 /// The `--help` text: the file formats.
-pub const LONG_ABOUT: &str = "Sample the minimum-jerk receding-horizon trajectory (SPEC §6) of a constraint \
+pub const LONG_ABOUT: &str =
+    "Sample the minimum-jerk receding-horizon trajectory (SPEC §6) of a constraint \
 file at 1 kHz, re-solving every 5 ms exactly as the kernel does.
 
 INPUT (CSV, '#' starts a comment, header optional), one row per constraint and DoF:
@@ -88,7 +90,8 @@ fn field(rec: &csv::StringRecord, i: usize) -> &str {
 
 fn number(rec: &csv::StringRecord, i: usize, what: &str, line: u64) -> Result<f64> {
     let s = field(rec, i);
-    s.parse::<f64>().with_context(|| format!("line {line}: {what} `{s}` is not a number"))
+    s.parse::<f64>()
+        .with_context(|| format!("line {line}: {what} `{s}` is not a number"))
 }
 
 /// Parse a constraint file.
@@ -108,14 +111,18 @@ pub fn parse(text: &str) -> Result<ParsedPlan> {
             continue;
         }
         let time = number(&rec, 0, "time", line)?;
-        let dof: usize = field(&rec, 1).parse().with_context(|| format!("line {line}: bad dof"))?;
+        let dof: usize = field(&rec, 1)
+            .parse()
+            .with_context(|| format!("line {line}: bad dof"))?;
         if dof >= AXES {
             bail!("line {line}: dof {dof} out of range (0..{AXES})");
         }
         let kind = field(&rec, 2).to_ascii_lowercase();
         let dc = match kind.as_str() {
             "free" => DofConstraint::Free,
-            "partial" => DofConstraint::Partial { position: number(&rec, 3, "position", line)? },
+            "partial" => DofConstraint::Partial {
+                position: number(&rec, 3, "position", line)?,
+            },
             "full" => DofConstraint::Full(DofState {
                 position: number(&rec, 3, "position", line)?,
                 velocity: number(&rec, 4, "velocity", line)?,
@@ -139,7 +146,10 @@ pub fn parse(text: &str) -> Result<ParsedPlan> {
             }
         }
     }
-    Ok(ParsedPlan { initial, constraints })
+    Ok(ParsedPlan {
+        initial,
+        constraints,
+    })
 }
 
 /// Run the generator over `parsed` and return the samples: one row per tick,
@@ -156,12 +166,19 @@ pub fn replay(parsed: &ParsedPlan, args: &TrajectoryArgs) -> Result<(Vec<Vec<f64
     }; AXES];
     let policy = match args.policy {
         PolicyArg::Reject => LimitPolicy::Reject,
-        PolicyArg::Stretch => LimitPolicy::Stretch { max_iterations: 40, max_factor: 20.0 },
+        PolicyArg::Stretch => LimitPolicy::Stretch {
+            max_iterations: 40,
+            max_factor: 20.0,
+        },
     };
-    let cfg = GeneratorConfig::new(args.max_horizon, limits, policy).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let plan = Plan::<AXES, REPLAY_CAPACITY>::new(&parsed.constraints).map_err(|e| anyhow::anyhow!("plan: {e}"))?;
+    let cfg = GeneratorConfig::new(args.max_horizon, limits, policy)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let plan = Plan::<AXES, REPLAY_CAPACITY>::new(&parsed.constraints)
+        .map_err(|e| anyhow::anyhow!("plan: {e}"))?;
     let mut generator = Generator::new(cfg, parsed.initial);
-    generator.set_plan(plan).map_err(|e| anyhow::anyhow!("plan: {e}"))?;
+    generator
+        .set_plan(plan)
+        .map_err(|e| anyhow::anyhow!("plan: {e}"))?;
     let mut event = PlanEvent::None;
     let duration = args.duration.unwrap_or(plan.last_time() + 0.5);
     if !(duration.is_finite() && duration >= 0.0) {
@@ -190,16 +207,20 @@ pub fn replay(parsed: &ParsedPlan, args: &TrajectoryArgs) -> Result<(Vec<Vec<f64
 
 /// Run the command.
 pub fn run(args: &TrajectoryArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
+    let text = std::fs::read_to_string(&args.input)
+        .with_context(|| format!("reading {}", args.input.display()))?;
     let parsed = parse(&text)?;
     let (rows, event) = replay(&parsed, args)?;
     match event {
         PlanEvent::Rejected(e) => log::warn!("plan rejected: {e}; holding the initial state"),
-        PlanEvent::Stretched { factor } => log::info!("plan stretched by {factor:.6} to meet the limits"),
+        PlanEvent::Stretched { factor } => {
+            log::info!("plan stretched by {factor:.6} to meet the limits")
+        }
         _ => log::info!("plan applied ({} constraints)", parsed.constraints.len()),
     }
     let mut out = std::io::BufWriter::new(
-        std::fs::File::create(&args.output).with_context(|| format!("creating {}", args.output.display()))?,
+        std::fs::File::create(&args.output)
+            .with_context(|| format!("creating {}", args.output.display()))?,
     );
     let mut header = String::from("t_s");
     for d in 0..args.dofs {

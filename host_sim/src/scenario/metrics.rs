@@ -42,8 +42,14 @@ pub const METRICS: &[(&str, &str)] = &[
     ),
     ("max_exec_us", "worst tick execution time, µs"),
     ("gate_openings", "number of times the trust gate opened"),
-    ("trust_zero_after_stop", "longest time from a stop of the partner's motion until T = 0, s (∞ if it never dropped)"),
-    ("final_target_error", "xy distance of the object at the end from the last target of the last plan, m"),
+    (
+        "trust_zero_after_stop",
+        "longest time from a stop of the partner's motion until T = 0, s (∞ if it never dropped)",
+    ),
+    (
+        "final_target_error",
+        "xy distance of the object at the end from the last target of the last plan, m",
+    ),
 ];
 
 /// The metric names, comma-separated.
@@ -134,7 +140,8 @@ pub fn compute(records: &[Record], dt: f64, goal: Option<[f64; 2]>) -> BTreeMap<
     m.insert("trust_zero_after_stop".into(), worst_drop);
     m.insert(
         "final_target_error".into(),
-        goal.map(|g| norm2(last.pose[0] - g[0], last.pose[1] - g[1])).unwrap_or(f64::NAN),
+        goal.map(|g| norm2(last.pose[0] - g[0], last.pose[1] - g[1]))
+            .unwrap_or(f64::NAN),
     );
     m.insert("max_displacement".into(), max_disp);
     m.insert(

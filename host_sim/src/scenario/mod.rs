@@ -23,7 +23,9 @@ pub struct KernelSection {
     pub mode: String,
     /// Enable following without an operator command.
     pub auto_enable: bool,
-    /// Follower law: "admittance".
+    /// Follower law: "admittance", "rf" (the shipped random forest, plain
+    /// mean, seed 004 eq. 6) or "wrf" (its weighted form, eq. 7), both with
+    /// the PI regulator of seed 004 Table 1.
     pub follower: String,
     /// Admittance damping (N·s/m) of the translational axes.
     pub damping: Option<f64>,
@@ -200,7 +202,7 @@ pub fn parse_operator(s: &str) -> anyhow::Result<OperatorCode> {
 }
 
 /// The follower laws a scenario may name.
-pub const FOLLOWERS: &[&str] = &["admittance"];
+pub const FOLLOWERS: &[&str] = &["admittance", "rf", "wrf"];
 
 fn check_follower(f: &str) -> anyhow::Result<()> {
     if FOLLOWERS.contains(&f) {

@@ -74,6 +74,19 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
         s.seed,
     )?;
     sim.record_every = s.record_every;
+    let combine = match s.kernel.follower.as_str() {
+        "rf" => Some(tandem_kernel::forest::Combine::Mean),
+        "wrf" => Some(tandem_kernel::forest::Combine::Weighted),
+        _ => None,
+    };
+    if let Some(c) = combine {
+        let model = crate::forest_model::default_model(c)
+            .map_err(|e| anyhow::anyhow!("default forest: {e:?}"))?;
+        sim.kernel.set_forest_follower(Some((
+            model,
+            tandem_kernel::regulator::RegulatorConfig::seed004(),
+        )));
+    }
     if let Some(v) = &s.vision {
         sim.vision = Some(crate::inproc::VisionSim::new(v, s.seed)?);
     }

@@ -6,7 +6,9 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use tandem_hal::{DriveRequest, ForceTorqueSensor, JointBus, JointCommand, JointFeedback};
 use tandem_host_sim::bus::ft::CanForceTorque;
-use tandem_host_sim::bus::joint_bus::{BusCounters, BusFault, CanJointBus, JointBusConfig, JointBusError};
+use tandem_host_sim::bus::joint_bus::{
+    BusCounters, BusFault, CanJointBus, JointBusConfig, JointBusError,
+};
 use tandem_host_sim::bus::{BusChoice, BusPort};
 
 /// The plant process; killed on drop.
@@ -28,7 +30,10 @@ pub fn spawn_plant(bus: &str, extra: &[&str]) -> Plant {
 pub fn cycle() -> Duration {
     let us = std::env::var("TANDEM_BUS_CYCLE_US")
         .ok()
-        .map(|v| v.parse::<u64>().unwrap_or_else(|_| panic!("TANDEM_BUS_CYCLE_US={v} is not an integer")))
+        .map(|v| {
+            v.parse::<u64>()
+                .unwrap_or_else(|_| panic!("TANDEM_BUS_CYCLE_US={v} is not an integer"))
+        })
         .unwrap_or(1000);
     Duration::from_micros(us.max(100))
 }
@@ -104,11 +109,22 @@ pub static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunReport {
     set_timer_slack();
     let rt = tandem_host_sim::bus::try_realtime(50);
-    eprintln!("kernel-side loop: SCHED_FIFO {}", if rt { "on" } else { "not permitted" });
+    eprintln!(
+        "kernel-side loop: SCHED_FIFO {}",
+        if rt { "on" } else { "not permitted" }
+    );
     let jport: Box<dyn BusPort> = choice.open().expect("open joint port");
     let fport: Box<dyn BusPort> = choice.open().expect("open F/T port");
     // Start-up is bounded generously: an emulated VM on a busy host is slow to schedule.
-    let mut jb = CanJointBus::new(jport, JointBusConfig { joints: o.joints, start_timeout: Duration::from_secs(30), ..o.cfg }).unwrap();
+    let mut jb = CanJointBus::new(
+        jport,
+        JointBusConfig {
+            joints: o.joints,
+            start_timeout: Duration::from_secs(30),
+            ..o.cfg
+        },
+    )
+    .unwrap();
     let mut ft = CanForceTorque::new(fport, o.cfg.heartbeat_timeout);
     jb.start().expect("start-up: NMT start and enable sequence");
     let mut fb = vec![JointFeedback::default(); o.joints];
@@ -146,7 +162,9 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
         if o.log_feedback {
             for (j, f) in fb.iter().enumerate() {
                 if f.fresh {
-                    report.feedback_log.push((cycle, j, f.position, f.velocity, f.effort));
+                    report
+                        .feedback_log
+                        .push((cycle, j, f.position, f.velocity, f.effort));
                 }
             }
         }
@@ -211,7 +229,11 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
     report.ft_samples = c.samples;
     report.ft_gaps = c.gaps;
     report.ft_bad = c.bad_frames;
-    report.ft_mean_fz = if fz_n > 0 { fz_sum / fz_n as f64 } else { f64::NAN };
+    report.ft_mean_fz = if fz_n > 0 {
+        fz_sum / fz_n as f64
+    } else {
+        f64::NAN
+    };
     report
 }
 
@@ -237,12 +259,18 @@ pub fn print_report(tag: &str, r: &RunReport) {
 }
 
 pub fn env_secs(var: &str, default: f64) -> Duration {
-    let s = std::env::var(var).ok().map(|v| v.parse::<f64>().unwrap_or_else(|_| panic!("{var}={v} is not a number")));
+    let s = std::env::var(var).ok().map(|v| {
+        v.parse::<f64>()
+            .unwrap_or_else(|_| panic!("{var}={v} is not a number"))
+    });
     Duration::from_secs_f64(s.unwrap_or(default))
 }
 
 pub fn repo_root() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// The venv's python (created by `cargo xtask test` / `cargo xtask python`),
@@ -252,7 +280,11 @@ pub fn python() -> std::path::PathBuf {
         return p.into();
     }
     let p = repo_root().join(".venv/bin/python");
-    assert!(p.exists(), "{} missing: run `cargo xtask python` (creates .venv with cantools, python-can, canopen)", p.display());
+    assert!(
+        p.exists(),
+        "{} missing: run `cargo xtask python` (creates .venv with cantools, python-can, canopen)",
+        p.display()
+    );
     p
 }
 
@@ -267,10 +299,19 @@ pub fn dbc_tool(args: &[&str], stdin: &str) -> Vec<serde_json::Value> {
         .stdout(Stdio::piped())
         .spawn()
         .expect("spawn python");
-    child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "dbc_tool {args:?} failed");
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }
 
 pub fn dbc_path() -> String {
@@ -285,17 +326,30 @@ pub fn signals_of(m: &tandem_hal::canopen::Message) -> (String, Vec<(&'static st
         Node::ForceTorque => "FT".to_string(),
     };
     match *m {
-        Message::Nmt { command, node } => ("NMT".into(), vec![("NMT_Command", command as u8 as f64), ("NMT_Node", node as f64)]),
+        Message::Nmt { command, node } => (
+            "NMT".into(),
+            vec![
+                ("NMT_Command", command as u8 as f64),
+                ("NMT_Node", node as f64),
+            ],
+        ),
         Message::Sync(_) => ("SYNC".into(), vec![]),
         Message::Emcy { node, emcy } => {
             let mut b = [0u8; 8];
             b[..5].copy_from_slice(&emcy.manufacturer);
             (
                 format!("EMCY_{}", node_name(node)),
-                vec![("ErrorCode", emcy.code as f64), ("ErrorRegister", emcy.register as f64), ("Manufacturer", u64::from_le_bytes(b) as f64)],
+                vec![
+                    ("ErrorCode", emcy.code as f64),
+                    ("ErrorRegister", emcy.register as f64),
+                    ("Manufacturer", u64::from_le_bytes(b) as f64),
+                ],
             )
         }
-        Message::Heartbeat { node, state } => (format!("HEARTBEAT_{}", node_name(node)), vec![("NmtState", state as u8 as f64)]),
+        Message::Heartbeat { node, state } => (
+            format!("HEARTBEAT_{}", node_name(node)),
+            vec![("NmtState", state as u8 as f64)],
+        ),
         Message::Rpdo { joint, pdo } => (
             format!("RPDO1_J{}", joint + 1),
             vec![

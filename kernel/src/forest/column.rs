@@ -45,7 +45,10 @@ impl<'a, T> Le<'a, T> {
     /// A column over `bytes` (its length must be a multiple of `size_of::<T>()`;
     /// a partial trailing element is ignored).
     pub const fn new(bytes: &'a [u8]) -> Self {
-        Le { bytes, _t: PhantomData }
+        Le {
+            bytes,
+            _t: PhantomData,
+        }
     }
 }
 

@@ -55,7 +55,12 @@ pub fn crc32(data: &[u8]) -> u32 {
 
 fn u32_at(b: &[u8], at: usize) -> Option<u32> {
     let s = b.get(at..at.checked_add(4)?)?;
-    Some(u32::from_le_bytes([*s.first()?, *s.get(1)?, *s.get(2)?, *s.get(3)?]))
+    Some(u32::from_le_bytes([
+        *s.first()?,
+        *s.get(1)?,
+        *s.get(2)?,
+        *s.get(3)?,
+    ]))
 }
 
 /// Check the header; return `(kind, body)`.
@@ -74,10 +79,16 @@ pub(super) fn header(bytes: &[u8]) -> Result<(u8, &[u8]), TableError> {
     if kind != KIND_PER_AXIS && kind != KIND_MULTI {
         return Err(TableError::BadKind { found: kind });
     }
-    let declared = u32_at(bytes, 8).ok_or(TableError::BadLength { declared: 0, actual: 0 })? as usize;
+    let declared = u32_at(bytes, 8).ok_or(TableError::BadLength {
+        declared: 0,
+        actual: 0,
+    })? as usize;
     let body = bytes.get(HEADER_LEN..).unwrap_or(&[]);
     if declared != body.len() {
-        return Err(TableError::BadLength { declared, actual: body.len() });
+        return Err(TableError::BadLength {
+            declared,
+            actual: body.len(),
+        });
     }
     let expected = u32_at(bytes, 12).unwrap_or(0);
     let computed = crc32(body);
@@ -96,11 +107,23 @@ pub(super) struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     pub(super) fn new(body: &'a [u8]) -> Self {
-        Reader { body, pos: 0, forest: 0 }
+        Reader {
+            body,
+            pos: 0,
+            forest: 0,
+        }
     }
 
-    fn take(&mut self, section: &'static str, count: usize, size: usize) -> Result<&'a [u8], TableError> {
-        let err = TableError::Truncated { forest: self.forest, section };
+    fn take(
+        &mut self,
+        section: &'static str,
+        count: usize,
+        size: usize,
+    ) -> Result<&'a [u8], TableError> {
+        let err = TableError::Truncated {
+            forest: self.forest,
+            section,
+        };
         let len = count.checked_mul(size).ok_or(err)?;
         let end = self.pos.checked_add(len).ok_or(err)?;
         let s = self.body.get(self.pos..end).ok_or(err)?;
@@ -131,9 +154,19 @@ impl<'a> Reader<'a> {
         let threshold = Le::new(self.take("threshold", n_nodes, 4)?);
         let left = Le::new(self.take("left", n_nodes, 2)?);
         let right = Le::new(self.take("right", n_nodes, 2)?);
-        let n_leaf_values = n_leaves.checked_mul(n_outputs).ok_or(TableError::Truncated { forest: self.forest, section: "leaf" })?;
+        let n_leaf_values = n_leaves
+            .checked_mul(n_outputs)
+            .ok_or(TableError::Truncated {
+                forest: self.forest,
+                section: "leaf",
+            })?;
         let leaf = Le::new(self.take("leaf", n_leaf_values, 4)?);
-        let n_weights = n_trees.checked_mul(n_outputs).ok_or(TableError::Truncated { forest: self.forest, section: "weight" })?;
+        let n_weights = n_trees
+            .checked_mul(n_outputs)
+            .ok_or(TableError::Truncated {
+                forest: self.forest,
+                section: "weight",
+            })?;
         let weight = Le::new(self.take("weight", n_weights, 4)?);
         self.forest += 1;
         Forest::new(Parts {

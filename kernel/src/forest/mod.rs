@@ -33,7 +33,9 @@ pub mod format;
 pub mod table;
 
 pub use column::{Column, Le, LittleEndian, Native, Repr};
-pub use table::{Forest, Parts, TableError, FEATURES, LEAF, MAX_DEPTH, MAX_OUTPUTS, MAX_TREE_NODES};
+pub use table::{
+    Forest, Parts, TableError, FEATURES, LEAF, MAX_DEPTH, MAX_OUTPUTS, MAX_TREE_NODES,
+};
 
 use core::fmt;
 
@@ -73,7 +75,9 @@ pub enum InputError {
 impl fmt::Display for InputError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            InputError::NonFinite { feature } => write!(f, "forest input feature {feature} is not a finite f32"),
+            InputError::NonFinite { feature } => {
+                write!(f, "forest input feature {feature} is not a finite f32")
+            }
         }
     }
 }
@@ -87,19 +91,32 @@ pub struct Model<'a, R: Repr<'a>> {
 
 impl<'a, R: Repr<'a>> Model<'a, R> {
     /// Three single-output forests (x, y, z).
-    pub fn per_axis(forests: [Forest<'a, R>; OUTPUTS], combine: Combine) -> Result<Self, TableError> {
+    pub fn per_axis(
+        forests: [Forest<'a, R>; OUTPUTS],
+        combine: Combine,
+    ) -> Result<Self, TableError> {
         if let Some(f) = forests.iter().find(|f| f.n_outputs() != 1) {
-            return Err(TableError::BadOutputs { found: f.n_outputs() });
+            return Err(TableError::BadOutputs {
+                found: f.n_outputs(),
+            });
         }
-        Ok(Model { shape: Shape::PerAxis(forests), combine })
+        Ok(Model {
+            shape: Shape::PerAxis(forests),
+            combine,
+        })
     }
 
     /// One three-output forest.
     pub fn multi(forest: Forest<'a, R>, combine: Combine) -> Result<Self, TableError> {
         if forest.n_outputs() != OUTPUTS {
-            return Err(TableError::BadOutputs { found: forest.n_outputs() });
+            return Err(TableError::BadOutputs {
+                found: forest.n_outputs(),
+            });
         }
-        Ok(Model { shape: Shape::Multi(forest), combine })
+        Ok(Model {
+            shape: Shape::Multi(forest),
+            combine,
+        })
     }
 
     /// The forests.
@@ -158,7 +175,12 @@ impl<'a, R: Repr<'a>> Model<'a, R> {
 }
 
 #[inline(always)]
-fn combine_into<'a, R: Repr<'a>, const O: usize>(f: &Forest<'a, R>, x: &[f32; FEATURES], c: Combine, out: &mut [f64; O]) {
+fn combine_into<'a, R: Repr<'a>, const O: usize>(
+    f: &Forest<'a, R>,
+    x: &[f32; FEATURES],
+    c: Combine,
+    out: &mut [f64; O],
+) {
     let mut acc = [0f64; O];
     match c {
         Combine::Mean => {

@@ -179,37 +179,91 @@ impl fmt::Display for TableError {
         use TableError::*;
         match *self {
             BadMagic => write!(f, "not a tandem forest table (magic `TDFR` missing)"),
-            BadVersion { found } => write!(f, "unsupported table version {found} (supported: {})", super::format::VERSION),
-            BadKind { found } => write!(f, "unknown model kind {found} (1 per-axis, 2 multi-output)"),
+            BadVersion { found } => write!(
+                f,
+                "unsupported table version {found} (supported: {})",
+                super::format::VERSION
+            ),
+            BadKind { found } => {
+                write!(f, "unknown model kind {found} (1 per-axis, 2 multi-output)")
+            }
             BadLength { declared, actual } => {
-                write!(f, "header declares a body of {declared} bytes but {actual} are present")
+                write!(
+                    f,
+                    "header declares a body of {declared} bytes but {actual} are present"
+                )
             }
             BadChecksum { expected, computed } => {
-                write!(f, "checksum mismatch: header {expected:#010x}, body {computed:#010x}")
+                write!(
+                    f,
+                    "checksum mismatch: header {expected:#010x}, body {computed:#010x}"
+                )
             }
-            Truncated { forest, section } => write!(f, "forest {forest}: data ends inside `{section}`"),
+            Truncated { forest, section } => {
+                write!(f, "forest {forest}: data ends inside `{section}`")
+            }
             TrailingBytes { count } => write!(f, "{count} bytes after the last forest"),
-            SizeMismatch { column, expected, found } => {
-                write!(f, "column `{column}` has {found} entries, sizes say {expected}")
+            SizeMismatch {
+                column,
+                expected,
+                found,
+            } => {
+                write!(
+                    f,
+                    "column `{column}` has {found} entries, sizes say {expected}"
+                )
             }
-            BadOutputs { found } => write!(f, "{found} outputs (expected 1 per axis or 3 multi-output)"),
+            BadOutputs { found } => {
+                write!(f, "{found} outputs (expected 1 per axis or 3 multi-output)")
+            }
             NoTrees => write!(f, "forest has no trees"),
-            BadOffsets { column, tree } => write!(f, "`{column}` is not a valid offset table at tree {tree}"),
-            BadTreeSize { tree } => write!(f, "tree {tree}: no leaf, or more than {MAX_TREE_NODES} nodes or leaves"),
-            ChildOutOfRange { tree, node: Some(n), child } => {
-                write!(f, "tree {tree} node {n}: child reference {child:#06x} out of range")
+            BadOffsets { column, tree } => {
+                write!(f, "`{column}` is not a valid offset table at tree {tree}")
             }
-            ChildOutOfRange { tree, node: None, child } => {
+            BadTreeSize { tree } => write!(
+                f,
+                "tree {tree}: no leaf, or more than {MAX_TREE_NODES} nodes or leaves"
+            ),
+            ChildOutOfRange {
+                tree,
+                node: Some(n),
+                child,
+            } => {
+                write!(
+                    f,
+                    "tree {tree} node {n}: child reference {child:#06x} out of range"
+                )
+            }
+            ChildOutOfRange {
+                tree,
+                node: None,
+                child,
+            } => {
                 write!(f, "tree {tree}: root reference {child:#06x} out of range")
             }
-            Cyclic { tree, node } => write!(f, "tree {tree} node {node}: child not after its parent (cycle)"),
+            Cyclic { tree, node } => write!(
+                f,
+                "tree {tree} node {node}: child not after its parent (cycle)"
+            ),
             NotATree { tree } => {
-                write!(f, "tree {tree}: deeper than {MAX_DEPTH} or nodes reached by several paths")
+                write!(
+                    f,
+                    "tree {tree}: deeper than {MAX_DEPTH} or nodes reached by several paths"
+                )
             }
-            BadFeature { tree, node, feature } => {
-                write!(f, "tree {tree} node {node}: feature {feature} >= {FEATURES}")
+            BadFeature {
+                tree,
+                node,
+                feature,
+            } => {
+                write!(
+                    f,
+                    "tree {tree} node {node}: feature {feature} >= {FEATURES}"
+                )
             }
-            NonFiniteThreshold { tree, node } => write!(f, "tree {tree} node {node}: threshold not finite"),
+            NonFiniteThreshold { tree, node } => {
+                write!(f, "tree {tree} node {node}: threshold not finite")
+            }
             NonFiniteLeaf { leaf } => write!(f, "leaf value {leaf} not finite"),
             NonFiniteWeight { index } => write!(f, "weight/C_0 entry {index} not finite"),
         }
@@ -230,21 +284,35 @@ fn check_len(column: &'static str, found: usize, expected: usize) -> Result<(), 
     if found == expected {
         Ok(())
     } else {
-        Err(TableError::SizeMismatch { column, expected, found })
+        Err(TableError::SizeMismatch {
+            column,
+            expected,
+            found,
+        })
     }
 }
 
-fn check_offsets<C: Column<u32>>(column: &'static str, off: &C, total: usize) -> Result<(), TableError> {
+fn check_offsets<C: Column<u32>>(
+    column: &'static str,
+    off: &C,
+    total: usize,
+) -> Result<(), TableError> {
     let mut prev = 0usize;
     for t in 0..off.len() {
         let v = off.at(t).unwrap_or(u32::MAX) as usize;
         if (t == 0 && v != 0) || v < prev || v > total || v - prev > MAX_TREE_NODES {
-            return Err(TableError::BadOffsets { column, tree: t.saturating_sub(1) });
+            return Err(TableError::BadOffsets {
+                column,
+                tree: t.saturating_sub(1),
+            });
         }
         prev = v;
     }
     if prev != total {
-        return Err(TableError::BadOffsets { column, tree: off.len().saturating_sub(2) });
+        return Err(TableError::BadOffsets {
+            column,
+            tree: off.len().saturating_sub(2),
+        });
     }
     Ok(())
 }
@@ -268,7 +336,11 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         check_len("left", p.left.len(), n_nodes)?;
         check_len("right", p.right.len(), n_nodes)?;
         if p.leaf.len() % o != 0 {
-            return Err(TableError::SizeMismatch { column: "leaf", expected: p.leaf.len() / o * o, found: p.leaf.len() });
+            return Err(TableError::SizeMismatch {
+                column: "leaf",
+                expected: p.leaf.len() / o * o,
+                found: p.leaf.len(),
+            });
         }
         let n_leaves = p.leaf.len() / o;
         check_len("weight", p.weight.len(), n_trees * o)?;
@@ -287,14 +359,21 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         }
         for i in 0..o {
             if !p.c0.at(i).is_some_and(f32::is_finite) {
-                return Err(TableError::NonFiniteWeight { index: n_trees * o + i });
+                return Err(TableError::NonFiniteWeight {
+                    index: n_trees * o + i,
+                });
             }
         }
         let mut depth = 0;
         for t in 0..n_trees {
             depth = depth.max(Self::check_tree(&p, t)?);
         }
-        Ok(Forest { p, n_trees, depth, _r: PhantomData })
+        Ok(Forest {
+            p,
+            n_trees,
+            depth,
+            _r: PhantomData,
+        })
     }
 
     /// Check one tree, return its depth.
@@ -306,23 +385,44 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if nl == 0 {
             return Err(TableError::BadTreeSize { tree: t });
         }
-        let in_range = |r: u16| if r & LEAF != 0 { usize::from(r & !LEAF) < nl } else { usize::from(r) < ni };
+        let in_range = |r: u16| {
+            if r & LEAF != 0 {
+                usize::from(r & !LEAF) < nl
+            } else {
+                usize::from(r) < ni
+            }
+        };
         let root = p.root.at(t).unwrap_or(u16::MAX);
         if !in_range(root) {
-            return Err(TableError::ChildOutOfRange { tree: t, node: None, child: root });
+            return Err(TableError::ChildOutOfRange {
+                tree: t,
+                node: None,
+                child: root,
+            });
         }
         for n in 0..ni {
             let g = nb + n;
             let feature = p.feature.at(g).unwrap_or(u8::MAX);
             if usize::from(feature) >= FEATURES {
-                return Err(TableError::BadFeature { tree: t, node: n, feature });
+                return Err(TableError::BadFeature {
+                    tree: t,
+                    node: n,
+                    feature,
+                });
             }
             if !p.threshold.at(g).is_some_and(f32::is_finite) {
                 return Err(TableError::NonFiniteThreshold { tree: t, node: n });
             }
-            for c in [p.left.at(g).unwrap_or(u16::MAX), p.right.at(g).unwrap_or(u16::MAX)] {
+            for c in [
+                p.left.at(g).unwrap_or(u16::MAX),
+                p.right.at(g).unwrap_or(u16::MAX),
+            ] {
                 if !in_range(c) {
-                    return Err(TableError::ChildOutOfRange { tree: t, node: Some(n), child: c });
+                    return Err(TableError::ChildOutOfRange {
+                        tree: t,
+                        node: Some(n),
+                        child: c,
+                    });
                 }
                 if c & LEAF == 0 && usize::from(c) <= n {
                     return Err(TableError::Cyclic { tree: t, node: n });
@@ -389,7 +489,9 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if out >= self.p.n_outputs {
             return None;
         }
-        self.p.weight.at(tree.checked_mul(self.p.n_outputs)?.checked_add(out)?)
+        self.p
+            .weight
+            .at(tree.checked_mul(self.p.n_outputs)?.checked_add(out)?)
     }
     /// WRF offset `C_0` for output `out`.
     pub fn c0(&self, out: usize) -> Option<f32> {
@@ -417,7 +519,11 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         let f = usize::from(self.p.feature.at(g).unwrap_or(0));
         let v = x8.get(f & 7).copied().unwrap_or(0.0);
         let thr = self.p.threshold.at(g).unwrap_or(0.0);
-        let next = if v <= thr { self.p.left.at(g) } else { self.p.right.at(g) };
+        let next = if v <= thr {
+            self.p.left.at(g)
+        } else {
+            self.p.right.at(g)
+        };
         if c & LEAF != 0 {
             c
         } else {
@@ -463,7 +569,10 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     /// Weight column entry, `tree · O + out`.
     #[inline(always)]
     pub(super) fn weight_at(&self, tree: usize, out: usize) -> f32 {
-        self.p.weight.at(tree * self.p.n_outputs + out).unwrap_or(0.0)
+        self.p
+            .weight
+            .at(tree * self.p.n_outputs + out)
+            .unwrap_or(0.0)
     }
 }
 

@@ -24,12 +24,27 @@ pub fn fresh_plan(k: u32) -> Plan<BENCH_DOF, BENCH_CAP> {
     let mut c2 = Constraint::free(0.9);
     let mut c3 = Constraint::free(1.4);
     for i in 0..BENCH_DOF {
-        if let (Some(d0), Some(d1), Some(d2), Some(d3)) =
-            (c0.dofs.get_mut(i), c1.dofs.get_mut(i), c2.dofs.get_mut(i), c3.dofs.get_mut(i))
-        {
-            *d0 = DofConstraint::Partial { position: at(i, 0.05) };
-            *d1 = if i == 0 { DofConstraint::Free } else { DofConstraint::Partial { position: at(i, 0.12) } };
-            *d2 = DofConstraint::Full(DofState { position: at(i, 0.2), velocity: 0.05, acceleration: 0.0 });
+        if let (Some(d0), Some(d1), Some(d2), Some(d3)) = (
+            c0.dofs.get_mut(i),
+            c1.dofs.get_mut(i),
+            c2.dofs.get_mut(i),
+            c3.dofs.get_mut(i),
+        ) {
+            *d0 = DofConstraint::Partial {
+                position: at(i, 0.05),
+            };
+            *d1 = if i == 0 {
+                DofConstraint::Free
+            } else {
+                DofConstraint::Partial {
+                    position: at(i, 0.12),
+                }
+            };
+            *d2 = DofConstraint::Full(DofState {
+                position: at(i, 0.2),
+                velocity: 0.05,
+                acceleration: 0.0,
+            });
             *d3 = DofConstraint::Full(DofState::at(at(i, 0.25)));
         }
     }
@@ -39,11 +54,16 @@ pub fn fresh_plan(k: u32) -> Plan<BENCH_DOF, BENCH_CAP> {
 /// A generator in steady receding-horizon operation: the plan's 4
 /// constraints lie 10–40 s ahead (so thousands of steps keep all 4).
 pub fn bench_generator() -> BenchGenerator {
-    let limits = [DofLimits { velocity: 10.0, acceleration: 100.0, jerk: 1000.0 }; BENCH_DOF];
+    let limits = [DofLimits {
+        velocity: 10.0,
+        acceleration: 100.0,
+        jerk: 1000.0,
+    }; BENCH_DOF];
     let cfg = GeneratorConfig::new(60.0, limits, LimitPolicy::Reject);
     let Ok(cfg) = cfg else {
         return Generator::new(
-            GeneratorConfig::new(1.0, limits, LimitPolicy::Reject).unwrap_or_else(|_| unreachable_config()),
+            GeneratorConfig::new(1.0, limits, LimitPolicy::Reject)
+                .unwrap_or_else(|_| unreachable_config()),
             [DofState::default(); BENCH_DOF],
         );
     };
@@ -58,7 +78,11 @@ fn unreachable_config() -> GeneratorConfig<BENCH_DOF> {
     // The constants above are valid; this exists only to avoid a panic path.
     GeneratorConfig {
         max_horizon: 1.0,
-        limits: [DofLimits { velocity: 1.0, acceleration: 1.0, jerk: 1.0 }; BENCH_DOF],
+        limits: [DofLimits {
+            velocity: 1.0,
+            acceleration: 1.0,
+            jerk: 1.0,
+        }; BENCH_DOF],
         policy: LimitPolicy::Reject,
     }
 }

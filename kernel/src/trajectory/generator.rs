@@ -68,22 +68,40 @@ pub struct GeneratorConfig<const N: usize> {
 impl<const N: usize> GeneratorConfig<N> {
     /// Check and build a configuration: `max_horizon` (s) bounds the last
     /// constraint time of a plan; `limits` per DoF; `policy` on violation.
-    pub fn new(max_horizon: f64, limits: [DofLimits; N], policy: LimitPolicy) -> Result<Self, ConfigError> {
+    pub fn new(
+        max_horizon: f64,
+        limits: [DofLimits; N],
+        policy: LimitPolicy,
+    ) -> Result<Self, ConfigError> {
         positive("trajectory.max_horizon", max_horizon)?;
         for l in &limits {
             positive("trajectory.limits.velocity", l.velocity)?;
             positive("trajectory.limits.acceleration", l.acceleration)?;
             positive("trajectory.limits.jerk", l.jerk)?;
         }
-        if let LimitPolicy::Stretch { max_iterations, max_factor } = policy {
+        if let LimitPolicy::Stretch {
+            max_iterations,
+            max_factor,
+        } = policy
+        {
             if !(1..=64).contains(&max_iterations) {
-                return Err(ConfigError::new("trajectory.policy.max_iterations", "must be in 1..=64"));
+                return Err(ConfigError::new(
+                    "trajectory.policy.max_iterations",
+                    "must be in 1..=64",
+                ));
             }
             if !(max_factor.is_finite() && max_factor > 1.0) {
-                return Err(ConfigError::new("trajectory.policy.max_factor", "must be finite and > 1"));
+                return Err(ConfigError::new(
+                    "trajectory.policy.max_factor",
+                    "must be finite and > 1",
+                ));
             }
         }
-        Ok(GeneratorConfig { max_horizon, limits, policy })
+        Ok(GeneratorConfig {
+            max_horizon,
+            limits,
+            policy,
+        })
     }
     /// The maximum horizon in s.
     pub fn max_horizon(&self) -> f64 {
@@ -155,15 +173,25 @@ pub struct Generator<const N: usize, const C: usize> {
 
 /// Collect the knots of DoF `dof` from `plan`, merging those closer than
 /// [`MIN_KNOT_GAP`].
-fn gather<const N: usize, const C: usize>(plan: &Plan<N, C>, dof: usize, out: &mut [Knot; C]) -> usize {
+fn gather<const N: usize, const C: usize>(
+    plan: &Plan<N, C>,
+    dof: usize,
+    out: &mut [Knot; C],
+) -> usize {
     let mut n = 0usize;
     let mut last_t = 0.0;
     for c in plan.constraints() {
         let knot = match c.dofs.get(dof) {
-            Some(DofConstraint::Partial { position }) => {
-                Knot { time: c.time, state: DofState::at(*position), full: false }
-            }
-            Some(DofConstraint::Full(s)) => Knot { time: c.time, state: *s, full: true },
+            Some(DofConstraint::Partial { position }) => Knot {
+                time: c.time,
+                state: DofState::at(*position),
+                full: false,
+            },
+            Some(DofConstraint::Full(s)) => Knot {
+                time: c.time,
+                state: *s,
+                full: true,
+            },
             _ => continue,
         };
         if c.time - last_t < MIN_KNOT_GAP {
@@ -222,7 +250,12 @@ fn violation<const N: usize>(peaks: &[Peaks; N], limits: &[DofLimits; N]) -> Opt
         ] {
             let within = peak <= limit * (1.0 + LIMIT_SLACK); // false for NaN
             if !within {
-                return Some(PlanError::LimitExceeded { dof, quantity, peak, limit });
+                return Some(PlanError::LimitExceeded {
+                    dof,
+                    quantity,
+                    peak,
+                    limit,
+                });
             }
         }
     }
@@ -266,10 +299,17 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     /// an earlier staged plan). Rejected at once if a constraint lies beyond
     /// the maximum horizon; the limits are checked when it is applied.
     pub fn set_plan(&mut self, plan: Plan<N, C>) -> Result<(), PlanError> {
-        if let Some((index, c)) =
-            plan.constraints().iter().enumerate().find(|(_, c)| c.time > self.config.max_horizon)
+        if let Some((index, c)) = plan
+            .constraints()
+            .iter()
+            .enumerate()
+            .find(|(_, c)| c.time > self.config.max_horizon)
         {
-            return Err(PlanError::HorizonTooLong { index, time: c.time, max: self.config.max_horizon });
+            return Err(PlanError::HorizonTooLong {
+                index,
+                time: c.time,
+                max: self.config.max_horizon,
+            });
         }
         self.staged = Some(plan);
         Ok(())
@@ -294,7 +334,11 @@ impl<const N: usize, const C: usize> Generator<N, C> {
             let next = s.state_at(dt);
             // A non-finite anchor cannot come from a finite solution; keep the
             // current state's position at rest if it ever does.
-            *a = if next.is_finite() { next } else { DofState::at(s.state_at(0.0).position) };
+            *a = if next.is_finite() {
+                next
+            } else {
+                DofState::at(s.state_at(0.0).position)
+            };
         }
         self.plan.shift(dt, 0.0);
         let event = match self.staged.take() {
@@ -320,7 +364,9 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         for sol in self.solution.iter_mut() {
             if sol.knots() == 0 {
                 let s = sol.state_at(0.0);
-                if libm::fabs(s.velocity) <= REST_TOLERANCE && libm::fabs(s.acceleration) <= REST_TOLERANCE {
+                if libm::fabs(s.velocity) <= REST_TOLERANCE
+                    && libm::fabs(s.acceleration) <= REST_TOLERANCE
+                {
                     *sol = DofSolution::coast(&DofState::at(s.position));
                 } else {
                     coasting = true;
@@ -334,7 +380,10 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         } else {
             Motion::Finished
         };
-        StepReport { plan: event, motion }
+        StepReport {
+            plan: event,
+            motion,
+        }
     }
 
     /// Try to make `plan` current from `anchor`.
@@ -348,7 +397,11 @@ impl<const N: usize, const C: usize> Generator<N, C> {
             self.accept(plan, candidate, peaks, 1.0);
             return PlanEvent::Applied;
         };
-        let LimitPolicy::Stretch { max_iterations, max_factor } = self.config.policy else {
+        let LimitPolicy::Stretch {
+            max_iterations,
+            max_factor,
+        } = self.config.policy
+        else {
             return PlanEvent::Rejected(first);
         };
         // feasible(s): solve the plan stretched by s, check the limits
@@ -372,7 +425,11 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         let mut last_err = first;
         let mut s = 1.0;
         for i in 1..=STRETCH_SCAN {
-            s = if i == STRETCH_SCAN { max_factor } else { s * ratio };
+            s = if i == STRETCH_SCAN {
+                max_factor
+            } else {
+                s * ratio
+            };
             match feasible(s, &mut trial) {
                 Ok(p) => {
                     best = trial;
@@ -403,7 +460,13 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         PlanEvent::Stretched { factor: hi }
     }
 
-    fn accept(&mut self, plan: Plan<N, C>, solution: [DofSolution<C>; N], peaks: [Peaks; N], factor: f64) {
+    fn accept(
+        &mut self,
+        plan: Plan<N, C>,
+        solution: [DofSolution<C>; N],
+        peaks: [Peaks; N],
+        factor: f64,
+    ) {
         self.plan = plan;
         self.solution = solution;
         self.peaks = peaks;

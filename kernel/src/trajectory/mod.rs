@@ -48,7 +48,8 @@ pub mod solve;
 pub mod source;
 
 pub use generator::{
-    DofLimits, Generator, GeneratorConfig, LimitPolicy, Motion, PlanEvent, StepReport, MIN_KNOT_GAP, STRETCH_SCAN,
+    DofLimits, Generator, GeneratorConfig, LimitPolicy, Motion, PlanEvent, StepReport,
+    MIN_KNOT_GAP, STRETCH_SCAN,
 };
 pub use plan::{Constraint, DofConstraint, Plan, PlanError, Quantity};
 pub use source::{TrajectoryConfig, TrajectorySource};
@@ -67,7 +68,11 @@ pub struct DofState {
 impl DofState {
     /// At rest at `position`.
     pub const fn at(position: f64) -> Self {
-        DofState { position, velocity: 0.0, acceleration: 0.0 }
+        DofState {
+            position,
+            velocity: 0.0,
+            acceleration: 0.0,
+        }
     }
     /// True when all three values are finite.
     pub fn is_finite(&self) -> bool {

@@ -51,15 +51,24 @@ pub struct Constraint<const N: usize> {
 impl<const N: usize> Constraint<N> {
     /// A constraint at `time` with every DoF free.
     pub const fn free(time: f64) -> Self {
-        Constraint { time, dofs: [DofConstraint::Free; N] }
+        Constraint {
+            time,
+            dofs: [DofConstraint::Free; N],
+        }
     }
     /// A full constraint on every DoF at `time`.
     pub fn full(time: f64, states: [DofState; N]) -> Self {
-        Constraint { time, dofs: states.map(DofConstraint::Full) }
+        Constraint {
+            time,
+            dofs: states.map(DofConstraint::Full),
+        }
     }
     /// A partial (position-only) constraint on every DoF at `time`.
     pub fn partial(time: f64, positions: [f64; N]) -> Self {
-        Constraint { time, dofs: positions.map(|position| DofConstraint::Partial { position }) }
+        Constraint {
+            time,
+            dofs: positions.map(|position| DofConstraint::Partial { position }),
+        }
     }
 }
 
@@ -176,24 +185,55 @@ impl core::fmt::Display for PlanError {
                 write!(f, "too many constraints: {count} > capacity {capacity}")
             }
             PlanError::NonFiniteTime { index } => write!(f, "constraint {index}: non-finite time"),
-            PlanError::PastTime { index, time } => write!(f, "constraint {index}: time {time} s is not after now"),
-            PlanError::NonIncreasingTime { index, time, previous } => {
-                write!(f, "constraint {index}: time {time} s is not after the previous {previous} s")
+            PlanError::PastTime { index, time } => {
+                write!(f, "constraint {index}: time {time} s is not after now")
             }
-            PlanError::NonFiniteValue { index, dof } => write!(f, "constraint {index}, dof {dof}: non-finite value"),
+            PlanError::NonIncreasingTime {
+                index,
+                time,
+                previous,
+            } => {
+                write!(
+                    f,
+                    "constraint {index}: time {time} s is not after the previous {previous} s"
+                )
+            }
+            PlanError::NonFiniteValue { index, dof } => {
+                write!(f, "constraint {index}, dof {dof}: non-finite value")
+            }
             PlanError::UnknownKind { index, dof, code } => {
-                write!(f, "constraint {index}, dof {dof}: unknown constraint kind {code}")
+                write!(
+                    f,
+                    "constraint {index}, dof {dof}: unknown constraint kind {code}"
+                )
             }
             PlanError::DofOutOfRange { index, dof } => {
-                write!(f, "constraint {index}: dof {dof} is beyond the generator's DoFs")
+                write!(
+                    f,
+                    "constraint {index}: dof {dof} is beyond the generator's DoFs"
+                )
             }
             PlanError::HorizonTooLong { index, time, max } => {
-                write!(f, "constraint {index}: time {time} s beyond the maximum horizon {max} s")
+                write!(
+                    f,
+                    "constraint {index}: time {time} s beyond the maximum horizon {max} s"
+                )
             }
-            PlanError::LimitExceeded { dof, quantity, peak, limit } => {
-                write!(f, "dof {dof}: peak {} {peak} exceeds the limit {limit}", quantity.name())
+            PlanError::LimitExceeded {
+                dof,
+                quantity,
+                peak,
+                limit,
+            } => {
+                write!(
+                    f,
+                    "dof {dof}: peak {} {peak} exceeds the limit {limit}",
+                    quantity.name()
+                )
             }
-            PlanError::NumericalFailure { dof } => write!(f, "dof {dof}: the solve produced a non-finite value"),
+            PlanError::NumericalFailure { dof } => {
+                write!(f, "dof {dof}: the solve produced a non-finite value")
+            }
         }
     }
 }
@@ -216,14 +256,20 @@ impl<const N: usize, const C: usize> Default for Plan<N, C> {
 impl<const N: usize, const C: usize> Plan<N, C> {
     /// The plan with no constraints.
     pub const fn empty() -> Self {
-        Plan { constraints: [Constraint::free(0.0); C], len: 0 }
+        Plan {
+            constraints: [Constraint::free(0.0); C],
+            len: 0,
+        }
     }
 
     /// Validate `constraints` into a plan.
     pub fn new(constraints: &[Constraint<N>]) -> Result<Self, PlanError> {
         let mut plan = Self::empty();
         if constraints.len() > C {
-            return Err(PlanError::TooManyConstraints { count: constraints.len(), capacity: C });
+            return Err(PlanError::TooManyConstraints {
+                count: constraints.len(),
+                capacity: C,
+            });
         }
         for c in constraints {
             plan.push(*c)?;
@@ -238,11 +284,18 @@ impl<const N: usize, const C: usize> Plan<N, C> {
             return Err(PlanError::NonFiniteTime { index });
         }
         if c.time <= 0.0 {
-            return Err(PlanError::PastTime { index, time: c.time });
+            return Err(PlanError::PastTime {
+                index,
+                time: c.time,
+            });
         }
         if let Some(prev) = self.constraints().last() {
             if c.time <= prev.time {
-                return Err(PlanError::NonIncreasingTime { index, time: c.time, previous: prev.time });
+                return Err(PlanError::NonIncreasingTime {
+                    index,
+                    time: c.time,
+                    previous: prev.time,
+                });
             }
         }
         if let Some(dof) = c.dofs.iter().position(|d| !d.is_finite()) {
@@ -251,7 +304,10 @@ impl<const N: usize, const C: usize> Plan<N, C> {
         let slot = self
             .constraints
             .get_mut(index)
-            .ok_or(PlanError::TooManyConstraints { count: index + 1, capacity: C })?;
+            .ok_or(PlanError::TooManyConstraints {
+                count: index + 1,
+                capacity: C,
+            })?;
         *slot = c;
         self.len += 1;
         Ok(())
@@ -268,7 +324,10 @@ impl<const N: usize, const C: usize> Plan<N, C> {
             return Ok(None);
         }
         if n > msg.constraints.len() || n > C {
-            return Err(PlanError::TooManyConstraints { count: n, capacity: C.min(msg.constraints.len()) });
+            return Err(PlanError::TooManyConstraints {
+                count: n,
+                capacity: C.min(msg.constraints.len()),
+            });
         }
         let mut plan = Self::empty();
         for (index, mc) in msg.constraints.iter().take(n).enumerate() {
@@ -281,9 +340,11 @@ impl<const N: usize, const C: usize> Plan<N, C> {
                 let dc = match code {
                     constraint_kind::FREE => DofConstraint::Free,
                     constraint_kind::PARTIAL => DofConstraint::Partial { position: p },
-                    constraint_kind::FULL => {
-                        DofConstraint::Full(DofState { position: p, velocity: v, acceleration: a })
-                    }
+                    constraint_kind::FULL => DofConstraint::Full(DofState {
+                        position: p,
+                        velocity: v,
+                        acceleration: a,
+                    }),
                     _ => return Err(PlanError::UnknownKind { index, dof, code }),
                 };
                 match c.dofs.get_mut(dof) {
@@ -322,7 +383,9 @@ impl<const N: usize, const C: usize> Plan<N, C> {
     pub(crate) fn shift(&mut self, dt: f64, keep_after: f64) {
         let mut kept = 0usize;
         for i in 0..self.len {
-            let Some(c) = self.constraints.get(i).copied() else { break };
+            let Some(c) = self.constraints.get(i).copied() else {
+                break;
+            };
             let t = c.time - dt;
             if t > keep_after {
                 if let Some(slot) = self.constraints.get_mut(kept) {
@@ -350,29 +413,58 @@ mod tests {
     use tandem_hal::msg::PlanConstraint;
 
     fn partial(t: f64, p: f64) -> Constraint<2> {
-        Constraint { time: t, dofs: [DofConstraint::Partial { position: p }, DofConstraint::Free] }
+        Constraint {
+            time: t,
+            dofs: [DofConstraint::Partial { position: p }, DofConstraint::Free],
+        }
     }
 
     #[test]
     fn rejects_each_structural_fault() {
         assert_eq!(
             Plan::<2, 2>::new(&[partial(1.0, 0.0), partial(2.0, 0.0), partial(3.0, 0.0)]),
-            Err(PlanError::TooManyConstraints { count: 3, capacity: 2 })
+            Err(PlanError::TooManyConstraints {
+                count: 3,
+                capacity: 2
+            })
         );
-        assert_eq!(Plan::<2, 4>::new(&[partial(f64::NAN, 0.0)]), Err(PlanError::NonFiniteTime { index: 0 }));
+        assert_eq!(
+            Plan::<2, 4>::new(&[partial(f64::NAN, 0.0)]),
+            Err(PlanError::NonFiniteTime { index: 0 })
+        );
         assert_eq!(
             Plan::<2, 4>::new(&[partial(1.0, 0.0), partial(f64::INFINITY, 0.0)]),
             Err(PlanError::NonFiniteTime { index: 1 })
         );
-        assert_eq!(Plan::<2, 4>::new(&[partial(0.0, 0.0)]), Err(PlanError::PastTime { index: 0, time: 0.0 }));
-        assert_eq!(Plan::<2, 4>::new(&[partial(-1.0, 0.0)]), Err(PlanError::PastTime { index: 0, time: -1.0 }));
+        assert_eq!(
+            Plan::<2, 4>::new(&[partial(0.0, 0.0)]),
+            Err(PlanError::PastTime {
+                index: 0,
+                time: 0.0
+            })
+        );
+        assert_eq!(
+            Plan::<2, 4>::new(&[partial(-1.0, 0.0)]),
+            Err(PlanError::PastTime {
+                index: 0,
+                time: -1.0
+            })
+        );
         assert_eq!(
             Plan::<2, 4>::new(&[partial(1.0, 0.0), partial(1.0, 0.0)]),
-            Err(PlanError::NonIncreasingTime { index: 1, time: 1.0, previous: 1.0 })
+            Err(PlanError::NonIncreasingTime {
+                index: 1,
+                time: 1.0,
+                previous: 1.0
+            })
         );
         assert_eq!(
             Plan::<2, 4>::new(&[partial(1.0, 0.0), partial(0.5, 0.0)]),
-            Err(PlanError::NonIncreasingTime { index: 1, time: 0.5, previous: 1.0 })
+            Err(PlanError::NonIncreasingTime {
+                index: 1,
+                time: 0.5,
+                previous: 1.0
+            })
         );
         assert_eq!(
             Plan::<2, 4>::new(&[partial(1.0, f64::NAN)]),
@@ -382,10 +474,17 @@ mod tests {
             time: 1.0,
             dofs: [
                 DofConstraint::Free,
-                DofConstraint::Full(DofState { position: 0.0, velocity: 0.0, acceleration: f64::NEG_INFINITY }),
+                DofConstraint::Full(DofState {
+                    position: 0.0,
+                    velocity: 0.0,
+                    acceleration: f64::NEG_INFINITY,
+                }),
             ],
         };
-        assert_eq!(Plan::<2, 4>::new(&[full_bad]), Err(PlanError::NonFiniteValue { index: 0, dof: 1 }));
+        assert_eq!(
+            Plan::<2, 4>::new(&[full_bad]),
+            Err(PlanError::NonFiniteValue { index: 0, dof: 1 })
+        );
         assert!(Plan::<2, 4>::new(&[]).is_ok_and(|p| p.is_empty()));
     }
 
@@ -394,13 +493,22 @@ mod tests {
         m.n_constraints = 2;
         m.constraints[0] = PlanConstraint {
             time: 0.5,
-            kind: [constraint_kind::PARTIAL, constraint_kind::FREE, constraint_kind::FULL, constraint_kind::FREE],
+            kind: [
+                constraint_kind::PARTIAL,
+                constraint_kind::FREE,
+                constraint_kind::FULL,
+                constraint_kind::FREE,
+            ],
             position: [1.0, 2.0, 3.0, 4.0],
             velocity: [0.1, 0.2, 0.3, 0.4],
             acceleration: [0.01, 0.02, 0.03, 0.04],
             ..Default::default()
         };
-        m.constraints[1] = PlanConstraint { time: 1.0, kind: [constraint_kind::FULL; 4], ..Default::default() };
+        m.constraints[1] = PlanConstraint {
+            time: 1.0,
+            kind: [constraint_kind::FULL; 4],
+            ..Default::default()
+        };
         m
     }
 
@@ -412,7 +520,14 @@ mod tests {
         assert_eq!(c.time, 0.5);
         assert_eq!(c.dofs[0], DofConstraint::Partial { position: 1.0 });
         assert_eq!(c.dofs[1], DofConstraint::Free);
-        assert_eq!(c.dofs[2], DofConstraint::Full(DofState { position: 3.0, velocity: 0.3, acceleration: 0.03 }));
+        assert_eq!(
+            c.dofs[2],
+            DofConstraint::Full(DofState {
+                position: 3.0,
+                velocity: 0.3,
+                acceleration: 0.03
+            })
+        );
         let mut empty = message();
         empty.n_constraints = 0;
         assert_eq!(Plan::<4, 4>::from_message(&empty), Ok(None));
@@ -422,22 +537,44 @@ mod tests {
     fn message_rejections() {
         let mut m = message();
         m.constraints[1].kind[3] = 7;
-        assert_eq!(Plan::<4, 4>::from_message(&m), Err(PlanError::UnknownKind { index: 1, dof: 3, code: 7 }));
+        assert_eq!(
+            Plan::<4, 4>::from_message(&m),
+            Err(PlanError::UnknownKind {
+                index: 1,
+                dof: 3,
+                code: 7
+            })
+        );
         // 3 DoFs: axis 3 must be free, but constraint 1 is full there
-        assert_eq!(Plan::<3, 4>::from_message(&message()), Err(PlanError::DofOutOfRange { index: 1, dof: 3 }));
+        assert_eq!(
+            Plan::<3, 4>::from_message(&message()),
+            Err(PlanError::DofOutOfRange { index: 1, dof: 3 })
+        );
         assert_eq!(
             Plan::<4, 1>::from_message(&message()),
-            Err(PlanError::TooManyConstraints { count: 2, capacity: 1 })
+            Err(PlanError::TooManyConstraints {
+                count: 2,
+                capacity: 1
+            })
         );
         let mut m = message();
         m.n_constraints = 9;
-        assert!(matches!(Plan::<4, 16>::from_message(&m), Err(PlanError::TooManyConstraints { count: 9, .. })));
+        assert!(matches!(
+            Plan::<4, 16>::from_message(&m),
+            Err(PlanError::TooManyConstraints { count: 9, .. })
+        ));
         let mut m = message();
         m.constraints[1].time = 0.5;
-        assert!(matches!(Plan::<4, 4>::from_message(&m), Err(PlanError::NonIncreasingTime { index: 1, .. })));
+        assert!(matches!(
+            Plan::<4, 4>::from_message(&m),
+            Err(PlanError::NonIncreasingTime { index: 1, .. })
+        ));
         let mut m = message();
         m.constraints[0].position[2] = f64::NAN;
-        assert_eq!(Plan::<4, 4>::from_message(&m), Err(PlanError::NonFiniteValue { index: 0, dof: 2 }));
+        assert_eq!(
+            Plan::<4, 4>::from_message(&m),
+            Err(PlanError::NonFiniteValue { index: 0, dof: 2 })
+        );
         // a NaN in a free DoF's slot is ignored
         let mut m = message();
         m.constraints[0].position[1] = f64::NAN;
@@ -446,7 +583,9 @@ mod tests {
 
     #[test]
     fn shift_drops_passed_constraints() {
-        let mut p = Plan::<2, 4>::new(&[partial(0.004, 1.0), partial(0.005, 2.0), partial(0.1, 3.0)]).unwrap();
+        let mut p =
+            Plan::<2, 4>::new(&[partial(0.004, 1.0), partial(0.005, 2.0), partial(0.1, 3.0)])
+                .unwrap();
         p.shift(0.005, 0.0);
         assert_eq!(p.len(), 1);
         assert!((p.constraints()[0].time - 0.095).abs() < 1e-15);

@@ -50,13 +50,23 @@ impl Quintic {
         let c3 = (20.0 * di - (12.0 * v0 + 8.0 * v1) - (3.0 * a0 - a1) * h) * q;
         let c4 = (-30.0 * di + (16.0 * v0 + 14.0 * v1) + (3.0 * a0 - 2.0 * a1) * h) * q * ih;
         let c5 = (12.0 * di - 6.0 * (v0 + v1) + (a1 - a0) * h) * q * ih * ih;
-        Quintic { coeffs: [p0, v0, 0.5 * a0, c3, c4, c5], duration: h }
+        Quintic {
+            coeffs: [p0, v0, 0.5 * a0, c3, c4, c5],
+            duration: h,
+        }
     }
 
     /// The zero-jerk continuation of `state`: `p + v s + a s²/2`, open-ended.
     pub fn coast(state: &DofState) -> Self {
         Quintic {
-            coeffs: [state.position, state.velocity, 0.5 * state.acceleration, 0.0, 0.0, 0.0],
+            coeffs: [
+                state.position,
+                state.velocity,
+                0.5 * state.acceleration,
+                0.0,
+                0.0,
+                0.0,
+            ],
             duration: f64::INFINITY,
         }
     }
@@ -68,7 +78,11 @@ impl Quintic {
         let p = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))));
         let v = c1 + s * (2.0 * c2 + s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5)));
         let a = 2.0 * c2 + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5));
-        DofState { position: p, velocity: v, acceleration: a }
+        DofState {
+            position: p,
+            velocity: v,
+            acceleration: a,
+        }
     }
 
     /// Position, velocity, acceleration and jerk at local time `s`.
@@ -98,8 +112,17 @@ impl Quintic {
         }
         let h = self.duration;
         let r = libm::sqrt(0.6);
-        let nodes = [(0.5 * h * (1.0 - r), 5.0 / 9.0), (0.5 * h, 8.0 / 9.0), (0.5 * h * (1.0 + r), 5.0 / 9.0)];
-        nodes.iter().map(|&(s, w)| w * self.jerk(s) * self.jerk(s)).sum::<f64>() * 0.5 * h
+        let nodes = [
+            (0.5 * h * (1.0 - r), 5.0 / 9.0),
+            (0.5 * h, 8.0 / 9.0),
+            (0.5 * h * (1.0 + r), 5.0 / 9.0),
+        ];
+        nodes
+            .iter()
+            .map(|&(s, w)| w * self.jerk(s) * self.jerk(s))
+            .sum::<f64>()
+            * 0.5
+            * h
     }
 
     /// The largest |x′|, |x″| and |x‴| on `[0, min(duration, until)]`.
@@ -110,7 +133,11 @@ impl Quintic {
     /// x″, which are bracketed between the roots of x‴ and refined by
     /// bisection (`ROOT_ITERATIONS` halvings).
     pub fn peaks(&self, until: f64) -> super::Peaks {
-        let h = if self.duration < until { self.duration } else { until };
+        let h = if self.duration < until {
+            self.duration
+        } else {
+            until
+        };
         let mut out = super::Peaks::default();
         if h.is_nan() || h < 0.0 || !h.is_finite() {
             return out;
@@ -195,7 +222,11 @@ mod tests {
     use super::*;
 
     fn st(p: f64, v: f64, a: f64) -> DofState {
-        DofState { position: p, velocity: v, acceleration: a }
+        DofState {
+            position: p,
+            velocity: v,
+            acceleration: a,
+        }
     }
 
     #[test]
@@ -227,8 +258,14 @@ mod tests {
             dense.acceleration = dense.acceleration.max(d.acceleration.abs());
             dense.jerk = dense.jerk.max(d.jerk.abs());
         }
-        assert!(p.velocity >= dense.velocity - 1e-12 && p.velocity - dense.velocity < 1e-6, "{p:?} {dense:?}");
-        assert!(p.acceleration >= dense.acceleration - 1e-12 && p.acceleration - dense.acceleration < 1e-6);
+        assert!(
+            p.velocity >= dense.velocity - 1e-12 && p.velocity - dense.velocity < 1e-6,
+            "{p:?} {dense:?}"
+        );
+        assert!(
+            p.acceleration >= dense.acceleration - 1e-12
+                && p.acceleration - dense.acceleration < 1e-6
+        );
         assert!(p.jerk >= dense.jerk - 1e-12 && p.jerk - dense.jerk < 1e-6);
     }
 
@@ -237,7 +274,9 @@ mod tests {
         let q = Quintic::hermite(&st(0.0, 1.0, -3.0), &st(2.0, -1.0, 5.0), 1.7);
         let n = 100_000;
         let h = 1.7 / n as f64;
-        let mid: f64 = (0..n).map(|i| q.jerk((i as f64 + 0.5) * h).powi(2) * h).sum();
+        let mid: f64 = (0..n)
+            .map(|i| q.jerk((i as f64 + 0.5) * h).powi(2) * h)
+            .sum();
         assert!((q.jerk_cost() - mid).abs() / mid < 1e-8);
     }
 }

@@ -74,7 +74,9 @@ pub fn solve_knots<const C: usize>(anchor: &DofState, knots: &mut [Knot]) -> boo
     let mut prev_m: M2 = [0.0; 4];
     let mut prev_y: V2 = [0.0; 2];
     for k in 0..m {
-        let (Some(knot), Some(mk), Some(yk)) = (knots.get(k).copied(), ms.get_mut(k), ys.get_mut(k)) else {
+        let (Some(knot), Some(mk), Some(yk)) =
+            (knots.get(k).copied(), ms.get_mut(k), ys.get_mut(k))
+        else {
             return false;
         };
         if knot.full {
@@ -180,7 +182,11 @@ impl<const C: usize> DofSolution<C> {
         let mut prev_t = 0.0;
         let mut prev = *anchor;
         let mut n = 0;
-        for ((knot, piece), end) in knots.iter().zip(self.pieces.iter_mut()).zip(self.ends.iter_mut()) {
+        for ((knot, piece), end) in knots
+            .iter()
+            .zip(self.pieces.iter_mut())
+            .zip(self.ends.iter_mut())
+        {
             *piece = Quintic::hermite(&prev, &knot.state, knot.time - prev_t);
             *end = knot.time;
             prev_t = knot.time;
@@ -254,6 +260,9 @@ impl<const C: usize> DofSolution<C> {
 
     /// True when every coefficient is finite.
     pub fn is_finite(&self) -> bool {
-        self.pieces().iter().chain(core::iter::once(&self.tail)).all(|q| q.coeffs.iter().all(|c| c.is_finite()))
+        self.pieces()
+            .iter()
+            .chain(core::iter::once(&self.tail))
+            .all(|q| q.coeffs.iter().all(|c| c.is_finite()))
     }
 }

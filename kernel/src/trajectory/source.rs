@@ -6,8 +6,10 @@
 //! target after `approach_time`, stretched to the limits. The executive
 //! steps it in the 200 Hz stage and samples it every tick.
 
-use super::{DofLimits, DofState, Generator, GeneratorConfig, LimitPolicy, Plan, PlanError, StepReport};
 use super::{Constraint, DofConstraint};
+use super::{
+    DofLimits, DofState, Generator, GeneratorConfig, LimitPolicy, Plan, PlanError, StepReport,
+};
 use crate::config::{positive, ConfigError};
 use crate::setpoint::Setpoint;
 use crate::{TaskVector, AXES};
@@ -31,8 +33,16 @@ pub struct TrajectoryConfig {
 
 impl Default for TrajectoryConfig {
     fn default() -> Self {
-        let lin = DofLimits { velocity: 0.25, acceleration: 1.0, jerk: 5.0 };
-        let yaw = DofLimits { velocity: 0.5, acceleration: 2.0, jerk: 10.0 };
+        let lin = DofLimits {
+            velocity: 0.25,
+            acceleration: 1.0,
+            jerk: 5.0,
+        };
+        let yaw = DofLimits {
+            velocity: 0.5,
+            acceleration: 2.0,
+            jerk: 10.0,
+        };
         TrajectoryConfig {
             limits: [lin, lin, lin, yaw],
             max_horizon: 30.0,
@@ -60,7 +70,11 @@ fn states(sp: &Setpoint) -> [DofState; AXES] {
     let mut out = [DofState::default(); AXES];
     for (i, o) in out.iter_mut().enumerate() {
         let g = |v: &TaskVector| v.get(i).copied().unwrap_or(0.0);
-        *o = DofState { position: g(&sp.position), velocity: g(&sp.velocity), acceleration: g(&sp.acceleration) };
+        *o = DofState {
+            position: g(&sp.position),
+            velocity: g(&sp.velocity),
+            acceleration: g(&sp.acceleration),
+        };
     }
     out
 }
@@ -72,7 +86,10 @@ impl TrajectorySource {
         let gcfg = GeneratorConfig::new(
             cfg.max_horizon,
             cfg.limits,
-            LimitPolicy::Stretch { max_iterations: cfg.stretch_iterations, max_factor: cfg.max_stretch },
+            LimitPolicy::Stretch {
+                max_iterations: cfg.stretch_iterations,
+                max_factor: cfg.max_stretch,
+            },
         )?;
         Ok(TrajectorySource {
             generator: Generator::new(gcfg, [DofState::default(); AXES]),
@@ -99,7 +116,10 @@ impl TrajectorySource {
             return false;
         }
         self.engage(from);
-        let plan = Plan::new(&[Constraint::full(self.approach_time, target.map(DofState::at))]);
+        let plan = Plan::new(&[Constraint::full(
+            self.approach_time,
+            target.map(DofState::at),
+        )]);
         match plan.map(|p| self.generator.set_plan(p)) {
             Ok(Ok(())) => {
                 self.goal = Some(target);
@@ -112,7 +132,11 @@ impl TrajectorySource {
     /// Stage the constraint set of a planner message. `Ok(false)` when it
     /// carries none. The goal becomes the last constrained position per axis
     /// (axes the plan leaves free keep the current goal or `from`).
-    pub fn set_plan_message(&mut self, msg: &PlannerMessage, from: &Setpoint) -> Result<bool, PlanError> {
+    pub fn set_plan_message(
+        &mut self,
+        msg: &PlannerMessage,
+        from: &Setpoint,
+    ) -> Result<bool, PlanError> {
         let Some(plan) = Plan::<AXES, MAX_PLAN_CONSTRAINTS>::from_message(msg)? else {
             return Ok(false);
         };
@@ -169,9 +193,11 @@ impl TrajectorySource {
         let s = self.generator.sample(dt);
         let mut sp = Setpoint::default();
         for (i, d) in s.iter().enumerate() {
-            if let (Some(p), Some(v), Some(a)) =
-                (sp.position.get_mut(i), sp.velocity.get_mut(i), sp.acceleration.get_mut(i))
-            {
+            if let (Some(p), Some(v), Some(a)) = (
+                sp.position.get_mut(i),
+                sp.velocity.get_mut(i),
+                sp.acceleration.get_mut(i),
+            ) {
                 *p = d.position;
                 *v = d.velocity;
                 *a = d.acceleration;

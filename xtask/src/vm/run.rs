@@ -88,7 +88,11 @@ fn debug() -> bool {
 }
 
 fn kernel_cmdline() -> String {
-    let verbosity = if debug() { "loglevel=7 printk.time=1" } else { "quiet loglevel=3" };
+    let verbosity = if debug() {
+        "loglevel=7 printk.time=1"
+    } else {
+        "quiet loglevel=3"
+    };
     let extra = std::env::var("TANDEM_VM_APPEND").unwrap_or_default();
     format!("console=ttyS0 {verbosity} panic=-1 mitigations=off i8042.noaux i8042.nokbd {extra}")
 }

@@ -66,7 +66,9 @@ pub fn cache_dir() -> PathBuf {
 
 /// Remove images and .debs of other kernel versions (superseded by an update).
 fn prune_other_kernels(cache: &Path, key: &str, keep_deb: &Path) {
-    let Ok(entries) = fs::read_dir(cache) else { return };
+    let Ok(entries) = fs::read_dir(cache) else {
+        return;
+    };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
         if name.starts_with("linux-image-") && name != key {
@@ -74,7 +76,9 @@ fn prune_other_kernels(cache: &Path, key: &str, keep_deb: &Path) {
             let _ = fs::remove_dir_all(e.path());
         }
     }
-    let Ok(debs) = fs::read_dir(cache.join("dl")) else { return };
+    let Ok(debs) = fs::read_dir(cache.join("dl")) else {
+        return;
+    };
     for e in debs.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
         if name.ends_with(".deb") && Some(e.file_name().as_os_str()) != keep_deb.file_name() {
@@ -148,7 +152,14 @@ fn ensure_host_packages(apt: &Apt) -> Result<()> {
         missing.join(" ")
     );
     let st = Command::new("apt-get")
-        .args(["install", "-y", "-q", "--no-install-recommends", "-o", APT_LOCK_WAIT])
+        .args([
+            "install",
+            "-y",
+            "-q",
+            "--no-install-recommends",
+            "-o",
+            APT_LOCK_WAIT,
+        ])
         .args(&missing)
         .env("DEBIAN_FRONTEND", "noninteractive")
         .stdout(Stdio::null())
@@ -269,7 +280,13 @@ fn download_deb(apt: &Apt, name: &str, version: &str, dl: &Path) -> Result<PathB
     let try_download = || -> Result<bool> {
         eprintln!("vm-setup: $ apt-get download {name}={version}");
         let st = Command::new("apt-get")
-            .args(["download", "-q", "-o", "APT::Sandbox::User=root", &format!("{name}={version}")])
+            .args([
+                "download",
+                "-q",
+                "-o",
+                "APT::Sandbox::User=root",
+                &format!("{name}={version}"),
+            ])
             .current_dir(dl)
             .stdout(Stdio::null())
             .status()
