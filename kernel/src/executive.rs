@@ -526,6 +526,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         self.overrun_run = 0;
         self.fault_reset_left = self.cfg.bus.fault_reset_ticks;
         self.blender.reset_gain();
+        // After a protective stop nothing earned before it is trusted: the
+        // trust history is cleared and the gate closes; the learned
+        // follower's integrator restarts.
+        self.trust.reset();
+        if let Some(ff) = self.forest.as_mut() {
+            ff.regulator.reset();
+        }
         self.force.start_tare();
         self.transition(KernelState::Taring, Reason::OperatorReset);
     }
