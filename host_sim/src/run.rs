@@ -40,7 +40,6 @@ pub struct RunArgs {
 
 struct Done {
     scenario: Scenario,
-    variant: Option<String>,
     outcome: Result<Outcome, String>,
 }
 
@@ -104,7 +103,6 @@ pub fn run_scenarios(
             };
             done.push(Done {
                 scenario: s,
-                variant,
                 outcome,
             });
         }
@@ -158,7 +156,6 @@ pub fn run_scenarios(
             },
         })
         .collect();
-    let _ = done.iter().map(|d| &d.variant).count();
     let mut html = report::html::render("tandem run report", &reports);
     if !order_lines.is_empty() {
         let extra: String = order_lines

@@ -261,6 +261,49 @@ struct ForestFollower {
     rejects: u32,
 }
 
+impl ForestFollower {
+    /// The follow velocity: the forest's prediction from the processed 6-D
+    /// wrench (forces and τ_z in the world frame), tracked by the PI
+    /// regulator whose gains switch at the XY distance to the setpoint.
+    fn velocity(
+        &mut self,
+        force: Option<&crate::force::ForceOutput>,
+        setpoint: Option<&Setpoint>,
+        x_c: &TaskVector,
+        v_c: &TaskVector,
+    ) -> TaskVector {
+        let wrench = match force {
+            Some(o) if o.tared => [
+                o.task[0],
+                o.task[1],
+                o.task[2],
+                o.wrench.torque[0],
+                o.wrench.torque[1],
+                o.task[3],
+            ],
+            _ => [0.0; 6],
+        };
+        let xy = setpoint.map_or(f64::MAX, |s| {
+            let (dx, dy) = (s.position[0] - x_c[0], s.position[1] - x_c[1]);
+            libm::sqrt(dx * dx + dy * dy)
+        });
+        let predicted = match self.model.predict(&wrench) {
+            Ok(v) => v,
+            Err(_) => {
+                self.rejects = self.rejects.saturating_add(1);
+                return [0.0; AXES];
+            }
+        };
+        match self
+            .regulator
+            .update(&predicted, &[v_c[0], v_c[1], v_c[2]], xy, TICK_PERIOD_S)
+        {
+            Ok(u) => [u[0], u[1], u[2], 0.0],
+            Err(_) => [0.0; AXES],
+        }
+    }
+}
+
 fn norm3(v: &TaskVector) -> f64 {
     libm::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 }
@@ -947,43 +990,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             human_force: &f_h,
         });
         let follow_gain = self.trust.step();
-        let wrench6 = match &force {
-            Some(o) if o.tared => [
-                o.task[0],
-                o.task[1],
-                o.task[2],
-                o.wrench.torque[0],
-                o.wrench.torque[1],
-                o.task[3],
-            ],
-            _ => [0.0; 6],
-        };
-        let goal_xy = sp.as_ref().map(|s| {
-            let (dx, dy) = (s.position[0] - x_c[0], s.position[1] - x_c[1]);
-            libm::sqrt(dx * dx + dy * dy)
-        });
         let desired = if active {
             self.admittance.set_state(x_c, v_c);
             let v = match self.forest.as_mut() {
                 None => self.admittance.step(&blend.total_force).velocity,
-                Some(ff) => match ff.model.predict(&wrench6) {
-                    Ok(vp) => {
-                        let measured = [v_c[0], v_c[1], v_c[2]];
-                        match ff.regulator.update(
-                            &vp,
-                            &measured,
-                            goal_xy.unwrap_or(f64::MAX),
-                            TICK_PERIOD_S,
-                        ) {
-                            Ok(u) => [u[0], u[1], u[2], 0.0],
-                            Err(_) => [0.0; AXES],
-                        }
-                    }
-                    Err(_) => {
-                        ff.rejects = ff.rejects.saturating_add(1);
-                        [0.0; AXES]
-                    }
-                },
+                Some(ff) => ff.velocity(force.as_ref(), sp.as_ref(), &x_c, &v_c),
             };
             if self.cfg.trust_gating {
                 // SPEC §7: the gate's jerk-limited follower gain scales the

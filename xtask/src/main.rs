@@ -159,7 +159,7 @@ const PY_PACKAGES: [&str; 4] = [
 /// Create `.venv/` with the bus tests' Python packages (idempotent).
 fn setup_python() -> Result<()> {
     let venv = root().join(".venv");
-    let py = venv.join("bin/python");
+    let py = venv_python();
     if !py.exists() {
         let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
         run(Command::new(python).args(["-m", "venv"]).arg(&venv))?;
@@ -240,10 +240,8 @@ fn setup_python_forest() -> Result<()> {
     Ok(())
 }
 
-/// The scikit-learn agreement, WRF and table-file tests (pytest), against
-/// the release `tandem` binary.
-fn forest_python_tests() -> Result<()> {
-    setup_python_forest()?;
+/// Build the release `tandem` binary (the Python tools drive it) and return its path.
+fn release_tandem() -> Result<PathBuf> {
     run(cargo().args([
         "build",
         "--release",
@@ -252,24 +250,25 @@ fn forest_python_tests() -> Result<()> {
         "--bin",
         "tandem",
     ]))?;
+    Ok(root().join("target/release/tandem"))
+}
+
+/// The scikit-learn agreement, WRF and table-file tests (pytest), against
+/// the release `tandem` binary.
+fn forest_python_tests() -> Result<()> {
+    setup_python_forest()?;
+    let tandem = release_tandem()?;
     run(Command::new(venv_python())
         .args(["-m", "pytest", "-q", "tools/forest/tests"])
-        .env("TANDEM_BIN", root().join("target/release/tandem")))
+        .env("TANDEM_BIN", &tandem))
 }
 
 /// Regenerate the shipped default forest (host_sim/data/default_forest.tdf).
 fn forest_default() -> Result<()> {
     setup_python_forest()?;
-    run(cargo().args([
-        "build",
-        "--release",
-        "-p",
-        "tandem-host-sim",
-        "--bin",
-        "tandem",
-    ]))?;
+    let tandem = release_tandem()?;
     let demos = root().join("target/forest-demos");
-    run(Command::new(root().join("target/release/tandem"))
+    run(Command::new(&tandem)
         .args(["demos", "--seed", "4", "--out"])
         .arg(&demos))?;
     run(Command::new(venv_python())
