@@ -17,7 +17,7 @@ pub const MAX_TARGETS: usize = 8;
 /// Joints carried in telemetry.
 pub const MAX_TELEMETRY_JOINTS: usize = 8;
 /// Version of the telemetry layout; bumped on every change.
-pub const TELEMETRY_VERSION: u16 = 1;
+pub const TELEMETRY_VERSION: u16 = 2;
 
 /// Interaction mode of the shared-force blending (SPEC §5, seed 003).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -360,8 +360,8 @@ pub struct Telemetry {
     pub handover_decision: u8,
     /// Number of joints in `q_cmd`.
     pub n_joints: u8,
-    /// Padding, zero.
-    pub reserved: u8,
+    /// Hand-over episode state s0–s5 (its index; 0 also before any cues).
+    pub handover_state: u8,
     /// Execution time of the previous tick, ns.
     pub exec_ns: u32,
     /// Worst execution time so far, ns.
@@ -378,6 +378,9 @@ pub struct Telemetry {
     pub host_rejects: u32,
     /// Joint-bus errors.
     pub bus_errors: u32,
+    /// Hand-over trust τ = z·B(s') of the latest cues (seed 001 eq. 5; 0
+    /// when not computed or before any cues).
+    pub handover_tau: f64,
 }
 
 /// The simulated plant's ground truth, published by the plant simulation for

@@ -15,7 +15,10 @@
 //! - **Passive**: 0 — the robot only follows the human.
 //! - **Guided**: after a target is reached, 0 until the human guides (the
 //!   human force exceeds the guidance threshold), then 1 toward the selected
-//!   target.
+//!   target. The step that takes up the guidance reports
+//!   [`BlendOutput::engaged`]: the executive then starts the trajectory to
+//!   the target from the robot's current state, so x_d does not run ahead
+//!   while the robot waits.
 //! - **Proactive**: 1 whenever a target is active.
 
 use crate::config::{non_negative, positive, ConfigError};
@@ -103,6 +106,12 @@ pub struct BlendOutput {
     pub total_force: TaskVector,
     /// g_a.
     pub autonomy_gain: f64,
+    /// True in the step where guided mode took up the human's guidance
+    /// (waiting → assisting): the target is selected now, so the executive
+    /// starts the trajectory to it from the current state (seed 003: "once a
+    /// new desired waypoint is selected, … a trajectory connecting the
+    /// current position of the manipulator and the waypoint").
+    pub engaged: bool,
 }
 
 /// Where guided mode is in its cycle.
@@ -190,12 +199,14 @@ impl Blender {
         let fh = input.human_force;
         let guidance =
             libm::sqrt(fh[0] * fh[0] + fh[1] * fh[1] + fh[2] * fh[2]) >= self.cfg.guidance_force;
+        let mut engaged = false;
         let target = match (self.mode, input.setpoint) {
             (_, None) | (Mode::Passive, _) => 0.0,
             (Mode::Proactive, Some(_)) => 1.0,
             (Mode::Guided, Some(_)) => {
                 if self.phase == GuidedPhase::Waiting && guidance {
                     self.phase = GuidedPhase::Assisting;
+                    engaged = true;
                 }
                 if self.phase == GuidedPhase::Assisting {
                     1.0
@@ -206,6 +217,22 @@ impl Blender {
         };
         self.ramp.set_target(target);
         let g = self.ramp.step().clamp(0.0, 1.0);
+        let mut out = self.forces(input, g);
+        out.engaged = engaged;
+        out
+    }
+
+    /// f_a and f_tot for `input` at the gain of `previous`, without stepping
+    /// the ramp: for the tick in which the executive replaced the setpoint
+    /// after [`BlendOutput::engaged`].
+    pub fn recompute(&self, input: &BlendInput<'_>, previous: &BlendOutput) -> BlendOutput {
+        let mut out = self.forces(input, previous.autonomy_gain);
+        out.engaged = previous.engaged;
+        out
+    }
+
+    fn forces(&self, input: &BlendInput<'_>, g: f64) -> BlendOutput {
+        let fh = input.human_force;
         let mut fa = [0.0; AXES];
         if let Some(sp) = input.setpoint {
             for i in 0..AXES {
@@ -243,6 +270,7 @@ impl Blender {
             autonomous_force: fa,
             total_force: ft,
             autonomy_gain: g,
+            engaged: false,
         }
     }
 }
@@ -324,6 +352,36 @@ mod tests {
             b.step(&input(&x, &v, Some(&sp), &[0.0; 4]));
         }
         assert_eq!(b.autonomy_gain(), 0.0);
+    }
+
+    #[test]
+    fn guided_reports_the_step_that_takes_up_guidance_once() {
+        let mut b = Blender::new(BlendConfig::default(), 1e-3).unwrap();
+        b.set_mode(Mode::Guided);
+        let sp = Setpoint::at_rest([0.2, 0.0, 0.0, 0.0]);
+        let (x, v) = ([0.0; 4], [0.0; 4]);
+        let push = [5.0, 0.0, 0.0, 0.0];
+        assert!(
+            !b.step(&input(&x, &v, Some(&sp), &[1.0, 0.0, 0.0, 0.0]))
+                .engaged
+        );
+        let o = b.step(&input(&x, &v, Some(&sp), &push));
+        assert!(o.engaged);
+        assert!(!b.step(&input(&x, &v, Some(&sp), &push)).engaged);
+        // recompute: same gain, forces against the new setpoint, no ramp step
+        let here = Setpoint::at_rest([0.0; 4]);
+        let g = b.autonomy_gain();
+        let r = b.recompute(&input(&x, &v, Some(&here), &push), &o);
+        assert_eq!(r.autonomous_force, [0.0; 4]);
+        assert_eq!(r.autonomy_gain, o.autonomy_gain);
+        assert_eq!(r.total_force, push);
+        assert!(r.engaged);
+        assert_eq!(b.autonomy_gain(), g);
+        b.target_reached();
+        assert!(b.step(&input(&x, &v, Some(&sp), &push)).engaged);
+        // Proactive and passive never report it.
+        b.set_mode(Mode::Proactive);
+        assert!(!b.step(&input(&x, &v, Some(&sp), &push)).engaged);
     }
 
     #[test]

@@ -624,6 +624,21 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
     }
 
+    /// Plan the move to the active target afresh from the commanded state
+    /// (a planner's constraint set, which has no target index, is kept).
+    fn restart_target_trajectory(&mut self) {
+        let Some(p) = self
+            .target_index
+            .and_then(|i| self.targets.get(i))
+            .map(|t| t.position)
+        else {
+            return;
+        };
+        let from = self.commanded_setpoint();
+        self.hold.clear();
+        self.hold.set_target(p, &from);
+    }
+
     fn handle_plan(&mut self, plan: &PlannerMessage) -> bool {
         let n_c = plan.n_constraints as usize;
         let n_t = plan.n_targets as usize;
@@ -983,12 +998,29 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         } else {
             None
         };
-        let blend = self.blender.step(&BlendInput {
+        let mut blend = self.blender.step(&BlendInput {
             position: &x_c,
             velocity: &v_c,
             setpoint: sp.as_ref(),
             human_force: &f_h,
         });
+        if blend.engaged {
+            // Guided mode took up the human's guidance: the target is
+            // selected now, so its trajectory starts from where the robot is
+            // and did not run ahead while the robot waited (seed 003, low
+            // level control); f_a of this tick is against the new x_d.
+            self.restart_target_trajectory();
+            let sp = self.hold.sample(phase_dt);
+            blend = self.blender.recompute(
+                &BlendInput {
+                    position: &x_c,
+                    velocity: &v_c,
+                    setpoint: sp.as_ref(),
+                    human_force: &f_h,
+                },
+                &blend,
+            );
+        }
         let follow_gain = self.trust.step();
         let desired = if active {
             self.admittance.set_state(x_c, v_c);
@@ -1158,6 +1190,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
         t.handover_level = self.handover_last.map(|a| a.level.code()).unwrap_or(0);
         t.handover_decision = self.handover_last.map(|a| a.decision.code()).unwrap_or(0);
+        t.handover_tau = self.handover_last.map(|a| a.tau).unwrap_or(0.0);
+        t.handover_state = self.handover_episode.state().index();
         if tick % u64::from(self.cfg.telemetry_every) == 0 && host.publish(&self.telemetry).is_err()
         {
             self.counters.telemetry_drops = self.counters.telemetry_drops.saturating_add(1);

@@ -1,7 +1,7 @@
 //! The scenario files run in process; their criteria are checked from the
 //! recorded telemetry (not from the report text). Scenarios that do not
-//! meet their criteria yet (tapping-modes, co-manipulation-followers) are
-//! run for their invariants only: no fault, finite telemetry.
+//! meet their criteria yet (co-manipulation-followers) are run for their
+//! invariants only: no fault, finite telemetry.
 
 use std::path::PathBuf;
 use tandem_host_sim::scenario::run::run;
@@ -46,7 +46,7 @@ fn stop_and_go_meets_its_criteria() {
 
 #[test]
 fn the_other_scenarios_run_without_fault() {
-    for name in ["tapping-modes.toml", "co-manipulation-followers.toml"] {
+    for name in ["co-manipulation-followers.toml"] {
         let s = load(name);
         for (_, mut v) in s.expand() {
             v.duration = v.duration.min(4.0);
@@ -80,4 +80,263 @@ fn a_scenario_with_an_unknown_key_is_refused_with_the_key() {
     let bad = text.replace("metric = \"fault\"", "metric = \"happiness\"");
     let e = Scenario::from_toml(&bad, "test").unwrap_err().to_string();
     assert!(e.contains("happiness"), "{e}");
+}
+
+/// ∫|f_h| dt of the partner's true force (the plant's, not the kernel's
+/// estimate), from the records.
+fn effort(records: &[tandem_host_sim::inproc::Record], dt: f64) -> f64 {
+    records
+        .iter()
+        .map(|r| {
+            (r.human_force[0].powi(2) + r.human_force[1].powi(2) + r.human_force[2].powi(2)).sqrt()
+                * dt
+        })
+        .sum()
+}
+
+/// The five targets of the tapping plan.
+fn tapping_targets(s: &Scenario) -> Vec<[f64; 2]> {
+    s.events
+        .iter()
+        .filter_map(|e| e.plan.as_ref())
+        .flat_map(|p| p.targets.iter().map(|t| [t.position[0], t.position[1]]))
+        .collect()
+}
+
+/// When the object first settled within `tol` of each target in turn
+/// (each after the previous one), from the true pose and velocity.
+fn visits(records: &[tandem_host_sim::inproc::Record], targets: &[[f64; 2]], tol: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    for r in records {
+        let Some(g) = targets.get(out.len()) else {
+            break;
+        };
+        let d = (r.pose[0] - g[0]).hypot(r.pose[1] - g[1]);
+        if d < tol && r.velocity[0].hypot(r.velocity[1]) < 0.02 {
+            out.push(r.t);
+        }
+    }
+    out
+}
+
+#[test]
+fn tapping_modes_visit_all_targets_with_the_papers_effort_ordering() {
+    let s = load("tapping-modes.toml");
+    let targets = tapping_targets(&s);
+    assert_eq!(targets.len(), 5);
+    let dt = tandem_kernel::TICK_PERIOD_S * s.record_every as f64;
+    let mut effort_of = std::collections::BTreeMap::new();
+    let mut time_of = std::collections::BTreeMap::new();
+    for (variant, v) in s.expand() {
+        let name = variant.unwrap();
+        let o = run(&v, |_| {}).unwrap();
+        for verdict in &o.verdicts {
+            assert!(
+                verdict.pass,
+                "{}: {:?} = {}",
+                v.name, verdict.criterion, verdict.value
+            );
+        }
+        assert!(o
+            .records
+            .iter()
+            .all(|r| r.telemetry.state != tandem_hal::msg::KernelState::Fault as u8));
+        // Every target is visited, in the partner's order.
+        let at = visits(&o.records, &targets, 0.015);
+        assert_eq!(at.len(), 5, "{name}: visited {at:?}");
+        let e = effort(&o.records, dt);
+        assert!((e - o.metrics["effort"]).abs() < 1e-9 * e.max(1.0));
+        effort_of.insert(name.clone(), e);
+        time_of.insert(name.clone(), at[4]);
+        let ga: Vec<f64> = o
+            .records
+            .iter()
+            .map(|r| r.telemetry.autonomy_gain)
+            .collect();
+        match name.as_str() {
+            // Passive: the robot never acts on its own.
+            "passive" => assert!(ga.iter().all(|g| *g == 0.0)),
+            // Guided: after each reached target g_a returns to 0 (the robot
+            // waits for guidance) and rises to 1 again — five assisted moves.
+            "guided" => {
+                let rises = ga.windows(2).filter(|w| w[0] < 0.5 && w[1] >= 0.5).count();
+                let drops = ga
+                    .windows(2)
+                    .filter(|w| w[0] > 0.05 && w[1] <= 0.05)
+                    .count();
+                assert_eq!(rises, 5, "guided assists each of the five moves");
+                assert!(drops >= 4, "guided waits after each target: {drops}");
+            }
+            // Proactive: full autonomy from the first target to the last,
+            // without waiting in between.
+            "proactive" => {
+                let from = o
+                    .records
+                    .iter()
+                    .position(|r| r.telemetry.autonomy_gain >= 0.999)
+                    .unwrap();
+                let to = o
+                    .records
+                    .iter()
+                    .rposition(|r| r.telemetry.target == 4)
+                    .unwrap();
+                assert!(o.records[from..to]
+                    .iter()
+                    .all(|r| r.telemetry.autonomy_gain >= 0.999));
+            }
+            other => panic!("unexpected variant {other}"),
+        }
+        // The kernel went through its targets in order in the assisted modes.
+        if name != "passive" {
+            let mut seen: Vec<i16> = o.records.iter().map(|r| r.telemetry.target).collect();
+            seen.dedup();
+            assert_eq!(seen, vec![-1, 0, 1, 2, 3, 4, -1], "{name}");
+        }
+    }
+    // Seed 003 Table 3: proactive < guided < passive effort (29.20 < 52.44 <
+    // 97.35 N·s) and execution time (88.44 < 89.87 < 93.33 s).
+    let (p, g, a) = (
+        effort_of["proactive"],
+        effort_of["guided"],
+        effort_of["passive"],
+    );
+    assert!(
+        p < g && g < a,
+        "effort proactive {p}, guided {g}, passive {a}"
+    );
+    // The paper's reduction: about 50 % (guided) and 70 % (proactive).
+    assert!(g / a < 0.85 && p / a < 0.5, "ratios {} {}", g / a, p / a);
+    let (p, g, a) = (time_of["proactive"], time_of["guided"], time_of["passive"]);
+    assert!(
+        p < g && g < a,
+        "last target at proactive {p}, guided {g}, passive {a}"
+    );
+}
+
+#[test]
+fn a_partner_who_insists_on_his_own_timing_fights_a_leading_robot() {
+    // The same proactive session with a partner who does not let the robot
+    // lead (yield_to_lead = 0): he pushes on top of a robot that already
+    // goes his way and brakes it when it is early, so he spends more.
+    let s = load("tapping-modes.toml");
+    let (_, mut v) = s
+        .expand()
+        .into_iter()
+        .find(|(n, _)| n.as_deref() == Some("proactive"))
+        .unwrap();
+    let dt = tandem_kernel::TICK_PERIOD_S * s.record_every as f64;
+    let yielding = effort(&run(&v, |_| {}).unwrap().records, dt);
+    v.human.yield_to_lead = 0.0;
+    let stiff = effort(&run(&v, |_| {}).unwrap().records, dt);
+    assert!(
+        stiff > 1.5 * yielding,
+        "stiff {stiff} vs yielding {yielding}"
+    );
+}
+
+/// Seed 001 Table III: (row, B(s') printed, z, z·B(s') printed, level code,
+/// decision code). Levels: 2 very low, 4 high, 5 very high; 1 grab, 2 recede.
+const TABLE_III: [(&str, f64, f64, f64, u8, u8); 6] = [
+    ("row1", 1.0, 0.8, 0.8, 5, 1),
+    ("row2", 0.67, 0.8, 0.536, 4, 1),
+    ("row3", 0.67, 0.25, 0.168, 2, 2),
+    ("row4", 0.0, 1.0, 0.0, 2, 2),
+    ("row5", 0.67, 0.5, 0.335, 2, 2),
+    ("row6", 0.67, 0.95, 0.637, 4, 1),
+];
+
+#[test]
+fn handover_reproduces_table_iii_in_the_closed_loop() {
+    let s = load("handover.toml");
+    let h = s.handover.clone().unwrap();
+    let o = run(&s, |_| {}).unwrap();
+    for verdict in &o.verdicts {
+        assert!(verdict.pass, "{:?} = {}", verdict.criterion, verdict.value);
+    }
+    // The telemetry at the end of each row's phase, against the table.
+    let end_of = |label: &str| {
+        let i = h
+            .phases
+            .iter()
+            .position(|p| p.label.as_deref() == Some(label))
+            .unwrap();
+        let (from, to) = (
+            h.phases[i].at,
+            h.phases.get(i + 1).map_or(s.duration, |p| p.at),
+        );
+        let phase = o
+            .records
+            .iter()
+            .filter(|r| r.t >= from && r.t < to)
+            .collect::<Vec<_>>();
+        assert!(phase.len() > 50, "{label}");
+        phase
+    };
+    for (row, b, z, product, level, decision) in TABLE_III {
+        let phase = end_of(row);
+        let p = &h.phases[h
+            .phases
+            .iter()
+            .position(|p| p.label.as_deref() == Some(row))
+            .unwrap()];
+        // The scenario's cues are the row's: z and the pose cues that give B.
+        assert_eq!(p.force, z, "{row}");
+        let n = [p.arm_extended, p.palm_downward, p.held_at_end]
+            .iter()
+            .filter(|c| **c)
+            .count();
+        assert!(
+            (n as f64 / 3.0 - b).abs() <= 0.005,
+            "{row}: {n} cues for B = {b}"
+        );
+        let t = phase.last().unwrap().telemetry;
+        assert!(
+            (t.handover_tau - product).abs() <= 0.005,
+            "{row}: τ {} vs {product}",
+            t.handover_tau
+        );
+        assert_eq!(t.handover_level, level, "{row}");
+        assert_eq!(t.handover_decision, decision, "{row}");
+        // Steady through the phase once the first cue of it arrived.
+        let settled = &phase[phase.len() / 2..];
+        assert!(
+            settled.iter().all(|r| r.telemetry.handover_level == level),
+            "{row}"
+        );
+    }
+    // The episode: each recede row ends in s4, a let-go returns to s0, the
+    // grab takes the object (s3) and the final let-go ends the hand-over (s5).
+    let state = |label: &str| end_of(label).last().unwrap().telemetry.handover_state;
+    for r in ["row4", "row3", "row5"] {
+        assert_eq!(state(r), 4, "{r}");
+    }
+    for g in ["gap1", "gap2", "gap3"] {
+        assert_eq!(state(g), 0, "{g}");
+    }
+    for r in ["row2", "row6", "row1"] {
+        assert_eq!(state(r), 3, "{r}");
+    }
+    assert_eq!(state("release"), 5);
+    assert_eq!(o.records.last().unwrap().telemetry.host_rejects, 0);
+}
+
+#[test]
+fn handover_keys_are_checked() {
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/handover.toml"),
+    )
+    .unwrap();
+    let bad = text.replacen("holding = true\n", "holding = true\ngrip = 0.3\n", 1);
+    let e = Scenario::from_toml(&bad, "test").unwrap_err().to_string();
+    assert!(e.contains("grip"), "{e}");
+    let bad = text.replacen("at = 2.0", "at = 0.7", 1);
+    let e = Scenario::from_toml(&bad, "test").unwrap_err().to_string();
+    assert!(e.contains("handover.phases[2].at"), "{e}");
+    let bad = text.replacen(
+        "metric = \"handover_tau.row4\"",
+        "metric = \"handover_tau.row9\"",
+        1,
+    );
+    let e = Scenario::from_toml(&bad, "test").unwrap_err().to_string();
+    assert!(e.contains("handover_tau.row9"), "{e}");
 }

@@ -41,16 +41,20 @@ pub enum Channel {
     Telemetry,
     /// Plant simulation → simulated camera: [`tandem_hal::msg::PlantTruth`].
     Truth,
+    /// Hand-over cue source (pose cues and grip force of the partner, seed
+    /// 001) → kernel: [`tandem_hal::msg::HandoverCues`].
+    Handover,
 }
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Channel; 5] = [
+    pub const ALL: [Channel; 6] = [
         Channel::Vision,
         Channel::Planner,
         Channel::Operator,
         Channel::Telemetry,
         Channel::Truth,
+        Channel::Handover,
     ];
 
     /// The last element of the service name.
@@ -61,6 +65,7 @@ impl Channel {
             Channel::Operator => "operator",
             Channel::Telemetry => "telemetry",
             Channel::Truth => "truth",
+            Channel::Handover => "handover",
         }
     }
 
@@ -72,7 +77,7 @@ impl Channel {
     ///   publisher this means no tandem publisher can block (SPEC §10: with
     ///   safe overflow off and `RetryUntilDelivered`, a slow reader blocks the
     ///   publisher — for the kernel's telemetry that would stall the 1 kHz loop).
-    /// - Vision and operator have no history: a stale frame or a stale
+    /// - Vision, hand-over cues and operator have no history: a stale frame or a stale
     ///   command must not reach a kernel that starts later. The planner keeps
     ///   one sample of history so that a kernel (or host link) that starts or
     ///   restarts after the planner receives the plan in force.
@@ -113,6 +118,13 @@ impl Channel {
                 buffer: 8,
                 history: 0,
                 max_publishers: 1,
+                max_subscribers: 4,
+                max_nodes: 8,
+            },
+            Channel::Handover => Qos {
+                buffer: 4,
+                history: 0,
+                max_publishers: 2,
                 max_subscribers: 4,
                 max_nodes: 8,
             },

@@ -1,7 +1,7 @@
 //! The Linux HAL's host link over iceoryx2 ([`IoxHostLink`]).
 //!
 //! Each [`HostLink::poll`] call makes at most one `receive()` per channel
-//! (operator first, then planner, then vision) and returns the first message
+//! (operator first, then planner, then hand-over cues, then vision) and returns the first message
 //! found; the kernel calls it until `Ok(None)` once per tick. Nothing here
 //! waits: iceoryx2's publish-subscribe has no wake-up of its own (SPEC §10),
 //! and the subscriber is only ever polled.
@@ -19,7 +19,9 @@ use super::config::{Channel, IpcConfig};
 use super::endpoint::{CleanupReport, Endpoint, Received, Receiver, Sender, Sent};
 use super::error::LinkError;
 use super::validate::{self, GapPolicy, Limits, Ordering, RejectReason};
-use tandem_hal::msg::{HostMessage, OperatorCommand, PlannerMessage, Telemetry, VisionSummary};
+use tandem_hal::msg::{
+    HandoverCues, HostMessage, OperatorCommand, PlannerMessage, Telemetry, VisionSummary,
+};
 use tandem_hal::{HostLink, Instant};
 
 /// Counters of one inbound channel.
@@ -59,6 +61,8 @@ pub struct LinkStats {
     pub planner: ChannelStats,
     /// Operator channel.
     pub operator: ChannelStats,
+    /// Hand-over cue channel.
+    pub handover: ChannelStats,
     /// Telemetry samples published.
     pub telemetry_sent: u64,
     /// Telemetry samples dropped (no free sample memory).
@@ -73,6 +77,7 @@ impl LinkStats {
         self.vision.rejected_total()
             + self.planner.rejected_total()
             + self.operator.rejected_total()
+            + self.handover.rejected_total()
     }
 }
 
@@ -94,7 +99,12 @@ impl Default for HostLinkConfig {
     }
 }
 
-const INBOUND: [Channel; 3] = [Channel::Operator, Channel::Planner, Channel::Vision];
+const INBOUND: [Channel; 4] = [
+    Channel::Operator,
+    Channel::Planner,
+    Channel::Handover,
+    Channel::Vision,
+];
 
 /// The kernel's host link over iceoryx2 shared memory.
 pub struct IoxHostLink {
@@ -102,8 +112,9 @@ pub struct IoxHostLink {
     vision: Receiver<VisionSummary>,
     planner: Receiver<PlannerMessage>,
     operator: Receiver<OperatorCommand>,
+    handover: Receiver<HandoverCues>,
     telemetry: Sender<Telemetry>,
-    order: [Ordering; 3],
+    order: [Ordering; INBOUND.len()],
     config: HostLinkConfig,
     stats: LinkStats,
     publish_calls: u64,
@@ -121,13 +132,14 @@ impl core::fmt::Debug for IoxHostLink {
 
 impl IoxHostLink {
     /// Open the kernel's side: create the node `tandem-kernel` (cleaning up
-    /// dead nodes first), open the vision, planner and operator subscribers
-    /// and the telemetry publisher.
+    /// dead nodes first), open the vision, planner, operator and hand-over
+    /// subscribers and the telemetry publisher.
     pub fn open(ipc: &IpcConfig, config: HostLinkConfig) -> Result<Self, LinkError> {
         let endpoint = Endpoint::open(ipc, "tandem-kernel")?;
         let vision = endpoint.receiver::<VisionSummary>(Channel::Vision)?;
         let planner = endpoint.receiver::<PlannerMessage>(Channel::Planner)?;
         let operator = endpoint.receiver::<OperatorCommand>(Channel::Operator)?;
+        let handover = endpoint.receiver::<HandoverCues>(Channel::Handover)?;
         let telemetry = endpoint.sender::<Telemetry>(Channel::Telemetry)?;
         let stats = LinkStats {
             cleanup: endpoint.cleanup(),
@@ -138,8 +150,9 @@ impl IoxHostLink {
             vision,
             planner,
             operator,
+            handover,
             telemetry,
-            order: [Ordering::default(); 3],
+            order: [Ordering::default(); INBOUND.len()],
             config: HostLinkConfig {
                 telemetry_decimation: config.telemetry_decimation.max(1),
                 ..config
@@ -170,6 +183,7 @@ impl IoxHostLink {
             Channel::Vision => self.vision.service().publishers(),
             Channel::Planner => self.planner.service().publishers(),
             Channel::Operator => self.operator.service().publishers(),
+            Channel::Handover => self.handover.service().publishers(),
             _ => 0,
         }
     }
@@ -183,12 +197,15 @@ impl IoxHostLink {
         match channel {
             Channel::Vision => &mut s.vision,
             Channel::Planner => &mut s.planner,
+            Channel::Handover => &mut s.handover,
             _ => &mut s.operator,
         }
     }
 
     fn gaps(&self, channel: Channel) -> GapPolicy {
         match channel {
+            // The kernel's hand-over trust refuses the cue after a gap
+            // itself; the link delivers it so that it is counted there once.
             Channel::Vision => self.config.limits.vision_gaps,
             _ => self.config.limits.command_gaps,
         }
@@ -205,6 +222,7 @@ impl IoxHostLink {
         let received = match channel {
             Channel::Vision => self.vision.receive().map(|r| r.map(Incoming::Vision)),
             Channel::Planner => self.planner.receive().map(|r| r.map(Incoming::Plan)),
+            Channel::Handover => self.handover.receive().map(|r| r.map(Incoming::Handover)),
             _ => self.operator.receive().map(|r| r.map(Incoming::Operator)),
         };
         let incoming = match received {
@@ -243,6 +261,7 @@ enum Incoming {
     Vision(Received<VisionSummary>),
     Plan(Received<PlannerMessage>),
     Operator(Received<OperatorCommand>),
+    Handover(Received<HandoverCues>),
 }
 
 impl Incoming {
@@ -284,6 +303,14 @@ impl Incoming {
                 order.check_sequence(r.publisher, r.payload.sequence, gaps)?;
                 validate::check_operator(&r.payload)?;
                 Ok(HostMessage::Operator(r.payload))
+            }
+            Incoming::Handover(r) => {
+                validate::check_header::<HandoverCues>(&r.header)?;
+                order.check_sequence(r.publisher, r.payload.sequence, gaps)?;
+                order.check_stamp(r.payload.stamp, now, limits)?;
+                validate::check_handover(&r.payload)?;
+                order.accept_stamp(r.payload.stamp);
+                Ok(HostMessage::Handover(r.payload))
             }
         }
     }

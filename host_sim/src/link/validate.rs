@@ -18,8 +18,8 @@
 use super::wire::{WireHeader, WireMessage};
 use core::f64::consts::PI;
 use tandem_hal::msg::{
-    constraint_kind, Mode, OperatorCode, OperatorCommand, PlannerMessage, VisionSummary,
-    MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
+    constraint_kind, HandoverCues, Mode, OperatorCode, OperatorCommand, PlannerMessage,
+    VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
 };
 use tandem_hal::{Duration, Instant};
 
@@ -341,10 +341,68 @@ pub fn check_operator(c: &OperatorCommand) -> Result<(), RejectReason> {
     }
 }
 
+/// Check hand-over cues (seed 001): each cue is 0 or 1, the force finite.
+/// A force outside [0, 1] is a valid observation — the kernel grades it
+/// "too low" (SPEC §7) — so it passes.
+pub fn check_handover(c: &HandoverCues) -> Result<(), RejectReason> {
+    if [
+        c.is_holding_object,
+        c.arm_extended,
+        c.palm_downward,
+        c.held_at_end,
+    ]
+    .iter()
+    .any(|v| *v > 1)
+    {
+        return Err(RejectReason::BadCode);
+    }
+    finite(&[c.force])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use tandem_hal::msg::PlanConstraint;
+
+    #[test]
+    fn handover_cues_need_binary_cues_and_a_finite_force() {
+        let good = HandoverCues {
+            stamp: Instant(1_000),
+            sequence: 1,
+            is_holding_object: 1,
+            arm_extended: 1,
+            palm_downward: 0,
+            held_at_end: 1,
+            force: 0.8,
+        };
+        assert_eq!(check_handover(&good), Ok(()));
+        // Out of [0, 1] is graded by the kernel, not refused here.
+        assert_eq!(check_handover(&HandoverCues { force: 1.5, ..good }), Ok(()));
+        assert_eq!(
+            check_handover(&HandoverCues {
+                force: -0.2,
+                ..good
+            }),
+            Ok(())
+        );
+        assert_eq!(
+            check_handover(&HandoverCues {
+                force: f64::NAN,
+                ..good
+            }),
+            Err(RejectReason::NonFinite)
+        );
+        for i in 0..4 {
+            let mut c = good;
+            *[
+                &mut c.is_holding_object,
+                &mut c.arm_extended,
+                &mut c.palm_downward,
+                &mut c.held_at_end,
+            ][i] = 2;
+            assert_eq!(check_handover(&c), Err(RejectReason::BadCode), "cue {i}");
+        }
+    }
 
     fn good_vision() -> VisionSummary {
         VisionSummary {

@@ -9,7 +9,9 @@
 //! fill the header).
 
 use iceoryx2::prelude::ZeroCopySend;
-use tandem_hal::msg::{OperatorCommand, PlannerMessage, PlantTruth, Telemetry, VisionSummary};
+use tandem_hal::msg::{
+    HandoverCues, OperatorCommand, PlannerMessage, PlantTruth, Telemetry, VisionSummary,
+};
 
 /// Magic number of [`WireHeader::magic`]: `"TNDM"` little-endian.
 pub const WIRE_MAGIC: u32 = u32::from_le_bytes(*b"TNDM");
@@ -92,6 +94,12 @@ impl WireMessage for PlantTruth {
     const LAYOUT: u16 = 1;
 }
 
+impl WireMessage for HandoverCues {
+    const TYPE_NAME: &'static str = "tandem::HandoverCues";
+    const KIND: u16 = 6;
+    const LAYOUT: u16 = 1;
+}
+
 /// A hal message as an iceoryx2 payload.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(transparent)]
@@ -121,6 +129,9 @@ mod tests {
         assert_eq!(core::mem::align_of::<VisionSummary>(), 8);
         assert_eq!(core::mem::size_of::<Wire<VisionSummary>>(), 56);
         assert_eq!(core::mem::size_of::<PlantTruth>(), 104);
+        // stamp u64, sequence u32, four u8 cues, force f64: no padding.
+        assert_eq!(core::mem::size_of::<HandoverCues>(), 24);
+        assert_eq!(core::mem::align_of::<HandoverCues>(), 8);
     }
 
     #[test]

@@ -39,10 +39,21 @@ pub const COLUMNS: &[(&str, &str)] = &[
     ("trust_wd", "direction weight w_d"),
     ("gate_open", "1 when the trust gate is open"),
     ("target", "index of the active target, -1 for none"),
-    ("handover_level", "hand-over trust level code"),
-    ("handover_decision", "hand-over decision code"),
+    (
+        "handover_level",
+        "hand-over trust level code: 0 none, 1 too-low, 2 very-low, 3 low, 4 high, 5 very-high",
+    ),
+    (
+        "handover_decision",
+        "hand-over decision code: 0 none, 1 grab, 2 recede",
+    ),
     ("safety_flags", "safety-layer flag bits"),
     ("exec_ns", "execution time of the tick, ns"),
+    (
+        "handover_tau",
+        "hand-over trust τ = z·B(s') of the latest cues",
+    ),
+    ("handover_state", "hand-over episode state index (s0–s5)"),
 ];
 
 /// Write the records as CSV.
@@ -54,7 +65,7 @@ pub fn write(path: &std::path::Path, records: &[Record]) -> anyhow::Result<()> {
         let t = &r.telemetry;
         writeln!(
             w,
-            "{:.4},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.5},{},{},{},{},{},{},{}",
+            "{:.4},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.5},{},{},{},{},{},{},{},{:.4},{}",
             r.t,
             KernelState::from_code(t.state).map(|s| s.name()).unwrap_or("?"),
             Reason::from_code(t.last_reason).map(|s| s.name()).unwrap_or("?"),
@@ -85,6 +96,8 @@ pub fn write(path: &std::path::Path, records: &[Record]) -> anyhow::Result<()> {
             t.handover_decision,
             t.safety_flags,
             t.exec_ns,
+            t.handover_tau,
+            t.handover_state,
         )?;
     }
     Ok(())

@@ -6,6 +6,7 @@
 //! keys, missing values and impossible parameters are refused with the key
 //! and the reason.
 
+pub mod handover;
 pub mod metrics;
 pub mod run;
 
@@ -33,6 +34,11 @@ pub struct KernelSection {
     pub mass: Option<f64>,
     /// Gate the follower by the trust gate (seed 000).
     pub trust_gating: bool,
+    /// Shared-force blending K_p (N/m) of the translational axes (seed 003
+    /// eq. 7; kernel default when absent).
+    pub blend_kp: Option<f64>,
+    /// Shared-force blending K_d (N·s/m) of the translational axes.
+    pub blend_kd: Option<f64>,
 }
 
 impl Default for KernelSection {
@@ -44,6 +50,8 @@ impl Default for KernelSection {
             damping: None,
             mass: None,
             trust_gating: false,
+            blend_kp: None,
+            blend_kd: None,
         }
     }
 }
@@ -161,6 +169,8 @@ pub struct Scenario {
     pub human: HumanParams,
     /// The simulated camera (absent: no vision).
     pub vision: Option<crate::nodes::vision::VisionConfig>,
+    /// Hand-over cues of the partner over time (absent: none; seed 001).
+    pub handover: Option<handover::HandoverSection>,
     /// Timed events.
     #[serde(default)]
     pub events: Vec<Event>,
@@ -254,6 +264,13 @@ impl Scenario {
         Self::from_toml(&text, &path.display().to_string())
     }
 
+    /// True when `name` is a metric of this scenario: one of
+    /// [`metrics::METRICS`], or a phase metric of its `[handover]` section.
+    pub fn knows_metric(&self, name: &str) -> bool {
+        metrics::METRICS.iter().any(|(m, _)| *m == name)
+            || self.handover.as_ref().is_some_and(|h| h.knows_metric(name))
+    }
+
     /// Check every parameter; the error names the key.
     pub fn validate(&self) -> anyhow::Result<()> {
         if self.name.is_empty()
@@ -274,6 +291,16 @@ impl Scenario {
         check_follower(&self.kernel.follower)
             .map_err(|x| anyhow::anyhow!("kernel.follower: {x}"))?;
         for (k, v) in [
+            ("kernel.blend_kp", self.kernel.blend_kp),
+            ("kernel.blend_kd", self.kernel.blend_kd),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    anyhow::bail!("{k}: must be finite and >= 0");
+                }
+            }
+        }
+        for (k, v) in [
             ("kernel.damping", self.kernel.damping),
             ("kernel.mass", self.kernel.mass),
         ] {
@@ -289,6 +316,9 @@ impl Scenario {
         self.human.validate().map_err(anyhow::Error::msg)?;
         if let Some(v) = &self.vision {
             v.validate().map_err(|e| anyhow::anyhow!("vision: {e}"))?;
+        }
+        if let Some(h) = &self.handover {
+            h.validate(self.duration)?;
         }
         for (i, e) in self.events.iter().enumerate() {
             if !(e.at.is_finite() && e.at >= 0.0 && e.at <= self.duration) {
@@ -335,7 +365,7 @@ impl Scenario {
             }
         }
         for (i, o) in self.orderings.iter().enumerate() {
-            if !metrics::METRICS.iter().any(|(m, _)| *m == o.metric) {
+            if !self.knows_metric(&o.metric) {
                 anyhow::bail!("orderings[{i}].metric: unknown metric `{}`", o.metric);
             }
             for n in &o.ascending {
@@ -345,7 +375,7 @@ impl Scenario {
             }
         }
         for (i, c) in self.criteria.iter().enumerate() {
-            if !metrics::METRICS.iter().any(|(m, _)| *m == c.metric) {
+            if !self.knows_metric(&c.metric) {
                 anyhow::bail!(
                     "criteria[{i}].metric: unknown metric `{}` (known: {})",
                     c.metric,

@@ -38,6 +38,14 @@ pub fn kernel_config(s: &Scenario) -> anyhow::Result<KernelConfig> {
         };
         *axis = AxisAdmittance::mass_damper(m, d);
     }
+    for i in 0..3 {
+        if let Some(kp) = s.kernel.blend_kp {
+            c.blend.kp[i] = kp;
+        }
+        if let Some(kd) = s.kernel.blend_kd {
+            c.blend.kd[i] = kd;
+        }
+    }
     Ok(c)
 }
 
@@ -90,6 +98,7 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
     if let Some(v) = &s.vision {
         sim.vision = Some(crate::inproc::VisionSim::new(v, s.seed)?);
     }
+    let mut cues = s.handover.as_ref().map(super::handover::CueSource::new);
     let mut events: Vec<_> = s.events.iter().collect();
     events.sort_by(|a, b| a.at.total_cmp(&b.at));
     let mut next = 0;
@@ -118,6 +127,9 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
             }
             next += 1;
         }
+        if let Some(c) = cues.as_mut().and_then(|c| c.poll(sim.plant.time_ns())) {
+            sim.send(HostMessage::Handover(c));
+        }
         let r = sim.step();
         if r.state != last {
             let tr = sim.kernel.last_transition();
@@ -142,7 +154,10 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
         .filter_map(|p| p.targets.iter().rev().find(|t| t.enabled))
         .last()
         .map(|t| [t.position[0], t.position[1]]);
-    let metrics = metrics::compute(&sim.records, dt, goal);
+    let mut metrics = metrics::compute(&sim.records, dt, goal);
+    if let Some(h) = &s.handover {
+        metrics.extend(h.metrics(&sim.records, s.duration));
+    }
     let verdicts = metrics::judge(s, &metrics);
     Ok(Outcome {
         records: std::mem::take(&mut sim.records),

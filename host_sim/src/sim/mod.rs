@@ -1,7 +1,7 @@
 //! The simulated plant: what a real robot cell would be.
 //!
 //! - [`human`]: the human partner — an intended path, the arm's own
-//!   compliance, optional tremor and shaking;
+//!   compliance, its reaction to the robot, optional tremor and shaking;
 //! - [`drive`]: joint drives in cyclic synchronous position mode (second-order
 //!   position loops with limits);
 //! - [`sensor`]: the six-axis force/torque sensor with bias, noise and
@@ -147,6 +147,7 @@ impl Plant {
         let t = self.time();
         let pose = self.pose();
         let vel = self.velocity();
+        self.human.observe(t, &pose, &vel);
         self.last_human_force = self.human.force(t, &pose, &vel);
         for (i, d) in self.drives.iter_mut().enumerate() {
             if let Some(c) = commands.get(i) {
