@@ -303,6 +303,7 @@ pub mod safety_flag {
 }
 
 /// The kernel's telemetry, published every tick (or decimated by the host link).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
 pub struct Telemetry {
@@ -396,6 +397,10 @@ pub struct PlantTruth {
     pub object_pose: [f64; AXES],
     /// Object velocity `[ẋ, ẏ, ż, yaw rate]` in the world frame (m/s, rad/s).
     pub object_velocity: [f64; AXES],
-    /// The human's hand position `[x, y, z]` on the object, world frame (m).
+    /// The human's hand position `[x, y, z]` on the object, world frame (m):
+    /// what a camera watching the partner sees (the intended motion plus any
+    /// shake), which is not the object's pose when the robot holds still.
     pub hand_position: [f64; 3],
+    /// The hand's velocity `[ẋ, ẏ, ż]`, world frame (m/s).
+    pub hand_velocity: [f64; 3],
 }

@@ -3,6 +3,7 @@
 /// A point on a monotonic clock, in nanoseconds since an arbitrary epoch
 /// (the clock's own start). Integer so that differences are exact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(transparent)]
 pub struct Instant(pub u64);
 

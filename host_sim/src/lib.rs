@@ -32,4 +32,5 @@ pub mod replay;
 pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod session;
 pub mod sim;

@@ -27,6 +27,8 @@ enum Command {
     Ipc(tandem_host_sim::nodes::IpcCommand),
     /// The simulated drives and F/T sensor node on a CAN bus (a separate process).
     Plant(tandem_host_sim::bus::PlantArgs),
+    /// The kernel at 1 kHz as its own process: joint bus + F/T node + iceoryx2 host link.
+    Kernel(tandem_host_sim::session::kernel::KernelArgs),
     /// Worst-case bus load per control cycle of a bus configuration.
     BusLoad(tandem_host_sim::bus::BusLoadArgs),
 
@@ -53,6 +55,7 @@ fn main() -> std::process::ExitCode {
         Command::Jitter(args) => tandem_host_sim::jitter::run(&args),
         Command::Ipc(cmd) => tandem_host_sim::nodes::run(cmd),
         Command::Plant(args) => tandem_host_sim::bus::run_plant(args),
+        Command::Kernel(args) => tandem_host_sim::session::kernel::run(&args),
         Command::BusLoad(args) => tandem_host_sim::bus::run_bus_load(args),
 
         Command::Demos { out, seed, count } => tandem_host_sim::demos::write_all(&out, seed, count)

@@ -1,11 +1,13 @@
 //! `tandem run [SCENARIO…]`: run scenarios and write a report.
 //!
-//! Each scenario (a TOML file, see `scenarios/README.md`) runs the kernel
-//! against the simulated plant — for now kernel, plant and partner in one
-//! process, joined by [`crate::inproc`] — and its telemetry, plots and
-//! criteria go into the report folder (`index.html` at the top). The exit
-//! code is non-zero when a criterion fails or a run fails; the report is
-//! written in every case.
+//! Each scenario (a TOML file, see `scenarios/README.md`) runs the way it
+//! would on a robot: plant, kernel, vision and planner as separate
+//! processes joined by the joint bus and iceoryx2 ([`crate::session`]), in
+//! real time. `--in-process` runs the same scenario with kernel, plant and
+//! partner in this process ([`crate::inproc`]), deterministic and faster
+//! than real time. The telemetry, plots and criteria go into the report
+//! folder (`index.html` at the top). The exit code is non-zero when a
+//! criterion fails or a run fails; the report is written in every case.
 
 use crate::report;
 use crate::scenario::metrics::Verdict;
@@ -36,6 +38,49 @@ pub struct RunArgs {
     /// Print the telemetry CSV columns and exit.
     #[arg(long)]
     pub help_columns: bool,
+    /// Run kernel, plant and partner in this process, in simulated time
+    /// (deterministic, faster than real time), instead of as processes.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Joint bus of the processes: `auto` (vcan0 if it exists, else a
+    /// shared-memory bus of this run), an interface (`vcan0`), or `shm:NAME`.
+    #[arg(long, default_value = "auto")]
+    pub bus: String,
+}
+
+/// How `run_scenarios` runs each scenario.
+#[derive(Debug, Clone)]
+pub enum Runner {
+    /// Kernel, plant and partner in this process ([`crate::scenario::run::run`]).
+    InProcess,
+    /// Plant, kernel, vision and planner as processes ([`crate::session::orchestrate`]).
+    Processes(crate::session::orchestrate::ProcOptions),
+}
+
+/// A scenario to run, with the source text its child processes load.
+#[derive(Debug, Clone)]
+pub struct Source {
+    /// The scenario as parsed (possibly shortened).
+    pub scenario: Scenario,
+    /// Its TOML text.
+    pub text: String,
+    /// `--max-seconds`, if given.
+    pub max_seconds: Option<f64>,
+}
+
+impl Source {
+    /// Parse `text` (named `origin` in errors), shortened to `max_seconds`.
+    pub fn new(text: &str, origin: &str, max_seconds: Option<f64>) -> anyhow::Result<Self> {
+        let mut scenario = Scenario::from_toml(text, origin)?;
+        if let Some(m) = max_seconds {
+            scenario.shorten(m)?;
+        }
+        Ok(Source {
+            scenario,
+            text: text.to_owned(),
+            max_seconds,
+        })
+    }
 }
 
 struct Done {
@@ -43,9 +88,53 @@ struct Done {
     outcome: Result<Outcome, String>,
 }
 
+/// Run one expanded scenario with `runner`; `sub` is its report folder.
+fn run_one(
+    runner: &Runner,
+    src: &Source,
+    variant: Option<&str>,
+    s: &Scenario,
+    sub: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<Outcome> {
+    let dot = |_: &str| {
+        if !quiet {
+            use std::io::Write;
+            print!(".");
+            let _ = std::io::stdout().flush();
+        }
+    };
+    match runner {
+        Runner::InProcess => crate::scenario::run::run(s, |_| dot("")),
+        Runner::Processes(opts) => {
+            let file = sub.join("scenario.toml");
+            std::fs::write(&file, &src.text)?;
+            let session = crate::session::SessionArgs {
+                session: Some(file),
+                variant: variant.map(str::to_owned),
+                max_seconds: src.max_seconds,
+            };
+            let r = crate::session::orchestrate::run(s, &session, sub, opts, |line| {
+                if line.starts_with("progress") {
+                    dot(line);
+                }
+            })?;
+            let mut transitions = vec![format!("bus {}; {}", r.bus, r.processes.join(", "))];
+            transitions.extend(r.transitions);
+            Ok(crate::scenario::run::finish(
+                s,
+                r.records,
+                transitions,
+                r.failure,
+            ))
+        }
+    }
+}
+
 /// Run scenarios and write the report; returns whether every criterion passed.
 pub fn run_scenarios(
-    scenarios: &[Scenario],
+    sources: &[Source],
+    runner: &Runner,
     dir: &std::path::Path,
     quiet: bool,
 ) -> anyhow::Result<bool> {
@@ -53,7 +142,8 @@ pub fn run_scenarios(
     let mut done: Vec<Done> = Vec::new();
     let mut order_lines = Vec::new();
     let mut all_ok = true;
-    for base in scenarios {
+    for src in sources {
+        let base = &src.scenario;
         let mut by_variant: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
         for (variant, s) in base.expand() {
             if !quiet {
@@ -61,23 +151,20 @@ pub fn run_scenarios(
                 print!("{:<36} ", s.name);
                 let _ = std::io::stdout().flush();
             }
-            let outcome = crate::scenario::run::run(&s, |_| {
-                if !quiet {
-                    use std::io::Write;
-                    print!(".");
-                    let _ = std::io::stdout().flush();
-                }
-            });
+            let sub = dir.join(&s.name);
+            std::fs::create_dir_all(&sub)?;
+            let outcome = run_one(runner, src, variant.as_deref(), &s, &sub, quiet);
             let outcome = match outcome {
                 Ok(o) => {
-                    let sub = dir.join(&s.name);
-                    std::fs::create_dir_all(&sub)?;
                     report::csv::write(&sub.join("telemetry.csv"), &o.records)?;
                     report::plots::all(&sub, &o.records)?;
-                    let ok = o.verdicts.iter().all(|v| v.pass);
+                    let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;
                     if !quiet {
                         println!(" {}", if ok { "pass" } else { "FAIL" });
+                        if let Some(f) = &o.failure {
+                            println!("    run failed: {f}");
+                        }
                         for v in &o.verdicts {
                             println!(
                                 "    {:<4} {:<20} = {:>10.4}  {}",
@@ -145,7 +232,7 @@ pub fn run_scenarios(
                 metrics: &o.metrics,
                 verdicts: &o.verdicts,
                 transitions: &o.transitions,
-                error: None,
+                error: o.failure.clone(),
             },
             Err(e) => report::html::ScenarioReport {
                 scenario: &d.scenario,
@@ -189,25 +276,40 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         println!("{}", report::csv::columns_help());
         return Ok(());
     }
-    let mut scenarios = Vec::new();
+    let mut sources = Vec::new();
     if args.scenarios.is_empty() {
-        scenarios.push(Scenario::from_toml(DEFAULT_SCENARIO, "default scenario")?);
+        sources.push(Source::new(DEFAULT_SCENARIO, "default scenario", args.max_seconds)?);
     }
     for p in &args.scenarios {
-        scenarios.push(Scenario::load(p)?);
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        sources.push(Source::new(&text, &p.display().to_string(), args.max_seconds)?);
     }
-    if let Some(m) = args.max_seconds {
-        for s in scenarios.iter_mut() {
-            s.duration = s.duration.min(m);
-            s.events.retain(|e| e.at <= s.duration);
-        }
-    }
+    let runner = if args.in_process {
+        Runner::InProcess
+    } else {
+        Runner::Processes(crate::session::orchestrate::ProcOptions {
+            bus: args.bus.clone(),
+            exe: None,
+        })
+    };
+    let how = match &runner {
+        Runner::InProcess => "kernel, plant and partner in one process, simulated time".to_owned(),
+        Runner::Processes(o) => format!(
+            "plant, kernel, vision and planner as processes in real time, joint bus {}",
+            match crate::bus::BusChoice::resolve(&o.bus) {
+                crate::bus::BusChoice::Shm(_) if o.bus == "auto" =>
+                    "auto: shared memory (no vcan0 here)".to_owned(),
+                c => format!("{c}"),
+            }
+        ),
+    };
     println!(
-        "tandem run: {} scenario(s), kernel and plant in one process; report in {}",
-        scenarios.len(),
+        "tandem run: {} scenario(s), {how}; report in {}",
+        sources.len(),
         args.report.display()
     );
-    let ok = run_scenarios(&scenarios, &args.report, false)?;
+    let ok = run_scenarios(&sources, &runner, &args.report, false)?;
     println!("report: {}", args.report.join("index.html").display());
     if !ok {
         anyhow::bail!("a criterion failed (see the report)");

@@ -192,6 +192,17 @@ pub struct PlantArgs {
     /// SCHED_FIFO priority of the plant's loop (0 = normal scheduling).
     #[arg(long, default_value_t = 40)]
     pub rt_priority: i32,
+    /// Play the plant of a scenario: its object, sensor, start pose and
+    /// partner; publishes the partner's hands on the truth channel for
+    /// `tandem vision` (see `host_sim::session`).
+    #[command(flatten)]
+    pub session: crate::session::SessionArgs,
+    /// IPC options (the truth channel, with `--session`).
+    #[command(flatten)]
+    pub ipc: crate::nodes::IpcArgs,
+    /// With `--session`: write the plant's true state after every SYNC here (JSON lines).
+    #[arg(long, requires = "session")]
+    pub record: Option<std::path::PathBuf>,
 }
 
 /// `tandem bus-load` arguments.
@@ -227,7 +238,10 @@ pub fn run_plant(args: PlantArgs) -> anyhow::Result<()> {
         dt: args.dt,
         ..Default::default()
     };
-    let stats = plant::run(&choice, &opts)?;
+    let stats = match args.session.load()? {
+        None => plant::run(&choice, &opts)?,
+        Some(s) => crate::session::plant::run(&choice, opts, &s, &args.ipc, args.record.as_deref())?,
+    };
     println!("tandem plant: {stats:?}");
     Ok(())
 }

@@ -113,6 +113,31 @@ pub struct PlantOptions {
     pub seed: u64,
     /// The human partner (default: idle, holding the object where it starts).
     pub human: crate::sim::human::HumanParams,
+    /// The carried object and the sensor (its `start` is not used: the
+    /// drives start at `initial_positions`).
+    pub physics: crate::sim::PlantParams,
+    /// Set (e.g. by a SIGTERM handler) to end the run cleanly.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+}
+
+/// The plant's state after one SYNC, for observers (truth publisher, recorder).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SyncState {
+    /// SYNCs handled so far (this one included).
+    pub sync: u64,
+    /// Plant time after this SYNC's step, s (`sync × dt`).
+    pub t: f64,
+    /// Joint positions `[x, y, z, yaw]` before the step (the pose the human pushed on).
+    pub pose: [f64; 4],
+    /// Joint velocities before the step.
+    pub velocity: [f64; 4],
+    /// The human's force and yaw torque on the object.
+    pub human_force: [f64; 4],
+    /// The partner's intended pose.
+    pub intended: [f64; 4],
+    /// What a camera sees of the partner's hands: position `[x, y, z]`
+    /// (intended motion plus any shake) and velocity.
+    pub hands: ([f64; 3], [f64; 3]),
 }
 
 impl Default for PlantOptions {
@@ -127,6 +152,8 @@ impl Default for PlantOptions {
             initial_positions: vec![],
             seed: 1,
             human: crate::sim::human::HumanParams::default(),
+            physics: crate::sim::PlantParams::default(),
+            stop: None,
         }
     }
 }
@@ -157,6 +184,16 @@ const G: f64 = tandem_kernel::force::GRAVITY;
 
 /// Run the plant on `bus` until `duration` passes (or forever).
 pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
+    run_observed(bus, opts, &mut |_| {})
+}
+
+/// [`run`], calling `observer` after every SYNC's step (and until
+/// `duration` passes, `opts.stop` is set, or forever).
+pub fn run_observed(
+    bus: &BusChoice,
+    opts: &PlantOptions,
+    observer: &mut dyn FnMut(&SyncState),
+) -> anyhow::Result<PlantStats> {
     anyhow::ensure!(
         opts.joints >= 1 && opts.joints <= MAX_JOINTS,
         "--joints must be 1…{MAX_JOINTS}"
@@ -187,7 +224,7 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
         })
         .collect();
     let mut ft = FtNode::new(0.0, 0.0, opts.seed)?;
-    let physics = crate::sim::PlantParams::default();
+    let physics = opts.physics;
     let origin: [f64; 4] = std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.position()));
     let human = crate::sim::human::Human::new(opts.human.clone(), origin);
     let mut sensor = crate::sim::sensor::FtSensor::new(physics.sensor, opts.seed);
@@ -312,6 +349,20 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
                         fh[3],
                     ];
                     sim_t += opts.dt;
+                    let (ip, iv) = human.intended(sim_t - opts.dt);
+                    let (sp, sv) = human.shake(sim_t - opts.dt);
+                    observer(&SyncState {
+                        sync: stats.syncs,
+                        t: sim_t,
+                        pose,
+                        velocity: vel,
+                        human_force: fh,
+                        intended: ip,
+                        hands: (
+                            [ip[0] + sp[0], ip[1] + sp[1], ip[2] + sp[2]],
+                            [iv[0] + sv[0], iv[1] + sv[1], iv[2] + sv[2]],
+                        ),
+                    });
                     for (j, d) in drives.iter_mut().enumerate() {
                         let Some(n) = nodes.get(j) else { continue };
                         if n.nmt != NmtState::Operational {
@@ -377,7 +428,12 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
                 next_heartbeat = now + opts.heartbeat_period;
             }
         }
-        if opts.duration.is_some_and(|d| start.elapsed() >= d) {
+        if opts.duration.is_some_and(|d| start.elapsed() >= d)
+            || opts
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+        {
             break;
         }
     }

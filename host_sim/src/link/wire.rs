@@ -89,7 +89,8 @@ impl WireMessage for Telemetry {
 impl WireMessage for PlantTruth {
     const TYPE_NAME: &'static str = "tandem::PlantTruth";
     const KIND: u16 = 5;
-    const LAYOUT: u16 = 1;
+    /// 2: `hand_velocity` added.
+    const LAYOUT: u16 = 2;
 }
 
 /// A hal message as an iceoryx2 payload.
@@ -120,7 +121,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<VisionSummary>(), 56);
         assert_eq!(core::mem::align_of::<VisionSummary>(), 8);
         assert_eq!(core::mem::size_of::<Wire<VisionSummary>>(), 56);
-        assert_eq!(core::mem::size_of::<PlantTruth>(), 104);
+        assert_eq!(core::mem::size_of::<PlantTruth>(), 128);
     }
 
     #[test]

@@ -409,14 +409,21 @@ pub fn summarise(flows: &[[f64; 2]], cfg: &TrackerConfig) -> FlowSummary {
     }
 }
 
-/// Pose and velocity of the truth, extrapolated to `at` (constant velocity).
+/// What the camera watches — the partner's hands (`[x, y, z]` of
+/// [`PlantTruth::hand_position`], with the object's yaw) — extrapolated to
+/// `at` at constant velocity. The hands, not the object: a robot that holds
+/// the object still would otherwise hide the partner's motion from the
+/// camera, and the trust gate could never open.
 pub fn extrapolate(truth: &PlantTruth, at: Instant) -> ([f64; 4], [f64; 4]) {
     let dt = at.as_nanos() as f64 * 1e-9 - truth.stamp.as_nanos() as f64 * 1e-9;
-    let mut pose = truth.object_pose;
-    for (p, v) in pose.iter_mut().zip(truth.object_velocity.iter()) {
+    let h = truth.hand_position;
+    let hv = truth.hand_velocity;
+    let vel = [hv[0], hv[1], hv[2], truth.object_velocity[3]];
+    let mut pose = [h[0], h[1], h[2], truth.object_pose[3]];
+    for (p, v) in pose.iter_mut().zip(vel.iter()) {
         *p += v * dt;
     }
-    (pose, truth.object_velocity)
+    (pose, vel)
 }
 
 #[cfg(test)]

@@ -76,15 +76,21 @@ pub enum IpcCommand {
         /// Stop after this many seconds.
         #[arg(long)]
         duration: Option<f64>,
+        /// Use the camera (`[vision]`) and seed of a session's scenario (see `host_sim::session`).
+        #[command(flatten)]
+        session: crate::session::SessionArgs,
     },
     /// Send the constraint sets and mode changes of a scenario file at their times.
     Planner {
         /// IPC options.
         #[command(flatten)]
         ipc: IpcArgs,
-        /// The scenario (TOML, see `host_sim::nodes::planner`).
-        #[arg(long)]
-        scenario: PathBuf,
+        /// The planner scenario (TOML, see `host_sim::nodes::planner`).
+        #[arg(long, required_unless_present = "session")]
+        scenario: Option<PathBuf>,
+        /// Instead: send a session scenario's `[[events]]` on the kernel's clock (see `host_sim::session::planner`).
+        #[command(flatten)]
+        session: crate::session::SessionArgs,
         /// Exit this many seconds after the last step (default: run until killed).
         #[arg(long)]
         linger: Option<f64>,
@@ -204,10 +210,20 @@ pub fn run(cmd: IpcCommand) -> Result<()> {
             builtin_motion,
             seed,
             duration,
+            session,
         } => {
-            let mut cfg = match config {
-                Some(p) => toml::from_str(&std::fs::read_to_string(&p)?)?,
-                None => vision::VisionConfig::default(),
+            let scenario = session.load()?;
+            let mut seed = seed;
+            let mut cfg = match (config, &scenario) {
+                (Some(p), _) => toml::from_str(&std::fs::read_to_string(&p)?)?,
+                (None, Some(s)) => {
+                    // The in-process camera's seed, so both runs see alike noise.
+                    seed = s.seed ^ 0x5eed_c0de;
+                    s.vision.ok_or_else(|| {
+                        anyhow::anyhow!("scenario `{}` has no [vision] section", s.name)
+                    })?
+                }
+                (None, None) => vision::VisionConfig::default(),
             };
             if let Some(r) = rate {
                 cfg.rate_hz = r;
@@ -234,8 +250,15 @@ pub fn run(cmd: IpcCommand) -> Result<()> {
         IpcCommand::Planner {
             ipc,
             scenario,
+            session,
             linger,
-        } => planner::run_planner(&ipc.config()?, &planner::Scenario::load(&scenario)?, linger),
+        } => match (session.load()?, scenario) {
+            (Some(s), _) => crate::session::planner::run(&ipc.config()?, &s, linger),
+            (None, Some(p)) => {
+                planner::run_planner(&ipc.config()?, &planner::Scenario::load(&p)?, linger)
+            }
+            (None, None) => anyhow::bail!("planner: give --scenario or --session"),
+        },
         IpcCommand::TruthSim {
             ipc,
             motion,

@@ -67,6 +67,7 @@ pub fn run_sim_link(ipc: &IpcConfig, seconds: f64, seed: u64) -> Result<()> {
                 object_pose: p,
                 object_velocity: v,
                 hand_position: [p[0], p[1], p[2]],
+                hand_velocity: [v[0], v[1], v[2]],
             };
             truth_tx.send(&truth)?;
             truth_seq = truth_seq.wrapping_add(1);

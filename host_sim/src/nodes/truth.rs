@@ -89,7 +89,9 @@ impl Motion {
             reserved: 0,
             object_pose: pose,
             object_velocity: vel,
-            hand_position: [pose[0] - 0.3, pose[1], pose[2]],
+            // The partner's hands hold the object and move with it.
+            hand_position: [pose[0], pose[1], pose[2]],
+            hand_velocity: [vel[0], vel[1], vel[2]],
         }
     }
 }

@@ -119,6 +119,8 @@ pub fn run_vision(
                             .object_pose
                             .iter()
                             .chain(r.payload.object_velocity.iter())
+                            .chain(r.payload.hand_position.iter())
+                            .chain(r.payload.hand_velocity.iter())
                             .all(|v| v.is_finite())
                     {
                         latest = Some(r.payload);

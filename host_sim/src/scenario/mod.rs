@@ -240,6 +240,18 @@ impl Scenario {
             .collect()
     }
 
+    /// Shorten to at most `max` seconds (events after the end are dropped).
+    pub fn shorten(&mut self, max: f64) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            max.is_finite() && max > 0.0,
+            "max_seconds must be positive, got {max}"
+        );
+        self.duration = self.duration.min(max);
+        let end = self.duration;
+        self.events.retain(|e| e.at <= end);
+        Ok(())
+    }
+
     /// Parse and validate a scenario from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> anyhow::Result<Self> {
         let s: Scenario = toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;

@@ -18,6 +18,9 @@ pub struct Outcome {
     pub verdicts: Vec<Verdict>,
     /// State transitions as text.
     pub transitions: Vec<String>,
+    /// Why the run failed before its end (a process died, a timeout), if it
+    /// did; the records, metrics and verdicts cover what ran.
+    pub failure: Option<String>,
 }
 
 /// The kernel configuration a scenario asks for.
@@ -41,7 +44,8 @@ pub fn kernel_config(s: &Scenario) -> anyhow::Result<KernelConfig> {
     Ok(c)
 }
 
-fn plan_message(seq: u32, p: &super::PlanSpec) -> anyhow::Result<PlannerMessage> {
+/// The planner message of a scenario event's plan.
+pub fn plan_message(seq: u32, p: &super::PlanSpec) -> anyhow::Result<PlannerMessage> {
     let mut m = PlannerMessage {
         sequence: seq,
         mode: 255,
@@ -74,18 +78,8 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
         s.seed,
     )?;
     sim.record_every = s.record_every;
-    let combine = match s.kernel.follower.as_str() {
-        "rf" => Some(tandem_kernel::forest::Combine::Mean),
-        "wrf" => Some(tandem_kernel::forest::Combine::Weighted),
-        _ => None,
-    };
-    if let Some(c) = combine {
-        let model = crate::forest_model::default_model(c)
-            .map_err(|e| anyhow::anyhow!("default forest: {e:?}"))?;
-        sim.kernel.set_forest_follower(Some((
-            model,
-            tandem_kernel::regulator::RegulatorConfig::seed004(),
-        )));
+    if let Some(f) = forest_follower(s)? {
+        sim.kernel.set_forest_follower(Some(f));
     }
     if let Some(v) = &s.vision {
         sim.vision = Some(crate::inproc::VisionSim::new(v, s.seed)?);
@@ -134,6 +128,39 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
             progress(t);
         }
     }
+    Ok(finish(s, std::mem::take(&mut sim.records), transitions, None))
+}
+
+/// The learned follower a scenario asks for (`follower = "rf" | "wrf"`):
+/// the default forest and seed 004's regulator gains; `None` for admittance.
+pub fn forest_follower(
+    s: &Scenario,
+) -> anyhow::Result<
+    Option<(
+        tandem_kernel::forest::Model<'static, tandem_kernel::forest::LittleEndian>,
+        tandem_kernel::regulator::RegulatorConfig,
+    )>,
+> {
+    let combine = match s.kernel.follower.as_str() {
+        "rf" => tandem_kernel::forest::Combine::Mean,
+        "wrf" => tandem_kernel::forest::Combine::Weighted,
+        _ => return Ok(None),
+    };
+    let model = crate::forest_model::default_model(combine)
+        .map_err(|e| anyhow::anyhow!("default forest: {e:?}"))?;
+    Ok(Some((
+        model,
+        tandem_kernel::regulator::RegulatorConfig::seed004(),
+    )))
+}
+
+/// Metrics and verdicts of a run's records (in-process or multi-process).
+pub fn finish(
+    s: &Scenario,
+    records: Vec<Record>,
+    transitions: Vec<String>,
+    failure: Option<String>,
+) -> Outcome {
     let dt = tandem_kernel::TICK_PERIOD_S * s.record_every as f64;
     let goal = s
         .events
@@ -142,12 +169,13 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
         .filter_map(|p| p.targets.iter().rev().find(|t| t.enabled))
         .last()
         .map(|t| [t.position[0], t.position[1]]);
-    let metrics = metrics::compute(&sim.records, dt, goal);
+    let metrics = metrics::compute(&records, dt, goal);
     let verdicts = metrics::judge(s, &metrics);
-    Ok(Outcome {
-        records: std::mem::take(&mut sim.records),
+    Outcome {
+        records,
         metrics,
         verdicts,
         transitions,
-    })
+        failure,
+    }
 }
