@@ -46,6 +46,12 @@ pub struct RunArgs {
     /// shared-memory bus of this run), an interface (`vcan0`), or `shm:NAME`.
     #[arg(long, default_value = "auto")]
     pub bus: String,
+    /// Host stalls (ms) the kernel process tolerates before a feedback or
+    /// sensor timeout faults it; 0 = the real-time settings (K = 3). This
+    /// machine class stalls even SCHED_FIFO processes by tens of ms under
+    /// load (`tandem jitter`), which a real-time target does not.
+    #[arg(long, default_value_t = 50)]
+    pub stall_tolerance_ms: u32,
 }
 
 /// How `run_scenarios` runs each scenario.
@@ -290,7 +296,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     } else {
         Runner::Processes(crate::session::orchestrate::ProcOptions {
             bus: args.bus.clone(),
-            exe: None,
+            stall_tolerance_ms: args.stall_tolerance_ms,
+            ..Default::default()
         })
     };
     let how = match &runner {

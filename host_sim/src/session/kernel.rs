@@ -64,6 +64,12 @@ pub struct KernelArgs {
     /// K: consecutive missed feedback deadlines that fault a joint.
     #[arg(long, default_value_t = 3)]
     pub deadline_misses: u32,
+    /// Tolerate stalls of the host of up to this many ms: K and the F/T
+    /// sensor's timeout become at least this many ticks. 0 keeps the
+    /// real-time settings. A shared, non-real-time host stalls even
+    /// SCHED_FIFO processes for milliseconds (see `tandem jitter`).
+    #[arg(long, default_value_t = 0)]
+    pub stall_tolerance_ms: u32,
 }
 
 /// `CLOCK_MONOTONIC` as the kernel's clock.
@@ -116,7 +122,9 @@ pub fn run(args: &KernelArgs) -> Result<()> {
         seconds.is_finite() && seconds > 0.0,
         "--seconds must be positive"
     );
-    let cfg = crate::scenario::run::kernel_config(&scenario)?;
+    let mut cfg = crate::scenario::run::kernel_config(&scenario)?;
+    let stall = args.stall_tolerance_ms;
+    cfg.force.timeout_ticks = cfg.force.timeout_ticks.max(stall);
     let gantry = Gantry::new(GantryConfig::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut kernel: GantryKernel =
         tandem_kernel::Kernel::new(cfg, gantry).map_err(|e| anyhow::anyhow!("kernel config: {e}"))?;
@@ -126,9 +134,16 @@ pub fn run(args: &KernelArgs) -> Result<()> {
 
     let choice = BusChoice::resolve(&args.bus);
     println!("tandem kernel: scenario {} on bus {choice}", scenario.name);
+    if stall > 0 {
+        println!(
+            "tandem kernel: tolerating host stalls up to {stall} ms (K = {}, F/T timeout {} ticks); not the real-time settings",
+            args.deadline_misses.max(stall),
+            cfg.force.timeout_ticks
+        );
+    }
     let jcfg = JointBusConfig {
         joints: 4,
-        deadline_misses: args.deadline_misses.max(1),
+        deadline_misses: args.deadline_misses.max(stall).max(1),
         start_timeout: Duration::from_secs_f64(args.start_timeout.max(0.1)),
         ..JointBusConfig::default()
     };

@@ -31,6 +31,9 @@ use std::time::{Duration, Instant};
 pub const START_TIMEOUT: Duration = Duration::from_secs(40);
 /// Time beyond the scenario's duration before the run is declared hung.
 pub const RUN_MARGIN: Duration = Duration::from_secs(30);
+/// Time the kernel keeps running after another process died (so that its
+/// reaction — the fault and protective stop — is in the record).
+pub const GRACE: Duration = Duration::from_secs(1);
 /// Time a child has to exit after SIGTERM.
 pub const STOP_TIMEOUT: Duration = Duration::from_secs(5);
 
@@ -41,6 +44,21 @@ pub struct ProcOptions {
     pub bus: String,
     /// The `tandem` binary to start (default: this executable).
     pub exe: Option<PathBuf>,
+    /// `tandem kernel --stall-tolerance-ms` (0: the real-time settings).
+    pub stall_tolerance_ms: u32,
+    /// Extra arguments for the plant (e.g. `--inject exit:3000`).
+    pub plant_args: Vec<String>,
+}
+
+impl Default for ProcOptions {
+    fn default() -> Self {
+        ProcOptions {
+            bus: "auto".into(),
+            exe: None,
+            stall_tolerance_ms: 50,
+            plant_args: Vec::new(),
+        }
+    }
 }
 
 /// What a multi-process run produced.
@@ -207,11 +225,15 @@ pub fn run(
             &with(
                 &["plant", "--bus", &bus],
                 &[
-                    "--record".into(),
-                    plant_rec.display().to_string(),
-                    "--duration".into(),
-                    life.clone(),
-                ],
+                    vec![
+                        "--record".into(),
+                        plant_rec.display().to_string(),
+                        "--duration".into(),
+                        life.clone(),
+                    ],
+                    opts.plant_args.clone(),
+                ]
+                .concat(),
             ),
             &logs,
             false,
@@ -237,7 +259,12 @@ pub fn run(
             "kernel",
             &with(
                 &["kernel", "--bus", &bus],
-                &["--record".into(), kernel_rec.display().to_string()],
+                &[
+                    "--record".into(),
+                    kernel_rec.display().to_string(),
+                    "--stall-tolerance-ms".into(),
+                    opts.stall_tolerance_ms.to_string(),
+                ],
             ),
             &logs,
             true,
@@ -271,7 +298,13 @@ pub fn run(
     let t_start = Instant::now();
     let mut loop_started: Option<Instant> = None;
     let run_limit = Duration::from_secs_f64(s.duration) + RUN_MARGIN;
-    while failure.is_none() {
+    let mut died: Option<Instant> = None;
+    loop {
+        // After a child died, let the kernel react (its fault is the point
+        // of a protective stop) for GRACE before stopping it.
+        if failure.is_some() && died.map_or(true, |d| d.elapsed() >= GRACE) {
+            break;
+        }
         while let Ok(line) = rx.try_recv() {
             if line.contains("loop starts") {
                 loop_started = Some(Instant::now());
@@ -280,10 +313,13 @@ pub fn run(
         }
         let mut kernel_done = false;
         for p in procs.iter_mut() {
+            if failure.is_some() && p.name != "kernel" {
+                continue;
+            }
             if let Some(st) = p.poll() {
                 if p.name == "kernel" {
                     kernel_done = true;
-                    if !st.success() {
+                    if !st.success() && failure.is_none() {
                         failure = Some(format!(
                             "the kernel process ended with {}:\n    {}",
                             describe(Some(st)),
@@ -297,13 +333,15 @@ pub fn run(
                         describe(Some(st)),
                         p.tail(6)
                     ));
+                    died = Some(Instant::now());
                 }
             }
         }
-        if kernel_done || failure.is_some() {
+        if kernel_done {
             break;
         }
         match loop_started {
+            _ if failure.is_some() => {}
             None if t_start.elapsed() > START_TIMEOUT => {
                 failure = Some(format!(
                     "the kernel did not start its loop within {START_TIMEOUT:?} (bus start-up; see logs/kernel.log)"
