@@ -1,5 +1,7 @@
 //! `tandem planner --session FILE`: the scenario's timed events — plans
-//! (targets, mode changes) and operator commands — sent over the host link
+//! (targets, mode changes) and operator commands, and the partner's
+//! hand-over cues of a `[handover]` section (seed 001, at its rate, until the
+//! scenario's end; stamped on the monotonic clock) — sent over the host link
 //! at their times **on the kernel's clock**: the planner follows the
 //! kernel's telemetry and sends an event once the kernel's tick count has
 //! reached it (`tick × 1 ms ≥ at`). So the event lands within a tick or two
@@ -57,6 +59,13 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
     let mut plans = endpoint.sender::<PlannerMessage>(Channel::Planner)?;
     let mut ops = endpoint.sender::<OperatorCommand>(Channel::Operator)?;
     let telemetry = endpoint.receiver::<Telemetry>(Channel::Telemetry)?;
+    let mut cues = match &s.handover {
+        Some(h) => Some((
+            crate::scenario::handover::CueSource::new(h),
+            endpoint.sender::<tandem_hal::msg::HandoverCues>(Channel::Handover)?,
+        )),
+        None => None,
+    };
     println!(
         "tandem planner: {} event message(s) of scenario {}, on the kernel's clock",
         msgs.len(),
@@ -81,6 +90,12 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
             }
         }
         let Some(t) = kernel_t else { continue };
+        if let Some((src, tx)) = cues.as_mut() {
+            if let Some(mut c) = src.poll((t * 1e9).round() as u64) {
+                c.stamp = crate::link::monotonic_now();
+                tx.send(&c)?;
+            }
+        }
         while let Some((at, m)) = msgs.get(next) {
             if *at > t + 1e-9 {
                 break;
@@ -96,7 +111,7 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
             println!("tandem planner: t={t:.3} sent the event due at {at:.3}");
             next += 1;
         }
-        if next == msgs.len() {
+        if next == msgs.len() && (cues.is_none() || t >= s.duration) {
             let d = *done_at.get_or_insert_with(std::time::Instant::now);
             if linger.is_some_and(|l| d.elapsed().as_secs_f64() >= l) {
                 break;
