@@ -552,7 +552,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             }
             (OperatorCode::SetMode, _) => match mode {
                 Some(m) => {
-                    self.blender.set_mode(m);
+                    self.set_mode(m);
                     true
                 }
                 None => false,
@@ -618,9 +618,42 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             Some(t) => {
                 let p = t.position;
                 let from = self.commanded_setpoint();
-                self.hold.set_target(p, &from);
+                if self.guided_waiting() {
+                    // Guided waits for the partner to select the move: x_d
+                    // holds where the robot is until the guidance is taken
+                    // up (then `restart_target_trajectory`).
+                    self.hold.clear();
+                    self.hold.set_target(from.position, &from);
+                } else {
+                    self.hold.set_target(p, &from);
+                }
             }
             None => self.hold.clear(),
+        }
+    }
+
+    fn guided_waiting(&self) -> bool {
+        self.blender.mode() == Mode::Guided
+            && self.blender.guided_phase() == crate::blend::GuidedPhase::Waiting
+    }
+
+    /// Change the interaction mode; an active target's x_d follows: toward
+    /// the target (passive, proactive) or holding where the robot is
+    /// (guided, which then waits for guidance).
+    fn set_mode(&mut self, mode: Mode) {
+        if mode == self.blender.mode() {
+            return;
+        }
+        self.blender.set_mode(mode);
+        if self.target_index.is_none() {
+            return;
+        }
+        if self.guided_waiting() {
+            let from = self.commanded_setpoint();
+            self.hold.clear();
+            self.hold.set_target(from.position, &from);
+        } else {
+            self.restart_target_trajectory();
         }
     }
 
@@ -679,7 +712,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             self.target_index = None;
         }
         if let Some(m) = mode {
-            self.blender.set_mode(m);
+            self.set_mode(m);
         }
         self.last_plan_sequence = Some(plan.sequence);
         true
@@ -855,7 +888,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 log::warn!("tandem: trajectory plan not applied: {e}");
             }
         }
-        let Some(goal) = self.hold.target() else {
+        // The goal is the active target (x_d may be holding where the robot
+        // waits in guided mode), else the end of a planner's constraint set.
+        let target = self
+            .target_index
+            .and_then(|i| self.targets.get(i))
+            .map(|t| t.position);
+        let Some(goal) = target.or_else(|| self.hold.target()) else {
             return;
         };
         let (x, v, _) = self.safety.state();

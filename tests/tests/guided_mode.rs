@@ -53,6 +53,8 @@ fn guided_starts_the_trajectory_where_the_robot_is_when_guidance_comes() {
     assert_eq!(t.target, 0);
     assert_eq!(t.autonomy_gain, 0.0);
     assert!(t.x_cmd[0].abs() < 1e-3, "{:?}", t.x_cmd);
+    // … and x_d holds where the robot waits (it does not run to the target).
+    assert!((t.x_des[0] - t.x_cmd[0]).abs() < 1e-3, "{:?}", t.x_des);
     // The partner pushes; the tick that takes up the guidance restarts x_d.
     let mut engaged = None;
     let mut max_fa: f64 = 0.0;
@@ -80,4 +82,49 @@ fn guided_starts_the_trajectory_where_the_robot_is_when_guidance_comes() {
     s.run_for(4.0);
     let x = s.plant.pose();
     assert!((x[0] - 0.2).abs() < 0.01, "at the target: {x:?}");
+}
+
+#[test]
+fn switching_a_waiting_guided_robot_to_proactive_drives_it_to_the_target() {
+    let mut cfg = KernelConfig {
+        auto_enable: true,
+        mode: Mode::Guided,
+        ..KernelConfig::default()
+    };
+    cfg.force.deadband = [0.05, 0.05, 0.05, 0.005, 0.005, 0.005];
+    let human = HumanParams {
+        intent: Intent::Absent,
+        ..HumanParams::default()
+    };
+    let mut s = Simulation::new(
+        cfg,
+        GantryConfig::default(),
+        PlantParams::default(),
+        human,
+        9,
+    )
+    .unwrap();
+    s.run_for(0.3);
+    let mut plan = PlannerMessage {
+        sequence: 1,
+        mode: 255,
+        n_targets: 1,
+        ..PlannerMessage::default()
+    };
+    plan.targets[0] = PlanTarget {
+        position: [0.0, 0.15, 0.0, 0.0],
+        enabled: 1,
+        ..PlanTarget::default()
+    };
+    s.send(HostMessage::Plan(plan));
+    s.run_for(1.0);
+    assert!(s.plant.pose()[1].abs() < 1e-3, "guided waits");
+    assert!(s.kernel.operator(
+        tandem_hal::msg::OperatorCode::SetMode,
+        Some(Mode::Proactive)
+    ));
+    s.run_for(6.0);
+    let y = s.plant.pose()[1];
+    assert!((y - 0.15).abs() < 0.01, "proactive took it there: {y}");
+    assert_eq!(s.kernel.telemetry().target, -1, "target reached and done");
 }

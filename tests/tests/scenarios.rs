@@ -309,6 +309,18 @@ fn handover_reproduces_table_iii_in_the_closed_loop() {
     let state = |label: &str| end_of(label).last().unwrap().telemetry.handover_state;
     for r in ["row4", "row3", "row5"] {
         assert_eq!(state(r), 4, "{r}");
+        // Once receded the robot stays away while the cues say recede.
+        let phase = end_of(r);
+        let first = phase
+            .iter()
+            .position(|x| x.telemetry.handover_state == 4)
+            .unwrap();
+        assert!(
+            phase[first..]
+                .iter()
+                .all(|x| x.telemetry.handover_state == 4),
+            "{r}"
+        );
     }
     for g in ["gap1", "gap2", "gap3"] {
         assert_eq!(state(g), 0, "{g}");

@@ -92,7 +92,11 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
             h.push('\n');
         }
         h.push_str("</pre>");
-        for plot in ["positions", "forces", "trust", "modes", "timing"] {
+        let handover = r.scenario.handover.is_some().then_some("handover");
+        for plot in ["positions", "forces", "trust", "modes", "timing"]
+            .into_iter()
+            .chain(handover)
+        {
             let _ = write!(
                 h,
                 "<h4>{plot}</h4><img src=\"{n}/{plot}.svg\" alt=\"{plot}\">"

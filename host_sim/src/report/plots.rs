@@ -237,5 +237,41 @@ pub fn all(dir: &Path, records: &[Record]) -> anyhow::Result<()> {
         ],
     )?;
     timing(&dir.join("timing.svg"), records)?;
+    if records.iter().any(|r| r.telemetry.handover_level != 0) {
+        handover(&dir.join("handover.svg"), records)?;
+    }
     Ok(())
+}
+
+/// The hand-over trust over time (seed 001): τ, the level, the decision and
+/// the episode state (written only when the run had hand-over cues).
+pub fn handover(path: &Path, records: &[Record]) -> anyhow::Result<()> {
+    let pick = |f: &dyn Fn(&Record) -> f64| records.iter().map(|r| (r.t, f(r))).collect::<Vec<_>>();
+    lines(
+        path,
+        "hand-over trust",
+        "τ / code",
+        &[
+            (
+                "τ = z·B(s')",
+                RGBColor(200, 30, 30),
+                pick(&|r| r.telemetry.handover_tau),
+            ),
+            (
+                "level (1 too low, 2 very low, 3 low, 4 high, 5 very high)",
+                RGBColor(30, 30, 200),
+                pick(&|r| f64::from(r.telemetry.handover_level)),
+            ),
+            (
+                "decision (1 grab, 2 recede)",
+                RGBColor(30, 150, 30),
+                pick(&|r| f64::from(r.telemetry.handover_decision)),
+            ),
+            (
+                "episode state s0–s5",
+                RGBColor(150, 100, 0),
+                pick(&|r| f64::from(r.telemetry.handover_state)),
+            ),
+        ],
+    )
 }

@@ -24,7 +24,10 @@
 //! s₅ terminal. [`HandoverEpisode`] tracks them: s₀ while nothing is held;
 //! s₁/s₂ while the human holds (s₂ when B(s') ≥ ½); a grab moves to s₃, a
 //! recede from s₁/s₂ to s₄; s₃ → s₅ when the human lets go (hand-over
-//! done); s₄ → s₀ when the human lets go, or back to s₁/s₂ on the next cues;
+//! done); s₄ stays while the cues still grade recede (the robot stays
+//! away, rather than re-entering s₁/s₂ and receding again on every
+//! observation), goes back to s₁/s₂ when they grade grab (the robot then
+//! acts on that settled estimate), and to s₀ when the human lets go;
 //! s₅ stays until [`HandoverEpisode::reset`].
 //!
 //! Table III's STATE column is the true state of the experiment (its fifth
@@ -431,6 +434,8 @@ impl HandoverEpisode {
             NoOneHolding | HumanHoldingNoIntent | HumanHoldingIntent | RobotNotHolding => {
                 if !human_holds {
                     NoOneHolding
+                } else if self.state == RobotNotHolding && a.decision == HandoverDecision::Recede {
+                    RobotNotHolding
                 } else if matches!(self.state, HumanHoldingNoIntent | HumanHoldingIntent) {
                     // The robot acts on a settled estimate.
                     match a.decision {
@@ -587,6 +592,9 @@ mod tests {
         let good = h.assess(&cues(1, 1, 1, 1, 0.8)); // B = 1 → s2, grab
         assert_eq!(e.step(&none), NoOneHolding);
         assert_eq!(e.step(&weak), HumanHoldingNoIntent);
+        assert_eq!(e.step(&weak), RobotNotHolding);
+        // Receded, and the cues still say recede: the robot stays away.
+        assert_eq!(e.step(&weak), RobotNotHolding);
         assert_eq!(e.step(&weak), RobotNotHolding);
         assert_eq!(e.step(&good), HumanHoldingIntent);
         assert_eq!(e.step(&good), RobotHolding);
