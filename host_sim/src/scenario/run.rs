@@ -167,7 +167,7 @@ pub fn finish(
         .iter()
         .filter_map(|e| e.plan.as_ref())
         .filter_map(|p| p.targets.iter().rev().find(|t| t.enabled))
-        .last()
+        .next_back()
         .map(|t| [t.position[0], t.position[1]]);
     let metrics = metrics::compute(&records, dt, goal);
     let verdicts = metrics::judge(s, &metrics);

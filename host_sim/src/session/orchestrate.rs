@@ -204,7 +204,7 @@ pub fn run(
     let _ = std::fs::remove_file(&kernel_rec);
     let _ = std::fs::remove_file(&plant_rec);
     let sess = session.to_args();
-    let ipc = vec!["--instance".to_string(), instance.clone()];
+    let ipc = ["--instance".to_string(), instance.clone()];
     // Every child bounds its own life too, in case this process dies.
     let life = format!("{:.0}", s.duration + (START_TIMEOUT + RUN_MARGIN).as_secs_f64());
     let with = |head: &[&str], extra: &[String]| -> Vec<String> {
@@ -302,7 +302,7 @@ pub fn run(
     loop {
         // After a child died, let the kernel react (its fault is the point
         // of a protective stop) for GRACE before stopping it.
-        if failure.is_some() && died.map_or(true, |d| d.elapsed() >= GRACE) {
+        if failure.is_some() && died.is_none_or(|d| d.elapsed() >= GRACE) {
             break;
         }
         while let Ok(line) = rx.try_recv() {

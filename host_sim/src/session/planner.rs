@@ -16,7 +16,7 @@ use tandem_hal::msg::{OperatorCommand, PlannerMessage, Telemetry};
 /// One message the planner will send.
 #[derive(Debug, Clone, Copy)]
 enum Out {
-    Plan(PlannerMessage),
+    Plan(Box<PlannerMessage>),
     Operator(OperatorCommand),
 }
 
@@ -29,7 +29,7 @@ fn messages(s: &Scenario) -> Result<Vec<(f64, Out)>> {
     for e in events {
         if let Some(p) = &e.plan {
             plan_seq += 1;
-            out.push((e.at, Out::Plan(crate::scenario::run::plan_message(plan_seq, p)?)));
+            out.push((e.at, Out::Plan(Box::new(crate::scenario::run::plan_message(plan_seq, p)?))));
         }
         if let Some(o) = &e.operator {
             op_seq += 1;
@@ -87,7 +87,7 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
             }
             match m {
                 Out::Plan(p) => {
-                    plans.send(p)?;
+                    plans.send(p.as_ref())?;
                 }
                 Out::Operator(o) => {
                     ops.send(o)?;
