@@ -64,8 +64,9 @@ pub struct KernelArgs {
     /// K: consecutive missed feedback deadlines that fault a joint.
     #[arg(long, default_value_t = 3)]
     pub deadline_misses: u32,
-    /// Tolerate stalls of the host of up to this many ms: K and the F/T
-    /// sensor's timeout become at least this many ticks. 0 keeps the
+    /// Tolerate stalls of the host of up to this many ms: K, the kernel's
+    /// own feedback-miss limit and the F/T sensor's timeout become at least
+    /// this many ticks. 0 keeps the
     /// real-time settings. A shared, non-real-time host stalls even
     /// SCHED_FIFO processes for milliseconds (see `tandem jitter`).
     #[arg(long, default_value_t = 0)]
@@ -125,6 +126,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     let mut cfg = crate::scenario::run::kernel_config(&scenario)?;
     let stall = args.stall_tolerance_ms;
     cfg.force.timeout_ticks = cfg.force.timeout_ticks.max(stall);
+    cfg.bus.feedback_misses = cfg.bus.feedback_misses.max(stall);
     let gantry = Gantry::new(GantryConfig::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut kernel: GantryKernel =
         tandem_kernel::Kernel::new(cfg, gantry).map_err(|e| anyhow::anyhow!("kernel config: {e}"))?;
@@ -136,8 +138,9 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     println!("tandem kernel: scenario {} on bus {choice}", scenario.name);
     if stall > 0 {
         println!(
-            "tandem kernel: tolerating host stalls up to {stall} ms (K = {}, F/T timeout {} ticks); not the real-time settings",
+            "tandem kernel: tolerating host stalls up to {stall} ms (bus K = {}, kernel feedback misses {}, F/T timeout {} ticks); not the real-time settings",
             args.deadline_misses.max(stall),
+            cfg.bus.feedback_misses,
             cfg.force.timeout_ticks
         );
     }
