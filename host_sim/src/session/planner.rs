@@ -14,7 +14,7 @@ use std::sync::atomic::Ordering;
 use tandem_hal::msg::{OperatorCommand, PlannerMessage, Telemetry};
 
 /// One message the planner will send.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 enum Out {
     Plan(Box<PlannerMessage>),
     Operator(OperatorCommand),
