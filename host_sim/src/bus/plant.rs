@@ -226,7 +226,7 @@ pub fn run_observed(
     let mut ft = FtNode::new(0.0, 0.0, opts.seed)?;
     let physics = opts.physics;
     let origin: [f64; 4] = std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.position()));
-    let human = crate::sim::human::Human::new(opts.human.clone(), origin);
+    let mut human = crate::sim::human::Human::new(opts.human.clone(), origin);
     let mut sensor = crate::sim::sensor::FtSensor::new(physics.sensor, opts.seed);
     let mut sim_t = 0.0f64;
     let mut stats = PlantStats::default();
@@ -339,6 +339,9 @@ pub fn run_observed(
                         std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.position()));
                     let vel: [f64; 4] =
                         std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.velocity()));
+                    // The partner feels the object first (goal progress,
+                    // reaction to the robot), then pushes.
+                    human.observe(sim_t, &pose, &vel);
                     let fh = human.force(sim_t, &pose, &vel);
                     let accel: [f64; 4] =
                         std::array::from_fn(|i| drives.get(i).map_or(0.0, |d| d.acceleration()));
