@@ -68,13 +68,20 @@ pub struct RampBounds {
 }
 
 /// A ring buffer with a running sum (re-summed exactly once per lap so the
-/// sum cannot drift).
+/// sum cannot drift). The running sum's rounding can still put the mean a
+/// few ulps outside the range of the values it averages (e.g. −1.6e-20 for
+/// a gain ramping down to 0, found by the trust property test), so the
+/// mean is kept inside `[lo, hi]`, a range that holds every value in the
+/// buffer (exact at each lap, widened by each push): this only ever
+/// removes rounding, never changes a correct mean.
 #[derive(Debug, Clone)]
 struct Window<const N: usize> {
     buf: [f64; N],
     len: usize,
     idx: usize,
     sum: f64,
+    lo: f64,
+    hi: f64,
 }
 
 impl<const N: usize> Window<N> {
@@ -85,6 +92,8 @@ impl<const N: usize> Window<N> {
             len,
             idx: 0,
             sum: value * len as f64,
+            lo: value,
+            hi: value,
         }
     }
 
@@ -92,6 +101,8 @@ impl<const N: usize> Window<N> {
         self.buf = [value; N];
         self.sum = value * self.len as f64;
         self.idx = 0;
+        self.lo = value;
+        self.hi = value;
     }
 
     fn push(&mut self, v: f64) -> f64 {
@@ -99,12 +110,17 @@ impl<const N: usize> Window<N> {
             self.sum += v - *slot;
             *slot = v;
         }
+        self.lo = self.lo.min(v);
+        self.hi = self.hi.max(v);
         self.idx += 1;
         if self.idx >= self.len {
             self.idx = 0;
-            self.sum = self.buf.iter().take(self.len).sum();
+            let live = self.buf.iter().take(self.len);
+            self.sum = live.clone().sum();
+            (self.lo, self.hi) = live.fold((v, v), |(lo, hi), &x| (lo.min(x), hi.max(x)));
         }
-        self.sum / self.len as f64
+        // max/min rather than clamp: never panics, even on NaN.
+        (self.sum / self.len as f64).max(self.lo).min(self.hi)
     }
 }
 

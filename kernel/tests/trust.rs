@@ -275,22 +275,30 @@ fn a_smooth_partner_opens_the_gate_and_the_gain_ramps_to_one() {
 }
 
 #[test]
-fn three_confirmations_keep_a_6hz_shake_out_two_do_not() {
-    // A 6 Hz lateral shake seen at 30 fps: runs of 2–3 frames per direction.
-    // Leftward frames give T = 1/3, 0.4 on the first continuous updates, so
-    // two confirmations (SPEC §7 as written) open the gate; three do not.
-    let dirs: Vec<f64> = (1..300)
-        .map(|k| {
-            let t = k as f64 / 30.0 + 0.03;
-            let d = (2.0 * PI * 6.0 * t).sin() - (2.0 * PI * 6.0 * (t - 1.0 / 30.0)).sin();
-            if d > 0.0 {
-                0.0
-            } else {
-                PI
-            }
-        })
-        .collect();
-    let opens = |confirm: u8| {
+fn three_confirmations_keep_a_6hz_shake_out_in_every_camera_phase() {
+    // A 6 Hz lateral shake seen at 30 fps: runs of 2–3 frames per direction
+    // (83 ms half periods, 33 ms frames). Leftward frames give T = 1/3, 0.4
+    // on the first continuous updates (the first frame of a run is not
+    // continuous). How many frames of a run fall in one half period depends
+    // on the camera's phase: try 40 phases across a frame. Two confirmations
+    // (SPEC §7 as written) open the gate in most phases; three in none,
+    // since a run of 2–3 frames has at most 2 continuous updates. This holds
+    // for a camera with a steady frame rate only: frames that arrive in a
+    // burst (a camera catching up) give extra updates.
+    let dirs = |phase: f64| -> Vec<f64> {
+        (1..300)
+            .map(|k| {
+                let t = k as f64 / 30.0 + phase;
+                let d = (2.0 * PI * 6.0 * t).sin() - (2.0 * PI * 6.0 * (t - 1.0 / 30.0)).sin();
+                if d > 0.0 {
+                    0.0
+                } else {
+                    PI
+                }
+            })
+            .collect()
+    };
+    let opens = |confirm: u8, phase: f64| {
         let cfg = TrustConfig {
             gate: GateConfig {
                 confirm,
@@ -299,7 +307,8 @@ fn three_confirmations_keep_a_6hz_shake_out_two_do_not() {
             ..TrustConfig::default()
         };
         let mut s = TrustStage::new(cfg).unwrap();
-        dirs.iter()
+        dirs(phase)
+            .iter()
             .enumerate()
             .filter(|(k, &d)| {
                 let m = frame(*k as u32, d);
@@ -307,8 +316,11 @@ fn three_confirmations_keep_a_6hz_shake_out_two_do_not() {
             })
             .count()
     };
-    assert!(opens(2) > 10, "{}", opens(2));
-    assert_eq!(opens(3), 0);
+    let phases: Vec<f64> = (0..40).map(|i| i as f64 / 40.0 / 30.0).collect();
+    let phases_opening = |confirm: u8| phases.iter().filter(|&&p| opens(confirm, p) > 0).count();
+    assert!(phases_opening(2) > 20, "{}", phases_opening(2));
+    assert_eq!(phases_opening(3), 0);
+    assert_eq!(GateConfig::default().confirm, 3);
 }
 
 #[test]
@@ -436,7 +448,7 @@ proptest! {
             let _ = s.poll(Instant::from_nanos(now));
             for _ in 0..5 {
                 let g = s.step();
-                prop_assert!(g.is_finite() && (0.0..=1.0).contains(&g));
+                prop_assert!(g.is_finite() && (0.0..=1.0).contains(&g), "g = {g:e}");
             }
             let tel = s.telemetry();
             prop_assert!(tel.trust.is_finite() && (0.0..1.0).contains(&tel.trust));

@@ -95,8 +95,16 @@ pub fn run_vision(
     );
     let mut next = start;
     loop {
-        // Fixed-rate schedule: frame k is due at start + k·Δt.
-        next = next.saturating_add(tandem_hal::Duration::from_nanos(period.as_nanos() as u64));
+        // Fixed-rate schedule: frame k is due at start + k·Δt. A late frame
+        // is never caught up (a camera does not deliver frames in bursts,
+        // and a burst would give the trust gate extra confirmations): the
+        // next frame is the next slot after now.
+        let p = period.as_nanos() as u64;
+        next = next.saturating_add(tandem_hal::Duration::from_nanos(p));
+        let late = monotonic_now().saturating_since(next).as_nanos();
+        if late > 0 {
+            next = next.saturating_add(tandem_hal::Duration::from_nanos((late / p + 1) * p));
+        }
         let wait = next.saturating_since(monotonic_now());
         if endpoint
             .node()
