@@ -3,11 +3,6 @@
 //! `tandem/<instance>/handover`, the kernel process's host link validates
 //! them and the kernel grades them — the same τ, levels, decisions and
 //! episode states as the in-process run.
-//!
-//! (The `fault` criterion is left out here: on a loaded 2-core host the
-//! kernel process sometimes misses joint-bus feedback deadlines and faults,
-//! which is the joint bus's and orchestration's concern; the kernel grades
-//! hand-over cues in every state.)
 
 use std::path::PathBuf;
 use tandem_host_sim::run::Source;
@@ -40,16 +35,15 @@ fn handover_runs_as_processes_and_grades_like_in_process() {
     assert!(r.records.iter().any(|x| x.telemetry.handover_level != 0));
     let transitions = r.transitions.clone();
     let o = finish(s, r.records, r.transitions, r.failure);
-    // The hand-over criteria (the `fault` criterion is the joint bus's: on a
-    // loaded shared host the kernel process may see a feedback deadline
-    // miss, which does not touch the hand-over trust).
-    let checked: Vec<_> = o
+    // Every criterion, the hand-over ones and `fault` (the session kernel
+    // tolerates the host's stalls: `--stall-tolerance-ms`).
+    let handover = o
         .verdicts
         .iter()
         .filter(|v| v.criterion.metric.starts_with("handover_"))
-        .collect();
-    assert_eq!(checked.len(), 28, "every hand-over criterion of the file");
-    for v in checked {
+        .count();
+    assert_eq!(handover, 28, "every hand-over criterion of the file");
+    for v in &o.verdicts {
         assert!(
             v.pass,
             "{} = {} fails: {transitions:?}",
