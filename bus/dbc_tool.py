@@ -6,7 +6,11 @@ host_sim/tests/vcan.rs). Every mode writes one JSON object per line.
   dbc_tool.py decode DBC            stdin "COBID HEX" lines -> decoded signals
   dbc_tool.py encode DBC            stdin {"name", "signals"} lines -> {"id", "data"}
   dbc_tool.py candump DBC LOG       decode a `candump -L` log
-  dbc_tool.py listen IFACE SECONDS  python-can on SocketCAN (CAN FD): frames seen per COB-ID
+  dbc_tool.py listen IFACE SECONDS [START]
+                                   python-can on SocketCAN (CAN FD): prints {"ready": true} once
+                                   the socket is open; with START, the window of SECONDS opens at
+                                   the first SYNC (waiting at most START s); then frames seen per
+                                   COB-ID, whether each was FD, and how long it waited
 """
 import json
 import sys
@@ -72,10 +76,25 @@ def main():
         import time
         import can
         bus = can.interface.Bus(interface="socketcan", channel=sys.argv[2], fd=True)
-        end = time.monotonic() + float(sys.argv[3])
+        print(json.dumps({"ready": True}), flush=True)
+        t0 = time.monotonic()
         counts = {}
         fd = {}
-        while time.monotonic() < end:
+        started = True
+        if len(sys.argv) > 4:
+            # The window opens with the first SYNC: the kernel side is cycling.
+            started = False
+            give_up = t0 + float(sys.argv[4])
+            while time.monotonic() < give_up:
+                msg = bus.recv(timeout=0.1)
+                if msg is not None and msg.arbitration_id == 0x080:
+                    started = True
+                    counts["080"] = 1
+                    fd["080"] = bool(msg.is_fd)
+                    break
+        waited = time.monotonic() - t0
+        end = time.monotonic() + float(sys.argv[3])
+        while started and time.monotonic() < end:
             msg = bus.recv(timeout=0.1)
             if msg is None:
                 continue
@@ -83,7 +102,7 @@ def main():
             counts[key] = counts.get(key, 0) + 1
             fd[key] = bool(msg.is_fd)
         bus.shutdown()
-        print(json.dumps({"counts": counts, "fd": fd}))
+        print(json.dumps({"counts": counts, "fd": fd, "started": started, "waited": waited}), flush=True)
     else:
         sys.exit("unknown mode " + mode)
 

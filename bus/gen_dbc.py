@@ -35,7 +35,8 @@ msg(0x000, "NMT", 2, "Master", [
     ("NMT_Node", 8, 8, False, 1, 0, 127, "", "Vector__XXX"),
 ], comment="NMT module control: command, node id (0 = all)")
 vals.append((0x000, "NMT_Command", [(1, "Start"), (2, "Stop"), (0x80, "EnterPreOperational"), (0x81, "ResetNode"), (0x82, "ResetCommunication")]))
-msg(0x080, "SYNC", 0, "Master", [], comment="SYNC, sent every control cycle (1 kHz)")
+msg(0x080, "SYNC", 1, "Master", [("SyncCounter", 0, 8, False, 1, 1, 240, "", "Vector__XXX")],
+    comment="SYNC with the CiA 301 counter (1..240), sent every control cycle (1 kHz)")
 i32 = (-2147483648, 2147483647)
 i24 = (-8388608, 8388607)
 i16 = (-32768, 32767)
@@ -52,7 +53,8 @@ for j in range(1, JOINTS + 1):
         ("ActualPosition", 16, 32, True, 1e-6, i32[0] * 1e-6, i32[1] * 1e-6, "m", "Master"),
         ("ActualVelocity", 48, 24, True, 1e-5, i24[0] * 1e-5, i24[1] * 1e-5, "m/s", "Master"),
         ("ActualEffort", 72, 24, True, 0.01, i24[0] * 0.01, i24[1] * 0.01, "N", "Master"),
-    ], fd=True, comment=f"Status and actual values of joint {j - 1} (node {j})")
+    ], fd=True, comment=f"Status and actual values of joint {j - 1} (node {j}); "
+       "Statusword bits 14-15 echo the two low bits of the SYNC counter this TPDO answers")
     msg(0x080 + j, f"EMCY_J{j}", 8, drive, [
         ("ErrorCode", 0, 16, False, 1, 0, 65535, "", "Master"),
         ("ErrorRegister", 16, 8, False, 1, 0, 255, "", "Master"),

@@ -38,6 +38,7 @@ fn opts(duration: Duration) -> LoopOptions {
         stop_on_fault: true,
         log_feedback: false,
         measure_round_trip: false,
+        stop: None,
     }
 }
 
@@ -67,8 +68,12 @@ fn run_at_1khz_loses_no_frame_and_tracks() {
         ),
         (0, 0, 0, 0, 0)
     );
-    // Every SYNC was answered by every joint (late answers arrive as duplicates in the next cycle).
-    assert_eq!(c.feedback, 4 * c.cycles, "{c:?}");
+    // Every SYNC was answered by every joint, exactly once: on time, or late
+    // (after the next SYNC; told apart by the SYNC-counter echo, and each a
+    // deadline miss) — on this loaded host a few are late.
+    assert_eq!(c.feedback + c.late, 4 * c.cycles, "{c:?}");
+    assert_eq!(c.duplicates, 0, "{c:?}");
+    assert!(c.late <= c.deadline_misses, "{c:?}");
     // The drives follow a 2 cm, 0.5 Hz sine: the lag of one cycle plus the drive
     // loop (ω = 150 rad/s, ζ = 1: following error ≈ 2ζ/ω · v_max = 0.84 mm) stays below 2 mm.
     assert!(

@@ -21,7 +21,8 @@ fn samples() -> Vec<Message> {
             command: NmtCommand::ResetCommunication,
             node: FT_NODE_ID,
         },
-        Message::Sync(None),
+        Message::Sync(Some(1)),
+        Message::Sync(Some(240)),
         Message::Heartbeat {
             node: Node::ForceTorque,
             state: NmtState::Operational,
@@ -116,7 +117,7 @@ fn dbc_lists_every_frame_of_the_mapping_with_its_format() {
     };
     let mut expected = vec![
         (0x000, 2, false),
-        (0x080, 0, false),
+        (0x080, 1, false),
         (0x190, WRENCH_LEN, true),
         (0x090, EMCY_LEN, false),
         (0x710, 1, false),
@@ -130,7 +131,7 @@ fn dbc_lists_every_frame_of_the_mapping_with_its_format() {
         ]);
     }
     for (id, len, fd) in &expected {
-        let m = find(*id as u64);
+        let m = find(*id);
         assert_eq!(m["len"].as_u64(), Some(*len as u64), "{m}");
         assert_eq!(m["fd"].as_bool(), Some(*fd), "{m}");
     }

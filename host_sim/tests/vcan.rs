@@ -7,9 +7,11 @@
 //! (or `TANDEM_PYTHON`) with cantools and python-can.
 //!
 //! `TANDEM_VCAN_RUN_SECS` (default 60) sets the length of the long run;
-//! `TANDEM_BUS_CYCLE_US` (default 1000 = 1 kHz) the control cycle, for hosts
-//! that cannot hold 1 kHz (the emulated TCG VM); `TANDEM_VCAN_DEADLINE_MISSES`
-//! (default 3) K.
+//! `TANDEM_VCAN_DEADLINE_MISSES` (default 3) K. The control cycle is 1 ms
+//! (1 kHz) natively; in the harness's emulated VM (`TANDEM_IN_VM=1`) it is
+//! calibrated once per run and printed (see `bus_common::cycle`), or set by
+//! `TANDEM_BUS_CYCLE_US`. The assertions are the same either way: no frame
+//! lost, no deadline missed, no late or duplicated feedback.
 
 mod bus_common;
 
@@ -47,6 +49,7 @@ fn opts(duration: Duration) -> LoopOptions {
         stop_on_fault: true,
         log_feedback: false,
         measure_round_trip: false,
+        stop: None,
     }
 }
 
@@ -71,7 +74,8 @@ fn vcan_run_at_1khz_loses_no_frame_and_misses_no_deadline() {
         "{c:?}"
     );
     assert_eq!(c.deadline_misses, 0, "{c:?}");
-    assert_eq!(c.duplicates, 0, "{c:?}");
+    assert_eq!((c.late, c.duplicates), (0, 0), "{c:?}");
+    // Every SYNC (start-up included) answered on time by every joint, exactly once.
     assert_eq!(c.feedback, 4 * c.cycles, "{c:?}");
     assert_eq!(r.ft_gaps, 0);
     assert!(
@@ -124,10 +128,13 @@ fn vcan_killing_the_plant_faults_within_the_heartbeat_timeout() {
     let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &o);
     let fault = r.fault.expect("heartbeat fault after the plant died");
     assert!(matches!(fault, BusFault::HeartbeatLost { .. }), "{fault:?}");
+    // The consumer checks once per cycle: at most one cycle (+ 1 ms of
+    // scheduling) after the timeout has run out.
     assert!(
-        r.fault_after.unwrap() <= cfg.heartbeat_timeout + Duration::from_millis(5),
-        "{:?}",
-        r.fault_after
+        r.fault_after.unwrap() <= cfg.heartbeat_timeout + r.cycle + Duration::from_millis(1),
+        "{:?} (cycle {:?})",
+        r.fault_after,
+        r.cycle
     );
 }
 
@@ -181,7 +188,8 @@ fn vcan_candump_log_decodes_with_cantools_to_the_kernels_values() {
     let o = LoopOptions {
         log_feedback: true,
         cfg: lenient,
-        ..opts(Duration::from_secs(2))
+        // 0.5 s ≈ 5 000 frames: cantools decodes each (slow on an emulated CPU).
+        ..opts(Duration::from_millis(500))
     };
     let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &o);
     drop(plant);
@@ -237,28 +245,46 @@ fn vcan_candump_log_decodes_with_cantools_to_the_kernels_values() {
 
 #[test]
 fn vcan_python_can_sees_the_heartbeats_and_pdos() {
+    use std::io::BufRead;
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let iface = iface();
-    let mut plant = spawn_plant(&iface, &[]);
-    let listener = Command::new(python())
+    let period = cycle();
+    // The listener's window opens at the first SYNC it sees (the kernel side
+    // is cycling), waiting at most 60 s for it; it says when its socket is open.
+    let window = 1.0;
+    let mut listener = Command::new(python())
         .arg(repo_root().join("bus/dbc_tool.py"))
-        .args(["listen", &iface, "2.0"])
+        .args(["listen", &iface, &window.to_string(), "60"])
         .stdout(Stdio::piped())
         .spawn()
         .expect("spawn python-can listener");
-    // Interoperability, not timing: only heartbeat/EMCY faults end this run.
+    let mut lines = std::io::BufReader::new(listener.stdout.take().unwrap()).lines();
+    let ready = lines.next().expect("listener output").unwrap();
+    assert!(ready.contains("ready"), "{ready}");
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let result = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let line = lines.next().map(|l| l.unwrap()).unwrap_or_default();
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            line
+        })
+    };
+    let mut plant = spawn_plant(&iface, &[]);
+    // Interoperability, not timing: only heartbeat/EMCY faults end this run,
+    // which lasts until the listener is done (at most 90 s).
     let o = LoopOptions {
         cfg: JointBusConfig {
             deadline_misses: 100_000,
             ..Default::default()
         },
-        ..opts(Duration::from_millis(2500))
+        stop: Some(stop),
+        ..opts(Duration::from_secs(90))
     };
     let r = run_loop(&BusChoice::SocketCan(iface), &mut plant, &o);
-    let per_window = (2.0 / cycle().as_secs_f64() * 0.5) as u64;
-    let out = listener.wait_with_output().unwrap();
-    assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let line = result.join().unwrap();
+    assert!(listener.wait().unwrap().success());
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
     let counts: HashMap<String, u64> = v["counts"]
         .as_object()
         .unwrap()
@@ -266,11 +292,20 @@ fn vcan_python_can_sees_the_heartbeats_and_pdos() {
         .map(|(k, c)| (k.clone(), c.as_u64().unwrap()))
         .collect();
     let n = |id: &str| counts.get(id).copied().unwrap_or(0);
+    eprintln!(
+        "python-can: window opened {:.2} s after its socket, {} s long: {counts:?}",
+        v["waited"].as_f64().unwrap_or(f64::NAN),
+        window
+    );
     assert_eq!(r.fault, None);
+    assert_eq!(v["started"].as_bool(), Some(true), "no SYNC within 60 s: {v}");
     for node in ["701", "702", "703", "704", "710"] {
-        // 100 ms heartbeat over a 2 s window.
-        assert!(n(node) >= 10, "heartbeat {node}: {counts:?}");
+        // 100 ms heartbeat over the window: at least half of them.
+        assert!(n(node) >= (window / 0.1 * 0.5) as u64, "heartbeat {node}: {counts:?}");
     }
+    // At least half the cycles of the window (python-can on an emulated CPU
+    // is slow, but nothing may be missing altogether).
+    let per_window = (window / period.as_secs_f64() * 0.5) as u64;
     for id in [
         "181", "182", "183", "184", "190", "201", "202", "203", "204", "080",
     ] {

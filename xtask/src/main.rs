@@ -175,28 +175,6 @@ fn setup_python() -> Result<()> {
     Ok(())
 }
 
-/// The joint-bus vcan tests (host_sim/tests/vcan.rs) hold 1 kHz with K = 3
-/// for 60 s by default. A TCG-emulated VM (no KVM here) cannot schedule two
-/// processes at 1 kHz, so when the tests will run in the VM (no host vcan0)
-/// and nobody chose otherwise, run them at a 10 ms cycle, K = 5, for 10 s —
-/// said loudly, never silently.
-fn vcan_budget_for_vm() {
-    if Path::new("/sys/class/net/vcan0").exists() {
-        return;
-    }
-    for (k, v) in [
-        ("TANDEM_BUS_CYCLE_US", "10000"),
-        ("TANDEM_VCAN_DEADLINE_MISSES", "5"),
-        ("TANDEM_VCAN_RUN_SECS", "10"),
-    ] {
-        if std::env::var_os(k).is_none() {
-            eprintln!(
-                "xtask: joint-bus vcan tests in the emulated VM: {k}={v} (set it to override)"
-            );
-            std::env::set_var(k, v);
-        }
-    }
-}
 
 /// The DBC against the codec through cantools.
 fn dbc_tests() -> Result<()> {
@@ -303,7 +281,6 @@ fn test() -> Result<()> {
     setup_python()?;
     workspace_tests()?;
     dbc_tests()?;
-    vcan_budget_for_vm();
     vcan::vcan_tests()?;
     ipc_python_test()?;
 

@@ -5,13 +5,29 @@
 //! `required-features = ["vcan-tests"]` in a package that has a `vcan-tests`
 //! feature; it reads the interface name from `TANDEM_CAN_IFACE`. This step
 //! finds those targets with `cargo metadata`, builds them with
-//! `cargo test --no-run --message-format=json --features PKG/vcan-tests`, and
-//! runs each binary (with `--test-threads=1`, since they share one bus):
+//! `cargo test --release --no-run --message-format=json --features PKG/vcan-tests`, and
+//! runs each binary (with `--test-threads=1`, since they share one bus, and
+//! `--nocapture`, so that the cycle and clock each test ran at and its
+//! figures are in the log of a pass too):
 //! natively when the host has a `vcan0`, else in the QEMU VM of [`crate::vm`].
 //! It prints which way each ran; none is skipped, and finding none is an error.
 //!
 //! `TANDEM_VCAN_MODE=vm|native` forces the way; `TANDEM_VM_TIMEOUT` (seconds,
-//! default 600) bounds each binary.
+//! default 900) bounds each binary. Any failure fails the step, in the VM
+//! as natively.
+//!
+//! The VM's clock: the joint-bus tests hold a 1 kHz cycle with zero misses.
+//! An emulated (TCG) guest on a loaded host cannot do that against the
+//! host's clock — the host deschedules QEMU for tens of ms and the guest's
+//! clock runs on. So the VM runs with one vCPU and QEMU's instruction
+//! counter as its clock ([`VM_ICOUNT`]: one instruction = 1 ns of guest
+//! time, idle time skipped): host load makes the run slower in wall time but
+//! cannot stall guest time, and every timing figure from the VM is guest
+//! time of a ~1 GIPS CPU — the protocol and the code path at 1 kHz, not a
+//! real-time measurement. `TANDEM_VM_ICOUNT=off` uses the host's clock
+//! instead; the tests then calibrate a longer cycle and say so
+//! (`host_sim/tests/bus_common`). `TANDEM_VM_SMP`, `TANDEM_VM_ICOUNT`
+//! override the defaults.
 
 use crate::vm;
 use anyhow::{bail, Context, Result};
@@ -20,6 +36,9 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// QEMU `-icount` for the SocketCAN tests (see the module docs).
+pub const VM_ICOUNT: &str = "shift=0,sleep=off";
 
 /// The feature and the interface the convention names.
 pub const FEATURE: &str = "vcan-tests";
@@ -84,8 +103,12 @@ pub fn build() -> Result<Vec<TestBinary>> {
     }
     let packages: BTreeSet<&str> = targets.iter().map(|(p, _)| p.as_str()).collect();
     let mut cmd = cargo();
+    // Release: the loops under test are the code a robot would run, and in
+    // the emulated VM every instruction costs wall time (the 60 s run at
+    // 1 kHz takes about half as long as a debug build's).
     cmd.args([
         "test",
+        "--release",
         "--no-run",
         "--message-format=json-render-diagnostics",
     ]);
@@ -188,13 +211,13 @@ fn timeout() -> Result<Duration> {
         Ok(s) => Ok(Duration::from_secs_f64(
             s.parse().context("TANDEM_VM_TIMEOUT: seconds")?,
         )),
-        Err(_) => Ok(Duration::from_secs(600)),
+        Err(_) => Ok(Duration::from_secs(900)),
     }
 }
 
 fn run_native(bin: &TestBinary, limit: Duration) -> Result<i32> {
     let mut child = Command::new(&bin.exe)
-        .arg("--test-threads=1")
+        .args(["--test-threads=1", "--nocapture"])
         .current_dir(&bin.manifest_dir)
         .env("TANDEM_CAN_IFACE", IFACE)
         .env("CARGO_MANIFEST_DIR", &bin.manifest_dir)
@@ -219,6 +242,23 @@ fn run_native(bin: &TestBinary, limit: Duration) -> Result<i32> {
     }
 }
 
+/// The VM's vCPUs and clock for the SocketCAN tests: 1 vCPU and
+/// [`VM_ICOUNT`] unless `TANDEM_VM_SMP` / `TANDEM_VM_ICOUNT` say otherwise
+/// (`TANDEM_VM_ICOUNT=off`: the host's clock).
+pub fn vm_clock() -> (u32, Option<String>) {
+    let smp = std::env::var("TANDEM_VM_SMP")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n: &u32| n > 0)
+        .unwrap_or(1);
+    let icount = match std::env::var("TANDEM_VM_ICOUNT") {
+        Ok(v) if v.is_empty() || v == "off" => None,
+        Ok(v) => Some(v),
+        Err(_) => Some(VM_ICOUNT.to_string()),
+    };
+    (smp, icount)
+}
+
 /// Build and run every SocketCAN test binary; fail if any fails.
 pub fn vcan_tests() -> Result<()> {
     // The harness's own unit tests (cpio writer, module ordering, quoting, CLI).
@@ -230,10 +270,14 @@ pub fn vcan_tests() -> Result<()> {
     };
     let bins = build()?;
     let limit = timeout()?;
+    let (smp, icount) = vm_clock();
     let how = match &image {
         Some(i) => format!(
-            "in the QEMU VM (Debian kernel {}, TCG) on its {IFACE}",
-            i.release
+            "in the QEMU VM (Debian kernel {}, TCG, {smp} vCPU, clock: {}) on its {IFACE}",
+            i.release,
+            icount.as_deref().map_or("the host's (real time)".to_string(), |i| format!(
+                "instruction count, -icount {i}"
+            ))
         ),
         None => format!("natively on the host's {IFACE}"),
     };
@@ -242,7 +286,6 @@ pub fn vcan_tests() -> Result<()> {
         bins.len()
     );
     let mut failed = Vec::new();
-    let mut timing_failed: Vec<String> = Vec::new();
     for bin in &bins {
         let name = format!("{}/{}", bin.package, bin.target);
         let tag = if image.is_some() { "VM" } else { "native" };
@@ -253,9 +296,12 @@ pub fn vcan_tests() -> Result<()> {
                 let mut spec = vm::run::RunSpec::new(vec![
                     bin.exe.to_string_lossy().into_owned(),
                     "--test-threads=1".into(),
+                    "--nocapture".into(),
                 ]);
                 spec.cwd = bin.manifest_dir.clone();
                 spec.timeout = limit;
+                spec.smp = smp;
+                spec.icount = icount.clone();
                 spec.env.push((
                     "CARGO_MANIFEST_DIR".into(),
                     bin.manifest_dir.to_string_lossy().into_owned(),
@@ -273,25 +319,8 @@ pub fn vcan_tests() -> Result<()> {
             start.elapsed().as_secs_f64()
         );
         if code != 0 {
-            // The joint-bus timing tests (a plant process and a kernel loop
-            // at a fixed cycle) need a machine that can schedule them; an
-            // emulated (TCG) VM on a loaded 2-core host often cannot. There,
-            // unless TANDEM_VCAN_STRICT=1, their failure is reported loudly
-            // but does not fail the run. Natively it always does.
-            let timing = name.ends_with("/vcan");
-            if image.is_some() && timing && std::env::var_os("TANDEM_VCAN_STRICT").is_none() {
-                timing_failed.push(name);
-            } else {
-                failed.push(name);
-            }
+            failed.push(name);
         }
-    }
-    for name in &timing_failed {
-        eprintln!(
-            "vcan-tests: WARNING: {name} FAILED in the emulated VM; its tests are timing-bound \
-             (plant and kernel loop at a fixed cycle) and TCG emulation could not hold the cycle. \
-             This is NOT a pass. Run it on a host with vcan0, or set TANDEM_VCAN_STRICT=1 to make it fatal here."
-        );
     }
     if !failed.is_empty() {
         bail!(
@@ -300,17 +329,9 @@ pub fn vcan_tests() -> Result<()> {
             bins.len()
         );
     }
-    if timing_failed.is_empty() {
-        eprintln!(
-            "vcan-tests: all {} SocketCAN test binaries passed {how}",
-            bins.len()
-        );
-    } else {
-        eprintln!(
-            "vcan-tests: {} of {} SocketCAN test binaries passed {how}; timing-bound failures above",
-            bins.len() - timing_failed.len(),
-            bins.len()
-        );
-    }
+    eprintln!(
+        "vcan-tests: all {} SocketCAN test binaries passed {how}",
+        bins.len()
+    );
     Ok(())
 }

@@ -3,8 +3,12 @@
 //! Statusword bits (CiA 402 object 0x6041): 0 ready to switch on, 1 switched
 //! on, 2 operation enabled, 3 fault, 4 voltage enabled, 5 quick stop (active
 //! low), 6 switch on disabled, 7 warning, 9 remote, 10 target reached,
-//! 13 following error (cyclic synchronous position mode). The state is
-//! decoded from bits 0–3, 5, 6 with the masks of CiA 402 table 30.
+//! 13 following error (cyclic synchronous position mode), 14–15
+//! manufacturer-specific — tandem's drives echo there the two low bits of
+//! the CiA 301 SYNC counter of the SYNC a TPDO answers ([`SW_SYNC_ECHO`]),
+//! so the master can tell a late answer to an earlier SYNC from an on-time
+//! one. The state is decoded from bits 0–3, 5, 6 with the masks of CiA 402
+//! table 30.
 //!
 //! Controlword bits (object 0x6040, SPEC §9): 0 switch on, 1 enable voltage,
 //! 2 quick stop (active low), 3 enable operation, 7 fault reset (rising edge).
@@ -21,6 +25,20 @@ pub const SW_REMOTE: u16 = 1 << 9;
 pub const SW_TARGET_REACHED: u16 = 1 << 10;
 /// Statusword bit 13: following error (CSP mode).
 pub const SW_FOLLOWING_ERROR: u16 = 1 << 13;
+
+/// Statusword bits 14–15 (manufacturer-specific in CiA 402): the SYNC
+/// counter's two low bits of the SYNC this TPDO answers (tandem's drives).
+pub const SW_SYNC_ECHO: u16 = 0b11 << 14;
+
+/// `sw` with bits 14–15 set to the two low bits of the SYNC counter `counter`.
+pub const fn with_sync_echo(sw: u16, counter: u8) -> u16 {
+    (sw & !SW_SYNC_ECHO) | (((counter & 0b11) as u16) << 14)
+}
+
+/// The SYNC-counter echo (0…3) in statusword bits 14–15.
+pub const fn sync_echo(sw: u16) -> u8 {
+    ((sw & SW_SYNC_ECHO) >> 14) as u8
+}
 
 /// Controlword bit 0: switch on.
 pub const CW_SWITCH_ON: u16 = 1 << 0;
@@ -158,6 +176,19 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn sync_echo_round_trips_and_leaves_the_state_alone() {
+        for c in 0..=255u8 {
+            for sw in [0x0237u16, 0x0218, 0xFFFF, 0x0000] {
+                let e = with_sync_echo(sw, c);
+                assert_eq!(sync_echo(e), c % 4);
+                assert_eq!(e & !SW_SYNC_ECHO, sw & !SW_SYNC_ECHO);
+                assert_eq!(state_from_statusword(e), state_from_statusword(sw));
+            }
+        }
+        assert_eq!(with_sync_echo(0x0237, 3), 0xC237);
     }
 
     #[test]

@@ -14,12 +14,20 @@
 //!   quick stop, and `read` returns the fault (feedback is still filled in)
 //!   until [`CanJointBus::reset`].
 //! - Bad frames (wrong length, unknown COB-ID, FD where classic expected,
-//!   values out of range), duplicated feedback and commands that cannot be
-//!   encoded are counted in [`BusCounters`] and ignored.
+//!   values out of range), duplicated or late feedback and commands that
+//!   cannot be encoded are counted in [`BusCounters`] and ignored.
+//! - Late versus on time: each SYNC carries the CiA 301 SYNC counter
+//!   (1…240) and the drives echo its two low bits in statusword bits 14–15
+//!   ([`tandem_hal::canopen::cia402::SW_SYNC_ECHO`]). A TPDO whose echo is
+//!   not the latest SYNC's answers an earlier SYNC: it is *late* (counted,
+//!   ignored, and its SYNC's deadline was missed), not this cycle's feedback.
+//!   A second on-time TPDO of a joint within one cycle is a *duplicate*.
+//!   Without the echo ([`JointBusConfig::sync_counter`] off) a late TPDO
+//!   cannot be told from an on-time one and is taken as the next cycle's.
 
 use super::{monotonic_ns, BusPort, PortError};
 use std::time::Duration;
-use tandem_hal::canopen::cia402::{controlword_for, next_enable_step};
+use tandem_hal::canopen::cia402::{self, controlword_for, next_enable_step};
 use tandem_hal::canopen::{
     decode_parts, BusFrame, DecodeError, JointRpdo, Message, NmtCommand, NmtState, Node,
 };
@@ -38,6 +46,11 @@ pub struct JointBusConfig {
     pub error_frame_threshold: u32,
     /// Time allowed for NMT start and the enable sequence.
     pub start_timeout: Duration,
+    /// Send the SYNC counter and match each TPDO to its SYNC by the echo in
+    /// statusword bits 14–15 (tandem's simulated drives echo it). Turn off
+    /// for drives that do not: SYNC goes out without a counter and any TPDO
+    /// after a SYNC is taken as its answer.
+    pub sync_counter: bool,
 }
 
 impl Default for JointBusConfig {
@@ -48,6 +61,7 @@ impl Default for JointBusConfig {
             heartbeat_timeout: Duration::from_millis(250),
             error_frame_threshold: 16,
             start_timeout: Duration::from_secs(5),
+            sync_counter: true,
         }
     }
 }
@@ -217,8 +231,11 @@ pub struct BusCounters {
     pub wrong_format: u64,
     /// Frames with a value out of range.
     pub out_of_range: u64,
-    /// A second TPDO of one joint within one cycle.
+    /// A second on-time TPDO of one joint within one cycle (ignored).
     pub duplicates: u64,
+    /// TPDOs answering an earlier SYNC than the latest, by their SYNC-counter
+    /// echo (ignored; that SYNC's deadline was missed).
+    pub late: u64,
     /// Deadline misses (all joints).
     pub deadline_misses: u64,
     /// Error frames.
@@ -240,6 +257,38 @@ struct JointSlot {
     last_heartbeat: Option<u64>,
     nmt: Option<NmtState>,
     round_trip_ns: Option<u64>,
+    /// Sequence number (1, 2, … = `BusCounters::cycles` when it was sent)
+    /// of the SYNC this joint's latest TPDO answered, when known.
+    answered: Option<u64>,
+}
+
+/// Which SYNC (sequence number, 1, 2, …) a TPDO with the two-bit SYNC-counter
+/// echo `echo` answers, given the latest SYNC sent, `latest`, and the SYNC the
+/// joint's previous TPDO answered, `previous`. `None`: a second answer to
+/// `previous` (a duplicate).
+///
+/// The counter runs 1…240 and 240 is a multiple of 4, so the echo of SYNC
+/// number s is s mod 4. A drive answers its SYNCs in order, one TPDO each,
+/// so the answer after `previous` is the next SYNC with that echo
+/// (`previous` + 1 normally; + 2 or + 3 if the drive skipped some) — which
+/// tells a backlog of answers after a stall (the drive had missed 4 or more
+/// SYNCs, and then answers them all) from on-time ones although the echo
+/// repeats every 4 SYNCs. Without a usable `previous` (the first TPDO, or
+/// one that would answer a SYNC not sent yet) it answers the latest SYNC
+/// with that echo.
+pub fn answered_sync(echo: u8, latest: u64, previous: Option<u64>) -> Option<u64> {
+    let echo = u64::from(echo & 0b11);
+    if let Some(p) = previous {
+        let d = (echo + 4 - p % 4) % 4;
+        if d == 0 {
+            return None;
+        }
+        if p + d <= latest {
+            return Some(p + d);
+        }
+    }
+    let k = (latest % 4 + 4 - echo) % 4;
+    Some(latest.saturating_sub(k))
 }
 
 /// [`tandem_hal::JointBus`] over CANopen / CiA 402 on a [`BusPort`].
@@ -298,6 +347,7 @@ impl<P: BusPort> CanJointBus<P> {
         self.fault = None;
         for j in &mut self.joints {
             j.misses = 0;
+            j.answered = None;
         }
     }
 
@@ -383,12 +433,41 @@ impl<P: BusPort> CanJointBus<P> {
                     let Some(slot) = self.joints.get_mut(usize::from(joint)) else {
                         continue;
                     };
-                    if slot.this_cycle {
-                        self.counters.duplicates += 1;
+                    let drive = pdo.state().unwrap_or(DriveState::Fault);
+                    let faulted = matches!(drive, DriveState::Fault | DriveState::FaultReactionActive);
+                    // Which SYNC does it answer (by the echo, in order)?
+                    let answers = if self.cfg.sync_counter {
+                        let a = answered_sync(
+                            cia402::sync_echo(pdo.statusword),
+                            self.counters.cycles,
+                            slot.answered,
+                        );
+                        if a.is_some() {
+                            slot.answered = a;
+                        }
+                        a
+                    } else {
+                        Some(self.counters.cycles)
+                    };
+                    // In the control loop, once a SYNC is out: is this the answer to it?
+                    if running && self.sync_at.is_some() {
+                        let late = answers.is_some_and(|a| a < self.counters.cycles);
+                        let duplicate = answers.is_none() || slot.this_cycle;
+                        if late || duplicate {
+                            if late {
+                                self.counters.late += 1;
+                            } else {
+                                self.counters.duplicates += 1;
+                            }
+                            // Ignored as feedback, but a drive reporting a fault is a fault.
+                            if faulted {
+                                drive_fault.get_or_insert(usize::from(joint));
+                            }
+                            continue;
+                        }
                     }
                     slot.this_cycle = true;
                     slot.seen_once = true;
-                    let drive = pdo.state().unwrap_or(DriveState::Fault);
                     slot.feedback = JointFeedback {
                         position: pdo.position,
                         velocity: pdo.velocity,
@@ -399,9 +478,7 @@ impl<P: BusPort> CanJointBus<P> {
                     };
                     slot.round_trip_ns = self.sync_at.map(|s| now.saturating_sub(s));
                     self.counters.feedback += 1;
-                    if running
-                        && matches!(drive, DriveState::Fault | DriveState::FaultReactionActive)
-                    {
+                    if running && faulted {
                         // Latched after the drain, so that an EMCY in the same batch names the reason.
                         drive_fault.get_or_insert(usize::from(joint));
                     }
@@ -469,9 +546,14 @@ impl<P: BusPort> CanJointBus<P> {
         for s in &mut self.joints {
             s.this_cycle = false;
         }
+        // SYNC number `seq` carries the CiA 301 counter (seq − 1) mod 240 + 1:
+        // it starts at 1 and wraps after the overflow value 240, a multiple
+        // of 4, so its two low bits are seq mod 4 (see [`answered_sync`]).
+        let seq = self.counters.cycles + 1;
+        let counter = ((seq - 1) % 240 + 1) as u8;
         self.sync_at = Some(monotonic_ns());
-        self.send(Message::Sync(None))?;
-        self.counters.cycles += 1;
+        self.send(Message::Sync(self.cfg.sync_counter.then_some(counter)))?;
+        self.counters.cycles = seq;
         result
     }
 
@@ -663,6 +745,47 @@ impl<P: BusPort> tandem_hal::JointBus for CanJointBus<P> {
         match bad {
             Some(joint) => Err(JointBusError::BadCommand { joint }),
             None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::answered_sync;
+
+    #[test]
+    fn answers_in_order_tell_a_backlog_from_on_time_feedback() {
+        // On time: previous answered 9, SYNC 10 is out, echo 10 mod 4.
+        assert_eq!(answered_sync(2, 10, Some(9)), Some(10));
+        // Late by one: SYNC 11 is out, the answer to 10 arrives.
+        assert_eq!(answered_sync(2, 11, Some(9)), Some(10));
+        // A stall: the drive missed SYNCs 10…14 and answers them all after
+        // SYNC 14 went out. 10 has the echo of 14, but follows 9: late.
+        let mut prev = Some(9);
+        let mut got = vec![];
+        for s in 10..=14u64 {
+            let a = answered_sync((s % 4) as u8, 14, prev);
+            got.push(a);
+            prev = a;
+        }
+        assert_eq!(got, [10, 11, 12, 13, 14].map(Some));
+        // A second answer to the same SYNC: a duplicate.
+        assert_eq!(answered_sync(2, 10, Some(10)), None);
+        // The drive skipped SYNC 10: the answer to 11 follows 9.
+        assert_eq!(answered_sync(3, 11, Some(9)), Some(11));
+        // No history: the latest SYNC with that echo.
+        assert_eq!(answered_sync(2, 10, None), Some(10));
+        assert_eq!(answered_sync(1, 10, None), Some(9));
+        assert_eq!(answered_sync(3, 10, None), Some(7));
+        assert_eq!(answered_sync(3, 1, None), Some(0));
+        // An echo that would answer a SYNC not sent yet: resynchronised.
+        assert_eq!(answered_sync(3, 10, Some(9)), Some(7));
+        // Exhaustive: on time and late by 1…3 are exact after any in-order history.
+        for latest in 4..1000u64 {
+            for lag in 0..4 {
+                let s = latest - lag;
+                assert_eq!(answered_sync((s % 4) as u8, latest, Some(s - 1)), Some(s));
+            }
         }
     }
 }

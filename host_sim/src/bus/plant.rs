@@ -5,7 +5,8 @@
 //!
 //! Per SYNC: every drive applies the newest RPDO, steps its dynamics by
 //! `dt` and answers with its TPDO1 (only in NMT operational, as CANopen
-//! requires); a new fault sends an EMCY; the F/T node sends its wrench.
+//! requires), echoing the SYNC counter's two low bits in statusword bits
+//! 14–15; a new fault sends an EMCY; the F/T node sends its wrench.
 //!
 //! Physics (the integrator's `sim` module): joints 0–3 are the gantry's x,
 //! y, z, yaw; the carried object (mass m_o, [`crate::sim::PlantParams`]) is
@@ -24,7 +25,7 @@ use super::ft_node::FtNode;
 use super::{BusChoice, BusPort};
 use std::time::{Duration, Instant};
 use tandem_hal::canopen::{
-    decode_parts, emcy_code, Message, NmtCommand, NmtState, Node, MAX_JOINTS,
+    cia402, decode_parts, emcy_code, Message, NmtCommand, NmtState, Node, MAX_JOINTS,
 };
 use tandem_hal::Wrench;
 
@@ -276,7 +277,7 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
                         d.on_rpdo(&pdo);
                     }
                 }
-                Message::Sync(_) => {
+                Message::Sync(counter) => {
                     stats.syncs += 1;
                     for inj in &opts.injections {
                         match *inj {
@@ -317,7 +318,12 @@ pub fn run(bus: &BusChoice, opts: &PlantOptions) -> anyhow::Result<PlantStats> {
                         if n.nmt != NmtState::Operational {
                             continue;
                         }
-                        let (tpdo, emcy) = d.on_sync(opts.dt, -fw.get(j).copied().unwrap_or(0.0));
+                        let (mut tpdo, emcy) =
+                            d.on_sync(opts.dt, -fw.get(j).copied().unwrap_or(0.0));
+                        // Which SYNC this answers (statusword bits 14–15), so the
+                        // master can tell a late answer from an on-time one.
+                        tpdo.statusword =
+                            cia402::with_sync_echo(tpdo.statusword, counter.unwrap_or(0));
                         // EMCY first: a drive reports the fault as it happens, before its next TPDO.
                         if let Some(e) = emcy {
                             send(

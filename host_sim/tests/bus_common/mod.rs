@@ -25,29 +25,131 @@ pub fn spawn_plant(bus: &str, extra: &[&str]) -> Plant {
     spawn_plant_env(bus, extra, &[])
 }
 
-/// The control cycle of the test loops: `TANDEM_BUS_CYCLE_US` (default
-/// 1000 µs = 1 kHz). Only for hosts that cannot hold 1 kHz (an emulated VM).
+/// The control cycle of the test loops, chosen once per test binary and
+/// printed:
+/// - `TANDEM_BUS_CYCLE_US` when set (µs);
+/// - else, in the harness's emulated VM (`TANDEM_IN_VM=1`, set by
+///   `cargo xtask vm-run`) when its clock is the host's
+///   (`TANDEM_VM_CLOCK=realtime`): the cycle [`calibrate_vm_cycle`]
+///   measures, since an emulated CPU on a loaded host cannot hold 1 kHz
+///   against the host's clock;
+/// - else 1000 µs = 1 kHz: natively, and in the VM whose clock is the
+///   instruction count (`TANDEM_VM_CLOCK=icount:…`, the harness's default),
+///   where 1 kHz is guest time.
 pub fn cycle() -> Duration {
-    let us = std::env::var("TANDEM_BUS_CYCLE_US")
-        .ok()
-        .map(|v| {
-            v.parse::<u64>()
-                .unwrap_or_else(|_| panic!("TANDEM_BUS_CYCLE_US={v} is not an integer"))
-        })
-        .unwrap_or(1000);
-    Duration::from_micros(us.max(100))
+    static CYCLE: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
+    *CYCLE.get_or_init(|| {
+        let clock = vm_clock();
+        if let Ok(v) = std::env::var("TANDEM_BUS_CYCLE_US") {
+            let us = v
+                .parse::<u64>()
+                .unwrap_or_else(|_| panic!("TANDEM_BUS_CYCLE_US={v} is not an integer"));
+            let c = Duration::from_micros(us.max(100));
+            eprintln!(
+                "bus tests: control cycle {} µs (TANDEM_BUS_CYCLE_US){}",
+                c.as_micros(),
+                clock.as_deref().map_or(String::new(), |k| format!(", VM clock {k}"))
+            );
+            return c;
+        }
+        match clock.as_deref() {
+            Some("realtime") => {
+                let iface = std::env::var("TANDEM_CAN_IFACE").unwrap_or_else(|_| "vcan0".into());
+                calibrate_vm_cycle(&iface)
+            }
+            Some(k) => {
+                eprintln!(
+                    "bus tests: IN THE EMULATED VM: control cycle 1000 µs of GUEST time; the VM's clock is \
+                     {k} (QEMU instruction counting: 1 instruction = 2^shift ns), so every timing figure \
+                     below is guest time of an emulated CPU, not real time"
+                );
+                Duration::from_micros(1000)
+            }
+            None => Duration::from_micros(1000),
+        }
+    })
 }
 
-pub fn spawn_plant_env(bus: &str, extra: &[&str], env: &[(&str, &str)]) -> Plant {
-    let dt = format!("{}", cycle().as_secs_f64());
+/// `TANDEM_IN_VM=1`: the test runs inside the harness's emulated (TCG) VM.
+pub fn in_vm() -> bool {
+    std::env::var("TANDEM_IN_VM").is_ok_and(|v| v == "1")
+}
+
+/// In the VM: how its clock runs (`TANDEM_VM_CLOCK`: `realtime` or
+/// `icount:OPTIONS`; a VM that does not say is taken as `realtime`).
+pub fn vm_clock() -> Option<String> {
+    in_vm().then(|| std::env::var("TANDEM_VM_CLOCK").unwrap_or_else(|_| "realtime".into()))
+}
+
+/// SCHED_FIFO priority of the test plant: above the kernel-side loop's (50).
+/// The plant stands in for drive hardware, which answers a SYNC whatever
+/// the master's CPU is doing; on a single (emulated) CPU this priority is
+/// what makes it so.
+pub const PLANT_RT_PRIORITY: i32 = 60;
+
+fn spawn_plant_dt(bus: &str, dt: Duration, extra: &[&str], env: &[(&str, &str)]) -> Plant {
+    let dt = format!("{}", dt.as_secs_f64());
+    let prio = PLANT_RT_PRIORITY.to_string();
     let child = Command::new(env!("CARGO_BIN_EXE_tandem"))
-        .args(["plant", "--bus", bus, "--dt", &dt])
+        .args(["plant", "--bus", bus, "--dt", &dt, "--rt-priority", &prio])
         .args(extra)
         .envs(env.iter().copied())
         .stdout(Stdio::null())
         .spawn()
         .expect("spawn tandem plant");
     Plant(child)
+}
+
+pub fn spawn_plant_env(bus: &str, extra: &[&str], env: &[(&str, &str)]) -> Plant {
+    spawn_plant_dt(bus, cycle(), extra, env)
+}
+
+/// The VM's control cycle, measured: a 3 s run of the real loop (plant
+/// process, kernel side, round-trip wait) at a 20 ms cycle records how long
+/// each cycle's work takes (read, write, SYNC→feedback round trip); the
+/// cycle is 3 × the 99.9th percentile of that, rounded up to 0.5 ms, at
+/// least 1 ms and at most 20 ms. Printed loudly: a VM pass is a pass at this
+/// cycle, not at 1 kHz.
+pub fn calibrate_vm_cycle(iface: &str) -> Duration {
+    let probe = Duration::from_millis(20);
+    let mut plant = spawn_plant_dt(iface, probe, &[], &[]);
+    let o = LoopOptions {
+        measure_round_trip: true,
+        stop_on_fault: true,
+        ..LoopOptions::new(4, Duration::from_secs(3))
+    };
+    let r = run_loop_at(&BusChoice::SocketCan(iface.into()), &mut plant, &o, probe);
+    drop(plant);
+    assert_eq!(r.fault, None, "VM cycle calibration run faulted: {r:?}");
+    // The first cycles fault in code pages over 9p: not the steady state.
+    let steady = r.busy_ns.get(25.min(r.busy_ns.len())..).unwrap_or_default();
+    let busy = percentile_of(steady, 0.999);
+    let step = 500_000u64;
+    let ns = (3 * busy).div_ceil(step) * step;
+    let c = Duration::from_nanos(ns.clamp(1_000_000, 20_000_000));
+    eprintln!(
+        "bus tests: IN THE EMULATED VM on the host's clock: control cycle {} µs ({:.0} Hz), NOT 1 kHz — \
+         calibrated: {} cycles at {} ms (first 25 left out), work per cycle (read + write + SYNC→feedback) median {:.0} µs, \
+         p99.9 {:.0} µs, max {:.0} µs; cycle = 3 × p99.9 rounded up to 0.5 ms (1…20 ms)",
+        c.as_micros(),
+        1.0 / c.as_secs_f64(),
+        r.cycles,
+        probe.as_millis(),
+        percentile_of(steady, 0.5) as f64 / 1e3,
+        busy as f64 / 1e3,
+        percentile_of(steady, 1.0) as f64 / 1e3,
+    );
+    c
+}
+
+pub fn percentile_of(v: &[u64], q: f64) -> u64 {
+    let mut v = v.to_vec();
+    v.sort_unstable();
+    if v.is_empty() {
+        return 0;
+    }
+    let i = ((v.len() - 1) as f64 * q).round() as usize;
+    v[i.min(v.len() - 1)]
 }
 
 pub fn set_timer_slack() {
@@ -72,18 +174,19 @@ pub struct RunReport {
     pub ft_bad: u64,
     pub ft_mean_fz: f64,
     pub feedback_log: Vec<FeedbackRecord>,
+    /// Ticks that started more than a cycle late (the loop then re-phases
+    /// instead of firing the missed ticks back to back).
     pub tick_overruns: u64,
+    /// Per cycle: ns from the tick to the end of its work (read, write and,
+    /// with `measure_round_trip`, the wait for the feedback).
+    pub busy_ns: Vec<u64>,
+    /// The cycle the loop ran at.
+    pub cycle: Duration,
 }
 
 impl RunReport {
     pub fn percentile(&self, q: f64) -> u64 {
-        let mut v = self.round_trips_ns.clone();
-        v.sort_unstable();
-        if v.is_empty() {
-            return 0;
-        }
-        let i = ((v.len() - 1) as f64 * q).round() as usize;
-        v[i.min(v.len() - 1)]
+        percentile_of(&self.round_trips_ns, q)
     }
 }
 
@@ -98,6 +201,24 @@ pub struct LoopOptions {
     /// After each write, block until the feedback is in (measures the true
     /// SYNC-to-feedback round trip; the loop's timing is otherwise unchanged).
     pub measure_round_trip: bool,
+    /// Stop when this becomes true (checked every cycle).
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+}
+
+impl LoopOptions {
+    /// `joints` joints for `duration`, default bus configuration, stop on fault.
+    pub fn new(joints: usize, duration: Duration) -> Self {
+        LoopOptions {
+            joints,
+            duration,
+            cfg: JointBusConfig::default(),
+            kill_after: None,
+            stop_on_fault: true,
+            log_feedback: false,
+            measure_round_trip: false,
+            stop: None,
+        }
+    }
 }
 
 /// Start the joint bus, then run the 1 kHz loop: read feedback and the F/T
@@ -107,6 +228,16 @@ pub struct LoopOptions {
 pub static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunReport {
+    run_loop_at(choice, plant, o, cycle())
+}
+
+/// [`run_loop`] at the cycle `period`.
+pub fn run_loop_at(
+    choice: &BusChoice,
+    plant: &mut Plant,
+    o: &LoopOptions,
+    period: Duration,
+) -> RunReport {
     set_timer_slack();
     let rt = tandem_host_sim::bus::try_realtime(50);
     eprintln!(
@@ -129,9 +260,11 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
     jb.start().expect("start-up: NMT start and enable sequence");
     let mut fb = vec![JointFeedback::default(); o.joints];
     // The first read after start establishes the hold positions.
-    let mut report = RunReport::default();
+    let mut report = RunReport {
+        cycle: period,
+        ..Default::default()
+    };
     let mut hold = vec![0.0; o.joints];
-    let period = cycle();
     let t0 = Instant::now();
     let mut next = t0;
     let mut cycle = 0u64;
@@ -143,8 +276,12 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
         if now < next {
             std::thread::sleep(next - now);
         } else if now > next + period {
+            // More than a cycle late: skip the missed ticks (no SYNC burst
+            // the drives could not answer in time) and re-phase.
             report.tick_overruns += 1;
+            next = now;
         }
+        let tick = Instant::now();
         next += period;
         let t = t0.elapsed();
         if let Some(k) = o.kill_after {
@@ -211,8 +348,14 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
             jb.wait_feedback(period.mul_f64(0.9));
             report.round_trips_ns.extend(jb.round_trips().flatten());
         }
+        report.busy_ns.push(tick.elapsed().as_nanos() as u64);
         cycle += 1;
-        if t >= o.duration {
+        if t >= o.duration
+            || o
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+        {
             break;
         }
     }
@@ -240,9 +383,16 @@ pub fn run_loop(choice: &BusChoice, plant: &mut Plant, o: &LoopOptions) -> RunRe
 pub fn print_report(tag: &str, r: &RunReport) {
     let frames = r.counters.received + r.counters.cycles * 5; // received + sent (4 RPDO + SYNC)
     eprintln!(
-        "{tag}: cycle {} µs; {} cycles in {:.2} s; SYNC→feedback round trip median {:.1} µs, p99 {:.1} µs, max {:.1} µs; \
-         {:.0} frames/s on the bus (kernel side rx {} + tx {}); misses {}; lost {}; tick overruns {}; fault {:?}",
-        cycle().as_micros(),
+        "{tag}: cycle {} µs{}; {} cycles in {:.2} s; SYNC→feedback round trip median {:.1} µs, p99 {:.1} µs, max {:.1} µs; \
+         {:.0} frames/s on the bus (kernel side rx {} + tx {}); misses {}; late {}; duplicates {}; lost {}; tick overruns {}; fault {:?}",
+        r.cycle.as_micros(),
+        match (r.cycle != Duration::from_millis(1), vm_clock()) {
+            (true, _) => " (NOT 1 kHz)".to_string(),
+            (false, Some(k)) if k.starts_with("icount") => {
+                " of guest time (instruction-counted VM: all times below are guest time)".to_string()
+            }
+            _ => String::new(),
+        },
         r.cycles,
         r.elapsed.as_secs_f64(),
         r.percentile(0.5) as f64 / 1e3,
@@ -252,6 +402,8 @@ pub fn print_report(tag: &str, r: &RunReport) {
         r.counters.received,
         r.counters.cycles * 5,
         r.counters.deadline_misses,
+        r.counters.late,
+        r.counters.duplicates,
         r.counters.lost,
         r.tick_overruns,
         r.fault
@@ -333,7 +485,10 @@ pub fn signals_of(m: &tandem_hal::canopen::Message) -> (String, Vec<(&'static st
                 ("NMT_Node", node as f64),
             ],
         ),
-        Message::Sync(_) => ("SYNC".into(), vec![]),
+        Message::Sync(c) => (
+            "SYNC".into(),
+            c.map(|c| ("SyncCounter", c as f64)).into_iter().collect(),
+        ),
         Message::Emcy { node, emcy } => {
             let mut b = [0u8; 8];
             b[..5].copy_from_slice(&emcy.manufacturer);

@@ -34,6 +34,11 @@ pub struct RunSpec {
     pub vcans: Vec<String>,
     /// Host folders shared writable (the repository by default).
     pub writable: Vec<PathBuf>,
+    /// QEMU `-icount` options (e.g. `shift=0,sleep=off`): the guest's clock
+    /// then counts executed instructions instead of following the host's,
+    /// so host load slows the run down but cannot stall guest time.
+    /// Default from `TANDEM_VM_ICOUNT` (empty or `off`: real-time clock).
+    pub icount: Option<String>,
 }
 
 impl RunSpec {
@@ -57,6 +62,9 @@ impl RunSpec {
             smp: env_u32("TANDEM_VM_SMP").unwrap_or(2),
             vcans: vec!["vcan0".into()],
             writable,
+            icount: std::env::var("TANDEM_VM_ICOUNT")
+                .ok()
+                .filter(|v| !v.is_empty() && v != "off"),
         }
     }
 }
@@ -94,7 +102,13 @@ fn kernel_cmdline() -> String {
         "quiet loglevel=3"
     };
     let extra = std::env::var("TANDEM_VM_APPEND").unwrap_or_default();
-    format!("console=ttyS0 {verbosity} panic=-1 mitigations=off i8042.noaux i8042.nokbd {extra}")
+    // The TSC as clocksource: TCG derives it from QEMU's clock, so it is
+    // monotonic and shared by all vCPUs; reading it costs 0.14 µs in the
+    // guest against 1.7 µs for the emulated HPET the kernel picks otherwise.
+    format!(
+        "console=ttyS0 {verbosity} panic=-1 mitigations=off i8042.noaux i8042.nokbd \
+         tsc=reliable clocksource=tsc {extra}"
+    )
 }
 
 /// Quote for POSIX sh.
@@ -133,6 +147,14 @@ fn cmd_script(spec: &RunSpec) -> String {
         env.push(("TANDEM_CAN_IFACE".into(), first.clone()));
     }
     env.push(("TANDEM_IN_VM".into(), "1".into()));
+    // How the guest's clock runs, for tests that time things.
+    env.push((
+        "TANDEM_VM_CLOCK".into(),
+        match &spec.icount {
+            Some(i) => format!("icount:{i}"),
+            None => "realtime".into(),
+        },
+    ));
     env.extend(spec.env.iter().cloned());
     // Later entries win; keep the last of each key.
     let mut seen = std::collections::BTreeSet::new();
@@ -228,6 +250,13 @@ pub fn run(image: &VmImage, spec: &RunSpec) -> Result<RunOutcome> {
         "-smp",
         &spec.smp.to_string(),
     ])
+    .args(
+        spec.icount
+            .as_ref()
+            .map(|i| ["-icount".to_string(), i.clone()])
+            .into_iter()
+            .flatten(),
+    )
     .arg("-kernel")
     .arg(&image.kernel)
     .arg("-initrd")
