@@ -240,6 +240,48 @@ fn vcan_candump_log_decodes_with_cantools_to_the_kernels_values() {
             );
         }
     }
+    // The kernel's commands: every RPDO it wrote, in order, with its values
+    // (quantised to the DBC's 1 µm and 1 µm/s).
+    for j in 0..4usize {
+        let name = format!("RPDO1_J{}", j + 1);
+        let from_log: Vec<(f64, f64)> = decoded
+            .iter()
+            .filter(|d| d["name"] == name.as_str())
+            .map(|d| {
+                let s = &d["signals"];
+                (
+                    s["TargetPosition"].as_f64().unwrap(),
+                    s["VelocityOffset"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        let sent: Vec<(f64, f64)> = r
+            .command_log
+            .iter()
+            .filter(|c| c.1 == j)
+            .map(|c| (c.2, c.3))
+            .collect();
+        assert_eq!(sent.len() as u64, r.cycles, "joint {j}");
+        let q = |a: f64, b: f64| (a - b).abs() <= 0.5e-6 + 1e-12;
+        let mut it = from_log.iter();
+        for (k, want) in sent.iter().enumerate() {
+            assert!(
+                it.any(|got| q(got.0, want.0) && q(got.1, want.1)),
+                "joint {j}: command #{k} {want:?} not found in the candump log in order"
+            );
+        }
+    }
+    // Every SYNC on the wire carries the CiA 301 counter, none missing:
+    // 1, 2, …, 240, 1, …
+    let counters: Vec<u64> = decoded
+        .iter()
+        .filter(|d| d["name"] == "SYNC")
+        .map(|d| d["signals"]["SyncCounter"].as_f64().unwrap() as u64)
+        .collect();
+    assert!(counters.len() as u64 >= r.cycles, "{} SYNCs logged", counters.len());
+    for w in counters.windows(2) {
+        assert_eq!(w[1], w[0] % 240 + 1, "SYNC counters {w:?}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -18,9 +18,10 @@
 //!   cannot be encoded are counted in [`BusCounters`] and ignored.
 //! - Late versus on time: each SYNC carries the CiA 301 SYNC counter
 //!   (1…240) and the drives echo its two low bits in statusword bits 14–15
-//!   ([`tandem_hal::canopen::cia402::SW_SYNC_ECHO`]). A TPDO whose echo is
-//!   not the latest SYNC's answers an earlier SYNC: it is *late* (counted,
-//!   ignored, and its SYNC's deadline was missed), not this cycle's feedback.
+//!   ([`tandem_hal::canopen::cia402::SW_SYNC_ECHO`]). A TPDO that answers
+//!   an earlier SYNC than the latest — by its echo and the order of the
+//!   joint's answers, [`answered_sync`] — is *late* (counted, ignored, and
+//!   its SYNC's deadline was missed), not this cycle's feedback.
 //!   A second on-time TPDO of a joint within one cycle is a *duplicate*.
 //!   Without the echo ([`JointBusConfig::sync_counter`] off) a late TPDO
 //!   cannot be told from an on-time one and is taken as the next cycle's.

@@ -174,6 +174,8 @@ pub struct RunReport {
     pub ft_bad: u64,
     pub ft_mean_fz: f64,
     pub feedback_log: Vec<FeedbackRecord>,
+    /// With `log_feedback`, every command written: (cycle, joint, position, velocity).
+    pub command_log: Vec<(u64, usize, f64, f64)>,
     /// Ticks that started more than a cycle late (the loop then re-phases
     /// instead of firing the missed ticks back to back).
     pub tick_overruns: u64,
@@ -341,6 +343,11 @@ pub fn run_loop_at(
             for (j, (f, h)) in fb.iter().zip(&hold).enumerate() {
                 let e = (f.position - (h + amp(j) * (w * prev).sin())).abs();
                 report.max_tracking_error = report.max_tracking_error.max(e);
+            }
+        }
+        if o.log_feedback && report.fault.is_none() {
+            for (j, c) in commands.iter().enumerate() {
+                report.command_log.push((cycle, j, c.position, c.velocity));
             }
         }
         let _ = jb.write(&commands);
