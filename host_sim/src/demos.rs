@@ -21,8 +21,9 @@
 //!   rigid — a force deadband before it moves, a higher damping, a slower and
 //!   later response, and the 0.06 m/s safety limit of seed 004 §6.1.
 //!
-//! The sensor sits on a handle offset `r` from the object's centre, so the
-//! torque is `τ = r × F`; sensor noise and the leader's off-axis force drift
+//! The torque is `τ = r × F` for a lever arm `r` from the sensor to the
+//! grasp, zero here to match the simulated robot's sensor (see `HANDLE`:
+//! the torque channels carry only noise); sensor noise and the leader's off-axis force drift
 //! are added. Roles of the five demonstrations (seed 004 Fig. 9): 1 trains the
 //! RF, 2 validates the RF, 3 fits the WRF weights (Algorithm 4.1), 4 validates
 //! the WRF, 5 is the unseen test.
@@ -77,9 +78,16 @@ pub struct Sample {
 const DT: f64 = 1e-3;
 /// Samples are recorded every this many simulation steps (200 Hz).
 pub const RECORD_EVERY: usize = 5;
-const K_LEADER: f64 = 400.0;
-const D_LEADER: f64 = 60.0;
-const HANDLE: [f64; 3] = [0.0, 0.15, 0.05];
+const K_LEADER: f64 = 150.0;
+const D_LEADER: f64 = 10.0;
+/// Lever arm from the sensor to where the leader's force acts. Zero: the
+/// sensing geometry of the simulated robot the forest is deployed on
+/// (`host_sim::sim`'s F/T sensor sees the partner's force at its origin,
+/// torque only from a yaw moment). A forest learns the wrench of *its*
+/// sensor mounting; demonstrations with a 15 cm handle (τ = r × F, a
+/// cleaner copy of the force the trees prefer to split on) taught a forest
+/// that saw no push on the simulated robot, whose torque stays near zero.
+const HANDLE: [f64; 3] = [0.0, 0.0, 0.0];
 
 struct Law {
     damping: f64,
@@ -94,12 +102,12 @@ struct Law {
 fn law(f: Follower) -> Law {
     match f {
         Follower::Human => Law {
-            damping: 320.0,
+            damping: 30.0,
             exponent: 0.9,
             deadband: 0.0,
             vmax: 0.2,
-            delay_s: 0.12,
-            tau: 0.12,
+            delay_s: 0.08,
+            tau: 0.06,
             tremor: 0.004,
         },
         Follower::Robot => Law {

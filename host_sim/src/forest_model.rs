@@ -1,7 +1,7 @@
 //! The default trained forest shipped with the repository, so the main job
 //! runs without Python.
 //!
-//! `host_sim/data/default_forest.tdf` (table format v1, per-axis, 20 trees of
+//! `host_sim/data/default_forest.tdf` (table format v2, per-axis, 20 trees of
 //! depth ≤ 8 per axis, WRF weights): trained by `tools/forest/train.py` on the
 //! synthetic human-like demonstrations of `tandem demos --seed 4` with the
 //! dataset roles of seed 004 Fig. 9. Regenerate with
@@ -28,10 +28,13 @@ mod tests {
             assert_eq!(m.forest(0).unwrap().n_trees(), 20);
             let rest = m.predict(&[0.0; 6]).unwrap();
             assert!(rest.iter().all(|v| v.abs() < 0.01), "{rest:?}");
-            // a 20 N push along +x, with the torque the handle offset gives (r × F)
-            let f = 20.0;
-            let push = m.predict(&[f, 0.0, 0.0, 0.0, 0.05 * f, -0.15 * f]).unwrap();
-            assert!(push[0] > 0.02 && push[1].abs() < push[0] / 3.0, "{push:?}");
+            // a 5 N push along +x (the demonstrations' sensor sees no lever-arm
+            // torque, like the simulated robot's): the human-like follower's
+            // law gives 5^0.9 / 30 ≈ 0.14 m/s, the forest somewhat less (the
+            // follower's lag and delay blur it)
+            let f = 5.0;
+            let push = m.predict(&[f, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+            assert!(push[0] > 0.05 && push[1].abs() < push[0] / 3.0, "{push:?}");
             let pull = m.predict(&[0.0, -f, 0.0, 0.0, 0.0, 0.0]).unwrap();
             assert!(pull[1] < -0.01, "{pull:?}");
             assert!(m.predict(&[f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0]).is_err());

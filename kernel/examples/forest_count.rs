@@ -32,6 +32,7 @@ fn go<'a, R: tandem_kernel::forest::Repr<'a>>(m: &Model<'a, R>, n: usize) -> f64
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let n: usize = a.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
+    let t0 = std::time::Instant::now();
     let s = match a.get(1).map(String::as_str) {
         Some("static-axis") => go(&axis::model(Combine::Mean).unwrap(), n),
         Some("static-multi") => go(&multi::model(Combine::Mean).unwrap(), n),
@@ -45,5 +46,8 @@ fn main() {
             0.0
         }
     };
+    if n > 0 {
+        eprintln!("{:.1} ns/prediction (wall clock)", t0.elapsed().as_nanos() as f64 / n as f64);
+    }
     println!("{s}");
 }

@@ -2,21 +2,32 @@
 //! gain sets (seed 004 §3 and §5.3, Table 1; SPEC §8).
 //!
 //! Symbols, per Cartesian axis: `v_ref` the velocity the forest predicts,
-//! `v` the measured velocity, `e = v_ref − v`, `u` the commanded velocity:
+//! `v` the current velocity command (the previous tick's, after the safety
+//! layer), `e = v_ref − v`, `a` the PI output, `u` the new velocity command:
 //!
 //! ```text
-//! u_k = K_p e_k + I_k,        I_{k+1} = I_k + K_i e_k Δt
+//! a_k = K_p e_k + I_k,     I_{k+1} = I_k + K_i e_k Δt,     u_k = v_k + a_k Δt
 //! ```
 //!
-//! With a velocity-controlled robot (`v ≈ u`) the steady state is
-//! `u = v_ref` when `K_i > 0`, and `u = K_p/(1 + K_p) · v_ref` when `K_i = 0`
-//! (the fine set of Table 1 is deliberately slower).
+//! The PI output is the *rate* of the velocity command (an acceleration):
+//! the regulator smooths the forest's prediction ("a smoother response …
+//! avoid jerky movements caused by sudden changes in input force", seed 004
+//! §3) instead of replacing it. Decision (SPEC §8 only says "a PI controller
+//! regulates the predicted velocity"): read as a velocity-output PI on a
+//! velocity error against the kernel's own command, `u = K_p e + I` would be
+//! a discrete loop with pole `−K_p` (= −41, unstable, a limit cycle at the
+//! output limit); as a rate it is a first-order lag with time constant
+//! `1/K_p` (24 ms gross, 0.4 s fine — Table 1's "far smaller values" for
+//! fine motion are then the slower, gentler response), reaching `v_ref`
+//! without offset, `K_i` removing a residual error under the safety layer's
+//! limits. `K_p` is in 1/s, `K_i` in 1/s².
 //!
 //! Gains switch on the XY-plane distance to the target `d_xy` (vertical
 //! separation ignored): fine below `switch_distance` (20 mm), gross above
 //! `switch_distance + hysteresis`. Switching is bumpless: at the switch the
 //! integral state is re-initialised, `I ← K_p,old e + I − K_p,new e`, so the
-//! output at that tick equals what the old gains would have commanded. With
+//! output at that tick equals what the old gains would have commanded (the
+//! command's rate is continuous, not just the command). With
 //! `K_i = 0` (the fine set) the transferred term would otherwise stay forever
 //! as a velocity bias; it bleeds out instead with time constant
 //! `bleed_time` (continuous, no jump) — a decision of this module, the seed
@@ -34,9 +45,9 @@ pub const AXES: usize = 3;
 /// One PI gain set.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gains {
-    /// Proportional gain `K_p` (dimensionless: velocity per velocity error).
+    /// Proportional gain `K_p` in 1/s (command rate per velocity error).
     pub kp: f64,
-    /// Integral gain `K_i` in 1/s.
+    /// Integral gain `K_i` in 1/s².
     pub ki: f64,
 }
 
@@ -182,8 +193,9 @@ impl Regulator {
         *self = Regulator::new(self.cfg);
     }
 
-    /// One step: reference (predicted) and measured velocity, XY distance to
-    /// the target, time step. Returns the commanded velocity.
+    /// One step: reference (predicted) velocity, current velocity command
+    /// `measured` (the last command), XY distance to the target, time step.
+    /// Returns the new velocity command `measured + Δt (K_p e + I)`.
     pub fn update(
         &mut self,
         reference: &[f64; AXES],
@@ -227,8 +239,13 @@ impl Regulator {
         let lim = self.cfg.output_limit;
         let decay = libm::exp(-dt / self.cfg.bleed_time);
         let mut u = [0.0; AXES];
-        for ((ui, i), ei) in u.iter_mut().zip(self.integral.iter_mut()).zip(e.iter()) {
-            let raw = g.kp * ei + *i;
+        for (((ui, i), ei), m) in u
+            .iter_mut()
+            .zip(self.integral.iter_mut())
+            .zip(e.iter())
+            .zip(measured.iter())
+        {
+            let raw = m + (g.kp * ei + *i) * dt;
             *ui = raw.clamp(-lim, lim);
             if g.ki > 0.0 {
                 let pushing_out = (raw >= lim && *ei > 0.0) || (raw <= -lim && *ei < 0.0);
@@ -262,16 +279,20 @@ mod tests {
 
     #[test]
     fn pi_closed_form_in_gross_mode() {
-        // Constant error e: u_k = Kp e + Ki e k dt (forward Euler, exact).
+        // Constant error e (command held at 0): u_k = Δt (Kp e + Ki e k Δt).
         let mut r = Regulator::new(unlimited());
         let e = 0.01;
         for k in 0..1000 {
             let u = r.update(&[e, -e, 0.0], &[0.0; 3], 1.0, DT).unwrap();
-            let want = 41.0 * e + 0.5 * e * (k as f64) * DT;
-            assert!((u[0] - want).abs() < 1e-12, "k={k} u={} want={want}", u[0]);
-            assert!((u[1] + want).abs() < 1e-12);
+            let want = (41.0 * e + 0.5 * e * (k as f64) * DT) * DT;
+            assert!((u[0] - want).abs() < 1e-15, "k={k} u={} want={want}", u[0]);
+            assert!((u[1] + want).abs() < 1e-15);
             assert_eq!(u[2], 0.0);
         }
+        // the rate adds to the current command
+        let u = r.update(&[0.3, 0.0, 0.0], &[0.2, 0.0, 0.0], 1.0, DT).unwrap();
+        let i = r.integral()[0] - 0.5 * 0.1 * DT;
+        assert!((u[0] - (0.2 + (41.0 * 0.1 + i) * DT)).abs() < 1e-15);
     }
 
     #[test]
@@ -288,8 +309,8 @@ mod tests {
         assert_eq!(r.switches(), 2);
     }
 
-    /// Output at the switching tick equals what the old gains would have
-    /// commanded; the following ticks move smoothly.
+    /// The command's rate at the switching tick equals what the old gains
+    /// would have commanded; the following ticks change it smoothly.
     #[test]
     fn switching_is_bumpless() {
         let mut r = Regulator::new(unlimited());
@@ -299,11 +320,11 @@ mod tests {
         let mut held = 0.0;
         for k in 0..3000 {
             let d = if k < 1500 { 0.05 } else { 0.01 };
-            let u = r.update(&[e(k), 0.0, 0.0], &[0.0; 3], d, DT).unwrap()[0];
-            let ut = twin.update(&[e(k), 0.0, 0.0], &[0.0; 3], 0.05, DT).unwrap()[0];
+            let a = r.update(&[e(k), 0.0, 0.0], &[0.0; 3], d, DT).unwrap()[0] / DT;
+            let at = twin.update(&[e(k), 0.0, 0.0], &[0.0; 3], 0.05, DT).unwrap()[0] / DT;
             if k == 1500 {
                 assert_eq!(r.mode(), GainMode::Fine);
-                assert!((u - ut).abs() < 1e-12, "bump at switch: {u} vs {ut}");
+                assert!((a - at).abs() < 1e-9, "bump at switch: {a} vs {at}");
             }
             if k > 0 {
                 // no step larger than the proportional change of either set
@@ -311,15 +332,15 @@ mod tests {
                 // plus the integrator's own step (gross) or its bleed (fine)
                 let bleed = held * (1.0 - libm::exp(-DT / 0.2));
                 assert!(
-                    (u - last).abs() <= 41.0 * de + 0.5 * 0.05 * DT + bleed + 1e-12,
+                    (a - last).abs() <= 41.0 * de + 0.5 * 0.05 * DT + bleed + 1e-9,
                     "k={k} jump {}",
-                    u - last
+                    a - last
                 );
             }
             held = r.integral()[0].abs();
-            last = u;
+            last = a;
         }
-        // A naive switch (integral kept) would have jumped by (41 - 2.5) e ≈ 0.5 m/s.
+        // A naive switch (integral kept) would have jumped by (41 - 2.5) e ≈ 0.5 m/s².
         assert!(38.5 * e(1500) > 0.4);
     }
 
@@ -341,41 +362,45 @@ mod tests {
 
     #[test]
     fn velocity_loop_steady_states() {
-        // Velocity-controlled robot with a 50 ms lag: v' = (u - v)/τ.
+        // As in the kernel: the regulator's input is its own last command.
         let run = |d: f64, secs: f64| {
             let mut r = Regulator::new(unlimited());
             let mut v = [0.0; 3];
-            for _ in 0..(secs / DT) as usize {
-                let u = r.update(&[0.05, -0.02, 0.0], &v, d, DT).unwrap();
-                for (vi, ui) in v.iter_mut().zip(u.iter()) {
-                    *vi += (ui - *vi) * DT / 0.05;
+            let mut trace = [0.0; 200];
+            for k in 0..(secs / DT) as usize {
+                v = r.update(&[0.05, -0.02, 0.0], &v, d, DT).unwrap();
+                if let Some(t) = trace.get_mut(k) {
+                    *t = v[0];
                 }
             }
-            v
+            (v, trace)
         };
-        // Fine (K_i = 0): u = K_p/(1+K_p) v_ref exactly.
-        let v = run(0.0, 5.0);
-        assert!(
-            (v[0] - 0.05 * 2.5 / 3.5).abs() < 1e-9 && (v[1] + 0.02 * 2.5 / 3.5).abs() < 1e-9,
-            "{v:?}"
-        );
-        // Gross: P alone gives 41/42 v_ref, the integrator removes the rest
-        // with time constant (1 + K_p)/K_i = 84 s.
-        let v = run(1.0, 5.0);
-        let p_only = 0.05 * 41.0 / 42.0;
-        let want = 0.05 - (0.05 - p_only) * libm::exp(-5.0 / 84.0);
-        assert!((v[0] - want).abs() < 2e-5, "{} vs {want}", v[0]);
+        // Gross from rest: no transferred term, a first-order lag with
+        // τ = 1/K_p: 63 % of v_ref after ≈ 24 ms. The integral (slow pole
+        // K_i/K_p ≈ 0.012 /s) adds an overshoot of ≈ K_i/K_p² ≈ 0.03 %.
+        let (v, trace) = run(1.0, 5.0);
+        assert!((v[0] - 0.05).abs() < 2e-5 && (v[1] + 0.02).abs() < 1e-5, "{v:?}");
+        let k63 = trace.iter().position(|&x| x >= 0.05 * (1.0 - (-1.0f64).exp())).unwrap();
+        assert!((22..=26).contains(&k63), "{k63}");
+        assert!(trace.iter().all(|&x| x <= 0.05 * 1.02), "overshoot");
+        // Fine (K_i = 0): no offset either (the transferred term of the first
+        // tick's switch bleeds out), slower.
+        let (v, _) = run(0.0, 8.0);
+        assert!((v[0] - 0.05).abs() < 1e-4 && (v[1] + 0.02).abs() < 1e-4, "{v:?}");
     }
 
     #[test]
     fn limit_and_anti_windup() {
         let cfg = RegulatorConfig::new(GROSS, FINE, 0.02, 0.001, 0.2, 0.1).unwrap();
         let mut r = Regulator::new(cfg);
+        let mut u = [0.0; 3];
         for _ in 0..1000 {
-            let u = r.update(&[1.0, 0.0, 0.0], &[0.0; 3], 1.0, DT).unwrap();
-            assert_eq!(u[0], 0.1);
+            u = r.update(&[1.0, 0.0, 0.0], &u, 1.0, DT).unwrap();
+            assert!(u[0] <= 0.1);
         }
-        assert_eq!(r.integral()[0], 0.0);
+        assert_eq!(u[0], 0.1);
+        // integrated only on the few ticks before the limit, then frozen
+        assert!(r.integral()[0] < 0.5 * 1.0 * 0.01, "{}", r.integral()[0]);
     }
 
     #[test]

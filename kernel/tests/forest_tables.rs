@@ -2,7 +2,10 @@
 //! predictions of a small forest in both forms.
 
 use tandem_kernel::forest::format::{crc32, KIND_MULTI, KIND_PER_AXIS};
-use tandem_kernel::forest::{Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF};
+use tandem_kernel::forest::{
+    Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF, NODE_INDEX_SHIFT,
+    NODE_LEFT_LEAF, NODE_RIGHT_LEAF,
+};
 
 #[derive(Clone)]
 struct F {
@@ -10,16 +13,25 @@ struct F {
     c0: Vec<f32>,
     node_off: Vec<u32>,
     leaf_off: Vec<u32>,
-    root: Vec<u16>,
-    feature: Vec<u8>,
-    thr: Vec<f32>,
-    left: Vec<u16>,
-    right: Vec<u16>,
+    root: Vec<u32>,
+    node: Vec<u64>,
     leaf: Vec<f32>,
     weight: Vec<f32>,
 }
 
-/// Tree 0: x0 <= 0.5 ? (x1 <= -1 ? a : b) : c. Tree 1: a single leaf d.
+/// A packed node: threshold, feature, left/right-is-leaf flags, index `e`.
+fn pack(thr: f32, feature: u64, lf: bool, rf: bool, e: u64) -> u64 {
+    u64::from(thr.to_bits())
+        | feature << 32
+        | if lf { NODE_LEFT_LEAF } else { 0 }
+        | if rf { NODE_RIGHT_LEAF } else { 0 }
+        | e << NODE_INDEX_SHIFT
+}
+
+/// Tree 0: x0 <= 0.5 ? (x1 <= -1 ? a : b) : c. Tree 1: a single leaf d
+/// (forest-wide leaf 3).
+/// Pre-order nodes: node 0 (left = node 1 implicit, right = leaf e = 2 = c),
+/// node 1 (both leaves: e = 0 = a, e + 1 = b).
 fn small(n_out: usize, scale: f32) -> F {
     let vals = |v: f32| (0..n_out).map(|o| v * scale + o as f32).collect::<Vec<_>>();
     let mut leaf = vec![];
@@ -31,11 +43,8 @@ fn small(n_out: usize, scale: f32) -> F {
         c0: (0..n_out).map(|o| 0.5 + o as f32).collect(),
         node_off: vec![0, 2, 2],
         leaf_off: vec![0, 3, 4],
-        root: vec![0, LEAF],
-        feature: vec![0, 1],
-        thr: vec![0.5, -1.0],
-        left: vec![1, LEAF],
-        right: vec![LEAF | 2, LEAF | 1],
+        root: vec![0, LEAF | 3],
+        node: vec![pack(0.5, 0, false, true, 2), pack(-1.0, 1, true, true, 0)],
         leaf,
         weight: (0..2 * n_out).map(|i| 0.25 + i as f32 * 0.125).collect(),
     }
@@ -45,7 +54,7 @@ fn body(f: &F, out: &mut Vec<u8>) {
     let n_trees = f.root.len() as u32;
     for v in [
         n_trees,
-        f.feature.len() as u32,
+        f.node.len() as u32,
         (f.leaf.len() / f.n_out.max(1) as usize) as u32,
         f.n_out,
     ] {
@@ -55,10 +64,7 @@ fn body(f: &F, out: &mut Vec<u8>) {
     f.node_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.root.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    out.extend(&f.feature);
-    f.thr.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.left.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.right.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.node.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.weight.iter().for_each(|v| out.extend(v.to_le_bytes()));
 }
@@ -67,7 +73,7 @@ fn encode(kind: u8, forests: &[F]) -> Vec<u8> {
     let mut b = vec![];
     forests.iter().for_each(|f| body(f, &mut b));
     let mut out = b"TDFR".to_vec();
-    out.extend(1u16.to_le_bytes());
+    out.extend(2u16.to_le_bytes());
     out.extend([kind, 0]);
     out.extend((b.len() as u32).to_le_bytes());
     out.extend(crc32(&b).to_le_bytes());
@@ -128,7 +134,7 @@ fn small_forest_predicts_by_hand_both_combines_both_shapes() {
             0.5 * 4.0 + 0.875 * 9.0 + 2.5
         ]
     );
-    let mut leaves = [0u16; 2];
+    let mut leaves = [0u32; 2];
     f.apply(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0], &mut leaves);
     assert_eq!(leaves, [1, 0]);
 
@@ -152,10 +158,7 @@ fn static_form_equals_byte_form() {
         node_offset: &s.node_off,
         leaf_offset: &s.leaf_off,
         root: &s.root,
-        feature: &s.feature,
-        threshold: &s.thr,
-        left: &s.left,
-        right: &s.right,
+        node: &s.node,
         leaf: &s.leaf,
         weight: &s.weight,
         c0: &s.c0,
@@ -203,9 +206,12 @@ fn rejects_bad_magic() {
 
 #[test]
 fn rejects_bad_version() {
+    // version 1 (separate feature/threshold/left/right columns) is refused
     let mut b = multi(small(3, 1.0));
-    b[4] = 2;
-    assert_eq!(load(&b).unwrap_err(), TableError::BadVersion { found: 2 });
+    b[4] = 1;
+    assert_eq!(load(&b).unwrap_err(), TableError::BadVersion { found: 1 });
+    b[4] = 3;
+    assert_eq!(load(&b).unwrap_err(), TableError::BadVersion { found: 3 });
 }
 
 #[test]
@@ -275,10 +281,7 @@ fn rejects_no_trees() {
     f.root.clear();
     f.node_off = vec![0];
     f.leaf_off = vec![0];
-    f.feature.clear();
-    f.thr.clear();
-    f.left.clear();
-    f.right.clear();
+    f.node.clear();
     f.leaf.clear();
     f.weight.clear();
     assert_eq!(rejects(f), TableError::NoTrees);
@@ -316,7 +319,7 @@ fn rejects_tree_without_leaf() {
 #[test]
 fn rejects_leaf_child_out_of_range() {
     let mut f = small(3, 1.0);
-    f.right[0] = LEAF | 3; // tree 0 has leaves 0..3
+    f.node[0] = pack(0.5, 0, false, true, 3); // right = leaf 3, tree 1's; tree 0 has leaves 0..3
     assert_eq!(
         rejects(f),
         TableError::ChildOutOfRange {
@@ -330,7 +333,7 @@ fn rejects_leaf_child_out_of_range() {
 #[test]
 fn rejects_node_child_out_of_range() {
     let mut f = small(3, 1.0);
-    f.left[1] = 2; // tree 0 has internal nodes 0..2
+    f.node[1] = pack(-1.0, 1, false, true, 0); // left = node 1 + 1 = 2; tree 0 has nodes 0..2
     assert_eq!(
         rejects(f),
         TableError::ChildOutOfRange {
@@ -357,41 +360,55 @@ fn rejects_root_out_of_range() {
 
 #[test]
 fn rejects_cycle() {
+    // node 0's right child is node 0 itself (only the explicit index can point back)
     let mut f = small(3, 1.0);
-    f.left[1] = 0; // node 1 -> node 0 -> node 1 ...
-    assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 1 });
-    let mut f = small(3, 1.0);
-    f.right[0] = 0; // self-loop
+    f.node[0] = pack(0.5, 0, false, false, 0);
     assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 0 });
+    // three nodes: node 1's right child is node 0 (a back edge to the root)
+    let mut f = small(3, 1.0);
+    f.node = vec![
+        pack(0.5, 0, false, true, 2),
+        pack(-1.0, 1, false, false, 0), // left = node 2, right = node 0
+        pack(2.0, 2, true, true, 0),
+    ];
+    f.node_off = vec![0, 3, 3];
+    assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 1 });
 }
 
 #[test]
 fn rejects_shared_nodes() {
     // Both children of node 0 are node 1: a DAG, not a tree.
     let mut f = small(3, 1.0);
-    f.right[0] = 1;
+    f.node[0] = pack(0.5, 0, false, false, 1);
     assert_eq!(rejects(f), TableError::NotATree { tree: 0 });
 }
 
 #[test]
 fn rejects_feature_out_of_range() {
     let mut f = small(3, 1.0);
-    f.feature[1] = 6;
+    f.node[1] |= 6 << 32;
     assert_eq!(
         rejects(f),
         TableError::BadFeature {
             tree: 0,
             node: 1,
-            feature: 6
+            feature: 7
         }
     );
+}
+
+#[test]
+fn rejects_reserved_bits() {
+    let mut f = small(3, 1.0);
+    f.node[1] |= 1 << 38;
+    assert_eq!(rejects(f), TableError::ReservedBits { tree: 0, node: 1 });
 }
 
 #[test]
 fn rejects_non_finite_threshold() {
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let mut f = small(3, 1.0);
-        f.thr[0] = bad;
+        f.node[0] = pack(bad, 0, false, true, 2);
         assert_eq!(
             rejects(f),
             TableError::NonFiniteThreshold { tree: 0, node: 0 }
@@ -419,39 +436,36 @@ fn rejects_non_finite_weight_and_c0() {
 #[test]
 fn rejects_size_mismatch_in_static_form() {
     let s = small(3, 1.0);
-    let short = &s.thr[..1];
+    let short = &s.weight[..5];
     let e = Forest::<Native>::new(Parts {
         n_outputs: 3,
         node_offset: &s.node_off,
         leaf_offset: &s.leaf_off,
         root: &s.root,
-        feature: &s.feature,
-        threshold: short,
-        left: &s.left,
-        right: &s.right,
+        node: &s.node,
         leaf: &s.leaf,
-        weight: &s.weight,
+        weight: short,
         c0: &s.c0,
     })
     .unwrap_err();
     assert_eq!(
         e,
         TableError::SizeMismatch {
-            column: "threshold",
-            expected: 2,
-            found: 1
+            column: "weight",
+            expected: 6,
+            found: 5
         }
     );
-    assert!(e.to_string().contains("threshold"));
+    assert!(e.to_string().contains("weight"));
 }
 
 #[test]
 fn errors_say_what_and_where() {
     let mut f = small(3, 1.0);
-    f.feature[1] = 9;
+    f.node[1] |= 7 << 32;
     let msg = rejects(f).to_string();
     assert!(
-        msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 9"),
+        msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 7"),
         "{msg}"
     );
 }

@@ -1,6 +1,6 @@
 //! The scenario files run in process; their criteria are checked from the
 //! recorded telemetry (not from the report text). Scenarios that do not
-//! meet their criteria yet (tapping-modes, co-manipulation-followers) are
+//! meet their criteria yet (tapping-modes) are
 //! run for their invariants only: no fault, finite telemetry.
 
 use std::path::PathBuf;
@@ -44,9 +44,42 @@ fn stop_and_go_meets_its_criteria() {
     check_all_criteria("stop-and-go.toml");
 }
 
+/// Seed 004 Fig. 15: every follower (admittance, shipped RF, shipped WRF)
+/// reaches the target with a few newtons of mean interaction force, and the
+/// forests need less than the admittance (the scenario's orderings).
+#[test]
+fn co_manipulation_followers_meet_their_criteria() {
+    let s = load("co-manipulation-followers.toml");
+    let mut force = std::collections::BTreeMap::new();
+    for (name, v) in s.expand() {
+        let o = run(&v, |_| {}).unwrap();
+        for verdict in &o.verdicts {
+            assert!(
+                verdict.pass,
+                "{}: {} = {} violates {:?}",
+                v.name, verdict.criterion.metric, verdict.value, verdict.criterion
+            );
+        }
+        let f = o.metrics["mean_force"];
+        assert!(f > 0.2, "{}: the partner must push to move the object ({f} N)", v.name);
+        force.insert(name.unwrap_or_default(), f);
+    }
+    assert_eq!(s.orderings.len(), 2);
+    for o in &s.orderings {
+        let vals: Vec<f64> = o.ascending.iter().map(|n| force[n]).collect();
+        assert!(
+            vals.windows(2).all(|w| w[0] < w[1]),
+            "{} ascending {:?}: {:?}",
+            o.metric,
+            o.ascending,
+            vals
+        );
+    }
+}
+
 #[test]
 fn the_other_scenarios_run_without_fault() {
-    for name in ["tapping-modes.toml", "co-manipulation-followers.toml"] {
+    for name in ["tapping-modes.toml"] {
         let s = load(name);
         for (_, mut v) in s.expand() {
             v.duration = v.duration.min(4.0);

@@ -12,13 +12,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-LEAF = 0x8000
-MAX_TREE_NODES = 0x7FFF
+LEAF = 0x8000_0000
+MAX_TREE_NODES = 0x00FF_FFFF
+NODE_INDEX_SHIFT = 40
 FEATURES = ["fx", "fy", "fz", "tx", "ty", "tz"]
 TARGETS = ["vx", "vy", "vz"]
 KIND_PER_AXIS = 1
 KIND_MULTI = 2
-VERSION = 1
+VERSION = 2
+
+
+MAX_HALVINGS = 20
 
 
 class WrfDiverged(RuntimeError):
@@ -52,11 +56,8 @@ class Flat:
     n_outputs: int
     node_offset: np.ndarray
     leaf_offset: np.ndarray
-    root: np.ndarray
-    feature: np.ndarray
-    threshold: np.ndarray
-    left: np.ndarray
-    right: np.ndarray
+    root: np.ndarray  # (T,) uint32 forest-wide references, LEAF bit for a leaf
+    node: np.ndarray  # (N,) uint64 packed internal nodes (kernel/src/forest/table.rs)
     leaf: np.ndarray  # (L, O) float32
     weight: np.ndarray  # (T, O) float32
     c0: np.ndarray  # (O,) float32
@@ -66,31 +67,78 @@ class Flat:
     def n_trees(self):
         return len(self.root)
 
+    @property
+    def feature(self):
+        return ((self.node >> np.uint64(32)) & np.uint64(7)).astype(np.uint8)
+
+    @property
+    def threshold(self):
+        return (self.node & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.float32)
+
+
+def pack_node(threshold32, feature, left_leaf, right_leaf, e):
+    """One packed node (u64): threshold f32 bits 0-31, feature 32-34, left-leaf
+    bit 35, right-leaf bit 36, index e bits 40-63."""
+    bits = int(np.float32(threshold32).view(np.uint32))
+    return bits | (int(feature) << 32) | (int(left_leaf) << 35) | (int(right_leaf) << 36) | (int(e) << NODE_INDEX_SHIFT)
+
+
+def _tree_tables(t, nb, lb):
+    """Pre-order internal nodes and left-to-right leaves of one sklearn tree
+    whose first node/leaf are forest-wide nb/lb: (root ref, packed nodes,
+    leaf node ids)."""
+    cl, cr = t.children_left, t.children_right
+    order, stack = [], [0]
+    while stack:
+        n = stack.pop()
+        order.append(n)
+        if cl[n] != -1:
+            stack.append(cr[n])
+            stack.append(cl[n])
+    internal = [n for n in order if cl[n] != -1]
+    leafs = [n for n in order if cl[n] == -1]
+    if len(internal) > MAX_TREE_NODES or len(leafs) > MAX_TREE_NODES:
+        raise ValueError("tree too large for 24-bit indices")
+    iidx = {n: i for i, n in enumerate(internal)}
+    lidx = {n: i for i, n in enumerate(leafs)}
+    if nb + len(internal) > MAX_TREE_NODES or lb + len(leafs) > MAX_TREE_NODES:
+        raise ValueError("forest too large for 24-bit indices")
+    thr = f32_not_above(t.threshold[internal]) if internal else np.zeros(0, np.float32)
+    nodes = []
+    for i, n in enumerate(internal):
+        l, r = cl[n], cr[n]
+        lf, rf = cl[l] == -1, cl[r] == -1
+        if not lf and not rf:
+            assert iidx[l] == i + 1
+            e = nb + iidx[r]
+        elif not lf:
+            assert iidx[l] == i + 1
+            e = lb + lidx[r]
+        elif not rf:
+            assert iidx[r] == i + 1
+            e = lb + lidx[l]
+        else:
+            assert lidx[r] == lidx[l] + 1
+            e = lb + lidx[l]
+        nodes.append(pack_node(thr[i], t.feature[n], lf, rf, e))
+    root = (LEAF | lb) if cl[0] == -1 else nb
+    return root, np.array(nodes, dtype=np.uint64), leafs
+
 
 def flatten(rf, weights=None, c0=None):
     """Flatten a fitted RandomForestRegressor. weights: (T, O) or None (1/T)."""
     est = rf.estimators_
     n_out = rf.n_outputs_
     node_off, leaf_off = [0], [0]
-    roots, feats, thrs, lefts, rights, leaves, maps = [], [], [], [], [], [], []
+    roots, nodes, leaves, maps = [], [], [], []
     for e in est:
         t = e.tree_
-        is_leaf = t.children_left == -1
-        internal = np.flatnonzero(~is_leaf)
-        leafs = np.flatnonzero(is_leaf)
-        if len(internal) > MAX_TREE_NODES or len(leafs) > MAX_TREE_NODES:
-            raise ValueError("tree too large for 15-bit tree-local references")
-        ref = np.zeros(t.node_count, dtype=np.int64)
-        ref[internal] = np.arange(len(internal))
-        ref[leafs] = LEAF | np.arange(len(leafs))
-        roots.append(ref[0])
-        feats.append(t.feature[internal].astype(np.uint8))
-        thrs.append(f32_not_above(t.threshold[internal]))
-        lefts.append(ref[t.children_left[internal]].astype(np.uint16))
-        rights.append(ref[t.children_right[internal]].astype(np.uint16))
+        root, packed, leafs = _tree_tables(t, node_off[-1], leaf_off[-1])
+        roots.append(root)
+        nodes.append(packed)
         leaves.append(t.value[leafs, :, 0].astype(np.float32).reshape(len(leafs), n_out))
         maps.append({int(n): int(i) for i, n in enumerate(leafs)})
-        node_off.append(node_off[-1] + len(internal))
+        node_off.append(node_off[-1] + len(packed))
         leaf_off.append(leaf_off[-1] + len(leafs))
     T = len(est)
     w = np.full((T, n_out), 1.0 / T) if weights is None else np.asarray(weights).reshape(T, n_out)
@@ -99,11 +147,8 @@ def flatten(rf, weights=None, c0=None):
         n_outputs=n_out,
         node_offset=np.array(node_off, dtype=np.uint32),
         leaf_offset=np.array(leaf_off, dtype=np.uint32),
-        root=np.array(roots, dtype=np.uint16),
-        feature=np.concatenate(feats),
-        threshold=np.concatenate(thrs),
-        left=np.concatenate(lefts),
-        right=np.concatenate(rights),
+        root=np.array(roots, dtype=np.uint32),
+        node=np.concatenate(nodes).astype(np.uint64),
         leaf=np.concatenate(leaves),
         weight=w.astype(np.float32),
         c0=c.astype(np.float32),
@@ -113,15 +158,12 @@ def flatten(rf, weights=None, c0=None):
 
 def _body(f: Flat) -> bytes:
     parts = [
-        struct.pack("<4I", f.n_trees, len(f.feature), len(f.leaf), f.n_outputs),
+        struct.pack("<4I", f.n_trees, len(f.node), len(f.leaf), f.n_outputs),
         f.c0.astype("<f4").tobytes(),
         f.node_offset.astype("<u4").tobytes(),
         f.leaf_offset.astype("<u4").tobytes(),
-        f.root.astype("<u2").tobytes(),
-        f.feature.astype("u1").tobytes(),
-        f.threshold.astype("<f4").tobytes(),
-        f.left.astype("<u2").tobytes(),
-        f.right.astype("<u2").tobytes(),
+        f.root.astype("<u4").tobytes(),
+        f.node.astype("<u8").tobytes(),
         f.leaf.astype("<f4").tobytes(),
         f.weight.astype("<f4").tobytes(),
     ]
@@ -129,7 +171,7 @@ def _body(f: Flat) -> bytes:
 
 
 def to_bytes(forests: list[Flat]) -> bytes:
-    """The table file (format v1) for 3 per-axis forests or 1 multi-output forest."""
+    """The table file (format v2) for 3 per-axis forests or 1 multi-output forest."""
     kind = KIND_PER_AXIS if len(forests) == 3 else KIND_MULTI
     if kind == KIND_MULTI and (len(forests) != 1 or forests[0].n_outputs != 3):
         raise ValueError("need 3 single-output forests or 1 three-output forest")
@@ -154,15 +196,12 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
     out = [f"// @generated by tools/forest — do not edit.\n{header}"]
     out.append("#![no_std]\n#![allow(missing_docs, clippy::all)]\n" if data_only else "")
     for name, f in zip(names, forests):
-        out.append(f"/// Forest `{name}`: {f.n_trees} trees, {len(f.feature)} nodes, {len(f.leaf)} leaves.\npub mod {name} {{\n")
+        out.append(f"/// Forest `{name}`: {f.n_trees} trees, {len(f.node)} nodes, {len(f.leaf)} leaves.\npub mod {name} {{\n")
         out.append(f"pub const N_OUTPUTS: usize = {f.n_outputs};\n")
         out.append(_arr("NODE_OFFSET", "u32", f.node_offset, str))
         out.append(_arr("LEAF_OFFSET", "u32", f.leaf_offset, str))
-        out.append(_arr("ROOT", "u16", f.root, str))
-        out.append(_arr("FEATURE", "u8", f.feature, str))
-        out.append(_arr("THRESHOLD", "f32", f.threshold, _f32))
-        out.append(_arr("LEFT", "u16", f.left, str))
-        out.append(_arr("RIGHT", "u16", f.right, str))
+        out.append(_arr("ROOT", "u32", f.root, str))
+        out.append(_arr("NODE", "u64", f.node, lambda v: f"{int(v):#x}"))
         out.append(_arr("LEAF", "f32", f.leaf.reshape(-1), _f32))
         out.append(_arr("WEIGHT", "f32", f.weight.reshape(-1), _f32))
         out.append(_arr("C0", "f32", f.c0, _f32))
@@ -170,7 +209,7 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
             out.append(
                 f"/// The columns of this forest.\npub fn parts() -> {kernel}::forest::Parts<'static, {kernel}::forest::Native> {{\n"
                 f"    {kernel}::forest::Parts {{ n_outputs: N_OUTPUTS, node_offset: &NODE_OFFSET, leaf_offset: &LEAF_OFFSET, "
-                "root: &ROOT, feature: &FEATURE, threshold: &THRESHOLD, left: &LEFT, right: &RIGHT, leaf: &LEAF, "
+                "root: &ROOT, node: &NODE, leaf: &LEAF, "
                 "weight: &WEIGHT, c0: &C0 }\n}\n"
             )
         out.append("}\n")
@@ -216,7 +255,10 @@ def fit_wrf(H, y, alpha=None, k_max=8, c_th=0.0, seed=0, history=None):
     used here to vectorise over j. The samples of a demonstration are a
     time series; each pass visits them in a fresh random order (seeded), the
     usual stochastic choice, so that the weights do not drift to the last
-    motion. alpha defaults to 0.0005 / mean ||[1, h]||^2. Returns
+    motion. A pass that would raise J is undone and retried with alpha
+    halved (at most MAX_HALVINGS times, then the fit stops as converged), so
+    the recorded costs decrease strictly. alpha defaults to
+    0.0005 / mean ||[1, h]||^2. Returns
     (w, c0, costs): costs[k] is J after k passes. If `history` is a list,
     (w, c0) after every pass is appended to it. Raises WrfDiverged on a
     non-finite cost.
@@ -236,13 +278,23 @@ def fit_wrf(H, y, alpha=None, k_max=8, c_th=0.0, seed=0, history=None):
         history.append((w[1:].copy(), w[0]))
     while k < k_max and J > c_th:
         k += 1
-        with np.errstate(over="ignore", invalid="ignore"):
-            _pass(Hb, y, w, alpha, rng.permutation(N))
-
-        with np.errstate(over="ignore", invalid="ignore"):
-            J = wrf_cost(H, y, w[1:], w[0])
-        if not np.isfinite(J):
-            raise WrfDiverged(f"Algorithm 4.1 diverged at iteration {k} (alpha={alpha})")
+        # One pass of the inner loops. A pass that would raise the cost (the
+        # stochastic steps overshooting near the optimum) is undone and
+        # retried with half the step: J(W) then decreases at every accepted
+        # pass (a decision, SPEC section 8: the seed uses a constant alpha).
+        for _ in range(MAX_HALVINGS + 1):
+            trial = w.copy()
+            with np.errstate(over="ignore", invalid="ignore"):
+                _pass(Hb, y, trial, alpha, rng.permutation(N))
+                J_new = wrf_cost(H, y, trial[1:], trial[0])
+            if not np.isfinite(J_new):
+                raise WrfDiverged(f"Algorithm 4.1 diverged at iteration {k} (alpha={alpha})")
+            if J_new < J:
+                break
+            alpha *= 0.5
+        else:
+            break  # no step lowers the cost any more: converged
+        w, J = trial, J_new
         costs.append(J)
         if history is not None:
             history.append((w[1:].copy(), w[0]))

@@ -117,7 +117,7 @@ pub fn run(args: ForestArgs) -> Result<()> {
             .collect();
         writeln!(l, "{}", names.join(","))?;
     }
-    let mut buf = vec![0u16; forests.iter().map(|f| f.n_trees()).max().unwrap_or(0)];
+    let mut buf = vec![0u32; forests.iter().map(|f| f.n_trees()).max().unwrap_or(0)];
     for (row, w) in inputs.iter().enumerate() {
         let v = match model.predict(w) {
             Ok(v) => v,

@@ -70,18 +70,16 @@ macro_rules! le_column {
         }
     };
 }
-le_column!(u16, 2);
 le_column!(u32, 4);
+le_column!(u64, 8);
 le_column!(f32, 4);
 
 /// How a table stores its columns.
 pub trait Repr<'a> {
-    /// Byte column (features).
-    type U8: Column<u8>;
-    /// `u16` column (children, roots).
-    type U16: Column<u16>;
-    /// `u32` column (per-tree offsets).
+    /// `u32` column (per-tree offsets, roots).
     type U32: Column<u32>;
+    /// `u64` column (packed nodes).
+    type U64: Column<u64>;
     /// `f32` column (thresholds, leaves, weights).
     type F32: Column<f32>;
 }
@@ -90,9 +88,8 @@ pub trait Repr<'a> {
 #[derive(Debug, Clone, Copy)]
 pub enum Native {}
 impl<'a> Repr<'a> for Native {
-    type U8 = &'a [u8];
-    type U16 = &'a [u16];
     type U32 = &'a [u32];
+    type U64 = &'a [u64];
     type F32 = &'a [f32];
 }
 
@@ -100,8 +97,7 @@ impl<'a> Repr<'a> for Native {
 #[derive(Debug, Clone, Copy)]
 pub enum LittleEndian {}
 impl<'a> Repr<'a> for LittleEndian {
-    type U8 = &'a [u8];
-    type U16 = Le<'a, u16>;
     type U32 = Le<'a, u32>;
+    type U64 = Le<'a, u64>;
     type F32 = Le<'a, f32>;
 }

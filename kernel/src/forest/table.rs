@@ -1,5 +1,5 @@
-//! One flattened forest: the struct-of-arrays tables, their one-time check,
-//! and the traversal.
+//! One flattened forest: the tables, their one-time check, and the
+//! traversal.
 //!
 //! Layout (per forest of `T` trees, `N` internal nodes, `L` leaves, `O`
 //! outputs):
@@ -8,18 +8,40 @@
 //! |---|---|---|
 //! | `node_offset` | T + 1 | tree t's internal nodes are `node_offset[t] .. node_offset[t+1]` |
 //! | `leaf_offset` | T + 1 | tree t's leaves are `leaf_offset[t] .. leaf_offset[t+1]` |
-//! | `root` | T | tree t's root, a *child reference* (below) |
-//! | `feature` | N | split feature, `< 6` (F_x, F_y, F_z, T_x, T_y, T_z) |
-//! | `threshold` | N | `x <= threshold` goes left (f32, see SPEC §8) |
-//! | `left`, `right` | N | child references |
+//! | `root` | T | tree t's root, a *reference*: bit 31 ([`LEAF`]) set = leaf `r & !LEAF`, else internal node `r` |
+//! | `node` | N | one packed 8-byte internal node (below) |
 //! | `leaf` | L · O | leaf values, output-minor |
 //! | `weight` | T · O | WRF weights `w_j` per output, tree-minor (eq. 7) |
 //! | `c0` | O | WRF offset `C_0` per output (eq. 7) |
 //!
-//! A child reference is tree-local: bit 15 set means leaf `r & 0x7FFF` of
-//! the tree, otherwise internal node `r` of the tree. Internal nodes are in
-//! depth-first order, so a child's index is always greater than its parent's
-//! (scikit-learn's own node order has this property).
+//! A node is one `u64` (8 bytes, so a 64-byte cache line holds 8 nodes and a
+//! whole split is one load):
+//!
+//! | bits | field |
+//! |---|---|
+//! | 0–31 | threshold, `f32` bits: `x <= threshold` goes left (SPEC §8) |
+//! | 32–34 | split feature, `< 6` (F_x, F_y, F_z, T_x, T_y, T_z) |
+//! | 35 | `Lf`: the left child is a leaf |
+//! | 36 | `Rf`: the right child is a leaf |
+//! | 37–39 | reserved, zero |
+//! | 40–63 | `e`, a forest-wide node or leaf index (24 bits) |
+//!
+//! Indices are forest-wide (a traversal carries one `u32` per tree, no
+//! per-tree base), and the check confines every reference of tree t to
+//! tree t's own nodes and leaves. Internal nodes are stored in pre-order
+//! (node, left subtree, right subtree) and leaves left to right, so only one
+//! child needs an index:
+//!
+//! | `Lf` `Rf` | left child | right child |
+//! |---|---|---|
+//! | 0 0 | node `i + 1` | node `e` |
+//! | 0 1 | node `i + 1` | leaf `e` |
+//! | 1 0 | leaf `e` | node `i + 1` |
+//! | 1 1 | leaf `e` | leaf `e + 1` |
+//!
+//! The left (or only internal) child sits right after its parent, usually
+//! in the same cache line. Every internal child comes after its parent;
+//! the check rejects anything else, so no walk can loop.
 
 use super::column::{Column, Repr};
 use core::fmt;
@@ -29,10 +51,18 @@ use core::marker::PhantomData;
 pub const FEATURES: usize = 6;
 /// Maximum number of outputs of one forest.
 pub const MAX_OUTPUTS: usize = 3;
-/// Leaf flag in a child reference.
-pub const LEAF: u16 = 0x8000;
-/// Maximum internal nodes (and leaves) per tree.
-pub const MAX_TREE_NODES: usize = 0x7FFF;
+/// Leaf flag in a root reference (and in the traversal's state).
+pub const LEAF: u32 = 0x8000_0000;
+/// Maximum internal nodes (and leaves) per forest (24-bit index `e`).
+pub const MAX_TREE_NODES: usize = 0x00FF_FFFF;
+/// Node bit: the left child is a leaf.
+pub const NODE_LEFT_LEAF: u64 = 1 << 35;
+/// Node bit: the right child is a leaf.
+pub const NODE_RIGHT_LEAF: u64 = 1 << 36;
+/// Node bits that must be zero.
+pub const NODE_RESERVED: u64 = 0b111 << 37;
+/// Shift of the index `e` in a node.
+pub const NODE_INDEX_SHIFT: u32 = 40;
 /// Maximum root-to-leaf depth accepted (number of splits on a path).
 pub const MAX_DEPTH: usize = 48;
 /// Trees evaluated in lock-step (independent chains for the CPU to overlap).
@@ -45,11 +75,8 @@ pub struct Parts<'a, R: Repr<'a>> {
     pub n_outputs: usize,
     pub node_offset: R::U32,
     pub leaf_offset: R::U32,
-    pub root: R::U16,
-    pub feature: R::U8,
-    pub threshold: R::F32,
-    pub left: R::U16,
-    pub right: R::U16,
+    pub root: R::U32,
+    pub node: R::U64,
     pub leaf: R::F32,
     pub weight: R::F32,
     pub c0: R::F32,
@@ -120,7 +147,7 @@ pub enum TableError {
         /// Tree where it goes wrong.
         tree: usize,
     },
-    /// A tree with more than [`MAX_TREE_NODES`] nodes or leaves, or no leaf.
+    /// A tree without a leaf.
     BadTreeSize {
         /// The tree.
         tree: usize,
@@ -132,7 +159,7 @@ pub enum TableError {
         /// Tree-local internal node holding the reference (`None`: the root reference).
         node: Option<usize>,
         /// The reference.
-        child: u16,
+        child: u32,
     },
     /// A child does not come after its parent: the tree may be cyclic.
     Cyclic {
@@ -145,6 +172,13 @@ pub enum TableError {
     NotATree {
         /// The tree.
         tree: usize,
+    },
+    /// Reserved bits 37–39 of a node are not zero.
+    ReservedBits {
+        /// The tree.
+        tree: usize,
+        /// Tree-local internal node.
+        node: usize,
     },
     /// A split feature index `>= 6`.
     BadFeature {
@@ -222,7 +256,7 @@ impl fmt::Display for TableError {
             }
             BadTreeSize { tree } => write!(
                 f,
-                "tree {tree}: no leaf, or more than {MAX_TREE_NODES} nodes or leaves"
+                "tree {tree}: no leaf"
             ),
             ChildOutOfRange {
                 tree,
@@ -231,7 +265,7 @@ impl fmt::Display for TableError {
             } => {
                 write!(
                     f,
-                    "tree {tree} node {n}: child reference {child:#06x} out of range"
+                    "tree {tree} node {n}: child reference {child:#010x} out of range"
                 )
             }
             ChildOutOfRange {
@@ -239,7 +273,7 @@ impl fmt::Display for TableError {
                 node: None,
                 child,
             } => {
-                write!(f, "tree {tree}: root reference {child:#06x} out of range")
+                write!(f, "tree {tree}: root reference {child:#010x} out of range")
             }
             Cyclic { tree, node } => write!(
                 f,
@@ -260,6 +294,9 @@ impl fmt::Display for TableError {
                     f,
                     "tree {tree} node {node}: feature {feature} >= {FEATURES}"
                 )
+            }
+            ReservedBits { tree, node } => {
+                write!(f, "tree {tree} node {node}: reserved bits 37-39 not zero")
             }
             NonFiniteThreshold { tree, node } => {
                 write!(f, "tree {tree} node {node}: threshold not finite")
@@ -300,7 +337,7 @@ fn check_offsets<C: Column<u32>>(
     let mut prev = 0usize;
     for t in 0..off.len() {
         let v = off.at(t).unwrap_or(u32::MAX) as usize;
-        if (t == 0 && v != 0) || v < prev || v > total || v - prev > MAX_TREE_NODES {
+        if (t == 0 && v != 0) || v < prev || v > total || v > MAX_TREE_NODES {
             return Err(TableError::BadOffsets {
                 column,
                 tree: t.saturating_sub(1),
@@ -317,6 +354,26 @@ fn check_offsets<C: Column<u32>>(
     Ok(())
 }
 
+/// The split of a packed node: `(threshold, feature)`.
+#[inline(always)]
+fn split(n: u64) -> (f32, usize) {
+    (f32::from_bits(n as u32), ((n >> 32) & 7) as usize)
+}
+
+/// The child references `(left, right)` of internal node `i` (forest-wide),
+/// decoded as in the module table. Leaf references carry [`LEAF`].
+#[inline(always)]
+pub fn children(i: u32, n: u64) -> (u32, u32) {
+    let e = (n >> NODE_INDEX_SHIFT) as u32;
+    let next = i.wrapping_add(1);
+    match (n & NODE_LEFT_LEAF != 0, n & NODE_RIGHT_LEAF != 0) {
+        (false, false) => (next, e),
+        (false, true) => (next, LEAF | e),
+        (true, false) => (LEAF | e, next),
+        (true, true) => (LEAF | e, LEAF | e.wrapping_add(1)),
+    }
+}
+
 impl<'a, R: Repr<'a>> Forest<'a, R> {
     /// Check `parts` once (sizes, offsets, child ranges, order, depth, features,
     /// finiteness) and wrap them.
@@ -329,12 +386,9 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if n_trees == 0 {
             return Err(TableError::NoTrees);
         }
-        let n_nodes = p.feature.len();
+        let n_nodes = p.node.len();
         check_len("node_offset", p.node_offset.len(), n_trees + 1)?;
         check_len("leaf_offset", p.leaf_offset.len(), n_trees + 1)?;
-        check_len("threshold", p.threshold.len(), n_nodes)?;
-        check_len("left", p.left.len(), n_nodes)?;
-        check_len("right", p.right.len(), n_nodes)?;
         if p.leaf.len() % o != 0 {
             return Err(TableError::SizeMismatch {
                 column: "leaf",
@@ -385,14 +439,14 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if nl == 0 {
             return Err(TableError::BadTreeSize { tree: t });
         }
-        let in_range = |r: u16| {
+        let in_range = |r: u32| {
             if r & LEAF != 0 {
-                usize::from(r & !LEAF) < nl
+                ((r & !LEAF) as usize).wrapping_sub(lb) < nl
             } else {
-                usize::from(r) < ni
+                (r as usize).wrapping_sub(nb) < ni
             }
         };
-        let root = p.root.at(t).unwrap_or(u16::MAX);
+        let root = p.root.at(t).unwrap_or(u32::MAX);
         if !in_range(root) {
             return Err(TableError::ChildOutOfRange {
                 tree: t,
@@ -401,22 +455,23 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
             });
         }
         for n in 0..ni {
-            let g = nb + n;
-            let feature = p.feature.at(g).unwrap_or(u8::MAX);
-            if usize::from(feature) >= FEATURES {
+            let node = p.node.at(nb + n).unwrap_or(u64::MAX);
+            let (thr, feature) = split(node);
+            if feature >= FEATURES {
                 return Err(TableError::BadFeature {
                     tree: t,
                     node: n,
-                    feature,
+                    feature: feature as u8,
                 });
             }
-            if !p.threshold.at(g).is_some_and(f32::is_finite) {
+            if node & NODE_RESERVED != 0 {
+                return Err(TableError::ReservedBits { tree: t, node: n });
+            }
+            if !thr.is_finite() {
                 return Err(TableError::NonFiniteThreshold { tree: t, node: n });
             }
-            for c in [
-                p.left.at(g).unwrap_or(u16::MAX),
-                p.right.at(g).unwrap_or(u16::MAX),
-            ] {
+            let (l, r) = children((nb + n) as u32, node);
+            for c in [l, r] {
                 if !in_range(c) {
                     return Err(TableError::ChildOutOfRange {
                         tree: t,
@@ -424,18 +479,18 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
                         child: c,
                     });
                 }
-                if c & LEAF == 0 && usize::from(c) <= n {
+                if c & LEAF == 0 && (c as usize) <= nb + n {
                     return Err(TableError::Cyclic { tree: t, node: n });
                 }
             }
         }
         // Depth-first walk with a bounded stack: every path at most MAX_DEPTH
         // splits, and at most ni + nl visits (more means nodes are shared).
-        let mut stack = [(0u16, 0usize); MAX_DEPTH + 1];
+        let mut stack = [(0u32, 0usize); MAX_DEPTH + 1];
         let mut sp = 0usize;
         let mut visits = 0usize;
         let mut depth = 0usize;
-        let push = |stack: &mut [(u16, usize); MAX_DEPTH + 1], sp: &mut usize, r: u16, d: usize| {
+        let push = |stack: &mut [(u32, usize); MAX_DEPTH + 1], sp: &mut usize, r: u32, d: usize| {
             match stack.get_mut(*sp) {
                 Some(slot) if d <= MAX_DEPTH => {
                     *slot = (r, d);
@@ -457,9 +512,9 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
                 depth = depth.max(d);
                 continue;
             }
-            let g = nb + usize::from(r);
-            push(&mut stack, &mut sp, p.right.at(g).unwrap_or(LEAF), d + 1)?;
-            push(&mut stack, &mut sp, p.left.at(g).unwrap_or(LEAF), d + 1)?;
+            let (l, rr) = children(r, p.node.at(r as usize).unwrap_or(0));
+            push(&mut stack, &mut sp, rr, d + 1)?;
+            push(&mut stack, &mut sp, l, d + 1)?;
         }
         Ok(depth)
     }
@@ -474,7 +529,7 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     }
     /// Number of internal nodes.
     pub fn n_nodes(&self) -> usize {
-        self.p.feature.len()
+        self.p.node.len()
     }
     /// Number of leaves.
     pub fn n_leaves(&self) -> usize {
@@ -500,35 +555,39 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
 
     /// Tree-local leaf reached by `x` in every tree, written to `out`
     /// (`out.len()` trees at most). Same numbering as the exporter's leaf map.
-    pub fn apply(&self, x: &[f32; FEATURES], out: &mut [u16]) {
+    pub fn apply(&self, x: &[f32; FEATURES], out: &mut [u32]) {
         let x8 = pad(x);
         for (t, slot) in out.iter_mut().enumerate().take(self.n_trees) {
             let mut c = self.p.root.at(t).unwrap_or(LEAF);
-            let nb = self.p.node_offset.at(t).unwrap_or(0) as usize;
             for _ in 0..self.depth {
-                c = self.step(&x8, nb, c);
+                c = self.step(&x8, c);
             }
-            *slot = c & !LEAF;
+            let lb = self.p.leaf_offset.at(t).unwrap_or(0);
+            *slot = (c & !LEAF).wrapping_sub(lb);
         }
     }
 
-    /// One step from reference `c` (stays put on a leaf).
+    /// One step from reference `c` (stays put on a leaf). One 8-byte load;
+    /// the child is chosen with bit arithmetic, not branches (a split's
+    /// outcome is data, a branch on it mispredicts about half the time).
     #[inline(always)]
-    fn step(&self, x8: &[f32; 8], nb: usize, c: u16) -> u16 {
-        let g = nb + usize::from(c);
-        let f = usize::from(self.p.feature.at(g).unwrap_or(0));
-        let v = x8.get(f & 7).copied().unwrap_or(0.0);
-        let thr = self.p.threshold.at(g).unwrap_or(0.0);
-        let next = if v <= thr {
-            self.p.left.at(g)
-        } else {
-            self.p.right.at(g)
-        };
-        if c & LEAF != 0 {
-            c
-        } else {
-            next.unwrap_or(LEAF)
-        }
+    fn step(&self, x8: &[f32; 8], c: u32) -> u32 {
+        let n = self.p.node.at((c & !LEAF) as usize).unwrap_or(0);
+        let (thr, f) = split(n);
+        let v = x8.get(f).copied().unwrap_or(0.0);
+        let e = (n >> NODE_INDEX_SHIFT) as u32;
+        let lf = ((n >> 35) & 1) as u32;
+        let rf = ((n >> 36) & 1) as u32;
+        let g = u32::from(v <= thr) ^ 1; // 1: go right (also for NaN)
+        let ng = g ^ 1;
+        // the chosen child is a leaf / is addressed by e (module table)
+        let leaf = (lf & ng) | (rf & g);
+        let use_e = (lf & ng) | (g & (rf | (lf ^ 1)));
+        let m = use_e.wrapping_neg();
+        let idx = (e.wrapping_add(g & rf & lf) & m) | (c.wrapping_add(1) & !m);
+        let next = idx | (leaf << 31);
+        let stay = (c >> 31).wrapping_neg();
+        (c & stay) | (next & !stay)
     }
 
     /// Visit every tree's leaf, in tree order: `f(tree, global_leaf)`.
@@ -538,24 +597,20 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         let mut t0 = 0;
         while t0 < self.n_trees {
             let mut c = [LEAF; LANES];
-            let mut nb = [0usize; LANES];
             let lanes = (self.n_trees - t0).min(LANES);
-            for k in 0..LANES {
-                if k < lanes {
-                    if let (Some(cs), Some(ns)) = (c.get_mut(k), nb.get_mut(k)) {
-                        *cs = self.p.root.at(t0 + k).unwrap_or(LEAF);
-                        *ns = self.p.node_offset.at(t0 + k).unwrap_or(0) as usize;
-                    }
-                }
+            for (k, cs) in c.iter_mut().enumerate().take(lanes) {
+                *cs = self.p.root.at(t0 + k).unwrap_or(LEAF);
             }
             for _ in 0..self.depth {
-                for (cs, ns) in c.iter_mut().zip(nb.iter()) {
-                    *cs = self.step(&x8, *ns, *cs);
+                if c.iter().fold(LEAF, |a, &r| a & r) != 0 {
+                    break; // every lane at its leaf
+                }
+                for cs in c.iter_mut() {
+                    *cs = self.step(&x8, *cs);
                 }
             }
             for (k, cs) in c.iter().enumerate().take(lanes) {
-                let lb = self.p.leaf_offset.at(t0 + k).unwrap_or(0) as usize;
-                f(t0 + k, lb + usize::from(cs & !LEAF));
+                f(t0 + k, (cs & !LEAF) as usize);
             }
             t0 += LANES;
         }

@@ -28,7 +28,7 @@ def _run(tandem, tmp, data):
 
 
 def _reseal(body):
-    return b"TDFR" + struct.pack("<HBBII", 1, 2, 0, len(body), zlib.crc32(body)) + body
+    return b"TDFR" + struct.pack("<HBBII", fl.VERSION, 2, 0, len(body), zlib.crc32(body)) + body
 
 
 def test_exported_file_loads(tandem, tmp_path):
@@ -37,7 +37,7 @@ def test_exported_file_loads(tandem, tmp_path):
 
 def test_feature_out_of_range_is_rejected_with_location(tandem, tmp_path):
     f = fl.flatten(_fit())
-    f.feature[3] = 7
+    f.node[3] = (f.node[3] & ~np.uint64(7 << 32)) | np.uint64(7 << 32)
     p = _run(tandem, tmp_path, fl.to_bytes([f]))
     assert p.returncode != 0 and "feature 7" in p.stderr and "tree 0" in p.stderr, p.stderr
 
@@ -51,9 +51,18 @@ def test_corrupted_byte_fails_checksum(tandem, tmp_path):
 
 def test_cycle_is_rejected(tandem, tmp_path):
     f = fl.flatten(_fit())
-    f.left[1] = 0  # node 1 of tree 0 points back at the root
+    flags = (f.node[0] >> np.uint64(35)) & np.uint64(3)
+    assert flags == 0  # the root of tree 0 has two internal children: right = node e
+    f.node[0] = f.node[0] & np.uint64((1 << 40) - 1)  # e = 0: the root's right child is the root
     p = _run(tandem, tmp_path, fl.to_bytes([f]))
     assert p.returncode != 0 and "cycle" in p.stderr, p.stderr
+
+
+def test_version_1_file_is_rejected(tandem, tmp_path):
+    data = bytearray(fl.to_bytes([fl.flatten(_fit())]))
+    data[4:6] = struct.pack("<H", 1)
+    p = _run(tandem, tmp_path, bytes(data))
+    assert p.returncode != 0 and "version 1" in p.stderr, p.stderr
 
 
 def test_nan_input_row_is_rejected(tandem, tmp_path):

@@ -9,21 +9,18 @@ import train
 from conftest import replay
 
 
-# Human-like follower only: on the robot-like demonstrations the demo-4
-# choice of iterations does not carry over to demo 5 on the y axis (WRF
-# 0.120 vs RF 0.106 NRMSE, seed 4) — reported, not hidden.
-@pytest.mark.parametrize("follower", ["human"])
+@pytest.mark.parametrize("follower", ["human", "robot"])
 def test_wrf_not_worse_than_rf_on_unseen_and_cost_decreases(follower, demos):
     flats, report = train.train(demos, follower, trees=20, depth=8, multi=False, leaf_grid=(5,))
     for axis in report["wrf"]:
         J = np.array(axis["cost"])
+        assert len(J) >= 2, J
         assert np.all(np.diff(J) < 0), f"Algorithm 4.1 cost not monotonically decreasing: {J}"
     rf, wrf = np.array(report["nrmse_rf_unseen"]), np.array(report["nrmse_wrf_unseen"])
-    # On these synthetic data the trees are near-identical (little for the
-    # weights to select, cf. seed 004 section 6.1 on the human-robot data):
-    # WRF must not be worse than RF by more than 2 % on any axis, nor on average.
-    assert np.all(wrf <= rf * 1.02), f"WRF NRMSE {wrf} worse than RF {rf} on the unseen demo 5"
-    assert wrf.mean() <= rf.mean() * 1.01, f"WRF NRMSE {wrf} worse than RF {rf} on average"
+    print(follower, "NRMSE unseen demo 5: RF", rf, "WRF", wrf)
+    # Fig. 9 roles: weights fitted on demo 3, their iteration count chosen on
+    # demo 4 (iteration 0 = the plain RF is a candidate), judged on demo 5.
+    assert np.all(wrf <= rf), f"WRF NRMSE {wrf} worse than RF {rf} on the unseen demo 5"
     assert np.all(rf < 0.2), rf  # the forest learned something
 
 
