@@ -3,8 +3,8 @@
 
 use tandem_kernel::forest::format::{crc32, KIND_MULTI, KIND_PER_AXIS};
 use tandem_kernel::forest::{
-    Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF, NODE_INDEX_SHIFT,
-    NODE_LEFT_LEAF, NODE_RIGHT_LEAF,
+    Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF, LEAF_FEATURE,
+    NODE_INDEX_SHIFT,
 };
 
 #[derive(Clone)]
@@ -13,25 +13,24 @@ struct F {
     c0: Vec<f32>,
     node_off: Vec<u32>,
     leaf_off: Vec<u32>,
-    root: Vec<u32>,
     node: Vec<u64>,
     leaf: Vec<f32>,
     weight: Vec<f32>,
 }
 
-/// A packed node: threshold, feature, left/right-is-leaf flags, index `e`.
-fn pack(thr: f32, feature: u64, lf: bool, rf: bool, e: u64) -> u64 {
-    u64::from(thr.to_bits())
-        | feature << 32
-        | if lf { NODE_LEFT_LEAF } else { 0 }
-        | if rf { NODE_RIGHT_LEAF } else { 0 }
-        | e << NODE_INDEX_SHIFT
+/// A packed split: threshold, feature, left child `e` (right = `e + 1`).
+fn split(thr: f32, feature: u64, left: u64) -> u64 {
+    u64::from(thr.to_bits()) | feature << 32 | left << NODE_INDEX_SHIFT
 }
 
-/// Tree 0: x0 <= 0.5 ? (x1 <= -1 ? a : b) : c. Tree 1: a single leaf d
-/// (forest-wide leaf 3).
-/// Pre-order nodes: node 0 (left = node 1 implicit, right = leaf e = 2 = c),
-/// node 1 (both leaves: e = 0 = a, e + 1 = b).
+/// A packed leaf node `own` with leaf row `row`.
+fn leafn(row: u32, own: u64) -> u64 {
+    u64::from(row) | LEAF_FEATURE << 32 | own << NODE_INDEX_SHIFT
+}
+
+/// Tree 0: x0 <= 0.5 ? (x1 <= -1 ? a : b) : c. Tree 1: a single leaf d.
+/// Nodes, siblings adjacent: 0 split (children 1, 2), 1 split (children
+/// 3, 4), 2 = c (row 2), 3 = a (row 0), 4 = b (row 1); tree 1: 5 = d (row 3).
 fn small(n_out: usize, scale: f32) -> F {
     let vals = |v: f32| (0..n_out).map(|o| v * scale + o as f32).collect::<Vec<_>>();
     let mut leaf = vec![];
@@ -41,17 +40,23 @@ fn small(n_out: usize, scale: f32) -> F {
     F {
         n_out: n_out as u32,
         c0: (0..n_out).map(|o| 0.5 + o as f32).collect(),
-        node_off: vec![0, 2, 2],
+        node_off: vec![0, 5, 6],
         leaf_off: vec![0, 3, 4],
-        root: vec![0, LEAF | 3],
-        node: vec![pack(0.5, 0, false, true, 2), pack(-1.0, 1, true, true, 0)],
+        node: vec![
+            split(0.5, 0, 1),
+            split(-1.0, 1, 3),
+            leafn(2, 2),
+            leafn(0, 3),
+            leafn(1, 4),
+            leafn(3, 5),
+        ],
         leaf,
         weight: (0..2 * n_out).map(|i| 0.25 + i as f32 * 0.125).collect(),
     }
 }
 
 fn body(f: &F, out: &mut Vec<u8>) {
-    let n_trees = f.root.len() as u32;
+    let n_trees = f.node_off.len().saturating_sub(1) as u32;
     for v in [
         n_trees,
         f.node.len() as u32,
@@ -63,7 +68,6 @@ fn body(f: &F, out: &mut Vec<u8>) {
     f.c0.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.node_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.root.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.node.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.weight.iter().for_each(|v| out.extend(v.to_le_bytes()));
@@ -73,7 +77,7 @@ fn encode(kind: u8, forests: &[F]) -> Vec<u8> {
     let mut b = vec![];
     forests.iter().for_each(|f| body(f, &mut b));
     let mut out = b"TDFR".to_vec();
-    out.extend(2u16.to_le_bytes());
+    out.extend(3u16.to_le_bytes());
     out.extend([kind, 0]);
     out.extend((b.len() as u32).to_le_bytes());
     out.extend(crc32(&b).to_le_bytes());
@@ -105,7 +109,7 @@ fn small_forest_predicts_by_hand_both_combines_both_shapes() {
     let f = m.forest(0).unwrap();
     assert_eq!(
         (f.n_trees(), f.n_nodes(), f.n_leaves(), f.depth()),
-        (2, 2, 4, 2)
+        (2, 6, 4, 2)
     );
     // x0 = 0.5 (equal to the threshold) goes left; x1 = -1 goes left: leaf a=1
     let p = m.predict(&[0.5, -1.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
@@ -157,7 +161,6 @@ fn static_form_equals_byte_form() {
         n_outputs: 3,
         node_offset: &s.node_off,
         leaf_offset: &s.leaf_off,
-        root: &s.root,
         node: &s.node,
         leaf: &s.leaf,
         weight: &s.weight,
@@ -206,12 +209,15 @@ fn rejects_bad_magic() {
 
 #[test]
 fn rejects_bad_version() {
-    // version 1 (separate feature/threshold/left/right columns) is refused
+    // versions 1 and 2 (other node layouts) are refused
     let mut b = multi(small(3, 1.0));
-    b[4] = 1;
-    assert_eq!(load(&b).unwrap_err(), TableError::BadVersion { found: 1 });
-    b[4] = 3;
-    assert_eq!(load(&b).unwrap_err(), TableError::BadVersion { found: 3 });
+    for v in [1u8, 2, 4] {
+        b[4] = v;
+        assert_eq!(
+            load(&b).unwrap_err(),
+            TableError::BadVersion { found: v.into() }
+        );
+    }
 }
 
 #[test]
@@ -278,7 +284,6 @@ fn rejects_wrong_outputs_for_kind() {
 #[test]
 fn rejects_no_trees() {
     let mut f = small(3, 1.0);
-    f.root.clear();
     f.node_off = vec![0];
     f.leaf_off = vec![0];
     f.node.clear();
@@ -317,76 +322,86 @@ fn rejects_tree_without_leaf() {
 }
 
 #[test]
-fn rejects_leaf_child_out_of_range() {
+fn rejects_tree_without_node() {
     let mut f = small(3, 1.0);
-    f.node[0] = pack(0.5, 0, false, true, 3); // right = leaf 3, tree 1's; tree 0 has leaves 0..3
+    f.node.pop();
+    f.node_off = vec![0, 5, 5];
+    assert_eq!(rejects(f), TableError::BadTreeSize { tree: 1 });
+}
+
+#[test]
+fn rejects_right_child_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.node[1] = split(-1.0, 1, 4); // children 4 and 5; node 5 is tree 1's
+    assert_eq!(
+        rejects(f),
+        TableError::ChildOutOfRange {
+            tree: 0,
+            node: Some(1),
+            child: 5
+        }
+    );
+}
+
+#[test]
+fn rejects_left_child_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.node[0] = split(0.5, 0, 5); // node 5 is tree 1's
     assert_eq!(
         rejects(f),
         TableError::ChildOutOfRange {
             tree: 0,
             node: Some(0),
+            child: 5
+        }
+    );
+}
+
+#[test]
+fn rejects_leaf_row_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.node[3] = leafn(3, 3); // row 3 is tree 1's
+    assert_eq!(
+        rejects(f),
+        TableError::ChildOutOfRange {
+            tree: 0,
+            node: Some(3),
             child: LEAF | 3
         }
     );
 }
 
 #[test]
-fn rejects_node_child_out_of_range() {
+fn rejects_leaf_node_not_pointing_at_itself() {
     let mut f = small(3, 1.0);
-    f.node[1] = pack(-1.0, 1, false, true, 0); // left = node 1 + 1 = 2; tree 0 has nodes 0..2
-    assert_eq!(
-        rejects(f),
-        TableError::ChildOutOfRange {
-            tree: 0,
-            node: Some(1),
-            child: 2
-        }
-    );
-}
-
-#[test]
-fn rejects_root_out_of_range() {
-    let mut f = small(3, 1.0);
-    f.root[1] = 0; // tree 1 has no internal node
-    assert_eq!(
-        rejects(f),
-        TableError::ChildOutOfRange {
-            tree: 1,
-            node: None,
-            child: 0
-        }
-    );
+    f.node[2] = leafn(2, 3);
+    assert_eq!(rejects(f), TableError::BadLeafNode { tree: 0, node: 2 });
 }
 
 #[test]
 fn rejects_cycle() {
-    // node 0's right child is node 0 itself (only the explicit index can point back)
+    // node 0's children are nodes 0 and 1: a self-loop
     let mut f = small(3, 1.0);
-    f.node[0] = pack(0.5, 0, false, false, 0);
+    f.node[0] = split(0.5, 0, 0);
     assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 0 });
-    // three nodes: node 1's right child is node 0 (a back edge to the root)
+    // node 1's children are nodes 0 and 1 (a back edge to the root)
     let mut f = small(3, 1.0);
-    f.node = vec![
-        pack(0.5, 0, false, true, 2),
-        pack(-1.0, 1, false, false, 0), // left = node 2, right = node 0
-        pack(2.0, 2, true, true, 0),
-    ];
-    f.node_off = vec![0, 3, 3];
+    f.node[1] = split(-1.0, 1, 0);
     assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 1 });
 }
 
 #[test]
 fn rejects_shared_nodes() {
-    // Both children of node 0 are node 1: a DAG, not a tree.
+    // Nodes 1 and 2 both have children 3, 4: a DAG, not a tree.
     let mut f = small(3, 1.0);
-    f.node[0] = pack(0.5, 0, false, false, 1);
+    f.node[2] = split(2.0, 2, 3);
     assert_eq!(rejects(f), TableError::NotATree { tree: 0 });
 }
 
 #[test]
 fn rejects_feature_out_of_range() {
     let mut f = small(3, 1.0);
-    f.node[1] |= 6 << 32;
+    f.node[1] |= 6 << 32; // 1 | 6 = 7
     assert_eq!(
         rejects(f),
         TableError::BadFeature {
@@ -408,7 +423,7 @@ fn rejects_reserved_bits() {
 fn rejects_non_finite_threshold() {
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let mut f = small(3, 1.0);
-        f.node[0] = pack(bad, 0, false, true, 2);
+        f.node[0] = split(bad, 0, 1);
         assert_eq!(
             rejects(f),
             TableError::NonFiniteThreshold { tree: 0, node: 0 }
@@ -441,7 +456,6 @@ fn rejects_size_mismatch_in_static_form() {
         n_outputs: 3,
         node_offset: &s.node_off,
         leaf_offset: &s.leaf_off,
-        root: &s.root,
         node: &s.node,
         leaf: &s.leaf,
         weight: short,

@@ -136,7 +136,7 @@ def main():
         + "};\n"
     )
     shapes = {s.tree_.max_depth for r in axis + multi for s in r.estimators_}
-    nodes = {"axis": sum(len(f.node) for f in fa), "multi": len(fm[0].node)}
+    nodes = {"axis": sum(f.n_splits for f in fa), "multi": fm[0].n_splits}
     res = {}
     # ---- tandem: criterion + callgrind
     sh(["cargo", "bench", "-p", "tandem-kernel", "--features", "forest-bench", "--bench", "forest"], env=env)

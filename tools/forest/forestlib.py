@@ -15,11 +15,12 @@ import numpy as np
 LEAF = 0x8000_0000
 MAX_TREE_NODES = 0x00FF_FFFF
 NODE_INDEX_SHIFT = 40
+LEAF_FEATURE = 6
 FEATURES = ["fx", "fy", "fz", "tx", "ty", "tz"]
 TARGETS = ["vx", "vy", "vz"]
 KIND_PER_AXIS = 1
 KIND_MULTI = 2
-VERSION = 2
+VERSION = 3
 
 
 MAX_HALVINGS = 20
@@ -56,8 +57,7 @@ class Flat:
     n_outputs: int
     node_offset: np.ndarray
     leaf_offset: np.ndarray
-    root: np.ndarray  # (T,) uint32 forest-wide references, LEAF bit for a leaf
-    node: np.ndarray  # (N,) uint64 packed internal nodes (kernel/src/forest/table.rs)
+    node: np.ndarray  # (N,) uint64 packed nodes, splits and leaves (kernel/src/forest/table.rs)
     leaf: np.ndarray  # (L, O) float32
     weight: np.ndarray  # (T, O) float32
     c0: np.ndarray  # (O,) float32
@@ -65,76 +65,82 @@ class Flat:
 
     @property
     def n_trees(self):
-        return len(self.root)
+        return len(self.node_offset) - 1
 
     @property
     def feature(self):
         return ((self.node >> np.uint64(32)) & np.uint64(7)).astype(np.uint8)
 
     @property
-    def threshold(self):
-        return (self.node & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.float32)
+    def n_splits(self):
+        return int(np.sum(self.feature < LEAF_FEATURE))
 
 
-def pack_node(threshold32, feature, left_leaf, right_leaf, e):
-    """One packed node (u64): threshold f32 bits 0-31, feature 32-34, left-leaf
-    bit 35, right-leaf bit 36, index e bits 40-63."""
+def pack_split(threshold32, feature, left):
+    """A split node (u64): threshold f32 bits 0-31, feature 32-34, left child
+    bits 40-63 (the right child is left + 1)."""
     bits = int(np.float32(threshold32).view(np.uint32))
-    return bits | (int(feature) << 32) | (int(left_leaf) << 35) | (int(right_leaf) << 36) | (int(e) << NODE_INDEX_SHIFT)
+    return bits | (int(feature) << 32) | (int(left) << NODE_INDEX_SHIFT)
 
 
-def _tree_tables(t, nb, lb):
-    """Pre-order internal nodes and left-to-right leaves of one sklearn tree
-    whose first node/leaf are forest-wide nb/lb: (root ref, packed nodes,
-    leaf node ids)."""
+def pack_leaf(row, own):
+    """A leaf node (u64): leaf row bits 0-31, feature field 6, e = its own index."""
+    return int(row) | (LEAF_FEATURE << 32) | (int(own) << NODE_INDEX_SHIFT)
+
+
+LAYOUTS = ("dfs", "bfs")  # dfs measured faster (README, forest section)
+
+
+def _tree_tables(t, nb, lb, layout="dfs"):
+    """Nodes of one sklearn tree whose first node/leaf are forest-wide nb/lb,
+    siblings adjacent, root first; "bfs": level by level, "dfs": each
+    children pair followed by the left child's subtree, then the right's.
+    Returns (packed nodes, leaf sklearn node ids in row order)."""
     cl, cr = t.children_left, t.children_right
-    order, stack = [], [0]
-    while stack:
-        n = stack.pop()
-        order.append(n)
-        if cl[n] != -1:
-            stack.append(cr[n])
-            stack.append(cl[n])
-    internal = [n for n in order if cl[n] != -1]
-    leafs = [n for n in order if cl[n] == -1]
-    if len(internal) > MAX_TREE_NODES or len(leafs) > MAX_TREE_NODES:
-        raise ValueError("tree too large for 24-bit indices")
-    iidx = {n: i for i, n in enumerate(internal)}
-    lidx = {n: i for i, n in enumerate(leafs)}
-    if nb + len(internal) > MAX_TREE_NODES or lb + len(leafs) > MAX_TREE_NODES:
+    order = [0]
+    if layout == "bfs":
+        i = 0
+        while i < len(order):
+            n = order[i]
+            if cl[n] != -1:
+                order += [cl[n], cr[n]]
+            i += 1
+    elif layout == "dfs":
+        stack = [0]
+        while stack:
+            n = stack.pop()
+            if cl[n] != -1:
+                order += [cl[n], cr[n]]
+                stack += [cr[n], cl[n]]
+    else:
+        raise ValueError(f"layout must be one of {LAYOUTS}")
+    if nb + len(order) > MAX_TREE_NODES or lb + len(order) > MAX_TREE_NODES:
         raise ValueError("forest too large for 24-bit indices")
-    thr = f32_not_above(t.threshold[internal]) if internal else np.zeros(0, np.float32)
+    pos = {n: nb + i for i, n in enumerate(order)}
+    leafs = [n for n in order if cl[n] == -1]
+    row = {n: lb + i for i, n in enumerate(leafs)}
+    internal = [n for n in order if cl[n] != -1]
+    thr = dict(zip(internal, f32_not_above(t.threshold[internal]))) if internal else {}
     nodes = []
-    for i, n in enumerate(internal):
-        l, r = cl[n], cr[n]
-        lf, rf = cl[l] == -1, cl[r] == -1
-        if not lf and not rf:
-            assert iidx[l] == i + 1
-            e = nb + iidx[r]
-        elif not lf:
-            assert iidx[l] == i + 1
-            e = lb + lidx[r]
-        elif not rf:
-            assert iidx[r] == i + 1
-            e = lb + lidx[l]
+    for n in order:
+        if cl[n] == -1:
+            nodes.append(pack_leaf(row[n], pos[n]))
         else:
-            assert lidx[r] == lidx[l] + 1
-            e = lb + lidx[l]
-        nodes.append(pack_node(thr[i], t.feature[n], lf, rf, e))
-    root = (LEAF | lb) if cl[0] == -1 else nb
-    return root, np.array(nodes, dtype=np.uint64), leafs
+            assert pos[cr[n]] == pos[cl[n]] + 1 and pos[cl[n]] > pos[n]
+            nodes.append(pack_split(thr[n], t.feature[n], pos[cl[n]]))
+    return np.array(nodes, dtype=np.uint64), leafs
 
 
-def flatten(rf, weights=None, c0=None):
-    """Flatten a fitted RandomForestRegressor. weights: (T, O) or None (1/T)."""
+def flatten(rf, weights=None, c0=None, layout="dfs"):
+    """Flatten a fitted RandomForestRegressor. weights: (T, O) or None (1/T);
+    layout: node order within a tree (LAYOUTS)."""
     est = rf.estimators_
     n_out = rf.n_outputs_
     node_off, leaf_off = [0], [0]
-    roots, nodes, leaves, maps = [], [], [], []
+    nodes, leaves, maps = [], [], []
     for e in est:
         t = e.tree_
-        root, packed, leafs = _tree_tables(t, node_off[-1], leaf_off[-1])
-        roots.append(root)
+        packed, leafs = _tree_tables(t, node_off[-1], leaf_off[-1], layout)
         nodes.append(packed)
         leaves.append(t.value[leafs, :, 0].astype(np.float32).reshape(len(leafs), n_out))
         maps.append({int(n): int(i) for i, n in enumerate(leafs)})
@@ -147,7 +153,6 @@ def flatten(rf, weights=None, c0=None):
         n_outputs=n_out,
         node_offset=np.array(node_off, dtype=np.uint32),
         leaf_offset=np.array(leaf_off, dtype=np.uint32),
-        root=np.array(roots, dtype=np.uint32),
         node=np.concatenate(nodes).astype(np.uint64),
         leaf=np.concatenate(leaves),
         weight=w.astype(np.float32),
@@ -162,7 +167,6 @@ def _body(f: Flat) -> bytes:
         f.c0.astype("<f4").tobytes(),
         f.node_offset.astype("<u4").tobytes(),
         f.leaf_offset.astype("<u4").tobytes(),
-        f.root.astype("<u4").tobytes(),
         f.node.astype("<u8").tobytes(),
         f.leaf.astype("<f4").tobytes(),
         f.weight.astype("<f4").tobytes(),
@@ -171,7 +175,7 @@ def _body(f: Flat) -> bytes:
 
 
 def to_bytes(forests: list[Flat]) -> bytes:
-    """The table file (format v2) for 3 per-axis forests or 1 multi-output forest."""
+    """The table file (format v3) for 3 per-axis forests or 1 multi-output forest."""
     kind = KIND_PER_AXIS if len(forests) == 3 else KIND_MULTI
     if kind == KIND_MULTI and (len(forests) != 1 or forests[0].n_outputs != 3):
         raise ValueError("need 3 single-output forests or 1 three-output forest")
@@ -200,7 +204,6 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
         out.append(f"pub const N_OUTPUTS: usize = {f.n_outputs};\n")
         out.append(_arr("NODE_OFFSET", "u32", f.node_offset, str))
         out.append(_arr("LEAF_OFFSET", "u32", f.leaf_offset, str))
-        out.append(_arr("ROOT", "u32", f.root, str))
         out.append(_arr("NODE", "u64", f.node, lambda v: f"{int(v):#x}"))
         out.append(_arr("LEAF", "f32", f.leaf.reshape(-1), _f32))
         out.append(_arr("WEIGHT", "f32", f.weight.reshape(-1), _f32))
@@ -209,7 +212,7 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
             out.append(
                 f"/// The columns of this forest.\npub fn parts() -> {kernel}::forest::Parts<'static, {kernel}::forest::Native> {{\n"
                 f"    {kernel}::forest::Parts {{ n_outputs: N_OUTPUTS, node_offset: &NODE_OFFSET, leaf_offset: &LEAF_OFFSET, "
-                "root: &ROOT, node: &NODE, leaf: &LEAF, "
+                "node: &NODE, leaf: &LEAF, "
                 "weight: &WEIGHT, c0: &C0 }\n}\n"
             )
         out.append("}\n")

@@ -1,12 +1,13 @@
-//! The loadable table file, version 2 (all integers and floats little-endian).
-//! Version 1 (separate `feature`/`threshold`/`left`/`right` columns) is
-//! rejected: version 2 packs each internal node into 8 bytes (see
+//! The loadable table file, version 3 (all integers and floats little-endian).
+//! Older versions are rejected: version 1 had separate
+//! `feature`/`threshold`/`left`/`right` columns, version 2 packed splits
+//! only; version 3 packs splits and leaf nodes into 8 bytes each (see
 //! [`table`](super::table)).
 //!
 //! ```text
 //! header, 16 bytes:
 //!   0  magic    b"TDFR"
-//!   4  version  u16 = 2
+//!   4  version  u16 = 3
 //!   6  kind     u8: 1 = per-axis (3 forests, 1 output each), 2 = multi-output (1 forest, 3 outputs)
 //!   7  reserved u8 = 0
 //!   8  body_len u32: bytes after the header
@@ -16,8 +17,7 @@
 //!   c0          f32 × n_outputs
 //!   node_offset u32 × (n_trees + 1)
 //!   leaf_offset u32 × (n_trees + 1)
-//!   root        u32 × n_trees            (bit 31: leaf)
-//!   node        u64 × n_nodes            (packed internal nodes, pre-order)
+//!   node        u64 × n_nodes            (packed nodes, splits and leaves, siblings adjacent)
 //!   leaf        f32 × n_leaves × n_outputs
 //!   weight      f32 × n_trees × n_outputs
 //! ```
@@ -32,7 +32,7 @@ use super::table::{Forest, Parts, TableError, MAX_OUTPUTS};
 /// Magic bytes at the start of a table file.
 pub const MAGIC: [u8; 4] = *b"TDFR";
 /// The format version this kernel reads.
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 /// Header length in bytes.
 pub const HEADER_LEN: usize = 16;
 /// Kind byte: three single-output forests (x, y, z).
@@ -149,7 +149,6 @@ impl<'a> Reader<'a> {
         let t1 = n_trees.checked_add(1).ok_or(TableError::NoTrees)?;
         let node_offset = Le::new(self.take("node_offset", t1, 4)?);
         let leaf_offset = Le::new(self.take("leaf_offset", t1, 4)?);
-        let root = Le::new(self.take("root", n_trees, 4)?);
         let node = Le::new(self.take("node", n_nodes, 8)?);
         let n_leaf_values = n_leaves
             .checked_mul(n_outputs)
@@ -170,7 +169,6 @@ impl<'a> Reader<'a> {
             n_outputs,
             node_offset,
             leaf_offset,
-            root,
             node,
             leaf,
             weight,

@@ -11,9 +11,9 @@
 //!   Algorithm 4.1 on a dataset the trees were not trained on
 //!   (`tools/forest/wrf.py`).
 //!
-//! Tables: one packed 8-byte word per internal node (threshold, feature,
-//! two leaf flags, one child index; the other child is implicit, stored
-//! next to its parent in pre-order) — one load per split.
+//! Tables: one packed 8-byte word per node (threshold, feature, index of
+//! the left child, the right child next to it; leaf nodes point at
+//! themselves) — one load, one compare and one add per step.
 //!
 //! Two shapes: [`Shape::PerAxis`] (the paper's three single-output models,
 //! one per axis) and [`Shape::Multi`] (one multi-output forest: one traversal,
@@ -38,8 +38,8 @@ pub mod table;
 
 pub use column::{Column, Le, LittleEndian, Native, Repr};
 pub use table::{
-    children, Forest, Parts, TableError, FEATURES, LEAF, MAX_DEPTH, MAX_OUTPUTS, MAX_TREE_NODES,
-    NODE_INDEX_SHIFT, NODE_LEFT_LEAF, NODE_RESERVED, NODE_RIGHT_LEAF,
+    Forest, Parts, TableError, FEATURES, LEAF, LEAF_FEATURE, MAX_DEPTH, MAX_OUTPUTS,
+    MAX_TREE_NODES, NODE_INDEX_SHIFT, NODE_RESERVED,
 };
 
 use core::fmt;

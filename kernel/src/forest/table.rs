@@ -1,47 +1,41 @@
 //! One flattened forest: the tables, their one-time check, and the
 //! traversal.
 //!
-//! Layout (per forest of `T` trees, `N` internal nodes, `L` leaves, `O`
-//! outputs):
+//! Layout (per forest of `T` trees, `N` nodes — splits and leaves — `L`
+//! leaves, `O` outputs):
 //!
 //! | column | length | meaning |
 //! |---|---|---|
-//! | `node_offset` | T + 1 | tree t's internal nodes are `node_offset[t] .. node_offset[t+1]` |
-//! | `leaf_offset` | T + 1 | tree t's leaves are `leaf_offset[t] .. leaf_offset[t+1]` |
-//! | `root` | T | tree t's root, a *reference*: bit 31 ([`LEAF`]) set = leaf `r & !LEAF`, else internal node `r` |
-//! | `node` | N | one packed 8-byte internal node (below) |
+//! | `node_offset` | T + 1 | tree t's nodes are `node_offset[t] .. node_offset[t+1]`, its root first |
+//! | `leaf_offset` | T + 1 | tree t's leaf values are rows `leaf_offset[t] .. leaf_offset[t+1]` of `leaf` |
+//! | `node` | N | one packed 8-byte node (below) |
 //! | `leaf` | L · O | leaf values, output-minor |
 //! | `weight` | T · O | WRF weights `w_j` per output, tree-minor (eq. 7) |
 //! | `c0` | O | WRF offset `C_0` per output (eq. 7) |
 //!
-//! A node is one `u64` (8 bytes, so a 64-byte cache line holds 8 nodes and a
-//! whole split is one load):
+//! A node is one `u64`, so a split is one load and a 64-byte cache line
+//! holds 8 nodes:
 //!
-//! | bits | field |
-//! |---|---|
-//! | 0–31 | threshold, `f32` bits: `x <= threshold` goes left (SPEC §8) |
-//! | 32–34 | split feature, `< 6` (F_x, F_y, F_z, T_x, T_y, T_z) |
-//! | 35 | `Lf`: the left child is a leaf |
-//! | 36 | `Rf`: the right child is a leaf |
-//! | 37–39 | reserved, zero |
-//! | 40–63 | `e`, a forest-wide node or leaf index (24 bits) |
-//!
-//! Indices are forest-wide (a traversal carries one `u32` per tree, no
-//! per-tree base), and the check confines every reference of tree t to
-//! tree t's own nodes and leaves. Internal nodes are stored in pre-order
-//! (node, left subtree, right subtree) and leaves left to right, so only one
-//! child needs an index:
-//!
-//! | `Lf` `Rf` | left child | right child |
+//! | bits | split node | leaf node |
 //! |---|---|---|
-//! | 0 0 | node `i + 1` | node `e` |
-//! | 0 1 | node `i + 1` | leaf `e` |
-//! | 1 0 | leaf `e` | node `i + 1` |
-//! | 1 1 | leaf `e` | leaf `e + 1` |
+//! | 0–31 | threshold, `f32` bits: `x <= threshold` goes left (SPEC §8) | the leaf's row in `leaf` (forest-wide) |
+//! | 32–34 | feature `f < 6` (F_x, F_y, F_z, T_x, T_y, T_z) | [`LEAF_FEATURE`] = 6 |
+//! | 35–39 | reserved, zero | reserved, zero |
+//! | 40–63 | `e`: the left child; the right child is `e + 1` (forest-wide node indices) | `e`: the node's own index |
 //!
-//! The left (or only internal) child sits right after its parent, usually
-//! in the same cache line. Every internal child comes after its parent;
-//! the check rejects anything else, so no walk can loop.
+//! Siblings are adjacent (one cache line, almost always). The exporter
+//! lays each tree out depth-first by sibling pairs (a pair, then the left
+//! child's subtree, then the right child's), so a path going left stays in
+//! nearby lines; measured faster than breadth-first here (README, forest
+//! section). The traversal pads the input with `x[6] = −∞`: at a leaf node
+//! `−∞ <= threshold` holds, so it "goes left" to `e` = itself and stays.
+//! Every step is then the same branch-free
+//! `i ← e + (x[f] > t)`, and after [`Forest::depth`] steps every tree is at
+//! its leaf — no leaf flag to test, no early exit.
+//!
+//! The check confines every index of tree t to tree t's own nodes and
+//! leaves, requires `e > i` at a split (so no walk can loop) and `e = i` at
+//! a leaf node, and walks every tree once to bound its depth.
 
 use super::column::{Column, Repr};
 use core::fmt;
@@ -51,16 +45,14 @@ use core::marker::PhantomData;
 pub const FEATURES: usize = 6;
 /// Maximum number of outputs of one forest.
 pub const MAX_OUTPUTS: usize = 3;
-/// Leaf flag in a root reference (and in the traversal's state).
+/// Flag marking a leaf row (not a node) in [`TableError::ChildOutOfRange`].
 pub const LEAF: u32 = 0x8000_0000;
-/// Maximum internal nodes (and leaves) per forest (24-bit index `e`).
+/// Maximum nodes (and leaves) per forest (24-bit index `e`).
 pub const MAX_TREE_NODES: usize = 0x00FF_FFFF;
-/// Node bit: the left child is a leaf.
-pub const NODE_LEFT_LEAF: u64 = 1 << 35;
-/// Node bit: the right child is a leaf.
-pub const NODE_RIGHT_LEAF: u64 = 1 << 36;
+/// Feature field of a leaf node.
+pub const LEAF_FEATURE: u64 = 6;
 /// Node bits that must be zero.
-pub const NODE_RESERVED: u64 = 0b111 << 37;
+pub const NODE_RESERVED: u64 = 0b1_1111 << 35;
 /// Shift of the index `e` in a node.
 pub const NODE_INDEX_SHIFT: u32 = 40;
 /// Maximum root-to-leaf depth accepted (number of splits on a path).
@@ -75,7 +67,6 @@ pub struct Parts<'a, R: Repr<'a>> {
     pub n_outputs: usize,
     pub node_offset: R::U32,
     pub leaf_offset: R::U32,
-    pub root: R::U32,
     pub node: R::U64,
     pub leaf: R::F32,
     pub weight: R::F32,
@@ -152,13 +143,14 @@ pub enum TableError {
         /// The tree.
         tree: usize,
     },
-    /// A child (or root) reference points past the tree's nodes or leaves.
+    /// A child index points outside the tree's nodes, or a leaf node's row
+    /// (flagged with [`LEAF`]) outside the tree's leaves.
     ChildOutOfRange {
         /// The tree.
         tree: usize,
-        /// Tree-local internal node holding the reference (`None`: the root reference).
+        /// Tree-local node holding the index.
         node: Option<usize>,
-        /// The reference.
+        /// The index (forest-wide; `LEAF | row` for a leaf row).
         child: u32,
     },
     /// A child does not come after its parent: the tree may be cyclic.
@@ -173,7 +165,14 @@ pub enum TableError {
         /// The tree.
         tree: usize,
     },
-    /// Reserved bits 37–39 of a node are not zero.
+    /// A leaf node whose index `e` is not its own.
+    BadLeafNode {
+        /// The tree.
+        tree: usize,
+        /// Tree-local node.
+        node: usize,
+    },
+    /// Reserved bits 35–39 of a node are not zero.
     ReservedBits {
         /// The tree.
         tree: usize,
@@ -265,7 +264,7 @@ impl fmt::Display for TableError {
             } => {
                 write!(
                     f,
-                    "tree {tree} node {n}: child reference {child:#010x} out of range"
+                    "tree {tree} node {n}: index {child:#010x} out of range"
                 )
             }
             ChildOutOfRange {
@@ -273,7 +272,7 @@ impl fmt::Display for TableError {
                 node: None,
                 child,
             } => {
-                write!(f, "tree {tree}: root reference {child:#010x} out of range")
+                write!(f, "tree {tree}: index {child:#010x} out of range")
             }
             Cyclic { tree, node } => write!(
                 f,
@@ -296,7 +295,10 @@ impl fmt::Display for TableError {
                 )
             }
             ReservedBits { tree, node } => {
-                write!(f, "tree {tree} node {node}: reserved bits 37-39 not zero")
+                write!(f, "tree {tree} node {node}: reserved bits 35-39 not zero")
+            }
+            BadLeafNode { tree, node } => {
+                write!(f, "tree {tree} node {node}: leaf node does not point at itself")
             }
             NonFiniteThreshold { tree, node } => {
                 write!(f, "tree {tree} node {node}: threshold not finite")
@@ -354,24 +356,17 @@ fn check_offsets<C: Column<u32>>(
     Ok(())
 }
 
-/// The split of a packed node: `(threshold, feature)`.
+/// The split of a packed node: `(threshold, feature)` (for a leaf node the
+/// "threshold" is its leaf row's bits and the feature is 6).
 #[inline(always)]
 fn split(n: u64) -> (f32, usize) {
     (f32::from_bits(n as u32), ((n >> 32) & 7) as usize)
 }
 
-/// The child references `(left, right)` of internal node `i` (forest-wide),
-/// decoded as in the module table. Leaf references carry [`LEAF`].
+/// The index field `e` of a packed node.
 #[inline(always)]
-pub fn children(i: u32, n: u64) -> (u32, u32) {
-    let e = (n >> NODE_INDEX_SHIFT) as u32;
-    let next = i.wrapping_add(1);
-    match (n & NODE_LEFT_LEAF != 0, n & NODE_RIGHT_LEAF != 0) {
-        (false, false) => (next, e),
-        (false, true) => (next, LEAF | e),
-        (true, false) => (LEAF | e, next),
-        (true, true) => (LEAF | e, LEAF | e.wrapping_add(1)),
-    }
+fn index(n: u64) -> u32 {
+    (n >> NODE_INDEX_SHIFT) as u32
 }
 
 impl<'a, R: Repr<'a>> Forest<'a, R> {
@@ -382,12 +377,11 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if o == 0 || o > MAX_OUTPUTS {
             return Err(TableError::BadOutputs { found: o });
         }
-        let n_trees = p.root.len();
+        let n_trees = p.node_offset.len().saturating_sub(1);
         if n_trees == 0 {
             return Err(TableError::NoTrees);
         }
         let n_nodes = p.node.len();
-        check_len("node_offset", p.node_offset.len(), n_trees + 1)?;
         check_len("leaf_offset", p.leaf_offset.len(), n_trees + 1)?;
         if p.leaf.len() % o != 0 {
             return Err(TableError::SizeMismatch {
@@ -433,31 +427,18 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     /// Check one tree, return its depth.
     fn check_tree(p: &Parts<'a, R>, t: usize) -> Result<usize, TableError> {
         let nb = p.node_offset.at(t).unwrap_or(0) as usize;
-        let ni = (p.node_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(nb);
+        let nn = (p.node_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(nb);
         let lb = p.leaf_offset.at(t).unwrap_or(0) as usize;
         let nl = (p.leaf_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(lb);
-        if nl == 0 {
+        if nl == 0 || nn == 0 {
             return Err(TableError::BadTreeSize { tree: t });
         }
-        let in_range = |r: u32| {
-            if r & LEAF != 0 {
-                ((r & !LEAF) as usize).wrapping_sub(lb) < nl
-            } else {
-                (r as usize).wrapping_sub(nb) < ni
-            }
-        };
-        let root = p.root.at(t).unwrap_or(u32::MAX);
-        if !in_range(root) {
-            return Err(TableError::ChildOutOfRange {
-                tree: t,
-                node: None,
-                child: root,
-            });
-        }
-        for n in 0..ni {
-            let node = p.node.at(nb + n).unwrap_or(u64::MAX);
+        let node_in = |g: usize| g.wrapping_sub(nb) < nn;
+        for n in 0..nn {
+            let g = nb + n;
+            let node = p.node.at(g).unwrap_or(u64::MAX);
             let (thr, feature) = split(node);
-            if feature >= FEATURES {
+            if feature > LEAF_FEATURE as usize {
                 return Err(TableError::BadFeature {
                     tree: t,
                     node: n,
@@ -467,54 +448,67 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
             if node & NODE_RESERVED != 0 {
                 return Err(TableError::ReservedBits { tree: t, node: n });
             }
+            let e = index(node) as usize;
+            let out = |child: usize| TableError::ChildOutOfRange {
+                tree: t,
+                node: Some(n),
+                child: child as u32,
+            };
+            if feature == LEAF_FEATURE as usize {
+                if e != g {
+                    return Err(TableError::BadLeafNode { tree: t, node: n });
+                }
+                let row = node as u32;
+                if (row as usize).wrapping_sub(lb) >= nl {
+                    return Err(out((row | LEAF) as usize));
+                }
+                continue;
+            }
             if !thr.is_finite() {
                 return Err(TableError::NonFiniteThreshold { tree: t, node: n });
             }
-            let (l, r) = children((nb + n) as u32, node);
-            for c in [l, r] {
-                if !in_range(c) {
-                    return Err(TableError::ChildOutOfRange {
-                        tree: t,
-                        node: Some(n),
-                        child: c,
-                    });
-                }
-                if c & LEAF == 0 && (c as usize) <= nb + n {
-                    return Err(TableError::Cyclic { tree: t, node: n });
-                }
+            if !node_in(e) {
+                return Err(out(e));
+            }
+            if !node_in(e + 1) {
+                return Err(out(e + 1));
+            }
+            if e <= g {
+                return Err(TableError::Cyclic { tree: t, node: n });
             }
         }
         // Depth-first walk with a bounded stack: every path at most MAX_DEPTH
-        // splits, and at most ni + nl visits (more means nodes are shared).
-        let mut stack = [(0u32, 0usize); MAX_DEPTH + 1];
+        // splits, and at most nn visits (more means nodes are shared).
+        let mut stack = [(0usize, 0usize); MAX_DEPTH + 1];
         let mut sp = 0usize;
         let mut visits = 0usize;
         let mut depth = 0usize;
-        let push = |stack: &mut [(u32, usize); MAX_DEPTH + 1], sp: &mut usize, r: u32, d: usize| {
+        let push = |stack: &mut [(usize, usize); MAX_DEPTH + 1], sp: &mut usize, g: usize, d: usize| {
             match stack.get_mut(*sp) {
                 Some(slot) if d <= MAX_DEPTH => {
-                    *slot = (r, d);
+                    *slot = (g, d);
                     *sp += 1;
                     Ok(())
                 }
                 _ => Err(TableError::NotATree { tree: t }),
             }
         };
-        push(&mut stack, &mut sp, root, 0)?;
+        push(&mut stack, &mut sp, nb, 0)?;
         while sp > 0 {
             sp -= 1;
-            let (r, d) = stack.get(sp).copied().unwrap_or((LEAF, 0));
+            let (g, d) = stack.get(sp).copied().unwrap_or((nb, 0));
             visits += 1;
-            if visits > ni + nl {
+            if visits > nn {
                 return Err(TableError::NotATree { tree: t });
             }
-            if r & LEAF != 0 {
+            let node = p.node.at(g).unwrap_or(0);
+            if split(node).1 == LEAF_FEATURE as usize {
                 depth = depth.max(d);
                 continue;
             }
-            let (l, rr) = children(r, p.node.at(r as usize).unwrap_or(0));
-            push(&mut stack, &mut sp, rr, d + 1)?;
-            push(&mut stack, &mut sp, l, d + 1)?;
+            let e = index(node) as usize;
+            push(&mut stack, &mut sp, e + 1, d + 1)?;
+            push(&mut stack, &mut sp, e, d + 1)?;
         }
         Ok(depth)
     }
@@ -527,7 +521,7 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     pub fn n_outputs(&self) -> usize {
         self.p.n_outputs
     }
-    /// Number of internal nodes.
+    /// Number of nodes (splits and leaf nodes).
     pub fn n_nodes(&self) -> usize {
         self.p.node.len()
     }
@@ -558,65 +552,56 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     pub fn apply(&self, x: &[f32; FEATURES], out: &mut [u32]) {
         let x8 = pad(x);
         for (t, slot) in out.iter_mut().enumerate().take(self.n_trees) {
-            let mut c = self.p.root.at(t).unwrap_or(LEAF);
+            let mut g = self.p.node_offset.at(t).unwrap_or(0);
             for _ in 0..self.depth {
-                c = self.step(&x8, c);
+                g = self.step(&x8, g);
             }
             let lb = self.p.leaf_offset.at(t).unwrap_or(0);
-            *slot = (c & !LEAF).wrapping_sub(lb);
+            *slot = self.row(g).wrapping_sub(lb);
         }
     }
 
-    /// One step from reference `c` (stays put on a leaf). One 8-byte load;
-    /// the child is chosen with bit arithmetic, not branches (a split's
-    /// outcome is data, a branch on it mispredicts about half the time).
+    /// One step from node `g`: `e` (left) or `e + 1` (right); a leaf
+    /// node's `e` is itself and its padded input `−∞` always goes left.
+    /// One 8-byte load, one compare, one add.
     #[inline(always)]
-    fn step(&self, x8: &[f32; 8], c: u32) -> u32 {
-        let n = self.p.node.at((c & !LEAF) as usize).unwrap_or(0);
+    fn step(&self, x8: &[f32; 8], g: u32) -> u32 {
+        let n = self.p.node.at(g as usize).unwrap_or(0);
         let (thr, f) = split(n);
-        let v = x8.get(f).copied().unwrap_or(0.0);
-        let e = (n >> NODE_INDEX_SHIFT) as u32;
-        let lf = ((n >> 35) & 1) as u32;
-        let rf = ((n >> 36) & 1) as u32;
-        let g = u32::from(v <= thr) ^ 1; // 1: go right (also for NaN)
-        let ng = g ^ 1;
-        // the chosen child is a leaf / is addressed by e (module table)
-        let leaf = (lf & ng) | (rf & g);
-        let use_e = (lf & ng) | (g & (rf | (lf ^ 1)));
-        let m = use_e.wrapping_neg();
-        let idx = (e.wrapping_add(g & rf & lf) & m) | (c.wrapping_add(1) & !m);
-        let next = idx | (leaf << 31);
-        let stay = (c >> 31).wrapping_neg();
-        (c & stay) | (next & !stay)
+        let v = x8.get(f).copied().unwrap_or(f32::NEG_INFINITY);
+        index(n).wrapping_add(u32::from(v <= thr) ^ 1)
     }
 
-    /// Visit every tree's leaf, in tree order: `f(tree, global_leaf)`.
+    /// The leaf row of (leaf) node `g`.
+    #[inline(always)]
+    fn row(&self, g: u32) -> u32 {
+        self.p.node.at(g as usize).unwrap_or(0) as u32
+    }
+
+    /// Visit every tree's leaf, in tree order: `f(tree, leaf_row)`.
     #[inline(always)]
     pub(super) fn for_each_leaf(&self, x: &[f32; FEATURES], mut f: impl FnMut(usize, usize)) {
         let x8 = pad(x);
         let mut t0 = 0;
         while t0 < self.n_trees {
-            let mut c = [LEAF; LANES];
+            let mut g = [0u32; LANES];
             let lanes = (self.n_trees - t0).min(LANES);
-            for (k, cs) in c.iter_mut().enumerate().take(lanes) {
-                *cs = self.p.root.at(t0 + k).unwrap_or(LEAF);
+            for (k, gs) in g.iter_mut().enumerate().take(lanes) {
+                *gs = self.p.node_offset.at(t0 + k).unwrap_or(0);
             }
             for _ in 0..self.depth {
-                if c.iter().fold(LEAF, |a, &r| a & r) != 0 {
-                    break; // every lane at its leaf
-                }
-                for cs in c.iter_mut() {
-                    *cs = self.step(&x8, *cs);
+                for gs in g.iter_mut() {
+                    *gs = self.step(&x8, *gs);
                 }
             }
-            for (k, cs) in c.iter().enumerate().take(lanes) {
-                f(t0 + k, (cs & !LEAF) as usize);
+            for (k, gs) in g.iter().enumerate().take(lanes) {
+                f(t0 + k, self.row(*gs) as usize);
             }
             t0 += LANES;
         }
     }
 
-    /// Leaf value `out` of global leaf `g`.
+    /// Leaf value `out` of leaf row `g`.
     #[inline(always)]
     pub(super) fn leaf_value(&self, g: usize, out: usize) -> f32 {
         self.p.leaf.at(g * self.p.n_outputs + out).unwrap_or(0.0)
@@ -631,7 +616,17 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     }
 }
 
+/// The input padded to 8 lanes; `x[6] = x[7] = −∞` sends a leaf node to itself.
 #[inline(always)]
 fn pad(x: &[f32; FEATURES]) -> [f32; 8] {
-    [x[0], x[1], x[2], x[3], x[4], x[5], 0.0, 0.0]
+    [
+        x[0],
+        x[1],
+        x[2],
+        x[3],
+        x[4],
+        x[5],
+        f32::NEG_INFINITY,
+        f32::NEG_INFINITY,
+    ]
 }

@@ -51,18 +51,18 @@ def test_corrupted_byte_fails_checksum(tandem, tmp_path):
 
 def test_cycle_is_rejected(tandem, tmp_path):
     f = fl.flatten(_fit())
-    flags = (f.node[0] >> np.uint64(35)) & np.uint64(3)
-    assert flags == 0  # the root of tree 0 has two internal children: right = node e
+    assert f.feature[0] < fl.LEAF_FEATURE  # the root of tree 0 is a split
     f.node[0] = f.node[0] & np.uint64((1 << 40) - 1)  # e = 0: the root's right child is the root
     p = _run(tandem, tmp_path, fl.to_bytes([f]))
     assert p.returncode != 0 and "cycle" in p.stderr, p.stderr
 
 
-def test_version_1_file_is_rejected(tandem, tmp_path):
+def test_older_versions_are_rejected(tandem, tmp_path):
     data = bytearray(fl.to_bytes([fl.flatten(_fit())]))
-    data[4:6] = struct.pack("<H", 1)
-    p = _run(tandem, tmp_path, bytes(data))
-    assert p.returncode != 0 and "version 1" in p.stderr, p.stderr
+    for old in (1, 2):
+        data[4:6] = struct.pack("<H", old)
+        p = _run(tandem, tmp_path, bytes(data))
+        assert p.returncode != 0 and f"version {old}" in p.stderr, p.stderr
 
 
 def test_nan_input_row_is_rejected(tandem, tmp_path):
