@@ -5,6 +5,7 @@ tandem's kernel (criterion ns, callgrind instructions) vs emlearn's
 generated C (gcc -O2; inline float at depth 10, loadable int16 at depth 9)
 vs a single-row scikit-learn predict; and the static form's flash size for
 thumbv7em-none-eabihf. Prints a markdown table."""
+import hashlib
 import json
 import os
 import pathlib
@@ -65,6 +66,7 @@ def emlearn_c(rfs, method, path):
         m.save(name=f"eml_{method}_{i}", file=str(p))
         code.append(f'#include "{p.name}"')
     path.write_text("\n".join(code) + "\n")
+    return "".join((OUT / f"eml_{method}_{i}.h").read_text() for i in range(len(rfs)))
 
 
 HARNESS = r"""
@@ -150,14 +152,22 @@ def main():
         res[name]["ir"] = callgrind([exe, arg, "0"], [exe, arg, "2000"], 2000)
     # ---- emlearn
     for method, rfs, ctype in [("inline", axis, "f"), ("loadable", axis9, "i")]:
-        emlearn_c(rfs, method, OUT / f"eml_{method}.h")
+        code = emlearn_c(rfs, method, OUT / f"eml_{method}.h")
         calls = " + ".join(f"eml_{method}_{i}_predict(x, 6)" for i in range(3))
         src = OUT / f"harness_{method}.c"
         src.write_text(HARNESS % {"header": f"eml_{method}.h", "ctype": "float" if ctype == "f" else "int16_t",
                                   "ctype_tag": ctype, "n": N_INPUTS, "calls": calls})
         import emlearn
         exe_c = OUT / f"harness_{method}"
-        sh(["gcc", "-O2", "-I", os.path.dirname(emlearn.__file__), "-I", OUT, src, "-o", exe_c, "-lm"])
+        # gcc -O2 on the inline form (tens of MB of C) takes minutes: skip it
+        # when the generated code and inputs are those of the last build.
+        key = hashlib.sha256((code + src.read_text() + (OUT / "inputs.h").read_text()).encode()).hexdigest()
+        stamp = OUT / f"harness_{method}.sha256"
+        if not (exe_c.exists() and stamp.exists() and stamp.read_text() == key):
+            sh(["gcc", "-O2", "-I", os.path.dirname(emlearn.__file__), "-I", OUT, src, "-o", exe_c, "-lm"])
+            stamp.write_text(key)
+        else:
+            print(f"bench: {exe_c.name} up to date (same generated C)", file=sys.stderr)
         ns = min(float(subprocess.run([exe_c, "200000"], capture_output=True, text=True, check=True).stdout) for _ in range(5))
         res[f"emlearn_{method}_per_axis"] = {"ns": ns, "ir": callgrind([str(exe_c), "0"], [str(exe_c), "2000"], 2000)}
     # ---- scikit-learn, one row
