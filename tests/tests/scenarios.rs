@@ -62,6 +62,18 @@ fn co_manipulation_followers_meet_their_criteria() {
         }
         let f = o.metrics["mean_force"];
         assert!(f > 0.2, "{}: the partner must push to move the object ({f} N)", v.name);
+        // A smooth command: the x velocity's increments (200 Hz records)
+        // rarely change sign. Here: admittance ≈ 1 %, RF ≈ 2 %, WRF ≈ 12 %;
+        // a PI whose output is the velocity itself, fighting the kernel's
+        // own last command, chattered at the safety layer's limits (37 %).
+        let vx: Vec<f64> = o.records.iter().map(|r| r.telemetry.v_cmd[0]).collect();
+        let dv: Vec<f64> = vx.windows(2).map(|w| w[1] - w[0]).collect();
+        let flips = dv
+            .windows(2)
+            .filter(|w| w[0] * w[1] < 0.0 && w[0].abs() > 1e-6)
+            .count();
+        eprintln!("{}: {flips} sign changes of dv_x in {} ticks", v.name, dv.len());
+        assert!(flips * 5 < dv.len(), "{}: command chatters ({flips} of {})", v.name, dv.len());
         force.insert(name.unwrap_or_default(), f);
     }
     assert_eq!(s.orderings.len(), 2);
