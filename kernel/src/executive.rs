@@ -552,7 +552,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             }
             (OperatorCode::SetMode, _) => match mode {
                 Some(m) => {
-                    self.blender.set_mode(m);
+                    self.set_mode(m);
                     true
                 }
                 None => false,
@@ -618,10 +618,58 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             Some(t) => {
                 let p = t.position;
                 let from = self.commanded_setpoint();
-                self.hold.set_target(p, &from);
+                if self.guided_waiting() {
+                    // Guided waits for the partner to select the move: x_d
+                    // holds where the robot is until the guidance is taken
+                    // up (then `restart_target_trajectory`).
+                    self.hold.clear();
+                    self.hold.set_target(from.position, &from);
+                } else {
+                    self.hold.set_target(p, &from);
+                }
             }
             None => self.hold.clear(),
         }
+    }
+
+    fn guided_waiting(&self) -> bool {
+        self.blender.mode() == Mode::Guided
+            && self.blender.guided_phase() == crate::blend::GuidedPhase::Waiting
+    }
+
+    /// Change the interaction mode; an active target's x_d follows: toward
+    /// the target (passive, proactive) or holding where the robot is
+    /// (guided, which then waits for guidance).
+    fn set_mode(&mut self, mode: Mode) {
+        if mode == self.blender.mode() {
+            return;
+        }
+        self.blender.set_mode(mode);
+        if self.target_index.is_none() {
+            return;
+        }
+        if self.guided_waiting() {
+            let from = self.commanded_setpoint();
+            self.hold.clear();
+            self.hold.set_target(from.position, &from);
+        } else {
+            self.restart_target_trajectory();
+        }
+    }
+
+    /// Plan the move to the active target afresh from the commanded state
+    /// (a planner's constraint set, which has no target index, is kept).
+    fn restart_target_trajectory(&mut self) {
+        let Some(p) = self
+            .target_index
+            .and_then(|i| self.targets.get(i))
+            .map(|t| t.position)
+        else {
+            return;
+        };
+        let from = self.commanded_setpoint();
+        self.hold.clear();
+        self.hold.set_target(p, &from);
     }
 
     fn handle_plan(&mut self, plan: &PlannerMessage) -> bool {
@@ -664,7 +712,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             self.target_index = None;
         }
         if let Some(m) = mode {
-            self.blender.set_mode(m);
+            self.set_mode(m);
         }
         self.last_plan_sequence = Some(plan.sequence);
         true
@@ -840,7 +888,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 log::warn!("tandem: trajectory plan not applied: {e}");
             }
         }
-        let Some(goal) = self.hold.target() else {
+        // The goal is the active target (x_d may be holding where the robot
+        // waits in guided mode), else the end of a planner's constraint set.
+        let target = self
+            .target_index
+            .and_then(|i| self.targets.get(i))
+            .map(|t| t.position);
+        let Some(goal) = target.or_else(|| self.hold.target()) else {
             return;
         };
         let (x, v, _) = self.safety.state();
@@ -983,12 +1037,29 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         } else {
             None
         };
-        let blend = self.blender.step(&BlendInput {
+        let mut blend = self.blender.step(&BlendInput {
             position: &x_c,
             velocity: &v_c,
             setpoint: sp.as_ref(),
             human_force: &f_h,
         });
+        if blend.engaged {
+            // Guided mode took up the human's guidance: the target is
+            // selected now, so its trajectory starts from where the robot is
+            // and did not run ahead while the robot waited (seed 003, low
+            // level control); f_a of this tick is against the new x_d.
+            self.restart_target_trajectory();
+            let sp = self.hold.sample(phase_dt);
+            blend = self.blender.recompute(
+                &BlendInput {
+                    position: &x_c,
+                    velocity: &v_c,
+                    setpoint: sp.as_ref(),
+                    human_force: &f_h,
+                },
+                &blend,
+            );
+        }
         let follow_gain = self.trust.step();
         let desired = if active {
             self.admittance.set_state(x_c, v_c);
@@ -1158,6 +1229,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
         t.handover_level = self.handover_last.map(|a| a.level.code()).unwrap_or(0);
         t.handover_decision = self.handover_last.map(|a| a.decision.code()).unwrap_or(0);
+        t.handover_tau = self.handover_last.map(|a| a.tau).unwrap_or(0.0);
+        t.handover_state = self.handover_episode.state().index();
         if tick % u64::from(self.cfg.telemetry_every) == 0 && host.publish(&self.telemetry).is_err()
         {
             self.counters.telemetry_drops = self.counters.telemetry_drops.saturating_add(1);
