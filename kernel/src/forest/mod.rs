@@ -9,7 +9,7 @@
 //! - plain RF (eq. 6): `h(X) = (1/T) Σ_j h_j(X)`;
 //! - WRF (eq. 7): `P*(X) = Σ_j w_j h_j(X) + C_0`, with weights fitted by
 //!   Algorithm 4.1 on a dataset the trees were not trained on
-//!   (`tools/forest/wrf.py`).
+//!   (`fit_wrf` in `tools/forest/forestlib.py`).
 //!
 //! Tables: one packed 8-byte word per node (threshold, feature, index of
 //! the left child, the right child next to it; leaf nodes point at
