@@ -2,7 +2,10 @@
 //! predictions of a small forest in both forms.
 
 use tandem_kernel::forest::format::{crc32, KIND_MULTI, KIND_PER_AXIS};
-use tandem_kernel::forest::{Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF};
+use tandem_kernel::forest::{
+    Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF, LEAF_FEATURE,
+    NODE_INDEX_SHIFT,
+};
 
 #[derive(Clone)]
 struct F {
@@ -10,16 +13,24 @@ struct F {
     c0: Vec<f32>,
     node_off: Vec<u32>,
     leaf_off: Vec<u32>,
-    root: Vec<u16>,
-    feature: Vec<u8>,
-    thr: Vec<f32>,
-    left: Vec<u16>,
-    right: Vec<u16>,
+    node: Vec<u64>,
     leaf: Vec<f32>,
     weight: Vec<f32>,
 }
 
+/// A packed split: threshold, feature, left child `e` (right = `e + 1`).
+fn split(thr: f32, feature: u64, left: u64) -> u64 {
+    u64::from(thr.to_bits()) | feature << 32 | left << NODE_INDEX_SHIFT
+}
+
+/// A packed leaf node `own` with leaf row `row`.
+fn leafn(row: u32, own: u64) -> u64 {
+    u64::from(row) | LEAF_FEATURE << 32 | own << NODE_INDEX_SHIFT
+}
+
 /// Tree 0: x0 <= 0.5 ? (x1 <= -1 ? a : b) : c. Tree 1: a single leaf d.
+/// Nodes, siblings adjacent: 0 split (children 1, 2), 1 split (children
+/// 3, 4), 2 = c (row 2), 3 = a (row 0), 4 = b (row 1); tree 1: 5 = d (row 3).
 fn small(n_out: usize, scale: f32) -> F {
     let vals = |v: f32| (0..n_out).map(|o| v * scale + o as f32).collect::<Vec<_>>();
     let mut leaf = vec![];
@@ -29,23 +40,26 @@ fn small(n_out: usize, scale: f32) -> F {
     F {
         n_out: n_out as u32,
         c0: (0..n_out).map(|o| 0.5 + o as f32).collect(),
-        node_off: vec![0, 2, 2],
+        node_off: vec![0, 5, 6],
         leaf_off: vec![0, 3, 4],
-        root: vec![0, LEAF],
-        feature: vec![0, 1],
-        thr: vec![0.5, -1.0],
-        left: vec![1, LEAF],
-        right: vec![LEAF | 2, LEAF | 1],
+        node: vec![
+            split(0.5, 0, 1),
+            split(-1.0, 1, 3),
+            leafn(2, 2),
+            leafn(0, 3),
+            leafn(1, 4),
+            leafn(3, 5),
+        ],
         leaf,
         weight: (0..2 * n_out).map(|i| 0.25 + i as f32 * 0.125).collect(),
     }
 }
 
 fn body(f: &F, out: &mut Vec<u8>) {
-    let n_trees = f.root.len() as u32;
+    let n_trees = f.node_off.len().saturating_sub(1) as u32;
     for v in [
         n_trees,
-        f.feature.len() as u32,
+        f.node.len() as u32,
         (f.leaf.len() / f.n_out.max(1) as usize) as u32,
         f.n_out,
     ] {
@@ -54,11 +68,7 @@ fn body(f: &F, out: &mut Vec<u8>) {
     f.c0.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.node_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.root.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    out.extend(&f.feature);
-    f.thr.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.left.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.right.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.node.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.weight.iter().for_each(|v| out.extend(v.to_le_bytes()));
 }
@@ -67,7 +77,7 @@ fn encode(kind: u8, forests: &[F]) -> Vec<u8> {
     let mut b = vec![];
     forests.iter().for_each(|f| body(f, &mut b));
     let mut out = b"TDFR".to_vec();
-    out.extend(1u16.to_le_bytes());
+    out.extend(3u16.to_le_bytes());
     out.extend([kind, 0]);
     out.extend((b.len() as u32).to_le_bytes());
     out.extend(crc32(&b).to_le_bytes());
@@ -99,7 +109,7 @@ fn small_forest_predicts_by_hand_both_combines_both_shapes() {
     let f = m.forest(0).unwrap();
     assert_eq!(
         (f.n_trees(), f.n_nodes(), f.n_leaves(), f.depth()),
-        (2, 2, 4, 2)
+        (2, 6, 4, 2)
     );
     // x0 = 0.5 (equal to the threshold) goes left; x1 = -1 goes left: leaf a=1
     let p = m.predict(&[0.5, -1.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
@@ -128,7 +138,7 @@ fn small_forest_predicts_by_hand_both_combines_both_shapes() {
             0.5 * 4.0 + 0.875 * 9.0 + 2.5
         ]
     );
-    let mut leaves = [0u16; 2];
+    let mut leaves = [0u32; 2];
     f.apply(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0], &mut leaves);
     assert_eq!(leaves, [1, 0]);
 
@@ -151,11 +161,7 @@ fn static_form_equals_byte_form() {
         n_outputs: 3,
         node_offset: &s.node_off,
         leaf_offset: &s.leaf_off,
-        root: &s.root,
-        feature: &s.feature,
-        threshold: &s.thr,
-        left: &s.left,
-        right: &s.right,
+        node: &s.node,
         leaf: &s.leaf,
         weight: &s.weight,
         c0: &s.c0,
@@ -203,9 +209,15 @@ fn rejects_bad_magic() {
 
 #[test]
 fn rejects_bad_version() {
+    // versions 1 and 2 (other node layouts) are refused
     let mut b = multi(small(3, 1.0));
-    b[4] = 2;
-    assert_eq!(load(&b).unwrap_err(), TableError::BadVersion { found: 2 });
+    for v in [1u8, 2, 4] {
+        b[4] = v;
+        assert_eq!(
+            load(&b).unwrap_err(),
+            TableError::BadVersion { found: v.into() }
+        );
+    }
 }
 
 #[test]
@@ -272,13 +284,9 @@ fn rejects_wrong_outputs_for_kind() {
 #[test]
 fn rejects_no_trees() {
     let mut f = small(3, 1.0);
-    f.root.clear();
     f.node_off = vec![0];
     f.leaf_off = vec![0];
-    f.feature.clear();
-    f.thr.clear();
-    f.left.clear();
-    f.right.clear();
+    f.node.clear();
     f.leaf.clear();
     f.weight.clear();
     assert_eq!(rejects(f), TableError::NoTrees);
@@ -314,84 +322,108 @@ fn rejects_tree_without_leaf() {
 }
 
 #[test]
-fn rejects_leaf_child_out_of_range() {
+fn rejects_tree_without_node() {
     let mut f = small(3, 1.0);
-    f.right[0] = LEAF | 3; // tree 0 has leaves 0..3
+    f.node.pop();
+    f.node_off = vec![0, 5, 5];
+    assert_eq!(rejects(f), TableError::BadTreeSize { tree: 1 });
+}
+
+#[test]
+fn rejects_right_child_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.node[1] = split(-1.0, 1, 4); // children 4 and 5; node 5 is tree 1's
+    assert_eq!(
+        rejects(f),
+        TableError::ChildOutOfRange {
+            tree: 0,
+            node: Some(1),
+            child: 5
+        }
+    );
+}
+
+#[test]
+fn rejects_left_child_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.node[0] = split(0.5, 0, 5); // node 5 is tree 1's
     assert_eq!(
         rejects(f),
         TableError::ChildOutOfRange {
             tree: 0,
             node: Some(0),
+            child: 5
+        }
+    );
+}
+
+#[test]
+fn rejects_leaf_row_out_of_range() {
+    let mut f = small(3, 1.0);
+    f.node[3] = leafn(3, 3); // row 3 is tree 1's
+    assert_eq!(
+        rejects(f),
+        TableError::ChildOutOfRange {
+            tree: 0,
+            node: Some(3),
             child: LEAF | 3
         }
     );
 }
 
 #[test]
-fn rejects_node_child_out_of_range() {
+fn rejects_leaf_node_not_pointing_at_itself() {
     let mut f = small(3, 1.0);
-    f.left[1] = 2; // tree 0 has internal nodes 0..2
-    assert_eq!(
-        rejects(f),
-        TableError::ChildOutOfRange {
-            tree: 0,
-            node: Some(1),
-            child: 2
-        }
-    );
-}
-
-#[test]
-fn rejects_root_out_of_range() {
-    let mut f = small(3, 1.0);
-    f.root[1] = 0; // tree 1 has no internal node
-    assert_eq!(
-        rejects(f),
-        TableError::ChildOutOfRange {
-            tree: 1,
-            node: None,
-            child: 0
-        }
-    );
+    f.node[2] = leafn(2, 3);
+    assert_eq!(rejects(f), TableError::BadLeafNode { tree: 0, node: 2 });
 }
 
 #[test]
 fn rejects_cycle() {
+    // node 0's children are nodes 0 and 1: a self-loop
     let mut f = small(3, 1.0);
-    f.left[1] = 0; // node 1 -> node 0 -> node 1 ...
-    assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 1 });
-    let mut f = small(3, 1.0);
-    f.right[0] = 0; // self-loop
+    f.node[0] = split(0.5, 0, 0);
     assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 0 });
+    // node 1's children are nodes 0 and 1 (a back edge to the root)
+    let mut f = small(3, 1.0);
+    f.node[1] = split(-1.0, 1, 0);
+    assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 1 });
 }
 
 #[test]
 fn rejects_shared_nodes() {
-    // Both children of node 0 are node 1: a DAG, not a tree.
+    // Nodes 1 and 2 both have children 3, 4: a DAG, not a tree.
     let mut f = small(3, 1.0);
-    f.right[0] = 1;
+    f.node[2] = split(2.0, 2, 3);
     assert_eq!(rejects(f), TableError::NotATree { tree: 0 });
 }
 
 #[test]
 fn rejects_feature_out_of_range() {
     let mut f = small(3, 1.0);
-    f.feature[1] = 6;
+    f.node[1] |= 6 << 32; // 1 | 6 = 7
     assert_eq!(
         rejects(f),
         TableError::BadFeature {
             tree: 0,
             node: 1,
-            feature: 6
+            feature: 7
         }
     );
+}
+
+#[test]
+fn rejects_reserved_bits() {
+    let mut f = small(3, 1.0);
+    f.node[1] |= 1 << 38;
+    assert_eq!(rejects(f), TableError::ReservedBits { tree: 0, node: 1 });
 }
 
 #[test]
 fn rejects_non_finite_threshold() {
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let mut f = small(3, 1.0);
-        f.thr[0] = bad;
+        f.node[0] = split(bad, 0, 1);
         assert_eq!(
             rejects(f),
             TableError::NonFiniteThreshold { tree: 0, node: 0 }
@@ -419,39 +451,35 @@ fn rejects_non_finite_weight_and_c0() {
 #[test]
 fn rejects_size_mismatch_in_static_form() {
     let s = small(3, 1.0);
-    let short = &s.thr[..1];
+    let short = &s.weight[..5];
     let e = Forest::<Native>::new(Parts {
         n_outputs: 3,
         node_offset: &s.node_off,
         leaf_offset: &s.leaf_off,
-        root: &s.root,
-        feature: &s.feature,
-        threshold: short,
-        left: &s.left,
-        right: &s.right,
+        node: &s.node,
         leaf: &s.leaf,
-        weight: &s.weight,
+        weight: short,
         c0: &s.c0,
     })
     .unwrap_err();
     assert_eq!(
         e,
         TableError::SizeMismatch {
-            column: "threshold",
-            expected: 2,
-            found: 1
+            column: "weight",
+            expected: 6,
+            found: 5
         }
     );
-    assert!(e.to_string().contains("threshold"));
+    assert!(e.to_string().contains("weight"));
 }
 
 #[test]
 fn errors_say_what_and_where() {
     let mut f = small(3, 1.0);
-    f.feature[1] = 9;
+    f.node[1] |= 7 << 32;
     let msg = rejects(f).to_string();
     assert!(
-        msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 9"),
+        msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 7"),
         "{msg}"
     );
 }

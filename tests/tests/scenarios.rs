@@ -1,7 +1,5 @@
 //! The scenario files run in process; their criteria are checked from the
-//! recorded telemetry (not from the report text). Scenarios that do not
-//! meet their criteria yet (co-manipulation-followers) are run for their
-//! invariants only: no fault, finite telemetry.
+//! recorded telemetry (not from the report text).
 
 use std::path::PathBuf;
 use tandem_host_sim::scenario::run::run;
@@ -44,24 +42,48 @@ fn stop_and_go_meets_its_criteria() {
     check_all_criteria("stop-and-go.toml");
 }
 
+/// Seed 004 Fig. 15: every follower (admittance, shipped RF, shipped WRF)
+/// reaches the target with a few newtons of mean interaction force, and the
+/// forests need less than the admittance (the scenario's orderings).
 #[test]
-fn the_other_scenarios_run_without_fault() {
-    for name in ["co-manipulation-followers.toml"] {
-        let s = load(name);
-        for (_, mut v) in s.expand() {
-            v.duration = v.duration.min(4.0);
-            v.events.retain(|e| e.at <= v.duration);
-            let o = run(&v, |_| {}).unwrap();
-            assert_eq!(o.metrics["fault"], 0.0, "{}", v.name);
-            for r in &o.records {
-                assert!(r
-                    .telemetry
-                    .x_cmd
-                    .iter()
-                    .chain(r.telemetry.v_cmd.iter())
-                    .all(|x| x.is_finite()));
-            }
+fn co_manipulation_followers_meet_their_criteria() {
+    let s = load("co-manipulation-followers.toml");
+    let mut force = std::collections::BTreeMap::new();
+    for (name, v) in s.expand() {
+        let o = run(&v, |_| {}).unwrap();
+        for verdict in &o.verdicts {
+            assert!(
+                verdict.pass,
+                "{}: {} = {} violates {:?}",
+                v.name, verdict.criterion.metric, verdict.value, verdict.criterion
+            );
         }
+        let f = o.metrics["mean_force"];
+        assert!(f > 0.2, "{}: the partner must push to move the object ({f} N)", v.name);
+        // A smooth command: the x velocity's increments (200 Hz records)
+        // rarely change sign. Here: admittance ≈ 1 %, RF ≈ 2 %, WRF ≈ 12 %;
+        // a PI whose output is the velocity itself, fighting the kernel's
+        // own last command, chattered at the safety layer's limits (37 %).
+        let vx: Vec<f64> = o.records.iter().map(|r| r.telemetry.v_cmd[0]).collect();
+        let dv: Vec<f64> = vx.windows(2).map(|w| w[1] - w[0]).collect();
+        let flips = dv
+            .windows(2)
+            .filter(|w| w[0] * w[1] < 0.0 && w[0].abs() > 1e-6)
+            .count();
+        eprintln!("{}: {flips} sign changes of dv_x in {} ticks", v.name, dv.len());
+        assert!(flips * 5 < dv.len(), "{}: command chatters ({flips} of {})", v.name, dv.len());
+        force.insert(name.unwrap_or_default(), f);
+    }
+    assert_eq!(s.orderings.len(), 2);
+    for o in &s.orderings {
+        let vals: Vec<f64> = o.ascending.iter().map(|n| force[n]).collect();
+        assert!(
+            vals.windows(2).all(|w| w[0] < w[1]),
+            "{} ascending {:?}: {:?}",
+            o.metric,
+            o.ascending,
+            vals
+        );
     }
 }
 

@@ -12,13 +12,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-LEAF = 0x8000
-MAX_TREE_NODES = 0x7FFF
+LEAF = 0x8000_0000
+MAX_TREE_NODES = 0x00FF_FFFF
+NODE_INDEX_SHIFT = 40
+LEAF_FEATURE = 6
 FEATURES = ["fx", "fy", "fz", "tx", "ty", "tz"]
 TARGETS = ["vx", "vy", "vz"]
 KIND_PER_AXIS = 1
 KIND_MULTI = 2
-VERSION = 1
+VERSION = 3
+
+
+MAX_HALVINGS = 20
 
 
 class WrfDiverged(RuntimeError):
@@ -52,11 +57,7 @@ class Flat:
     n_outputs: int
     node_offset: np.ndarray
     leaf_offset: np.ndarray
-    root: np.ndarray
-    feature: np.ndarray
-    threshold: np.ndarray
-    left: np.ndarray
-    right: np.ndarray
+    node: np.ndarray  # (N,) uint64 packed nodes, splits and leaves (kernel/src/forest/table.rs)
     leaf: np.ndarray  # (L, O) float32
     weight: np.ndarray  # (T, O) float32
     c0: np.ndarray  # (O,) float32
@@ -64,33 +65,86 @@ class Flat:
 
     @property
     def n_trees(self):
-        return len(self.root)
+        return len(self.node_offset) - 1
+
+    @property
+    def feature(self):
+        return ((self.node >> np.uint64(32)) & np.uint64(7)).astype(np.uint8)
+
+    @property
+    def n_splits(self):
+        return int(np.sum(self.feature < LEAF_FEATURE))
 
 
-def flatten(rf, weights=None, c0=None):
-    """Flatten a fitted RandomForestRegressor. weights: (T, O) or None (1/T)."""
+def pack_split(threshold32, feature, left):
+    """A split node (u64): threshold f32 bits 0-31, feature 32-34, left child
+    bits 40-63 (the right child is left + 1)."""
+    bits = int(np.float32(threshold32).view(np.uint32))
+    return bits | (int(feature) << 32) | (int(left) << NODE_INDEX_SHIFT)
+
+
+def pack_leaf(row, own):
+    """A leaf node (u64): leaf row bits 0-31, feature field 6, e = its own index."""
+    return int(row) | (LEAF_FEATURE << 32) | (int(own) << NODE_INDEX_SHIFT)
+
+
+LAYOUTS = ("dfs", "bfs")  # dfs measured faster (README, forest section)
+
+
+def _tree_tables(t, nb, lb, layout="dfs"):
+    """Nodes of one sklearn tree whose first node/leaf are forest-wide nb/lb,
+    siblings adjacent, root first; "bfs": level by level, "dfs": each
+    children pair followed by the left child's subtree, then the right's.
+    Returns (packed nodes, leaf sklearn node ids in row order)."""
+    cl, cr = t.children_left, t.children_right
+    order = [0]
+    if layout == "bfs":
+        i = 0
+        while i < len(order):
+            n = order[i]
+            if cl[n] != -1:
+                order += [cl[n], cr[n]]
+            i += 1
+    elif layout == "dfs":
+        stack = [0]
+        while stack:
+            n = stack.pop()
+            if cl[n] != -1:
+                order += [cl[n], cr[n]]
+                stack += [cr[n], cl[n]]
+    else:
+        raise ValueError(f"layout must be one of {LAYOUTS}")
+    if nb + len(order) > MAX_TREE_NODES or lb + len(order) > MAX_TREE_NODES:
+        raise ValueError("forest too large for 24-bit indices")
+    pos = {n: nb + i for i, n in enumerate(order)}
+    leafs = [n for n in order if cl[n] == -1]
+    row = {n: lb + i for i, n in enumerate(leafs)}
+    internal = [n for n in order if cl[n] != -1]
+    thr = dict(zip(internal, f32_not_above(t.threshold[internal]))) if internal else {}
+    nodes = []
+    for n in order:
+        if cl[n] == -1:
+            nodes.append(pack_leaf(row[n], pos[n]))
+        else:
+            assert pos[cr[n]] == pos[cl[n]] + 1 and pos[cl[n]] > pos[n]
+            nodes.append(pack_split(thr[n], t.feature[n], pos[cl[n]]))
+    return np.array(nodes, dtype=np.uint64), leafs
+
+
+def flatten(rf, weights=None, c0=None, layout="dfs"):
+    """Flatten a fitted RandomForestRegressor. weights: (T, O) or None (1/T);
+    layout: node order within a tree (LAYOUTS)."""
     est = rf.estimators_
     n_out = rf.n_outputs_
     node_off, leaf_off = [0], [0]
-    roots, feats, thrs, lefts, rights, leaves, maps = [], [], [], [], [], [], []
+    nodes, leaves, maps = [], [], []
     for e in est:
         t = e.tree_
-        is_leaf = t.children_left == -1
-        internal = np.flatnonzero(~is_leaf)
-        leafs = np.flatnonzero(is_leaf)
-        if len(internal) > MAX_TREE_NODES or len(leafs) > MAX_TREE_NODES:
-            raise ValueError("tree too large for 15-bit tree-local references")
-        ref = np.zeros(t.node_count, dtype=np.int64)
-        ref[internal] = np.arange(len(internal))
-        ref[leafs] = LEAF | np.arange(len(leafs))
-        roots.append(ref[0])
-        feats.append(t.feature[internal].astype(np.uint8))
-        thrs.append(f32_not_above(t.threshold[internal]))
-        lefts.append(ref[t.children_left[internal]].astype(np.uint16))
-        rights.append(ref[t.children_right[internal]].astype(np.uint16))
+        packed, leafs = _tree_tables(t, node_off[-1], leaf_off[-1], layout)
+        nodes.append(packed)
         leaves.append(t.value[leafs, :, 0].astype(np.float32).reshape(len(leafs), n_out))
         maps.append({int(n): int(i) for i, n in enumerate(leafs)})
-        node_off.append(node_off[-1] + len(internal))
+        node_off.append(node_off[-1] + len(packed))
         leaf_off.append(leaf_off[-1] + len(leafs))
     T = len(est)
     w = np.full((T, n_out), 1.0 / T) if weights is None else np.asarray(weights).reshape(T, n_out)
@@ -99,11 +153,7 @@ def flatten(rf, weights=None, c0=None):
         n_outputs=n_out,
         node_offset=np.array(node_off, dtype=np.uint32),
         leaf_offset=np.array(leaf_off, dtype=np.uint32),
-        root=np.array(roots, dtype=np.uint16),
-        feature=np.concatenate(feats),
-        threshold=np.concatenate(thrs),
-        left=np.concatenate(lefts),
-        right=np.concatenate(rights),
+        node=np.concatenate(nodes).astype(np.uint64),
         leaf=np.concatenate(leaves),
         weight=w.astype(np.float32),
         c0=c.astype(np.float32),
@@ -113,15 +163,11 @@ def flatten(rf, weights=None, c0=None):
 
 def _body(f: Flat) -> bytes:
     parts = [
-        struct.pack("<4I", f.n_trees, len(f.feature), len(f.leaf), f.n_outputs),
+        struct.pack("<4I", f.n_trees, len(f.node), len(f.leaf), f.n_outputs),
         f.c0.astype("<f4").tobytes(),
         f.node_offset.astype("<u4").tobytes(),
         f.leaf_offset.astype("<u4").tobytes(),
-        f.root.astype("<u2").tobytes(),
-        f.feature.astype("u1").tobytes(),
-        f.threshold.astype("<f4").tobytes(),
-        f.left.astype("<u2").tobytes(),
-        f.right.astype("<u2").tobytes(),
+        f.node.astype("<u8").tobytes(),
         f.leaf.astype("<f4").tobytes(),
         f.weight.astype("<f4").tobytes(),
     ]
@@ -129,7 +175,7 @@ def _body(f: Flat) -> bytes:
 
 
 def to_bytes(forests: list[Flat]) -> bytes:
-    """The table file (format v1) for 3 per-axis forests or 1 multi-output forest."""
+    """The table file (format v3) for 3 per-axis forests or 1 multi-output forest."""
     kind = KIND_PER_AXIS if len(forests) == 3 else KIND_MULTI
     if kind == KIND_MULTI and (len(forests) != 1 or forests[0].n_outputs != 3):
         raise ValueError("need 3 single-output forests or 1 three-output forest")
@@ -154,15 +200,11 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
     out = [f"// @generated by tools/forest — do not edit.\n{header}"]
     out.append("#![no_std]\n#![allow(missing_docs, clippy::all)]\n" if data_only else "")
     for name, f in zip(names, forests):
-        out.append(f"/// Forest `{name}`: {f.n_trees} trees, {len(f.feature)} nodes, {len(f.leaf)} leaves.\npub mod {name} {{\n")
+        out.append(f"/// Forest `{name}`: {f.n_trees} trees, {len(f.node)} nodes, {len(f.leaf)} leaves.\npub mod {name} {{\n")
         out.append(f"pub const N_OUTPUTS: usize = {f.n_outputs};\n")
         out.append(_arr("NODE_OFFSET", "u32", f.node_offset, str))
         out.append(_arr("LEAF_OFFSET", "u32", f.leaf_offset, str))
-        out.append(_arr("ROOT", "u16", f.root, str))
-        out.append(_arr("FEATURE", "u8", f.feature, str))
-        out.append(_arr("THRESHOLD", "f32", f.threshold, _f32))
-        out.append(_arr("LEFT", "u16", f.left, str))
-        out.append(_arr("RIGHT", "u16", f.right, str))
+        out.append(_arr("NODE", "u64", f.node, lambda v: f"{int(v):#x}"))
         out.append(_arr("LEAF", "f32", f.leaf.reshape(-1), _f32))
         out.append(_arr("WEIGHT", "f32", f.weight.reshape(-1), _f32))
         out.append(_arr("C0", "f32", f.c0, _f32))
@@ -170,7 +212,7 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
             out.append(
                 f"/// The columns of this forest.\npub fn parts() -> {kernel}::forest::Parts<'static, {kernel}::forest::Native> {{\n"
                 f"    {kernel}::forest::Parts {{ n_outputs: N_OUTPUTS, node_offset: &NODE_OFFSET, leaf_offset: &LEAF_OFFSET, "
-                "root: &ROOT, feature: &FEATURE, threshold: &THRESHOLD, left: &LEFT, right: &RIGHT, leaf: &LEAF, "
+                "node: &NODE, leaf: &LEAF, "
                 "weight: &WEIGHT, c0: &C0 }\n}\n"
             )
         out.append("}\n")
@@ -216,7 +258,10 @@ def fit_wrf(H, y, alpha=None, k_max=8, c_th=0.0, seed=0, history=None):
     used here to vectorise over j. The samples of a demonstration are a
     time series; each pass visits them in a fresh random order (seeded), the
     usual stochastic choice, so that the weights do not drift to the last
-    motion. alpha defaults to 0.0005 / mean ||[1, h]||^2. Returns
+    motion. A pass that would raise J is undone and retried with alpha
+    halved (at most MAX_HALVINGS times, then the fit stops as converged), so
+    the recorded costs decrease strictly. alpha defaults to
+    0.0005 / mean ||[1, h]||^2. Returns
     (w, c0, costs): costs[k] is J after k passes. If `history` is a list,
     (w, c0) after every pass is appended to it. Raises WrfDiverged on a
     non-finite cost.
@@ -236,13 +281,23 @@ def fit_wrf(H, y, alpha=None, k_max=8, c_th=0.0, seed=0, history=None):
         history.append((w[1:].copy(), w[0]))
     while k < k_max and J > c_th:
         k += 1
-        with np.errstate(over="ignore", invalid="ignore"):
-            _pass(Hb, y, w, alpha, rng.permutation(N))
-
-        with np.errstate(over="ignore", invalid="ignore"):
-            J = wrf_cost(H, y, w[1:], w[0])
-        if not np.isfinite(J):
-            raise WrfDiverged(f"Algorithm 4.1 diverged at iteration {k} (alpha={alpha})")
+        # One pass of the inner loops. A pass that would raise the cost (the
+        # stochastic steps overshooting near the optimum) is undone and
+        # retried with half the step: J(W) then decreases at every accepted
+        # pass (a decision, SPEC section 8: the seed uses a constant alpha).
+        for _ in range(MAX_HALVINGS + 1):
+            trial = w.copy()
+            with np.errstate(over="ignore", invalid="ignore"):
+                _pass(Hb, y, trial, alpha, rng.permutation(N))
+                J_new = wrf_cost(H, y, trial[1:], trial[0])
+            if not np.isfinite(J_new):
+                raise WrfDiverged(f"Algorithm 4.1 diverged at iteration {k} (alpha={alpha})")
+            if J_new < J:
+                break
+            alpha *= 0.5
+        else:
+            break  # no step lowers the cost any more: converged
+        w, J = trial, J_new
         costs.append(J)
         if history is not None:
             history.append((w[1:].copy(), w[0]))

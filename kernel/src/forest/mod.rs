@@ -9,7 +9,11 @@
 //! - plain RF (eq. 6): `h(X) = (1/T) Σ_j h_j(X)`;
 //! - WRF (eq. 7): `P*(X) = Σ_j w_j h_j(X) + C_0`, with weights fitted by
 //!   Algorithm 4.1 on a dataset the trees were not trained on
-//!   (`tools/forest/wrf.py`).
+//!   (`fit_wrf` in `tools/forest/forestlib.py`).
+//!
+//! Tables: one packed 8-byte word per node (threshold, feature, index of
+//! the left child, the right child next to it; leaf nodes point at
+//! themselves) — one load, one compare and one add per step.
 //!
 //! Two shapes: [`Shape::PerAxis`] (the paper's three single-output models,
 //! one per axis) and [`Shape::Multi`] (one multi-output forest: one traversal,
@@ -34,7 +38,8 @@ pub mod table;
 
 pub use column::{Column, Le, LittleEndian, Native, Repr};
 pub use table::{
-    Forest, Parts, TableError, FEATURES, LEAF, MAX_DEPTH, MAX_OUTPUTS, MAX_TREE_NODES,
+    Forest, Parts, TableError, FEATURES, LEAF, LEAF_FEATURE, MAX_DEPTH, MAX_OUTPUTS,
+    MAX_TREE_NODES, NODE_INDEX_SHIFT, NODE_RESERVED,
 };
 
 use core::fmt;

@@ -1,25 +1,41 @@
-//! One flattened forest: the struct-of-arrays tables, their one-time check,
-//! and the traversal.
+//! One flattened forest: the tables, their one-time check, and the
+//! traversal.
 //!
-//! Layout (per forest of `T` trees, `N` internal nodes, `L` leaves, `O`
-//! outputs):
+//! Layout (per forest of `T` trees, `N` nodes — splits and leaves — `L`
+//! leaves, `O` outputs):
 //!
 //! | column | length | meaning |
 //! |---|---|---|
-//! | `node_offset` | T + 1 | tree t's internal nodes are `node_offset[t] .. node_offset[t+1]` |
-//! | `leaf_offset` | T + 1 | tree t's leaves are `leaf_offset[t] .. leaf_offset[t+1]` |
-//! | `root` | T | tree t's root, a *child reference* (below) |
-//! | `feature` | N | split feature, `< 6` (F_x, F_y, F_z, T_x, T_y, T_z) |
-//! | `threshold` | N | `x <= threshold` goes left (f32, see SPEC §8) |
-//! | `left`, `right` | N | child references |
+//! | `node_offset` | T + 1 | tree t's nodes are `node_offset[t] .. node_offset[t+1]`, its root first |
+//! | `leaf_offset` | T + 1 | tree t's leaf values are rows `leaf_offset[t] .. leaf_offset[t+1]` of `leaf` |
+//! | `node` | N | one packed 8-byte node (below) |
 //! | `leaf` | L · O | leaf values, output-minor |
 //! | `weight` | T · O | WRF weights `w_j` per output, tree-minor (eq. 7) |
 //! | `c0` | O | WRF offset `C_0` per output (eq. 7) |
 //!
-//! A child reference is tree-local: bit 15 set means leaf `r & 0x7FFF` of
-//! the tree, otherwise internal node `r` of the tree. Internal nodes are in
-//! depth-first order, so a child's index is always greater than its parent's
-//! (scikit-learn's own node order has this property).
+//! A node is one `u64`, so a split is one load and a 64-byte cache line
+//! holds 8 nodes:
+//!
+//! | bits | split node | leaf node |
+//! |---|---|---|
+//! | 0–31 | threshold, `f32` bits: `x <= threshold` goes left (SPEC §8) | the leaf's row in `leaf` (forest-wide) |
+//! | 32–34 | feature `f < 6` (F_x, F_y, F_z, T_x, T_y, T_z) | [`LEAF_FEATURE`] = 6 |
+//! | 35–39 | reserved, zero | reserved, zero |
+//! | 40–63 | `e`: the left child; the right child is `e + 1` (forest-wide node indices) | `e`: the node's own index |
+//!
+//! Siblings are adjacent (one cache line, almost always). The exporter
+//! lays each tree out depth-first by sibling pairs (a pair, then the left
+//! child's subtree, then the right child's), so a path going left stays in
+//! nearby lines; measured faster than breadth-first here (README, forest
+//! section). The traversal pads the input with `x[6] = −∞`: at a leaf node
+//! `−∞ <= threshold` holds, so it "goes left" to `e` = itself and stays.
+//! Every step is then the same branch-free
+//! `i ← e + (x[f] > t)`, and after [`Forest::depth`] steps every tree is at
+//! its leaf — no leaf flag to test, no early exit.
+//!
+//! The check confines every index of tree t to tree t's own nodes and
+//! leaves, requires `e > i` at a split (so no walk can loop) and `e = i` at
+//! a leaf node, and walks every tree once to bound its depth.
 
 use super::column::{Column, Repr};
 use core::fmt;
@@ -29,10 +45,16 @@ use core::marker::PhantomData;
 pub const FEATURES: usize = 6;
 /// Maximum number of outputs of one forest.
 pub const MAX_OUTPUTS: usize = 3;
-/// Leaf flag in a child reference.
-pub const LEAF: u16 = 0x8000;
-/// Maximum internal nodes (and leaves) per tree.
-pub const MAX_TREE_NODES: usize = 0x7FFF;
+/// Flag marking a leaf row (not a node) in [`TableError::ChildOutOfRange`].
+pub const LEAF: u32 = 0x8000_0000;
+/// Maximum nodes (and leaves) per forest (24-bit index `e`).
+pub const MAX_TREE_NODES: usize = 0x00FF_FFFF;
+/// Feature field of a leaf node.
+pub const LEAF_FEATURE: u64 = 6;
+/// Node bits that must be zero.
+pub const NODE_RESERVED: u64 = 0b1_1111 << 35;
+/// Shift of the index `e` in a node.
+pub const NODE_INDEX_SHIFT: u32 = 40;
 /// Maximum root-to-leaf depth accepted (number of splits on a path).
 pub const MAX_DEPTH: usize = 48;
 /// Trees evaluated in lock-step (independent chains for the CPU to overlap).
@@ -45,11 +67,7 @@ pub struct Parts<'a, R: Repr<'a>> {
     pub n_outputs: usize,
     pub node_offset: R::U32,
     pub leaf_offset: R::U32,
-    pub root: R::U16,
-    pub feature: R::U8,
-    pub threshold: R::F32,
-    pub left: R::U16,
-    pub right: R::U16,
+    pub node: R::U64,
     pub leaf: R::F32,
     pub weight: R::F32,
     pub c0: R::F32,
@@ -120,19 +138,20 @@ pub enum TableError {
         /// Tree where it goes wrong.
         tree: usize,
     },
-    /// A tree with more than [`MAX_TREE_NODES`] nodes or leaves, or no leaf.
+    /// A tree without a leaf.
     BadTreeSize {
         /// The tree.
         tree: usize,
     },
-    /// A child (or root) reference points past the tree's nodes or leaves.
+    /// A child index points outside the tree's nodes, or a leaf node's row
+    /// (flagged with [`LEAF`]) outside the tree's leaves.
     ChildOutOfRange {
         /// The tree.
         tree: usize,
-        /// Tree-local internal node holding the reference (`None`: the root reference).
+        /// Tree-local node holding the index.
         node: Option<usize>,
-        /// The reference.
-        child: u16,
+        /// The index (forest-wide; `LEAF | row` for a leaf row).
+        child: u32,
     },
     /// A child does not come after its parent: the tree may be cyclic.
     Cyclic {
@@ -145,6 +164,20 @@ pub enum TableError {
     NotATree {
         /// The tree.
         tree: usize,
+    },
+    /// A leaf node whose index `e` is not its own.
+    BadLeafNode {
+        /// The tree.
+        tree: usize,
+        /// Tree-local node.
+        node: usize,
+    },
+    /// Reserved bits 35–39 of a node are not zero.
+    ReservedBits {
+        /// The tree.
+        tree: usize,
+        /// Tree-local internal node.
+        node: usize,
     },
     /// A split feature index `>= 6`.
     BadFeature {
@@ -222,7 +255,7 @@ impl fmt::Display for TableError {
             }
             BadTreeSize { tree } => write!(
                 f,
-                "tree {tree}: no leaf, or more than {MAX_TREE_NODES} nodes or leaves"
+                "tree {tree}: no leaf"
             ),
             ChildOutOfRange {
                 tree,
@@ -231,7 +264,7 @@ impl fmt::Display for TableError {
             } => {
                 write!(
                     f,
-                    "tree {tree} node {n}: child reference {child:#06x} out of range"
+                    "tree {tree} node {n}: index {child:#010x} out of range"
                 )
             }
             ChildOutOfRange {
@@ -239,7 +272,7 @@ impl fmt::Display for TableError {
                 node: None,
                 child,
             } => {
-                write!(f, "tree {tree}: root reference {child:#06x} out of range")
+                write!(f, "tree {tree}: index {child:#010x} out of range")
             }
             Cyclic { tree, node } => write!(
                 f,
@@ -260,6 +293,12 @@ impl fmt::Display for TableError {
                     f,
                     "tree {tree} node {node}: feature {feature} >= {FEATURES}"
                 )
+            }
+            ReservedBits { tree, node } => {
+                write!(f, "tree {tree} node {node}: reserved bits 35-39 not zero")
+            }
+            BadLeafNode { tree, node } => {
+                write!(f, "tree {tree} node {node}: leaf node does not point at itself")
             }
             NonFiniteThreshold { tree, node } => {
                 write!(f, "tree {tree} node {node}: threshold not finite")
@@ -300,7 +339,7 @@ fn check_offsets<C: Column<u32>>(
     let mut prev = 0usize;
     for t in 0..off.len() {
         let v = off.at(t).unwrap_or(u32::MAX) as usize;
-        if (t == 0 && v != 0) || v < prev || v > total || v - prev > MAX_TREE_NODES {
+        if (t == 0 && v != 0) || v < prev || v > total || v > MAX_TREE_NODES {
             return Err(TableError::BadOffsets {
                 column,
                 tree: t.saturating_sub(1),
@@ -317,6 +356,19 @@ fn check_offsets<C: Column<u32>>(
     Ok(())
 }
 
+/// The split of a packed node: `(threshold, feature)` (for a leaf node the
+/// "threshold" is its leaf row's bits and the feature is 6).
+#[inline(always)]
+fn split(n: u64) -> (f32, usize) {
+    (f32::from_bits(n as u32), ((n >> 32) & 7) as usize)
+}
+
+/// The index field `e` of a packed node.
+#[inline(always)]
+fn index(n: u64) -> u32 {
+    (n >> NODE_INDEX_SHIFT) as u32
+}
+
 impl<'a, R: Repr<'a>> Forest<'a, R> {
     /// Check `parts` once (sizes, offsets, child ranges, order, depth, features,
     /// finiteness) and wrap them.
@@ -325,16 +377,12 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if o == 0 || o > MAX_OUTPUTS {
             return Err(TableError::BadOutputs { found: o });
         }
-        let n_trees = p.root.len();
+        let n_trees = p.node_offset.len().saturating_sub(1);
         if n_trees == 0 {
             return Err(TableError::NoTrees);
         }
-        let n_nodes = p.feature.len();
-        check_len("node_offset", p.node_offset.len(), n_trees + 1)?;
+        let n_nodes = p.node.len();
         check_len("leaf_offset", p.leaf_offset.len(), n_trees + 1)?;
-        check_len("threshold", p.threshold.len(), n_nodes)?;
-        check_len("left", p.left.len(), n_nodes)?;
-        check_len("right", p.right.len(), n_nodes)?;
         if p.leaf.len() % o != 0 {
             return Err(TableError::SizeMismatch {
                 column: "leaf",
@@ -379,87 +427,88 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     /// Check one tree, return its depth.
     fn check_tree(p: &Parts<'a, R>, t: usize) -> Result<usize, TableError> {
         let nb = p.node_offset.at(t).unwrap_or(0) as usize;
-        let ni = (p.node_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(nb);
+        let nn = (p.node_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(nb);
         let lb = p.leaf_offset.at(t).unwrap_or(0) as usize;
         let nl = (p.leaf_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(lb);
-        if nl == 0 {
+        if nl == 0 || nn == 0 {
             return Err(TableError::BadTreeSize { tree: t });
         }
-        let in_range = |r: u16| {
-            if r & LEAF != 0 {
-                usize::from(r & !LEAF) < nl
-            } else {
-                usize::from(r) < ni
-            }
-        };
-        let root = p.root.at(t).unwrap_or(u16::MAX);
-        if !in_range(root) {
-            return Err(TableError::ChildOutOfRange {
-                tree: t,
-                node: None,
-                child: root,
-            });
-        }
-        for n in 0..ni {
+        let node_in = |g: usize| g.wrapping_sub(nb) < nn;
+        for n in 0..nn {
             let g = nb + n;
-            let feature = p.feature.at(g).unwrap_or(u8::MAX);
-            if usize::from(feature) >= FEATURES {
+            let node = p.node.at(g).unwrap_or(u64::MAX);
+            let (thr, feature) = split(node);
+            if feature > LEAF_FEATURE as usize {
                 return Err(TableError::BadFeature {
                     tree: t,
                     node: n,
-                    feature,
+                    feature: feature as u8,
                 });
             }
-            if !p.threshold.at(g).is_some_and(f32::is_finite) {
+            if node & NODE_RESERVED != 0 {
+                return Err(TableError::ReservedBits { tree: t, node: n });
+            }
+            let e = index(node) as usize;
+            let out = |child: usize| TableError::ChildOutOfRange {
+                tree: t,
+                node: Some(n),
+                child: child as u32,
+            };
+            if feature == LEAF_FEATURE as usize {
+                if e != g {
+                    return Err(TableError::BadLeafNode { tree: t, node: n });
+                }
+                let row = node as u32;
+                if (row as usize).wrapping_sub(lb) >= nl {
+                    return Err(out((row | LEAF) as usize));
+                }
+                continue;
+            }
+            if !thr.is_finite() {
                 return Err(TableError::NonFiniteThreshold { tree: t, node: n });
             }
-            for c in [
-                p.left.at(g).unwrap_or(u16::MAX),
-                p.right.at(g).unwrap_or(u16::MAX),
-            ] {
-                if !in_range(c) {
-                    return Err(TableError::ChildOutOfRange {
-                        tree: t,
-                        node: Some(n),
-                        child: c,
-                    });
-                }
-                if c & LEAF == 0 && usize::from(c) <= n {
-                    return Err(TableError::Cyclic { tree: t, node: n });
-                }
+            if !node_in(e) {
+                return Err(out(e));
+            }
+            if !node_in(e + 1) {
+                return Err(out(e + 1));
+            }
+            if e <= g {
+                return Err(TableError::Cyclic { tree: t, node: n });
             }
         }
         // Depth-first walk with a bounded stack: every path at most MAX_DEPTH
-        // splits, and at most ni + nl visits (more means nodes are shared).
-        let mut stack = [(0u16, 0usize); MAX_DEPTH + 1];
+        // splits, and at most nn visits (more means nodes are shared).
+        let mut stack = [(0usize, 0usize); MAX_DEPTH + 1];
         let mut sp = 0usize;
         let mut visits = 0usize;
         let mut depth = 0usize;
-        let push = |stack: &mut [(u16, usize); MAX_DEPTH + 1], sp: &mut usize, r: u16, d: usize| {
+        let push = |stack: &mut [(usize, usize); MAX_DEPTH + 1], sp: &mut usize, g: usize, d: usize| {
             match stack.get_mut(*sp) {
                 Some(slot) if d <= MAX_DEPTH => {
-                    *slot = (r, d);
+                    *slot = (g, d);
                     *sp += 1;
                     Ok(())
                 }
                 _ => Err(TableError::NotATree { tree: t }),
             }
         };
-        push(&mut stack, &mut sp, root, 0)?;
+        push(&mut stack, &mut sp, nb, 0)?;
         while sp > 0 {
             sp -= 1;
-            let (r, d) = stack.get(sp).copied().unwrap_or((LEAF, 0));
+            let (g, d) = stack.get(sp).copied().unwrap_or((nb, 0));
             visits += 1;
-            if visits > ni + nl {
+            if visits > nn {
                 return Err(TableError::NotATree { tree: t });
             }
-            if r & LEAF != 0 {
+            let node = p.node.at(g).unwrap_or(0);
+            if split(node).1 == LEAF_FEATURE as usize {
                 depth = depth.max(d);
                 continue;
             }
-            let g = nb + usize::from(r);
-            push(&mut stack, &mut sp, p.right.at(g).unwrap_or(LEAF), d + 1)?;
-            push(&mut stack, &mut sp, p.left.at(g).unwrap_or(LEAF), d + 1)?;
+            let e = index(node) as usize;
+            push(&mut stack, &mut sp, e + 1, d + 1)?;
+            push(&mut stack, &mut sp, e, d + 1)?;
         }
         Ok(depth)
     }
@@ -472,9 +521,9 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     pub fn n_outputs(&self) -> usize {
         self.p.n_outputs
     }
-    /// Number of internal nodes.
+    /// Number of nodes (splits and leaf nodes).
     pub fn n_nodes(&self) -> usize {
-        self.p.feature.len()
+        self.p.node.len()
     }
     /// Number of leaves.
     pub fn n_leaves(&self) -> usize {
@@ -500,68 +549,59 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
 
     /// Tree-local leaf reached by `x` in every tree, written to `out`
     /// (`out.len()` trees at most). Same numbering as the exporter's leaf map.
-    pub fn apply(&self, x: &[f32; FEATURES], out: &mut [u16]) {
+    pub fn apply(&self, x: &[f32; FEATURES], out: &mut [u32]) {
         let x8 = pad(x);
         for (t, slot) in out.iter_mut().enumerate().take(self.n_trees) {
-            let mut c = self.p.root.at(t).unwrap_or(LEAF);
-            let nb = self.p.node_offset.at(t).unwrap_or(0) as usize;
+            let mut g = self.p.node_offset.at(t).unwrap_or(0);
             for _ in 0..self.depth {
-                c = self.step(&x8, nb, c);
+                g = self.step(&x8, g);
             }
-            *slot = c & !LEAF;
+            let lb = self.p.leaf_offset.at(t).unwrap_or(0);
+            *slot = self.row(g).wrapping_sub(lb);
         }
     }
 
-    /// One step from reference `c` (stays put on a leaf).
+    /// One step from node `g`: `e` (left) or `e + 1` (right); a leaf
+    /// node's `e` is itself and its padded input `−∞` always goes left.
+    /// One 8-byte load, one compare, one add.
     #[inline(always)]
-    fn step(&self, x8: &[f32; 8], nb: usize, c: u16) -> u16 {
-        let g = nb + usize::from(c);
-        let f = usize::from(self.p.feature.at(g).unwrap_or(0));
-        let v = x8.get(f & 7).copied().unwrap_or(0.0);
-        let thr = self.p.threshold.at(g).unwrap_or(0.0);
-        let next = if v <= thr {
-            self.p.left.at(g)
-        } else {
-            self.p.right.at(g)
-        };
-        if c & LEAF != 0 {
-            c
-        } else {
-            next.unwrap_or(LEAF)
-        }
+    fn step(&self, x8: &[f32; 8], g: u32) -> u32 {
+        let n = self.p.node.at(g as usize).unwrap_or(0);
+        let (thr, f) = split(n);
+        let v = x8.get(f).copied().unwrap_or(f32::NEG_INFINITY);
+        index(n).wrapping_add(u32::from(v <= thr) ^ 1)
     }
 
-    /// Visit every tree's leaf, in tree order: `f(tree, global_leaf)`.
+    /// The leaf row of (leaf) node `g`.
+    #[inline(always)]
+    fn row(&self, g: u32) -> u32 {
+        self.p.node.at(g as usize).unwrap_or(0) as u32
+    }
+
+    /// Visit every tree's leaf, in tree order: `f(tree, leaf_row)`.
     #[inline(always)]
     pub(super) fn for_each_leaf(&self, x: &[f32; FEATURES], mut f: impl FnMut(usize, usize)) {
         let x8 = pad(x);
         let mut t0 = 0;
         while t0 < self.n_trees {
-            let mut c = [LEAF; LANES];
-            let mut nb = [0usize; LANES];
+            let mut g = [0u32; LANES];
             let lanes = (self.n_trees - t0).min(LANES);
-            for k in 0..LANES {
-                if k < lanes {
-                    if let (Some(cs), Some(ns)) = (c.get_mut(k), nb.get_mut(k)) {
-                        *cs = self.p.root.at(t0 + k).unwrap_or(LEAF);
-                        *ns = self.p.node_offset.at(t0 + k).unwrap_or(0) as usize;
-                    }
-                }
+            for (k, gs) in g.iter_mut().enumerate().take(lanes) {
+                *gs = self.p.node_offset.at(t0 + k).unwrap_or(0);
             }
             for _ in 0..self.depth {
-                for (cs, ns) in c.iter_mut().zip(nb.iter()) {
-                    *cs = self.step(&x8, *ns, *cs);
+                for gs in g.iter_mut() {
+                    *gs = self.step(&x8, *gs);
                 }
             }
-            for (k, cs) in c.iter().enumerate().take(lanes) {
-                let lb = self.p.leaf_offset.at(t0 + k).unwrap_or(0) as usize;
-                f(t0 + k, lb + usize::from(cs & !LEAF));
+            for (k, gs) in g.iter().enumerate().take(lanes) {
+                f(t0 + k, self.row(*gs) as usize);
             }
             t0 += LANES;
         }
     }
 
-    /// Leaf value `out` of global leaf `g`.
+    /// Leaf value `out` of leaf row `g`.
     #[inline(always)]
     pub(super) fn leaf_value(&self, g: usize, out: usize) -> f32 {
         self.p.leaf.at(g * self.p.n_outputs + out).unwrap_or(0.0)
@@ -576,7 +616,17 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     }
 }
 
+/// The input padded to 8 lanes; `x[6] = x[7] = −∞` sends a leaf node to itself.
 #[inline(always)]
 fn pad(x: &[f32; FEATURES]) -> [f32; 8] {
-    [x[0], x[1], x[2], x[3], x[4], x[5], 0.0, 0.0]
+    [
+        x[0],
+        x[1],
+        x[2],
+        x[3],
+        x[4],
+        x[5],
+        f32::NEG_INFINITY,
+        f32::NEG_INFINITY,
+    ]
 }
