@@ -254,6 +254,35 @@ fn stale_vision_closes_the_gate_within_the_timeout() {
 }
 
 #[test]
+fn a_restarted_camera_closes_the_gate_once_and_earns_it_back() {
+    let mut s = stage(ModelConfig::default());
+    for k in 0..30u32 {
+        let m = frame(k, 0.0);
+        s.on_vision(&m, arrival(&m));
+    }
+    assert!(s.gate().is_open());
+    // The camera node restarts: its sequence starts at 0 again, its stamps
+    // go on. Without resynchronising, every frame until sequence 30 would
+    // be refused (and the gate stay shut for 30 frames; for hours of frames
+    // after a long run).
+    let mut reopened = None;
+    for j in 0..20u32 {
+        let mut m = frame(30 + j, 0.0);
+        m.sequence = j;
+        let r = s.on_vision(&m, arrival(&m));
+        if j == 0 {
+            assert!(r.sample.is_none(), "the restart frame is refused");
+            assert!(!r.gate.open, "and closes the gate");
+        } else if r.gate.open {
+            reopened.get_or_insert(j);
+        }
+    }
+    // Accepted again from the next frame on: opens as a fresh start does
+    // (frame 4 of the new stream).
+    assert_eq!(reopened, Some(5));
+}
+
+#[test]
 fn a_smooth_partner_opens_the_gate_and_the_gain_ramps_to_one() {
     let mut s = stage(ModelConfig::default());
     let mut opened = None;

@@ -176,6 +176,9 @@ pub enum CuesReject {
     DuplicateSequence = 3,
     /// Sequence numbers were skipped.
     MissingSequence = 4,
+    /// The sequence number went back but the stamp moved forward: the
+    /// publisher restarted. The next cues are accepted; these are rejected.
+    SequenceRestart = 5,
 }
 
 impl CuesReject {
@@ -187,6 +190,7 @@ impl CuesReject {
             CuesReject::TimestampBackwards => "timestamp-backwards",
             CuesReject::DuplicateSequence => "duplicate-sequence",
             CuesReject::MissingSequence => "missing-sequence",
+            CuesReject::SequenceRestart => "sequence-restart",
         }
     }
 }
@@ -334,6 +338,10 @@ impl HandoverTrust {
     fn check_order(&mut self, cues: &HandoverCues) -> Result<(), CuesReject> {
         if let Some(last) = self.last_sequence {
             let d = cues.sequence.wrapping_sub(last);
+            if d >= 1 << 31 && self.last_stamp.is_some_and(|t| cues.stamp > t) {
+                self.last_sequence = Some(cues.sequence);
+                return Err(CuesReject::SequenceRestart);
+            }
             if d == 0 || d >= 1 << 31 {
                 return Err(CuesReject::DuplicateSequence);
             }
@@ -566,6 +574,18 @@ mod tests {
         assert_eq!(a.rejected, None);
         assert_eq!(a.decision, HandoverDecision::Grab);
         assert_eq!(h.rejects(), 5);
+        // The cue publisher restarts and counts from 0, later in time: one
+        // rejection, then its cues are accepted again.
+        c.sequence = 0;
+        c.stamp = Instant::from_nanos(40);
+        assert_eq!(h.update(&c).rejected, Some(CuesReject::SequenceRestart));
+        c.sequence = 1;
+        c.stamp = Instant::from_nanos(50);
+        assert_eq!(h.update(&c).rejected, None);
+        // An old message replayed (older stamp) is still refused.
+        c.sequence = 0;
+        c.stamp = Instant::from_nanos(45);
+        assert_eq!(h.update(&c).rejected, Some(CuesReject::DuplicateSequence));
         assert!(HandoverTrust::new(HandoverConfig {
             observation_ratio: 0.0
         })

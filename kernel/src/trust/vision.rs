@@ -64,10 +64,15 @@ pub enum VisionReject {
     OutOfOrderSequence = 11,
     /// One or more sequence numbers were skipped.
     MissingSequence = 12,
+    /// The sequence number went back but the stamp moved forward: the
+    /// publisher restarted and counts from scratch. The validator follows
+    /// the new count (the next frame is accepted); this frame is rejected,
+    /// so a restarted camera earns trust again from zero.
+    SequenceRestart = 13,
 }
 
 /// Number of [`VisionReject`] variants (size of the counters).
-pub const VISION_REJECT_KINDS: usize = 13;
+pub const VISION_REJECT_KINDS: usize = 14;
 
 impl VisionReject {
     /// Every reason, in code order.
@@ -85,6 +90,7 @@ impl VisionReject {
         VisionReject::DuplicateSequence,
         VisionReject::OutOfOrderSequence,
         VisionReject::MissingSequence,
+        VisionReject::SequenceRestart,
     ];
 
     /// The raw code.
@@ -108,6 +114,7 @@ impl VisionReject {
             VisionReject::DuplicateSequence => "duplicate-sequence",
             VisionReject::OutOfOrderSequence => "out-of-order-sequence",
             VisionReject::MissingSequence => "missing-sequence",
+            VisionReject::SequenceRestart => "sequence-restart",
         }
     }
 }
@@ -284,6 +291,10 @@ impl VisionValidator {
                 return Err(VisionReject::DuplicateSequence);
             }
             if d >= 1 << 31 {
+                if self.last_stamp.is_some_and(|t| msg.stamp > t) {
+                    self.last_sequence = Some(msg.sequence);
+                    return Err(VisionReject::SequenceRestart);
+                }
                 return Err(VisionReject::OutOfOrderSequence);
             }
             self.last_sequence = Some(msg.sequence);
@@ -434,6 +445,28 @@ mod tests {
     }
 
     #[test]
+    fn a_restarted_publisher_is_followed_after_one_rejected_frame() {
+        let mut v = VisionValidator::new(VisionConfig::default()).unwrap();
+        for k in 0..5u32 {
+            let t = 1000 + 33 * u64::from(k);
+            assert!(v.check(&frame(500 + k, t, 0.0), now(t)).is_ok());
+        }
+        // The camera node restarts and counts from 0 again, later in time.
+        assert_eq!(
+            v.check(&frame(0, 1400, 0.0), now(1400)),
+            Err(VisionReject::SequenceRestart)
+        );
+        assert!(v.check(&frame(1, 1433, 0.0), now(1433)).is_ok());
+        assert!(v.check(&frame(2, 1466, 0.0), now(1466)).is_ok());
+        // An old frame replayed (older stamp) is still out of order.
+        assert_eq!(
+            v.check(&frame(1, 1200, 0.0), now(1500)),
+            Err(VisionReject::OutOfOrderSequence)
+        );
+        assert_eq!(v.rejects().get(VisionReject::SequenceRestart), 1);
+    }
+
+    #[test]
     fn rejects_order_and_time_faults() {
         let mut v = VisionValidator::new(VisionConfig::default()).unwrap();
         assert!(v.check(&frame(5, 100, 0.0), now(100)).is_ok());
@@ -441,8 +474,10 @@ mod tests {
             v.check(&frame(5, 133, 0.0), now(133)),
             Err(VisionReject::DuplicateSequence)
         );
+        // Older sequence, stamp not newer: out of order (a newer stamp would
+        // be a restarted publisher, see the next test).
         assert_eq!(
-            v.check(&frame(4, 133, 0.0), now(133)),
+            v.check(&frame(4, 100, 0.0), now(133)),
             Err(VisionReject::OutOfOrderSequence)
         );
         assert_eq!(
