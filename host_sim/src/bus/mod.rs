@@ -32,17 +32,9 @@ use std::time::Duration;
 use tandem_hal::canopen::BusFrame;
 
 /// Monotonic nanoseconds (CLOCK_MONOTONIC), the time base every bus process
-/// shares on one machine.
+/// shares on one machine ([`crate::link::monotonic_now`]).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec as u64)
-        .saturating_mul(1_000_000_000)
-        .saturating_add(ts.tv_nsec as u64)
+    crate::link::monotonic_now().as_nanos()
 }
 
 /// A failure of the transport itself.

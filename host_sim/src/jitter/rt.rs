@@ -195,18 +195,10 @@ pub fn prefault_stack() -> Setting {
     )
 }
 
-/// `CLOCK_MONOTONIC` now, ns.
+/// `CLOCK_MONOTONIC` now, ns ([`crate::link::monotonic_now`]).
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: ts is a valid out-pointer; CLOCK_MONOTONIC always exists.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec as u64)
-        .wrapping_mul(1_000_000_000)
-        .wrapping_add(ts.tv_nsec as u64)
+    crate::link::monotonic_now().as_nanos()
 }
 
 /// Sleep until `CLOCK_MONOTONIC` reaches `deadline_ns` (absolute time:

@@ -20,20 +20,21 @@
 //! drives are told to quick-stop, and the record shows it.
 
 use super::record::{KernelLine, Recorder};
+use anyhow::bail;
 use super::SessionArgs;
 use crate::bus::ft::CanForceTorque;
 use crate::bus::joint_bus::{CanJointBus, JointBusConfig};
 use crate::bus::{BusChoice, BusPort};
 use crate::inproc::GantryKernel;
-use crate::link::{monotonic_now, HostLinkConfig, IoxHostLink};
+use crate::link::{HostLinkConfig, IoxHostLink, MonotonicClock};
 use crate::nodes::IpcArgs;
 use anyhow::{Context, Result};
-use std::convert::Infallible;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 use tandem_hal::msg::{KernelState, OperatorCode};
-use tandem_hal::{Clock, Hal, HalParts, Instant};
+use tandem_hal::msg::Telemetry;
+use tandem_hal::{Hal, HalParts};
 use tandem_kernel::{Gantry, GantryConfig, TICK_PERIOD_NS};
 
 /// `tandem kernel` arguments.
@@ -71,17 +72,6 @@ pub struct KernelArgs {
     /// SCHED_FIFO processes for milliseconds (see `tandem jitter`).
     #[arg(long, default_value_t = 0)]
     pub stall_tolerance_ms: u32,
-}
-
-/// `CLOCK_MONOTONIC` as the kernel's clock.
-#[derive(Debug, Default)]
-pub struct MonotonicClock;
-
-impl Clock for MonotonicClock {
-    type Error = Infallible;
-    fn now(&mut self) -> Result<Instant, Infallible> {
-        Ok(monotonic_now())
-    }
 }
 
 /// The kernel's HAL in the session: monotonic clock, CAN joints and F/T
@@ -173,10 +163,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
         joints,
         host,
     };
-    let mut rec = match &args.record {
-        Some(p) => Some(Recorder::<KernelLine>::spawn(p, 1 << 16)?),
-        None => None,
-    };
+    let mut out = Output::spawn(args.record.as_deref())?;
     let locked = crate::jitter::rt::lock_memory();
     let _ = crate::jitter::rt::prefault_stack();
     println!("tandem kernel: {}: {}", locked.name, locked.detail);
@@ -199,42 +186,28 @@ pub fn run(args: &KernelArgs) -> Result<()> {
         let state = kernel.state();
         if state != last_state {
             let tr = kernel.last_transition();
+            // Rare: formatting and the bus's fault text are fine here.
             let mut text = format!("{} -> {}  ({})", tr.from.name(), tr.to.name(), tr.reason);
             if state == KernelState::Fault {
                 if let Some(f) = hal.joints.fault() {
                     text.push_str(&format!("; joint bus: {f}"));
                 }
             }
-            println!("transition t={:.3} {text}", tick as f64 * 1e-3);
-            if let Some(w) = rec.as_mut() {
-                w.send(KernelLine::Transition {
-                    t: tick as f64 * tandem_kernel::TICK_PERIOD_S,
-                    text,
-                });
-            }
+            out.send(Out::Transition { tick, text });
             last_state = state;
         }
         if disable_left.is_none() {
             if tick % every == 0 {
-                if let Some(w) = rec.as_mut() {
-                    w.send(KernelLine::Tick {
-                        mono_ns: start,
-                        telemetry: Box::new(*kernel.telemetry()),
-                    });
-                }
+                out.send(Out::Tick {
+                    mono_ns: start,
+                    telemetry: *kernel.telemetry(),
+                });
             }
             if tick % 1000 == 999 {
-                let t = kernel.telemetry();
-                println!(
-                    "progress t={:.1} state={} trust={:.2} x={:.3} y={:.3} late={} missed={}",
-                    (tick + 1) as f64 * 1e-3,
-                    kernel.state().name(),
-                    t.trust,
-                    t.x_meas[0],
-                    t.x_meas[1],
-                    t.late_ticks,
-                    t.missed_ticks
-                );
+                out.send(Out::Progress {
+                    tick,
+                    telemetry: *kernel.telemetry(),
+                });
             }
         }
         match disable_left.as_mut() {
@@ -248,27 +221,103 @@ pub fn run(args: &KernelArgs) -> Result<()> {
         let now = crate::jitter::rt::now_ns();
         slot = (slot + 1).max((now.saturating_sub(t0) + period / 2) / period + 1);
     }
-    let c = kernel.counters();
+    let c = *kernel.counters();
     let t = kernel.telemetry();
-    let end = KernelLine::End {
-        ticks: tick,
-        late_ticks: t.late_ticks,
-        missed_ticks: t.missed_ticks,
-        exec_max_ns: t.exec_max_ns,
-        bus: format!("{:?}; fault: {:?}", hal.joints.counters(), hal.joints.fault()),
-        ft: format!("{:?}", hal.sensor.counters()),
-        link: format!("{:?}", hal.host.stats()),
-    };
-    println!(
-        "tandem kernel: stopped after {tick} ticks in {}; late {} missed {}; {c:?}",
-        kernel.state().name(),
-        t.late_ticks,
-        t.missed_ticks
-    );
-    if let Some(mut w) = rec {
-        w.send(end);
-        let dropped = w.finish()?;
-        anyhow::ensure!(dropped == 0, "the record dropped {dropped} lines (its writer fell behind)");
+    out.send(Out::End(
+        KernelLine::End {
+            ticks: tick,
+            late_ticks: t.late_ticks,
+            missed_ticks: t.missed_ticks,
+            exec_max_ns: t.exec_max_ns,
+            bus: format!("{:?}; fault: {:?}", hal.joints.counters(), hal.joints.fault()),
+            ft: format!("{:?}", hal.sensor.counters()),
+            link: format!("{:?}", hal.host.stats()),
+        },
+        format!(
+            "tandem kernel: stopped after {tick} ticks in {}; late {} missed {}; {c:?}",
+            kernel.state().name(),
+            t.late_ticks,
+            t.missed_ticks
+        ),
+    ));
+    let dropped = out.finish()?;
+    if dropped > 0 {
+        bail!("the record dropped {dropped} lines (its writer fell behind)");
     }
     Ok(())
+}
+
+/// What the loop hands to the output thread: plain values, no allocation
+/// on the loop's side except on a state transition (rare).
+enum Out {
+    Tick { mono_ns: u64, telemetry: Telemetry },
+    Progress { tick: u64, telemetry: Telemetry },
+    Transition { tick: u64, text: String },
+    End(KernelLine, String),
+}
+
+/// The output thread: formats progress lines for stdout and writes the
+/// record, so the 1 kHz loop never waits for a pipe or the file system.
+struct Output {
+    rec: Recorder<Out>,
+}
+
+impl Output {
+    fn spawn(record: Option<&std::path::Path>) -> Result<Self> {
+        let file = match record {
+            Some(p) => Some(super::record::LineWriter::create(p)?),
+            None => None,
+        };
+        let rec = Recorder::spawn_with(
+            1 << 16,
+            file,
+            |file, m: Out| -> Result<()> {
+                let line = match m {
+                    Out::Tick { mono_ns, telemetry } => Some(KernelLine::Tick {
+                        mono_ns,
+                        telemetry: Box::new(telemetry),
+                    }),
+                    Out::Progress { tick, telemetry: t } => {
+                        println!(
+                            "progress t={:.1} state={} trust={:.2} x={:.3} y={:.3} late={} missed={}",
+                            (tick + 1) as f64 * tandem_kernel::TICK_PERIOD_S,
+                            KernelState::from_code(t.state).map_or("?", |s| s.name()),
+                            t.trust,
+                            t.x_meas[0],
+                            t.x_meas[1],
+                            t.late_ticks,
+                            t.missed_ticks
+                        );
+                        if let Some(f) = file.as_mut() {
+                            f.flush()?;
+                        }
+                        None
+                    }
+                    Out::Transition { tick, text } => {
+                        let t = tick as f64 * tandem_kernel::TICK_PERIOD_S;
+                        println!("transition t={t:.3} {text}");
+                        Some(KernelLine::Transition { t, text })
+                    }
+                    Out::End(line, summary) => {
+                        println!("{summary}");
+                        Some(line)
+                    }
+                };
+                match (line, file.as_mut()) {
+                    (Some(l), Some(f)) => f.write(&l),
+                    _ => Ok(()),
+                }
+            },
+            |file| file.as_mut().map_or(Ok(()), |f| f.flush()),
+        )?;
+        Ok(Output { rec })
+    }
+
+    fn send(&mut self, m: Out) {
+        self.rec.send(m);
+    }
+
+    fn finish(self) -> Result<u64> {
+        self.rec.finish()
+    }
 }

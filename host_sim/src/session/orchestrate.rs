@@ -142,17 +142,9 @@ fn spawn(
     pipe_stdout: bool,
 ) -> Result<Proc> {
     let log = logs.join(format!("{name}.log"));
-    // Append mode: stderr (this handle) and the stdout relay share the file.
-    let out = std::fs::OpenOptions::new()
-        .create(true)
-        .write(true)
-        .truncate(true)
-        .open(&log)
-        .and_then(|f| {
-            drop(f);
-            std::fs::OpenOptions::new().append(true).open(&log)
-        })
-        .with_context(|| format!("creating {}", log.display()))?;
+    // Truncate, then append: stderr (this handle) and the stdout relay share the file.
+    std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+    let out = std::fs::OpenOptions::new().append(true).open(&log)?;
     let err = out.try_clone()?;
     let mut cmd = Command::new(exe);
     cmd.args(args)

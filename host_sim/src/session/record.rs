@@ -108,29 +108,50 @@ impl LineWriter {
 /// waits for the file system (a write can block for milliseconds when the
 /// machine is busy writing elsewhere). [`Recorder::send`] never blocks: when
 /// the queue is full the line is dropped and counted.
-pub struct Recorder<T: Serialize + Send + 'static> {
+pub struct Recorder<T: Send + 'static> {
     tx: Option<std::sync::mpsc::SyncSender<T>>,
     worker: Option<std::thread::JoinHandle<Result<()>>>,
     dropped: u64,
 }
 
-impl<T: Serialize + Send + 'static> Recorder<T> {
+impl<T: Send + 'static> Recorder<T> {
     /// Start writing to `path` (created or truncated), queueing up to `capacity` lines.
-    pub fn spawn(path: &Path, capacity: usize) -> Result<Self> {
-        let mut w = LineWriter::create(path)?;
+    pub fn spawn(path: &Path, capacity: usize) -> Result<Self>
+    where
+        T: Serialize,
+    {
+        let w = LineWriter::create(path)?;
+        Self::spawn_with(
+            capacity,
+            (w, 0u64),
+            |(w, n), line: T| {
+                w.write(&line)?;
+                *n += 1;
+                if *n % 256 == 0 {
+                    w.flush()?;
+                }
+                Ok(())
+            },
+            |(w, _)| w.flush(),
+        )
+    }
+
+    /// The general form: the thread owns `state`, calls `handle` for each
+    /// queued item and `end` once the queue is closed.
+    pub fn spawn_with<S: Send + 'static>(
+        capacity: usize,
+        mut state: S,
+        mut handle: impl FnMut(&mut S, T) -> Result<()> + Send + 'static,
+        end: impl FnOnce(&mut S) -> Result<()> + Send + 'static,
+    ) -> Result<Self> {
         let (tx, rx) = std::sync::mpsc::sync_channel::<T>(capacity);
         let worker = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || -> Result<()> {
-                let mut n = 0u64;
-                for line in rx {
-                    w.write(&line)?;
-                    n += 1;
-                    if n % 256 == 0 {
-                        w.flush()?;
-                    }
+                for item in rx {
+                    handle(&mut state, item)?;
                 }
-                w.flush()
+                end(&mut state)
             })?;
         Ok(Recorder {
             tx: Some(tx),
