@@ -815,4 +815,66 @@ fn telemetry_fingerprint_is_unchanged() {
     assert_eq!(hash, FINGERPRINT, "telemetry fingerprint {hash:#018x}");
 }
 
-const FINGERPRINT: u64 = 0x757c_2ce4_3ac3_7a73;
+// Changed 2026-12-15: an idle trajectory now starts exactly at the commanded
+// state (it ran 5 ms ahead before, issue "trajectory exact from any state").
+const FINGERPRINT: u64 = 0x19fe_fa20_0e9b_4624;
+
+/// A target selected while the robot moves under the partner's force: the
+/// trajectory starts from the commanded state, so x_d, ẋ_d and ẍ_d at the
+/// engage tick continue the commanded motion of the tick before (within
+/// the Taylor bounds of one 1 ms tick at the trajectory's jerk limit), at
+/// every phase of the 200 Hz grid.
+#[test]
+fn a_plan_engaged_mid_motion_continues_the_commanded_state() {
+    let jerk = KernelConfig::default().trajectory.limits[0].jerk;
+    let dt = tandem_kernel::TICK_PERIOD_S;
+    for phase in 0..5u64 {
+        let (mut k, mut h) = active();
+        h.sensor.wrench.force[0] += 6.0;
+        h.sensor.wrench.force[1] -= 4.0;
+        ticks(&mut k, &mut h, 400);
+        while k.counters().ticks % 5 != phase {
+            tick(&mut k, &mut h);
+        }
+        assert!(k.setpoint().is_none(), "no trajectory before the target");
+        let (x, v, a) = k.command();
+        assert!(
+            v[0].abs() > 1e-3 && a[0].abs() > 0.0,
+            "the robot moves: v {v:?} a {a:?}"
+        );
+        assert!(k.set_targets(&[PlanTarget {
+            position: [0.3, 0.1, 0.05, 0.0],
+            relevance: 1.0,
+            id: 1,
+            enabled: 1,
+            reserved: [0; 3],
+        }]));
+        tick(&mut k, &mut h);
+        let sp = k.setpoint().expect("the trajectory is engaged");
+        for i in 0..tandem_kernel::AXES {
+            let (p_want, v_want) = (x[i] + v[i] * dt + 0.5 * a[i] * dt * dt, v[i] + a[i] * dt);
+            let (ep, ev, ea) = (
+                (sp.position[i] - p_want).abs(),
+                (sp.velocity[i] - v_want).abs(),
+                (sp.acceleration[i] - a[i]).abs(),
+            );
+            assert!(
+                ep <= jerk * dt.powi(3) / 6.0 + 1e-15
+                    && ev <= jerk * dt * dt / 2.0 + 1e-15
+                    && ea <= jerk * dt + 1e-12,
+                "phase {phase}, axis {i}: x_d jumps by {ep:e} m, {ev:e} m/s, {ea:e} m/s²"
+            );
+        }
+        // and it stays continuous tick to tick afterwards
+        let mut prev = sp;
+        for _ in 0..20 {
+            tick(&mut k, &mut h);
+            let s = k.setpoint().unwrap();
+            for i in 0..tandem_kernel::AXES {
+                let ea = (s.acceleration[i] - prev.acceleration[i]).abs();
+                assert!(ea <= jerk * dt * (1.0 + 1e-9), "axis {i}: ẍ_d jumps {ea}");
+            }
+            prev = s;
+        }
+    }
+}

@@ -700,7 +700,8 @@ fn limit_exceeded_is_rejected_when_stretch_cannot_help() {
         ),
         "{r:?}"
     );
-    assert_eq!(r.motion, Motion::Coasting);
+    // the moving start stops within the limits (the plan was refused)
+    assert_eq!(r.motion, Motion::Stopping);
 }
 
 #[test]
@@ -972,8 +973,14 @@ fn times_on_the_step_grid_are_dropped_cleanly() {
 }
 
 #[test]
-fn partial_last_constraint_has_natural_end_and_coasts() {
-    let mut g = generator::<1, 4>([DofState::at(0.0)]);
+fn partial_last_constraint_has_natural_end_then_stops_within_the_limits() {
+    let lim = DofLimits {
+        velocity: 3.0,
+        acceleration: 4.0,
+        jerk: 40.0,
+    };
+    let cfg = GeneratorConfig::new(10.0, [lim], LimitPolicy::Reject).unwrap();
+    let mut g = Generator::<1, 4>::new(cfg, [DofState::at(0.0)]);
     g.set_plan(
         Plan::new(&[Constraint {
             time: 1.0,
@@ -982,18 +989,39 @@ fn partial_last_constraint_has_natural_end_and_coasts() {
         .unwrap(),
     )
     .unwrap();
-    g.step();
-    let sol = g.solution(0).unwrap();
+    assert_eq!(g.step().plan, PlanEvent::Applied);
+    let sol = *g.solution(0).unwrap();
     let d = sol.derivatives_at(1.0 - 1e-12);
-    assert!(d.jerk.abs() < 1e-6, "x''' at the end {}", d.jerk);
-    // the optimum from rest to a free-end position: x = p (10τ³ − 15τ⁴ + 6τ⁵)?? no:
-    // natural end → velocity is non-zero at the end; the tail coasts
+    assert!(d.jerk.abs() < 1e-6, "jerk at the end {}", d.jerk);
+    // natural end: the velocity is not zero at the knot; the stop follows
     assert!(d.velocity.abs() > 0.1);
+    let (stop, start) = sol.stop();
+    assert_eq!(start, 1.0);
+    assert!(stop.duration() > 0.0);
+    let peaks = g.peaks()[0];
+    assert!(peaks.velocity <= lim.velocity && peaks.acceleration <= lim.acceleration);
+    assert!(peaks.jerk <= lim.jerk * (1.0 + 1e-12));
+    // after the knot |a| <= A, |j| <= J, |v| never grows, and it ends at rest
     let mut motion = Motion::Working;
-    for _ in 0..250 {
-        motion = g.step().motion;
+    let mut steps = 0;
+    let mut v_prev = f64::INFINITY;
+    while motion != Motion::Finished {
+        let r = g.step();
+        motion = r.motion;
+        steps += 1;
+        assert!(steps < 1000, "never at rest");
+        if g.solution_time(0.0) > 1.0 {
+            assert_ne!(motion, Motion::Working);
+            let s = g.sample(0.0)[0];
+            assert!(s.acceleration.abs() <= lim.acceleration + 1e-12);
+            assert!(g.jerk(0.0)[0].abs() <= lim.jerk + 1e-9);
+            assert!(s.velocity.abs() <= v_prev + 1e-12, "|v| grows in the stop");
+            v_prev = s.velocity.abs();
+        }
     }
-    assert_eq!(motion, Motion::Coasting);
+    let end = g.sample(0.0)[0];
+    assert_eq!((end.velocity, end.acceleration), (0.0, 0.0));
+    assert_eq!(g.sample(100.0)[0], end);
     assert!(all_finite(&g));
 }
 

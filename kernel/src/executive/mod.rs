@@ -56,6 +56,7 @@ use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::regulator::{Regulator, RegulatorConfig};
 use crate::safety::{SafetyConfig, SafetyLimiter};
+use crate::setpoint::Setpoint;
 use update::ForestFollower;
 
 use crate::trust::{
@@ -332,6 +333,12 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     handover_episode: HandoverEpisode,
     handover_last: Option<HandoverAssessment>,
     forest: Option<ForestFollower>,
+    /// Tick whose 200 Hz stage ran last.
+    stage_tick: Option<u64>,
+    /// Tick whose update produced the commanded state.
+    command_tick: Option<u64>,
+    /// x_d, ẋ_d, ẍ_d of the last update (None when idle or not active).
+    setpoint: Option<Setpoint>,
 }
 
 impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
@@ -413,6 +420,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             handover_episode: HandoverEpisode::new(),
             handover_last: None,
             forest: None,
+            stage_tick: None,
+            command_tick: None,
+            setpoint: None,
         })
     }
 
@@ -507,6 +517,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     /// The commanded task state `(x, v, a)`.
     pub fn command(&self) -> (TaskVector, TaskVector, TaskVector) {
         self.safety.state()
+    }
+
+    /// The desired state x_d, ẋ_d, ẍ_d of the last tick (the trajectory's
+    /// 1 kHz sample the blending used), None when no trajectory is engaged
+    /// or the kernel is not active.
+    pub fn setpoint(&self) -> Option<Setpoint> {
+        self.setpoint
     }
 
     /// The measured task pose.

@@ -148,7 +148,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             // The constraint set goes to the trajectory generator (applied at
             // the next 200 Hz step; invalid plans are refused and counted).
             let from = self.commanded_setpoint();
-            match self.hold.set_plan_message(plan, &from) {
+            let at = self.command_age();
+            match self.hold.set_plan_message(plan, &from, at) {
                 Ok(_) => {}
                 Err(e) => {
                     log::warn!("tandem: plan rejected: {e}");

@@ -103,7 +103,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         let (x_c, v_c, _) = self.safety.state();
         // 1 kHz sample of the trajectory, (tick mod 5) ms after its last step
         let phase_dt = (tick % u64::from(SLOW_DIVIDER)) as f64 * TICK_PERIOD_S;
-        let sp: Option<Setpoint> = if active {
+        let mut sp: Option<Setpoint> = if active {
             self.hold.sample(phase_dt)
         } else {
             None
@@ -120,7 +120,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             // and did not run ahead while the robot waited (seed 003, low
             // level control); f_a of this tick is against the new x_d.
             self.restart_target_trajectory();
-            let sp = self.hold.sample(phase_dt);
+            sp = self.hold.sample(phase_dt);
             blend = self.blender.recompute(
                 &BlendInput {
                     position: &x_c,
@@ -154,6 +154,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             human_force: f_h,
             stop: !active,
         });
+        self.command_tick = Some(tick);
+        self.setpoint = sp;
         if let Some(trip) = out.trip {
             self.fault(match trip {
                 SafetyTrip::Force | SafetyTrip::Torque => Reason::ForceLimit,
@@ -219,14 +221,15 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             Some(t) => {
                 let p = t.position;
                 let from = self.commanded_setpoint();
+                let at = self.command_age();
                 if self.guided_waiting() {
                     // Guided waits for the partner to select the move: x_d
                     // holds where the robot is until the guidance is taken
                     // up (then `restart_target_trajectory`).
                     self.hold.clear();
-                    self.hold.set_target(from.position, &from);
+                    self.hold.set_target(from.position, &from, at);
                 } else {
-                    self.hold.set_target(p, &from);
+                    self.hold.set_target(p, &from, at);
                 }
             }
             None => self.hold.clear(),
@@ -251,8 +254,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
         if self.guided_waiting() {
             let from = self.commanded_setpoint();
+            let at = self.command_age();
             self.hold.clear();
-            self.hold.set_target(from.position, &from);
+            self.hold.set_target(from.position, &from, at);
         } else {
             self.restart_target_trajectory();
         }
@@ -269,8 +273,21 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             return;
         };
         let from = self.commanded_setpoint();
+        let at = self.command_age();
         self.hold.clear();
-        self.hold.set_target(p, &from);
+        self.hold.set_target(p, &from, at);
+    }
+
+    /// When the commanded state (the safety output of the last update) was,
+    /// relative to the last 200 Hz stage, in s: inside tick k, −1 ms once
+    /// its stage has run, else ((k − 1) mod 5) ms; between ticks, ((k − 1)
+    /// mod 5) ms after tick k − 1. An idle trajectory starts there, so x_d,
+    /// ẋ_d and ẍ_d continue the commanded motion across the engage tick.
+    pub(super) fn command_age(&self) -> f64 {
+        match (self.command_tick, self.stage_tick) {
+            (Some(c), Some(s)) => (c as i64).wrapping_sub(s as i64) as f64 * TICK_PERIOD_S,
+            _ => 0.0,
+        }
     }
 
     /// The commanded state as a setpoint (where an idle trajectory starts).
@@ -312,14 +329,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
     /// The 200 Hz stage: trust, then target progress (trajectory hook in here).
     pub(super) fn slow_stage(&mut self) {
+        self.stage_tick = Some(self.counters.ticks.wrapping_sub(1));
         self.trust_stage();
         if self.state != KernelState::Active {
             return;
         }
         if let Some(r) = self.hold.step() {
-            if let crate::trajectory::PlanEvent::Rejected(e)
-            | crate::trajectory::PlanEvent::Dropped(e) = r.plan
-            {
+            if let crate::trajectory::PlanEvent::Rejected(e) = r.plan {
                 log::warn!("tandem: trajectory plan not applied: {e}");
             }
         }

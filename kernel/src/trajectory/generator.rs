@@ -13,9 +13,6 @@ use tandem_hal::msg::PlannerMessage;
 /// stays finite for near-coincident times.
 pub const MIN_KNOT_GAP: f64 = 1e-6;
 
-/// A DoF with no knots ahead and |v|, |a| below this is at rest.
-const REST_TOLERANCE: f64 = 1e-9;
-
 /// Geometric scan points of the stretch search in (1, max_factor].
 pub const STRETCH_SCAN: u32 = 16;
 
@@ -137,22 +134,18 @@ pub enum PlanEvent {
     },
     /// The staged plan was rejected; the current plan continues.
     Rejected(PlanError),
-    /// The current plan could not be re-solved (non-finite result) and was
-    /// dropped; the generator coasts from the current state.
-    Dropped(PlanError),
 }
 
 /// The state of the motion after a step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Motion {
-    /// Constraints lie ahead.
+    /// Knots lie ahead.
     Working,
-    /// No constraints ahead; every DoF is at rest (holding).
+    /// No knots ahead; some DoF is on its [stop](super::stop) from the state
+    /// its last knot left (or a reset gave), toward rest within the limits.
+    Stopping,
+    /// No knots ahead; every DoF is at rest (holding).
     Finished,
-    /// No constraints ahead for some DoF that is still moving: it continues
-    /// with zero jerk (constant acceleration) until a new plan arrives. A
-    /// plan that should stop ends with a full constraint at rest.
-    Coasting,
 }
 
 /// The outcome of one [`Generator::step`].
@@ -166,6 +159,11 @@ pub struct StepReport {
 
 /// The receding-horizon minimum-jerk generator for `N` DoFs and plans of up
 /// to `C` constraints. Fixed size, no heap.
+///
+/// Time: the current solution is a function of its own time τ (τ = 0 where
+/// it was solved); the generator keeps the τ of the last 200 Hz step, and
+/// [`sample(dt)`](Self::sample) evaluates τ(last step) + dt. A step advances
+/// it by 5 ms (computed as `base + steps · 5 ms`, no accumulation).
 #[derive(Debug, Clone)]
 pub struct Generator<const N: usize, const C: usize> {
     config: GeneratorConfig<N>,
@@ -174,6 +172,8 @@ pub struct Generator<const N: usize, const C: usize> {
     solution: [DofSolution<C>; N],
     peaks: [Peaks; N],
     factor: f64,
+    base: f64,
+    steps: u64,
 }
 
 /// Collect the knots of DoF `dof` from `plan`, merging those closer than
@@ -220,16 +220,22 @@ fn gather<const N: usize, const C: usize>(
 fn solve_plan<const N: usize, const C: usize>(
     anchor: &[DofState; N],
     plan: &Plan<N, C>,
+    limits: &[DofLimits; N],
     solution: &mut [DofSolution<C>; N],
 ) -> Result<(), PlanError> {
     let mut knots = [Knot::default(); C];
-    for (dof, (a, sol)) in anchor.iter().zip(solution.iter_mut()).enumerate() {
+    for (dof, ((a, sol), lim)) in anchor
+        .iter()
+        .zip(solution.iter_mut())
+        .zip(limits.iter())
+        .enumerate()
+    {
         let n = gather(plan, dof, &mut knots);
         let ks = knots.get_mut(..n).unwrap_or(&mut []);
         if !solve_knots::<C>(a, ks) {
             return Err(PlanError::NumericalFailure { dof });
         }
-        sol.build(a, ks);
+        sol.build(a, ks, lim);
         if !sol.is_finite() {
             return Err(PlanError::NumericalFailure { dof });
         }
@@ -237,10 +243,13 @@ fn solve_plan<const N: usize, const C: usize>(
     Ok(())
 }
 
-fn peaks_of<const N: usize, const C: usize>(solution: &[DofSolution<C>; N]) -> [Peaks; N] {
+fn peaks_of<const N: usize, const C: usize>(
+    solution: &[DofSolution<C>; N],
+    from: f64,
+) -> [Peaks; N] {
     let mut out = [Peaks::default(); N];
     for (p, s) in out.iter_mut().zip(solution.iter()) {
-        *p = s.peaks();
+        *p = s.peaks_from(from);
     }
     out
 }
@@ -267,57 +276,89 @@ fn violation<const N: usize>(peaks: &[Peaks; N], limits: &[DofLimits; N]) -> Opt
     None
 }
 
+fn finite_or_zero(s: &DofState) -> DofState {
+    let f = |x: f64| if x.is_finite() { x } else { 0.0 };
+    DofState {
+        position: f(s.position),
+        velocity: f(s.velocity),
+        acceleration: f(s.acceleration),
+    }
+}
+
 impl<const N: usize, const C: usize> Generator<N, C> {
-    /// A generator holding `state` (no plan).
+    /// A generator holding `state` (no plan; a moving state stops).
     pub fn new(config: GeneratorConfig<N>, state: [DofState; N]) -> Self {
         let mut g = Generator {
             config,
             plan: Plan::empty(),
             staged: None,
-            solution: [DofSolution::coast(&DofState::default()); N],
+            solution: [DofSolution::hold(0.0); N],
             peaks: [Peaks::default(); N],
             factor: 1.0,
+            base: 0.0,
+            steps: 0,
         };
         g.reset(state);
         g
     }
 
-    /// Drop the plan (and any staged one) and hold `state` (non-finite
-    /// entries are replaced by 0). A state with non-zero velocity or
-    /// acceleration coasts with zero jerk.
+    /// τ of the last step.
+    #[inline]
+    fn origin(&self) -> f64 {
+        self.base + self.steps as f64 * crate::SLOW_PERIOD_S
+    }
+
+    /// Drop the plan (and any staged one) and continue from `state`, the
+    /// state at the last step instant (non-finite entries read as 0): a
+    /// state at rest holds; a moving one stops within the limits on the
+    /// time-optimal jerk-limited [stop](super::stop).
     pub fn reset(&mut self, state: [DofState; N]) {
+        self.reset_at(state, 0.0);
+    }
+
+    /// As [`reset`](Self::reset), for `state` at `at` s after the last step
+    /// (the 1 kHz instant it belongs to): `sample(at)` returns `state`.
+    /// A non-finite `at` reads as 0.
+    pub fn reset_at(&mut self, state: [DofState; N], at: f64) {
         self.plan = Plan::empty();
         self.staged = None;
         self.factor = 1.0;
-        for (sol, s) in self.solution.iter_mut().zip(state.iter()) {
-            let f = |x: f64| if x.is_finite() { x } else { 0.0 };
-            *sol = DofSolution::coast(&DofState {
-                position: f(s.position),
-                velocity: f(s.velocity),
-                acceleration: f(s.acceleration),
-            });
+        for ((sol, s), lim) in self
+            .solution
+            .iter_mut()
+            .zip(state.iter())
+            .zip(self.config.limits.iter())
+        {
+            *sol = DofSolution::stop_from(&finite_or_zero(s), lim);
         }
-        self.peaks = peaks_of(&self.solution);
+        self.peaks = peaks_of(&self.solution, 0.0);
+        self.base = if at.is_finite() { -at } else { 0.0 };
+        self.steps = 0;
     }
 
     /// Stage `plan` for the next [`step`](Self::step) (a later call replaces
     /// an earlier staged plan). Rejected at once if a constraint lies beyond
     /// the maximum horizon; the limits are checked when it is applied.
     pub fn set_plan(&mut self, plan: Plan<N, C>) -> Result<(), PlanError> {
-        if let Some((index, c)) = plan
+        self.check_horizon(&plan)?;
+        self.staged = Some(plan);
+        Ok(())
+    }
+
+    fn check_horizon(&self, plan: &Plan<N, C>) -> Result<(), PlanError> {
+        match plan
             .constraints()
             .iter()
             .enumerate()
             .find(|(_, c)| c.time > self.config.max_horizon)
         {
-            return Err(PlanError::HorizonTooLong {
+            Some((index, c)) => Err(PlanError::HorizonTooLong {
                 index,
                 time: c.time,
                 max: self.config.max_horizon,
-            });
+            }),
+            None => Ok(()),
         }
-        self.staged = Some(plan);
-        Ok(())
     }
 
     /// Decode, validate and stage the constraint set of a planner message.
@@ -329,76 +370,89 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         }
     }
 
-    /// The 200 Hz update: shift by 5 ms, drop passed constraints, re-anchor
-    /// on the current solution at t = 5 ms, apply a staged plan (checking
-    /// the limits) or re-solve the current one.
-    pub fn step(&mut self) -> StepReport {
-        let dt = crate::SLOW_PERIOD_S;
+    /// Apply `plan` now, from the current solution's state at `at` s after
+    /// the last step, its times relative to that instant (checking the
+    /// horizon and the limits as a step would; a staged plan stays staged).
+    /// A plan that starts a motion: `reset_at(state, at)` then
+    /// `apply_at(plan, at)` makes the trajectory start exactly at `state`.
+    pub fn apply_at(&mut self, plan: Plan<N, C>, at: f64) -> PlanEvent {
+        if let Err(e) = self.check_horizon(&plan) {
+            return PlanEvent::Rejected(e);
+        }
+        let at = if at.is_finite() { at } else { 0.0 };
+        let now = self.origin() + at;
+        let anchor = self.anchor(now);
+        let event = self.apply(&anchor, plan);
+        if matches!(event, PlanEvent::Applied | PlanEvent::Stretched { .. }) {
+            self.base = -at;
+            self.steps = 0;
+        }
+        event
+    }
+
+    /// The state of every DoF at τ = `t`, finite (a non-finite value cannot
+    /// come from a finite solution; the position is kept at rest if it
+    /// ever does).
+    fn anchor(&self, t: f64) -> [DofState; N] {
         let mut anchor = [DofState::default(); N];
         for (a, s) in anchor.iter_mut().zip(self.solution.iter()) {
-            let next = s.state_at(dt);
-            // A non-finite anchor cannot come from a finite solution; keep the
-            // current state's position at rest if it ever does.
+            let next = s.state_at(t);
             *a = if next.is_finite() {
                 next
             } else {
-                DofState::at(s.state_at(0.0).position)
+                DofState::at(finite_or_zero(&s.state_at(0.0)).position)
             };
         }
-        self.plan.shift(dt, 0.0);
+        anchor
+    }
+
+    /// The 200 Hz update: advance 5 ms along the current solution (which,
+    /// by Bellman's principle, is what re-solving from its own state would
+    /// give) and apply a staged plan from the state there (checking the
+    /// limits).
+    pub fn step(&mut self) -> StepReport {
+        self.steps = self.steps.wrapping_add(1);
+        self.plan.shift(crate::SLOW_PERIOD_S, 0.0);
+        let now = self.origin();
         let event = match self.staged.take() {
-            Some(plan) => self.apply(&anchor, plan),
-            None => PlanEvent::None,
-        };
-        let event = match event {
-            PlanEvent::Applied | PlanEvent::Stretched { .. } => event,
-            other => match solve_plan(&anchor, &self.plan, &mut self.solution) {
-                Ok(()) => other,
-                Err(e) => {
-                    self.plan = Plan::empty();
-                    for (sol, a) in self.solution.iter_mut().zip(anchor.iter()) {
-                        *sol = DofSolution::coast(a);
-                    }
-                    self.peaks = peaks_of(&self.solution);
-                    PlanEvent::Dropped(e)
+            Some(plan) => {
+                let anchor = self.anchor(now);
+                let e = self.apply(&anchor, plan);
+                if matches!(e, PlanEvent::Applied | PlanEvent::Stretched { .. }) {
+                    self.base = 0.0;
+                    self.steps = 0;
                 }
-            },
-        };
-        // settle DoFs that have arrived
-        let mut coasting = false;
-        for sol in self.solution.iter_mut() {
-            if sol.knots() == 0 {
-                let s = sol.state_at(0.0);
-                if libm::fabs(s.velocity) <= REST_TOLERANCE
-                    && libm::fabs(s.acceleration) <= REST_TOLERANCE
-                {
-                    *sol = DofSolution::coast(&DofState::at(s.position));
-                } else {
-                    coasting = true;
-                }
+                e
             }
-        }
-        let motion = if coasting {
-            Motion::Coasting
-        } else if self.solution.iter().any(|s| s.knots() > 0) {
-            Motion::Working
-        } else {
-            Motion::Finished
+            None => PlanEvent::None,
         };
         StepReport {
             plan: event,
-            motion,
+            motion: self.motion(),
         }
     }
 
-    /// Try to make `plan` current from `anchor`.
+    /// Where the motion stands at the last step.
+    pub fn motion(&self) -> Motion {
+        let now = self.origin();
+        if self.solution.iter().any(|s| s.end_time() > now) {
+            Motion::Working
+        } else if self.solution.iter().any(|s| s.rest_time() > now) {
+            Motion::Stopping
+        } else {
+            Motion::Finished
+        }
+    }
+
+    /// Try to make `plan` current from `anchor` (the state now).
     fn apply(&mut self, anchor: &[DofState; N], plan: Plan<N, C>) -> PlanEvent {
+        let limits = self.config.limits;
         let mut candidate = self.solution;
-        if let Err(e) = solve_plan(anchor, &plan, &mut candidate) {
+        if let Err(e) = solve_plan(anchor, &plan, &limits, &mut candidate) {
             return PlanEvent::Rejected(e);
         }
-        let peaks = peaks_of(&candidate);
-        let Some(first) = violation(&peaks, &self.config.limits) else {
+        let peaks = peaks_of(&candidate, 0.0);
+        let Some(first) = violation(&peaks, &limits) else {
             self.accept(plan, candidate, peaks, 1.0);
             return PlanEvent::Applied;
         };
@@ -411,9 +465,9 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         };
         // feasible(s): solve the plan stretched by s, check the limits
         let feasible = |s: f64, out: &mut [DofSolution<C>; N]| -> Result<[Peaks; N], PlanError> {
-            solve_plan(anchor, &plan.scaled(s), out)?;
-            let p = peaks_of(out);
-            match violation(&p, &self.config.limits) {
+            solve_plan(anchor, &plan.scaled(s), &limits, out)?;
+            let p = peaks_of(out, 0.0);
+            match violation(&p, &limits) {
                 None => Ok(p),
                 Some(e) => Err(e),
             }
@@ -482,7 +536,7 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     /// last step (the 1 kHz sample; `dt` is clamped to ≥ 0, NaN reads as 0).
     #[inline]
     pub fn sample(&self, dt: f64) -> [DofState; N] {
-        let t = if dt > 0.0 { dt } else { 0.0 };
+        let t = self.sample_time(dt);
         let mut out = [DofState::default(); N];
         for (o, s) in out.iter_mut().zip(self.solution.iter()) {
             *o = s.state_at(t);
@@ -490,9 +544,19 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         out
     }
 
+    #[inline]
+    fn sample_time(&self, dt: f64) -> f64 {
+        let t = self.origin() + if dt > 0.0 { dt } else { 0.0 };
+        if t > 0.0 {
+            t
+        } else {
+            0.0
+        }
+    }
+
     /// Jerk of every DoF at `dt` s after the last step.
     pub fn jerk(&self, dt: f64) -> [f64; N] {
-        let t = if dt > 0.0 { dt } else { 0.0 };
+        let t = self.sample_time(dt);
         let mut out = [0.0; N];
         for (o, s) in out.iter_mut().zip(self.solution.iter()) {
             *o = s.derivatives_at(t).jerk;
@@ -501,21 +565,28 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     }
 
     /// Peak |v|, |a|, |jerk| per DoF of the solution as of the last applied
-    /// plan (or reset), from that moment to the last knot. The receding
-    /// horizon follows the same trajectory, so these bound the rest of it.
+    /// plan (or reset), from that moment on, the stop after the last knot
+    /// included. The receding horizon follows the same trajectory, so these
+    /// bound the rest of it.
     pub fn peaks(&self) -> &[Peaks; N] {
         &self.peaks
     }
 
-    /// Peak |v|, |a|, |jerk| per DoF of the current solution, from now to
-    /// the last knot (recomputed; a few µs).
+    /// Peak |v|, |a|, |jerk| per DoF of the current solution from the last
+    /// step on, the stop included (recomputed; a few µs).
     pub fn measure_peaks(&self) -> [Peaks; N] {
-        peaks_of(&self.solution)
+        peaks_of(&self.solution, self.origin())
     }
 
-    /// The current constraint set, times relative to the last step.
+    /// The current constraint set, times relative to the last step
+    /// (constraints already passed are dropped).
     pub fn plan(&self) -> &Plan<N, C> {
         &self.plan
+    }
+
+    /// Constraints of the current plan still ahead of the last step.
+    pub fn constraints_ahead(&self) -> usize {
+        self.plan.len()
     }
 
     /// True when a plan is staged for the next step.
@@ -528,9 +599,31 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         self.factor
     }
 
-    /// The current solution of DoF `dof`.
+    /// The current solution of DoF `dof`, in its own time τ (see
+    /// [`solution_time`](Self::solution_time)).
     pub fn solution(&self, dof: usize) -> Option<&DofSolution<C>> {
         self.solution.get(dof)
+    }
+
+    /// τ of the solution at `dt` s after the last step.
+    pub fn solution_time(&self, dt: f64) -> f64 {
+        self.sample_time(dt)
+    }
+
+    /// Time from the last step until every DoF is at rest for good (the end
+    /// of the last knot's stop), s; 0 when at rest.
+    pub fn time_to_rest(&self) -> f64 {
+        let now = self.origin();
+        let end = self
+            .solution
+            .iter()
+            .map(DofSolution::rest_time)
+            .fold(0.0, f64::max);
+        if end > now {
+            end - now
+        } else {
+            0.0
+        }
     }
 
     /// The configuration.

@@ -46,6 +46,7 @@ pub mod plan;
 pub mod quintic;
 pub mod solve;
 pub mod source;
+pub mod stop;
 
 pub use generator::{
     DofLimits, Generator, GeneratorConfig, LimitPolicy, Motion, PlanEvent, StepReport,

@@ -125,73 +125,125 @@ impl Quintic {
             * h
     }
 
+    /// The constant-jerk piece from `state` with jerk `jerk`, lasting
+    /// `duration` s: `p + v s + a s²/2 + j s³/6` (a cubic; the stop profile
+    /// after the last knot is made of these).
+    pub fn constant_jerk(state: &DofState, jerk: f64, duration: f64) -> Self {
+        Quintic {
+            coeffs: [
+                state.position,
+                state.velocity,
+                0.5 * state.acceleration,
+                jerk / 6.0,
+                0.0,
+                0.0,
+            ],
+            duration,
+        }
+    }
+
     /// The largest |x′|, |x″| and |x‴| on `[0, min(duration, until)]`.
-    ///
-    /// Exact up to the root tolerance: |x‴| (quadratic) peaks at the ends or
-    /// where x⁗ = 0; |x″| (cubic) at the ends or at the real roots of the
-    /// quadratic x‴; |x′| (quartic) at the ends or at the roots of the cubic
-    /// x″, which are bracketed between the roots of x‴ and refined by
-    /// bisection (`ROOT_ITERATIONS` halvings).
     pub fn peaks(&self, until: f64) -> super::Peaks {
-        let h = if self.duration < until {
+        self.peaks_on(0.0, until)
+    }
+
+    /// The largest |x′|, |x″| and |x‴| on `[from, min(duration, until)]`
+    /// (empty, all zero, when the interval is).
+    ///
+    /// Exact up to rounding: |x‴| (quadratic) peaks at the ends or where
+    /// x⁗ = 0; |x″| (cubic) at the ends or at the real roots of the
+    /// quadratic x‴ (closed form); |x′| (quartic) at the ends or at the roots
+    /// of the cubic x″, each bracketed between consecutive roots of x‴ (where
+    /// x″ is monotone) and found by Newton's method safeguarded by bisection
+    /// (at most `ROOT_ITERATIONS` steps; it converges quadratically, in
+    /// 3–6 steps, to the bracket's rounding).
+    pub fn peaks_on(&self, from: f64, until: f64) -> super::Peaks {
+        let hi_end = if self.duration < until {
             self.duration
         } else {
             until
         };
+        let lo_end = if from > 0.0 { from } else { 0.0 };
         let mut out = super::Peaks::default();
-        if h.is_nan() || h < 0.0 || !h.is_finite() {
+        if !(hi_end.is_finite() && lo_end.is_finite()) || hi_end < lo_end {
             return out;
         }
-        let [_, _, _, c3, c4, c5] = self.coeffs;
-        let acc = |s: f64| self.state(s).acceleration;
+        let [_, _, c2, c3, c4, c5] = self.coeffs;
+        // x″ and x‴ together (Horner)
+        let acc_jerk = |s: f64| {
+            let a = 2.0 * c2 + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5));
+            let j = 6.0 * c3 + s * (24.0 * c4 + s * 60.0 * c5);
+            (a, j)
+        };
         let consider = |s: f64, out: &mut super::Peaks| {
             let st = self.state(s);
             out.velocity = out.velocity.max(libm::fabs(st.velocity));
             out.acceleration = out.acceleration.max(libm::fabs(st.acceleration));
             out.jerk = out.jerk.max(libm::fabs(self.jerk(s)));
         };
-        consider(0.0, &mut out);
-        consider(h, &mut out);
+        consider(lo_end, &mut out);
+        consider(hi_end, &mut out);
+        if c3 == 0.0 && c4 == 0.0 && c5 == 0.0 {
+            return out; // constant acceleration: the ends bound everything
+        }
+        let inside = |s: f64| s > lo_end && s < hi_end;
         // x⁗ = 24 c₄ + 120 c₅ s = 0
         if c5 != 0.0 {
             let s = -24.0 * c4 / (120.0 * c5);
-            if s > 0.0 && s < h {
+            if inside(s) {
                 consider(s, &mut out);
             }
         }
-        // Roots of x‴ = 6 c₃ + 24 c₄ s + 60 c₅ s² in (0, h): extrema of x″.
-        let inside = |r: Option<f64>| r.filter(|&s| s > 0.0 && s < h);
+        // Roots of x‴ = 6 c₃ + 24 c₄ s + 60 c₅ s² in (lo, hi): extrema of x″.
         let [q0, q1] = quadratic_roots(60.0 * c5, 24.0 * c4, 6.0 * c3);
-        let (lo_cut, hi_cut) = match (inside(q0), inside(q1)) {
+        let q0 = q0.filter(|&s| inside(s));
+        let q1 = q1.filter(|&s| inside(s));
+        let (lo_cut, hi_cut) = match (q0, q1) {
             (Some(a), Some(b)) => (a.min(b), a.max(b)),
             (Some(a), None) | (None, Some(a)) => (a, a),
-            (None, None) => (h, h),
+            (None, None) => (hi_end, hi_end),
         };
         consider(lo_cut, &mut out);
         consider(hi_cut, &mut out);
-        // x″ is monotone between consecutive cuts: bisection for its root.
-        for (mut lo, mut hi) in [(0.0, lo_cut), (lo_cut, hi_cut), (hi_cut, h)] {
-            let (flo, fhi) = (acc(lo), acc(hi));
-            let brackets = flo * fhi < 0.0; // false for NaN
-            if !brackets {
-                continue;
+        // x″ is monotone between consecutive cuts: safeguarded Newton for
+        // its root (an extremum of x′).
+        for (mut lo, mut hi) in [(lo_end, lo_cut), (lo_cut, hi_cut), (hi_cut, hi_end)] {
+            let (flo, _) = acc_jerk(lo);
+            let (fhi, _) = acc_jerk(hi);
+            if !(flo * fhi < 0.0) {
+                continue; // no sign change (or NaN)
             }
             let rising = flo < 0.0;
+            let mut s = 0.5 * (lo + hi);
             for _ in 0..ROOT_ITERATIONS {
-                let mid = 0.5 * (lo + hi);
-                if (acc(mid) < 0.0) == rising {
-                    lo = mid;
-                } else {
-                    hi = mid;
+                let (f, df) = acc_jerk(s);
+                if f == 0.0 {
+                    break;
                 }
+                if (f < 0.0) == rising {
+                    lo = s;
+                } else {
+                    hi = s;
+                }
+                let newton = s - f / df;
+                let next = if newton > lo && newton < hi {
+                    newton
+                } else {
+                    0.5 * (lo + hi)
+                };
+                if libm::fabs(next - s) <= 1e-15 * (1.0 + libm::fabs(s)) {
+                    s = next;
+                    break;
+                }
+                s = next;
             }
-            consider(0.5 * (lo + hi), &mut out);
+            consider(s, &mut out);
         }
         out
     }
 }
 
-/// Bisection halvings when locating a velocity extremum (2⁻⁴⁸ of the piece).
+/// Most Newton/bisection steps when locating a velocity extremum.
 pub const ROOT_ITERATIONS: u32 = 48;
 
 /// Real roots of `a s² + b s + c` (numerically stable form).

@@ -29,7 +29,8 @@
 //! splits the system into independent chains. Cost: O(m), no heap.
 
 use super::quintic::Quintic;
-use super::DofState;
+use super::stop::Stop;
+use super::{DofLimits, DofState};
 
 /// One knot of one DoF.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -152,33 +153,51 @@ pub fn solve_knots<const C: usize>(anchor: &DofState, knots: &mut [Knot]) -> boo
     true
 }
 
-/// The solution for one DoF: one quintic per interval, then the zero-jerk
-/// continuation of the last knot's state (the exact optimum beyond the last
-/// constraint; for a last partial knot it is the C⁴ continuation, since the
-/// natural end has x‴ = x⁗ = 0 there).
+/// The solution for one DoF in solution time τ (τ = 0 when it was built):
+/// one quintic per interval between knots, then the [`Stop`] from the last
+/// knot's state (or from the anchor when there is no knot), then rest.
+///
+/// Before the last knot this is the exact minimum-jerk optimum. The
+/// receding horizon does not rebuild it at each 200 Hz step: re-solving
+/// from a state on the optimum reproduces the optimum (Bellman), so a step
+/// only advances τ, and the solution stays the one solved from the exact
+/// initial state (no re-anchoring rounding, whatever the knot times).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DofSolution<const C: usize> {
     pieces: [Quintic; C],
     ends: [f64; C],
     n: usize,
-    tail: Quintic,
+    stop: Stop,
     tail_start: f64,
 }
 
 impl<const C: usize> DofSolution<C> {
-    /// Hold (or coast from) `state`: no knots.
-    pub fn coast(state: &DofState) -> Self {
+    /// Stop from `state` under `limits` (then hold): no knots.
+    pub fn stop_from(state: &DofState, limits: &DofLimits) -> Self {
         DofSolution {
             pieces: [Quintic::default(); C],
             ends: [0.0; C],
             n: 0,
-            tail: Quintic::coast(state),
+            stop: Stop::from_state(state, limits),
             tail_start: 0.0,
         }
     }
 
-    /// Rebuild from the anchor and solved knots.
-    pub fn build(&mut self, anchor: &DofState, knots: &[Knot]) {
+    /// Hold `position` at rest: no knots.
+    pub fn hold(position: f64) -> Self {
+        Self::stop_from(
+            &DofState::at(position),
+            &DofLimits {
+                velocity: 1.0,
+                acceleration: 1.0,
+                jerk: 1.0,
+            },
+        )
+    }
+
+    /// Rebuild from the anchor (at τ = 0) and solved knots; the stop after
+    /// the last knot uses `limits`.
+    pub fn build(&mut self, anchor: &DofState, knots: &[Knot], limits: &DofLimits) {
         let mut prev_t = 0.0;
         let mut prev = *anchor;
         let mut n = 0;
@@ -194,23 +213,33 @@ impl<const C: usize> DofSolution<C> {
             n += 1;
         }
         self.n = n;
-        self.tail = Quintic::coast(&prev);
+        self.stop = Stop::from_state(&prev, limits);
         self.tail_start = prev_t;
     }
 
-    /// The pieces before the tail.
+    /// The pieces before the stop.
     pub fn pieces(&self) -> &[Quintic] {
         self.pieces.get(..self.n).unwrap_or(&[])
     }
 
-    /// The zero-jerk tail after the last knot, and its start time.
-    pub fn tail(&self) -> (&Quintic, f64) {
-        (&self.tail, self.tail_start)
+    /// End times (τ) of the pieces.
+    pub fn piece_ends(&self) -> &[f64] {
+        self.ends.get(..self.n).unwrap_or(&[])
     }
 
-    /// Time of the last knot (0 when there is none).
+    /// The stop after the last knot, and its start time τ.
+    pub fn stop(&self) -> (&Stop, f64) {
+        (&self.stop, self.tail_start)
+    }
+
+    /// Time τ of the last knot (0 when there is none).
     pub fn end_time(&self) -> f64 {
         self.tail_start
+    }
+
+    /// Time τ at which the DoF is at rest for good (the stop's end).
+    pub fn rest_time(&self) -> f64 {
+        self.tail_start + self.stop.duration()
     }
 
     /// Number of knots.
@@ -218,42 +247,68 @@ impl<const C: usize> DofSolution<C> {
         self.n
     }
 
-    /// Position, velocity and acceleration at time `t ≥ 0`.
+    /// Knots after τ = `t`.
+    pub fn knots_after(&self, t: f64) -> usize {
+        self.n - self.piece_ends().partition_point(|&e| e <= t)
+    }
+
+    /// The piece containing τ = `t` and its start time, or None in the stop.
+    #[inline]
+    fn piece_at(&self, t: f64) -> Option<(&Quintic, f64)> {
+        let ends = self.piece_ends();
+        let i = ends.partition_point(|&e| e <= t);
+        let piece = self.pieces.get(i).filter(|_| i < self.n)?;
+        let start = match i.checked_sub(1) {
+            Some(j) => ends.get(j).copied().unwrap_or(0.0),
+            None => 0.0,
+        };
+        Some((piece, start))
+    }
+
+    /// Position, velocity and acceleration at τ = `t ≥ 0`.
     #[inline]
     pub fn state_at(&self, t: f64) -> DofState {
-        let mut start = 0.0;
-        for (piece, &end) in self.pieces.iter().zip(self.ends.iter()).take(self.n) {
-            if t < end {
-                return piece.state(t - start);
-            }
-            start = end;
+        match self.piece_at(t) {
+            Some((piece, start)) => piece.state(t - start),
+            None => self.stop.state_at(t - self.tail_start),
         }
-        self.tail.state(t - self.tail_start)
     }
 
-    /// Position, velocity, acceleration and jerk at time `t ≥ 0`.
+    /// Position, velocity, acceleration and jerk at τ = `t ≥ 0`.
     pub fn derivatives_at(&self, t: f64) -> super::quintic::Derivatives {
-        let mut start = 0.0;
-        for (piece, &end) in self.pieces.iter().zip(self.ends.iter()).take(self.n) {
-            if t < end {
-                return piece.derivatives(t - start);
+        match self.piece_at(t) {
+            Some((piece, start)) => piece.derivatives(t - start),
+            None => {
+                let s = self.stop.state_at(t - self.tail_start);
+                super::quintic::Derivatives {
+                    position: s.position,
+                    velocity: s.velocity,
+                    acceleration: s.acceleration,
+                    jerk: self.stop.jerk_at(t - self.tail_start),
+                }
             }
-            start = end;
         }
-        self.tail.derivatives(t - self.tail_start)
     }
 
-    /// Peak |v|, |a|, |jerk| from now to the last knot (the tail contributes
-    /// its initial state, and zero jerk).
-    pub fn peaks(&self) -> super::Peaks {
-        let mut out = self.tail.peaks(0.0);
-        for piece in self.pieces() {
-            out = out.max(&piece.peaks(f64::INFINITY));
+    /// Peak |v|, |a|, |jerk| from τ = `from` on, the stop included.
+    pub fn peaks_from(&self, from: f64) -> super::Peaks {
+        let mut out = self.stop.peaks_from(from - self.tail_start);
+        let mut start = 0.0;
+        for (piece, &end) in self.pieces().iter().zip(self.piece_ends()) {
+            if end > from {
+                out = out.max(&piece.peaks_on(from - start, f64::INFINITY));
+            }
+            start = end;
         }
         out
     }
 
-    /// ∫ x‴² from now to the last knot.
+    /// Peak |v|, |a|, |jerk| of the whole solution (from τ = 0).
+    pub fn peaks(&self) -> super::Peaks {
+        self.peaks_from(0.0)
+    }
+
+    /// ∫ x‴² over the pieces (τ = 0 to the last knot).
     pub fn jerk_cost(&self) -> f64 {
         self.pieces().iter().map(Quintic::jerk_cost).sum()
     }
@@ -262,7 +317,8 @@ impl<const C: usize> DofSolution<C> {
     pub fn is_finite(&self) -> bool {
         self.pieces()
             .iter()
-            .chain(core::iter::once(&self.tail))
+            .chain(self.stop.phases().iter())
             .all(|q| q.coeffs.iter().all(|c| c.is_finite()))
+            && self.stop.rest_position().is_finite()
     }
 }

@@ -8,7 +8,8 @@
 
 use super::{Constraint, DofConstraint};
 use super::{
-    DofLimits, DofState, Generator, GeneratorConfig, LimitPolicy, Plan, PlanError, StepReport,
+    DofLimits, DofState, Generator, GeneratorConfig, LimitPolicy, Plan, PlanError, PlanEvent,
+    StepReport,
 };
 use crate::config::{positive, ConfigError};
 use crate::setpoint::Setpoint;
@@ -105,52 +106,87 @@ impl TrajectorySource {
         })
     }
 
-    /// Start from `from` if idle (an engaged source continues from its own
-    /// state, so x_d stays continuous).
-    fn engage(&mut self, from: &Setpoint) {
-        if !self.engaged {
-            self.generator.reset(states(from));
-            self.engaged = true;
+    /// Start from `from` if idle: `from` is the state `at` s after the
+    /// generator's last 200 Hz step instant (negative when it precedes it).
+    /// True when the source was idle (and now starts exactly at `from`); an
+    /// engaged source continues from its own state, so x_d stays
+    /// continuous.
+    fn engage(&mut self, from: &Setpoint, at: f64) -> bool {
+        if self.engaged {
+            return false;
+        }
+        self.generator.reset_at(states(from), at);
+        self.engaged = true;
+        true
+    }
+
+    /// Apply `plan` now from `from` at `at` when the source was idle (the
+    /// trajectory starts exactly at `from`, its times relative to that
+    /// instant), else stage it for the next step (times relative to it).
+    fn start_or_stage(
+        &mut self,
+        plan: Plan<AXES, MAX_PLAN_CONSTRAINTS>,
+        from: &Setpoint,
+        at: f64,
+    ) -> Result<(), PlanError> {
+        if self.engage(from, at) {
+            match self.generator.apply_at(plan, at) {
+                PlanEvent::Rejected(e) => {
+                    self.engaged = false;
+                    Err(e)
+                }
+                event => {
+                    self.last = Some(StepReport {
+                        plan: event,
+                        motion: self.generator.motion(),
+                    });
+                    Ok(())
+                }
+            }
+        } else {
+            self.generator.set_plan(plan)
         }
     }
 
-    /// Move to `target` and stop there. False (and nothing changes) for a
-    /// non-finite target.
-    pub fn set_target(&mut self, target: TaskVector, from: &Setpoint) -> bool {
+    /// Move to `target` and stop there. `from` is the commanded state, `at`
+    /// s after the last 200 Hz step instant (negative when before it): an
+    /// idle source starts exactly there and now; an engaged one re-plans at
+    /// its next step. False (and nothing changes) for a non-finite target or
+    /// a plan the limits refuse.
+    pub fn set_target(&mut self, target: TaskVector, from: &Setpoint, at: f64) -> bool {
         if !target.iter().all(|v| v.is_finite()) {
             return false;
         }
-        self.engage(from);
-        let plan = Plan::new(&[Constraint::full(
+        let Ok(plan) = Plan::new(&[Constraint::full(
             self.approach_time,
             target.map(DofState::at),
-        )]);
-        match plan.map(|p| self.generator.set_plan(p)) {
-            Ok(Ok(())) => {
+        )]) else {
+            return false;
+        };
+        match self.start_or_stage(plan, from, at) {
+            Ok(()) => {
                 self.goal = Some(target);
                 true
             }
-            _ => false,
+            Err(_) => false,
         }
     }
 
-    /// Stage the constraint set of a planner message. `Ok(false)` when it
-    /// carries none. The goal becomes the last constrained position per axis
-    /// (axes the plan leaves free keep the current goal or `from`).
+    /// Apply (idle source, from `from` at `at` as in
+    /// [`set_target`](Self::set_target)) or stage the constraint set of a
+    /// planner message. `Ok(false)` when it carries none. The goal becomes
+    /// the last constrained position per axis (axes the plan leaves free
+    /// keep the current goal or `from`).
     pub fn set_plan_message(
         &mut self,
         msg: &PlannerMessage,
         from: &Setpoint,
+        at: f64,
     ) -> Result<bool, PlanError> {
         let Some(plan) = Plan::<AXES, MAX_PLAN_CONSTRAINTS>::from_message(msg)? else {
             return Ok(false);
         };
-        let was_engaged = self.engaged;
-        self.engage(from);
-        if let Err(e) = self.generator.set_plan(plan) {
-            self.engaged = was_engaged;
-            return Err(e);
-        }
+        self.start_or_stage(plan, from, at)?;
         let mut goal = self.goal.unwrap_or(from.position);
         for c in plan.constraints() {
             for (g, d) in goal.iter_mut().zip(c.dofs.iter()) {
