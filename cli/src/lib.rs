@@ -6,6 +6,7 @@
 //! - [`session`]: a scenario as separate processes — what every process of a
 //!   session shares, the orchestration of `tandem run`, and the records;
 //! - [`report`]: CSV, SVG plots and the HTML summary of a run;
+//! - [`atomic`]: output files written whole or not at all;
 //! - [`benchhal`]: the deterministic kernel set-up that `tandem jitter` and
 //!   the benchmarks tick.
 //!
@@ -13,6 +14,7 @@
 //! real-time set-up are [`tandem_hostio`]. Nothing depends on this crate.
 #![warn(missing_docs)]
 
+pub mod atomic;
 pub mod benchhal;
 pub mod commands;
 pub mod report;

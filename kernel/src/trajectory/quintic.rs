@@ -210,8 +210,9 @@ impl Quintic {
         for (mut lo, mut hi) in [(lo_end, lo_cut), (lo_cut, hi_cut), (hi_cut, hi_end)] {
             let (flo, _) = acc_jerk(lo);
             let (fhi, _) = acc_jerk(hi);
-            if !(flo * fhi < 0.0) {
-                continue; // no sign change (or NaN)
+            let brackets = flo * fhi < 0.0; // false for NaN
+            if !brackets {
+                continue; // no sign change
             }
             let rising = flo < 0.0;
             let mut s = 0.5 * (lo + hi);
