@@ -45,7 +45,7 @@ fn a_toml_snippet_is_a_kernel_config() {
         [trust.model]
         w_h = 0.7
         w_p = 0.3
-        performance = "intention-literal"
+        performance = "intention"
 
         [trust.gate]
         policy = "seed-strict"
@@ -76,10 +76,7 @@ fn a_toml_snippet_is_a_kernel_config() {
     assert_eq!(cfg.admittance.axes[1].damping, Damping::Ratio(1.0));
     assert_eq!(cfg.admittance.axes[1].stiffness, 100.0);
     assert_eq!(cfg.trust.model.w_h, 0.7);
-    assert_eq!(
-        cfg.trust.model.performance,
-        PerformanceTerm::IntentionLiteral
-    );
+    assert_eq!(cfg.trust.model.performance, PerformanceTerm::Intention);
     assert_eq!(cfg.trust.gate.policy, GatePolicy::SeedStrict);
     assert_eq!((cfg.trust.gate.t_open, cfg.trust.gate.t_close), (0.3, 0.1));
     assert_eq!(cfg.trust.gate.confirm, 2);

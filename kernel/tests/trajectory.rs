@@ -1001,10 +1001,11 @@ fn partial_last_constraint_has_natural_end_then_stops_within_the_limits() {
     let peaks = g.peaks()[0];
     assert!(peaks.velocity <= lim.velocity && peaks.acceleration <= lim.acceleration);
     assert!(peaks.jerk <= lim.jerk * (1.0 + 1e-12));
-    // after the knot |a| <= A, |j| <= J, |v| never grows, and it ends at rest
     let mut motion = Motion::Working;
     let mut steps = 0;
-    let mut v_prev = f64::INFINITY;
+    // after the knot |a| <= A, |j| <= J, |v| grows by at most the knot's own
+    // momentum a²/(2J) (the stop's closed form), and it ends at rest
+    let v_bound = d.velocity.abs() + d.acceleration * d.acceleration / (2.0 * lim.jerk);
     while motion != Motion::Finished {
         let r = g.step();
         motion = r.motion;
@@ -1015,8 +1016,10 @@ fn partial_last_constraint_has_natural_end_then_stops_within_the_limits() {
             let s = g.sample(0.0)[0];
             assert!(s.acceleration.abs() <= lim.acceleration + 1e-12);
             assert!(g.jerk(0.0)[0].abs() <= lim.jerk + 1e-9);
-            assert!(s.velocity.abs() <= v_prev + 1e-12, "|v| grows in the stop");
-            v_prev = s.velocity.abs();
+            assert!(
+                s.velocity.abs() <= v_bound + 1e-12,
+                "|v| beyond the stop's bound"
+            );
         }
     }
     let end = g.sample(0.0)[0];

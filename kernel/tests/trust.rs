@@ -15,8 +15,8 @@ use proptest::prelude::*;
 use tandem_kernel::hal::msg::VisionSummary;
 use tandem_kernel::hal::{Duration, Instant};
 use tandem_kernel::trust::{
-    AngleDifference, Discriminant, GateConfig, GatePolicy, GateReason, ModelConfig, NullCause,
-    PerformanceTerm, TrustConfig, TrustStage, VisionReject,
+    AngleDifference, Discriminant, FirstFrame, GateConfig, GatePolicy, GateReason, ModelConfig,
+    NullCause, PerformanceTerm, TrustConfig, TrustStage, VisionReject,
 };
 
 /// The fixed point of T = 1 − 1/(½T + ½C + 1) in closed form: multiplying
@@ -149,7 +149,7 @@ fn literal_eq9_jumps_at_pi_and_halves_leftward_trust() {
     // Ō ∈ (−π, π] as printed, C̃ flips between ≈ 1 and ≈ 0 on the noise.
     let dirs = noisy_leftward(400, 0.2, 5);
     let lit = ModelConfig {
-        performance: PerformanceTerm::IntentionLiteral,
+        performance: PerformanceTerm::Intention,
         ..ModelConfig::default()
     };
     let t = run(&mut stage(lit), &dirs);
@@ -463,8 +463,9 @@ proptest! {
     ) {
         let model = ModelConfig {
             w_h, w_p: 1.0 - w_h,
-            performance: [PerformanceTerm::Intention, PerformanceTerm::IntentionLiteral, PerformanceTerm::Coherence][perf],
+            performance: [PerformanceTerm::IntentionSymmetric, PerformanceTerm::Intention, PerformanceTerm::Coherence][perf],
             difference: if raw { AngleDifference::Raw } else { AngleDifference::Wrapped },
+            first_frame: if strict { FirstFrame::Continuous } else { FirstFrame::Reference },
         };
         let gate = GateConfig { policy: if strict { GatePolicy::SeedStrict } else { GatePolicy::Hysteresis }, ..GateConfig::default() };
         let mut s = TrustStage::new(TrustConfig { model, gate, ..TrustConfig::default() }).unwrap();

@@ -9,7 +9,8 @@
 //!   with the intention to deliver (state s₂), after the Bayes update of
 //!   eq. 2–4; O/pr = O(s', a, z) / pr(z | a, b) is the observation likelihood
 //!   over its normaliser, 1 by default ([`HandoverConfig::observation_ratio`]);
-//!   B is capped at 1 since it is a probability;
+//!   as in the seed, B is not capped (so with O/pr > 1 it can exceed 1;
+//!   [`HandoverConfig::cap_belief`] caps it);
 //! * z ∈ [0, 1]: the normalised grip force (the observation);
 //! * τ = z · B(s')  (eq. 5–6).
 //!
@@ -211,12 +212,18 @@ impl core::fmt::Display for CuesReject {
 pub struct HandoverConfig {
     /// O(s', a, z) / pr(z | a, b), > 0 (1 by default).
     pub observation_ratio: f64,
+    /// Cap B(s') at 1. The seed does not (eq. 4 as printed, the default:
+    /// false); with `observation_ratio` > 1 its B exceeds 1 for enough cues
+    /// and τ = z·B grows with it. Cap it to read B strictly as a
+    /// probability, as a normalised Bayes update would give.
+    pub cap_belief: bool,
 }
 
 impl Default for HandoverConfig {
     fn default() -> Self {
         HandoverConfig {
             observation_ratio: 1.0,
+            cap_belief: false,
         }
     }
 }
@@ -247,12 +254,13 @@ pub struct HandoverAssessment {
     pub rejected: Option<CuesReject>,
 }
 
-/// τ and its grade for a given belief B(s') and force z (eq. 5).
+/// τ and its grade for a given belief B(s') ≥ 0 (not capped here, see
+/// [`HandoverConfig::cap_belief`]) and force z (eq. 5).
 pub fn grade(belief: f64, force: f64) -> (f64, TrustLevel, HandoverDecision) {
     if !(belief.is_finite() && force.is_finite() && (0.0..=1.0).contains(&force)) {
         return (0.0, TrustLevel::TooLow, HandoverDecision::Recede);
     }
-    let tau = force * belief.clamp(0.0, 1.0);
+    let tau = force * belief.max(0.0);
     let level = TrustLevel::of(tau);
     let decision = if level >= TrustLevel::High {
         HandoverDecision::Grab
@@ -296,13 +304,19 @@ impl HandoverTrust {
         self.rejects
     }
 
-    /// B(s') = (O/pr) · ΣC_i / k for the pose cues, capped at 1.
+    /// B(s') = (O/pr) · ΣC_i / k for the pose cues (capped at 1 with
+    /// [`HandoverConfig::cap_belief`]).
     pub fn belief(&self, arm_extended: bool, palm_downward: bool, held_at_end: bool) -> f64 {
         let sum = [arm_extended, palm_downward, held_at_end]
             .iter()
             .filter(|&&c| c)
             .count() as f64;
-        (self.config.observation_ratio * sum / POSE_CUES as f64).min(1.0)
+        let b = self.config.observation_ratio * sum / POSE_CUES as f64;
+        if self.config.cap_belief {
+            b.min(1.0)
+        } else {
+            b
+        }
     }
 
     /// Assess cues without sequence/time checks (pure function of the cues).
@@ -592,19 +606,39 @@ mod tests {
         c.stamp = Instant::from_nanos(45);
         assert_eq!(h.update(&c).rejected, Some(CuesReject::DuplicateSequence));
         assert!(HandoverTrust::new(HandoverConfig {
-            observation_ratio: 0.0
+            observation_ratio: 0.0,
+            ..HandoverConfig::default()
         })
         .is_err());
     }
 
     #[test]
-    fn observation_ratio_scales_and_caps_the_belief() {
+    fn observation_ratio_scales_the_belief_and_the_cap_is_an_option() {
         let h = HandoverTrust::new(HandoverConfig {
             observation_ratio: 1.2,
+            ..HandoverConfig::default()
         })
         .unwrap();
         assert!((h.belief(true, true, false) - 0.8).abs() < 1e-12);
-        assert_eq!(h.belief(true, true, true), 1.0);
+        assert!((h.belief(true, true, true) - 1.2).abs() < 1e-12);
+        // the case: ratio 1.5, 3/3 cues, z = 0.4 → τ = 0.6, high, grab
+        let h = HandoverTrust::new(HandoverConfig {
+            observation_ratio: 1.5,
+            ..HandoverConfig::default()
+        })
+        .unwrap();
+        let a = h.assess(&cues(1, 1, 1, 1, 0.4));
+        assert!((a.tau - 0.6).abs() < 1e-12, "{a:?}");
+        assert_eq!(a.decision, HandoverDecision::Grab);
+        let capped = HandoverTrust::new(HandoverConfig {
+            observation_ratio: 1.5,
+            cap_belief: true,
+        })
+        .unwrap();
+        assert_eq!(capped.belief(true, true, true), 1.0);
+        let a = capped.assess(&cues(1, 1, 1, 1, 0.4));
+        assert!((a.tau - 0.4).abs() < 1e-12);
+        assert_eq!(a.decision, HandoverDecision::Recede);
     }
 
     #[test]

@@ -46,8 +46,8 @@ pub use handover::{
     HandoverTrust, TrustLevel,
 };
 pub use model::{
-    AngleDifference, Discriminant, ModelConfig, NullCause, Observation, PerformanceTerm,
-    TrustModel, TrustUpdate,
+    AngleDifference, Discriminant, FirstFrame, ModelConfig, NullCause, Observation,
+    PerformanceTerm, TrustModel, TrustUpdate,
 };
 pub use vision::{RejectCounts, VisionConfig, VisionReject, VisionSample, VisionValidator};
 

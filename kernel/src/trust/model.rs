@@ -6,7 +6,8 @@
 //!   the mean flow vector, in (−π, π]);
 //! * C_H(t) = Ō(t)/π, the carrying intention, **null** when the human stops
 //!   or there is no valid observation (eq. 8);
-//! * C̃_H(t) ∈ [0, 1], the performance term (eq. 9, see [`PerformanceTerm`]);
+//! * C̃_H(t) ∈ [0, 1], the performance term (eq. 9 signed, or its symmetric
+//!   form, see [`PerformanceTerm`]);
 //! * w_d ∈ {0, 1}, the discriminant (eq. 11): 1 when |Ō(t) − Ō(t−1)| ≤ π/2,
 //!   0 on a larger change of direction or when C_H(t) is null;
 //! * w_h, w_p ∈ [0, 1] with w_h + w_p = 1: weights of trust history and
@@ -20,8 +21,9 @@
 //! √2 − 1 ≈ 0.414 for C̃ = 1 and (√17 − 3)/4 ≈ 0.281 for C̃ = ½.
 //!
 //! A moving frame with no previous direction (the first frame, or the first
-//! after a null) only sets the reference direction: w_d = 0
-//! ([`Discriminant::FirstFrame`]), because eq. 11 needs Ō(t−1).
+//! after a null) has no Ō(t−1) for eq. 11: by default it only sets the
+//! reference direction, w_d = 0 ([`Discriminant::FirstFrame`]); see
+//! [`FirstFrame`] for the alternative.
 
 use core::f64::consts::{FRAC_PI_2, PI};
 
@@ -29,6 +31,14 @@ use super::vision::{wrapped_distance, VisionReject};
 use crate::config::{in_range, ConfigError};
 
 /// The performance term C̃_H(t) of eq. 10.
+///
+/// Fixed points of eq. 10 for a steady motion with w_d = 1 and w_h = w_p = ½
+/// (T* solves T² + (1 + C̃)T − C̃ = 0): C̃ = 1 → √2 − 1 ≈ 0.414; ¾ → 0.356;
+/// ½ → 0.281; ¼ → 0.175; 0 → 0. So, leftward (Ō = π) and rightward (Ō = 0)
+/// motions give 0.414 and 0.281 under both intention terms; a motion
+/// toward the image's −y (Ō = −π/2) gives 0.175 under [`Intention`](Self::Intention)
+/// (C̃ = ¼) and 0.356 under [`IntentionSymmetric`](Self::IntentionSymmetric)
+/// (C̃ = ¾).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 #[non_exhaustive]
 #[cfg_attr(
@@ -37,26 +47,29 @@ use crate::config::{in_range, ConfigError};
     serde(rename_all = "kebab-case")
 )]
 pub enum PerformanceTerm {
-    /// The paper's C̃_H = ½(Ō/π + 1) (eq. 9), evaluated on its continuous
-    /// branch: Ō is taken as the unsigned angle |Ō| ∈ [0, π] from the
-    /// image +x axis, so C̃_H = ½(|Ō|/π + 1). This equals eq. 9 for every
-    /// Ō ∈ [0, π] (rightward ½, leftward 1) and does not jump at ±π, where
-    /// eq. 9 with Ō ∈ (−π, π] flips between ≈ 0 and ≈ 1 on noise.
-    #[default]
+    /// Seed 000 eq. 9 as printed: C̃_H = ½(Ō/π + 1), signed, Ō ∈ (−π, π].
+    /// It jumps from ≈ 0 to ≈ 1 where Ō crosses ±π (a leftward motion
+    /// flips there on noise) and ranks downward (Ō < 0) motions below
+    /// rightward ones.
     Intention,
-    /// eq. 9 exactly as printed, Ō ∈ (−π, π]: jumps at ±π. For comparison.
-    IntentionLiteral,
+    /// The symmetric term C̃_H = ½(|Ō|/π + 1): eq. 9 on Ō ∈ [0, π] and its
+    /// mirror image below the image's x axis. Continuous at ±π, so a
+    /// leftward motion does not flicker between the two ends of the range;
+    /// the default (design §7) because the partner's carrying direction,
+    /// not its sign convention in the image, should set the trust.
+    #[default]
+    IntentionSymmetric,
     /// The flow's coherence R ∈ [0, 1] (mean resultant length of the point
     /// directions): independent of the direction of motion.
     Coherence,
 }
 
 impl PerformanceTerm {
-    /// A short, stable name.
+    /// A short, stable name (the serde and CLI spelling).
     pub const fn name(self) -> &'static str {
         match self {
             PerformanceTerm::Intention => "intention",
-            PerformanceTerm::IntentionLiteral => "intention-literal",
+            PerformanceTerm::IntentionSymmetric => "intention-symmetric",
             PerformanceTerm::Coherence => "coherence",
         }
     }
@@ -64,14 +77,45 @@ impl PerformanceTerm {
     /// C̃ for direction `direction` ∈ (−π, π] and coherence `coherence` ∈ [0, 1].
     pub fn evaluate(self, direction: f64, coherence: f64) -> f64 {
         let c = match self {
-            PerformanceTerm::Intention => 0.5 * (libm::fabs(direction) / PI + 1.0),
-            PerformanceTerm::IntentionLiteral => 0.5 * (direction / PI + 1.0),
+            PerformanceTerm::Intention => 0.5 * (direction / PI + 1.0),
+            PerformanceTerm::IntentionSymmetric => 0.5 * (libm::fabs(direction) / PI + 1.0),
             PerformanceTerm::Coherence => coherence,
         };
         if c.is_finite() {
             c.clamp(0.0, 1.0)
         } else {
             0.0
+        }
+    }
+}
+
+/// What eq. 11 gives a moving frame with no Ō(t−1) (the first frame, or the
+/// first after a null); the seed does not say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[non_exhaustive]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
+pub enum FirstFrame {
+    /// w_d = 0: the frame only sets the reference direction
+    /// ([`Discriminant::FirstFrame`]). One frame is no evidence of a
+    /// continuous motion, so trust waits for a second; it costs one frame
+    /// (33 ms at 30 Hz) at the start and after every stop. The default.
+    #[default]
+    Reference,
+    /// w_d = 1: a frame with nothing to contradict it counts as continuous
+    /// ([`Discriminant::Continuous`]); trust starts one frame earlier.
+    Continuous,
+}
+
+impl FirstFrame {
+    /// A short, stable name (the serde and CLI spelling).
+    pub const fn name(self) -> &'static str {
+        match self {
+            FirstFrame::Reference => "reference",
+            FirstFrame::Continuous => "continuous",
         }
     }
 }
@@ -110,16 +154,20 @@ pub struct ModelConfig {
     pub performance: PerformanceTerm,
     /// The angle difference of eq. 11.
     pub difference: AngleDifference,
+    /// w_d of a moving frame with no previous direction.
+    pub first_frame: FirstFrame,
 }
 
 impl Default for ModelConfig {
-    /// w_h = w_p = ½, the paper's C̃, wrapped difference.
+    /// w_h = w_p = ½, the symmetric C̃, wrapped difference, the first frame
+    /// as reference (design §7).
     fn default() -> Self {
         ModelConfig {
             w_h: 0.5,
             w_p: 0.5,
-            performance: PerformanceTerm::Intention,
+            performance: PerformanceTerm::IntentionSymmetric,
             difference: AngleDifference::Wrapped,
+            first_frame: FirstFrame::Reference,
         }
     }
 }
@@ -287,7 +335,10 @@ impl TrustModel {
             } => {
                 let performance = self.config.performance.evaluate(direction, coherence);
                 let d = match self.last_direction {
-                    None => Discriminant::FirstFrame,
+                    None => match self.config.first_frame {
+                        FirstFrame::Reference => Discriminant::FirstFrame,
+                        FirstFrame::Continuous => Discriminant::Continuous,
+                    },
                     Some(prev) => {
                         let diff = match self.config.difference {
                             AngleDifference::Wrapped => wrapped_distance(direction, prev),
@@ -340,12 +391,12 @@ mod tests {
 
     #[test]
     fn performance_terms() {
-        let p = PerformanceTerm::Intention;
+        let p = PerformanceTerm::IntentionSymmetric;
         assert_eq!(p.evaluate(0.0, 0.3), 0.5);
         assert_eq!(p.evaluate(PI, 0.3), 1.0);
         assert_eq!(p.evaluate(FRAC_PI_2, 0.3), 0.75);
         assert!((p.evaluate(-PI + 1e-3, 0.3) - 1.0).abs() < 1e-3);
-        let l = PerformanceTerm::IntentionLiteral;
+        let l = PerformanceTerm::Intention;
         assert_eq!(l.evaluate(PI, 0.3), 1.0);
         assert!(l.evaluate(-PI + 1e-3, 0.3) < 1e-3);
         assert_eq!(PerformanceTerm::Coherence.evaluate(1.0, 0.3), 0.3);
@@ -399,5 +450,44 @@ mod tests {
         assert_eq!(u.trust, 0.0);
         assert_eq!(u.w_d(), 0.0);
         assert_eq!(m.update(moving(0.1)).discriminant, Discriminant::FirstFrame);
+    }
+
+    #[test]
+    fn the_continuous_first_frame_starts_trust_one_frame_earlier() {
+        let cfg = ModelConfig {
+            first_frame: FirstFrame::Continuous,
+            ..ModelConfig::default()
+        };
+        let mut m = TrustModel::new(cfg).unwrap();
+        // T1 = 1 − 1/(½·0 + ½·½ + 1) = 0.2 at once
+        let u = m.update(moving(0.0));
+        assert_eq!(u.discriminant, Discriminant::Continuous);
+        assert!((u.trust - 0.2).abs() < 1e-15);
+    }
+
+    /// The fixed points documented on [`PerformanceTerm`]: the positive
+    /// root of T² + (1 + C̃)T − C̃ = 0.
+    #[test]
+    fn steady_motions_reach_the_documented_fixed_points() {
+        let root = |c: f64| 0.5 * (-(1.0 + c) + libm::sqrt((1.0 + c) * (1.0 + c) + 4.0 * c));
+        for (term, direction, c, t_star) in [
+            (PerformanceTerm::Intention, PI, 1.0, 0.414),
+            (PerformanceTerm::Intention, 0.0, 0.5, 0.281),
+            (PerformanceTerm::Intention, -FRAC_PI_2, 0.25, 0.175),
+            (PerformanceTerm::IntentionSymmetric, PI, 1.0, 0.414),
+            (PerformanceTerm::IntentionSymmetric, 0.0, 0.5, 0.281),
+            (PerformanceTerm::IntentionSymmetric, -FRAC_PI_2, 0.75, 0.356),
+        ] {
+            let mut m = TrustModel::new(ModelConfig {
+                performance: term,
+                ..ModelConfig::default()
+            })
+            .unwrap();
+            for _ in 0..200 {
+                m.update(moving(direction));
+            }
+            assert!((m.trust() - root(c)).abs() < 1e-12, "{term:?} {direction}");
+            assert!((m.trust() - t_star).abs() < 5e-4, "{term:?}: {}", m.trust());
+        }
     }
 }

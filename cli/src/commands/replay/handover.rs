@@ -42,9 +42,13 @@ pub struct HandoverArgs {
     /// Hand-over CSV to write.
     #[arg(long)]
     pub output: PathBuf,
-    /// Observation likelihood over its normaliser, O/pr (> 0).
+    /// Observation likelihood over its normaliser, O/pr (> 0). B(s') = O/pr * sum C_i / 3
+    /// is not capped (as in seed 001), so with a ratio > 1 it can exceed 1.
     #[arg(long, default_value_t = HandoverConfig::default().observation_ratio)]
     pub observation_ratio: f64,
+    /// Cap B(s') at 1, reading it strictly as a probability (not in the seed).
+    #[arg(long)]
+    pub cap_belief: bool,
 }
 
 /// One input row.
@@ -129,6 +133,7 @@ pub fn replay(cfg: HandoverConfig, rows: &[CuesRow]) -> anyhow::Result<Vec<Hando
 pub fn run(args: &HandoverArgs) -> anyhow::Result<()> {
     let cfg = HandoverConfig {
         observation_ratio: args.observation_ratio,
+        cap_belief: args.cap_belief,
     };
     let mut rd = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)

@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 use tandem_hal::msg::VisionSummary;
 use tandem_hal::{Duration, Instant};
 use tandem_kernel::trust::{
-    AngleDifference, Discriminant, GateConfig, GatePolicy, ModelConfig, NullCause, PerformanceTerm,
-    TrustConfig, TrustReport, TrustStage, VisionConfig,
+    AngleDifference, Discriminant, FirstFrame, GateConfig, GatePolicy, ModelConfig, NullCause,
+    PerformanceTerm, TrustConfig, TrustReport, TrustStage, VisionConfig,
 };
 
 /// Column documentation shown by `--help`.
@@ -44,15 +44,24 @@ timeout (event=stale):
   gate_reason   reason of the last gate change
   follow_gain   follower gain after the update, [0, 1]";
 
-/// Performance term choice.
+/// Performance term choice (design §7; fixed points in docs/trust.md).
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum Performance {
-    /// The paper's C~_H = (|O|/pi + 1)/2 (continuous branch of eq. 9).
+    /// Seed 000 eq. 9 as printed: C~_H = (O/pi + 1)/2, signed, O in (-pi, pi]; jumps at +-pi.
     Intention,
-    /// eq. 9 as printed, O in (-pi, pi]: jumps at +-pi.
-    IntentionLiteral,
+    /// The symmetric term C~_H = (|O|/pi + 1)/2: continuous at +-pi (the default).
+    IntentionSymmetric,
     /// The flow coherence R.
     Coherence,
+}
+
+/// What eq. 11 gives the first moving frame (no previous direction).
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum FirstFrameArg {
+    /// w_d = 0: the frame only sets the reference direction (trust waits one frame).
+    Reference,
+    /// w_d = 1: nothing contradicts it, it counts as continuous.
+    Continuous,
 }
 
 /// Angle difference choice.
@@ -89,9 +98,12 @@ pub struct TrustArgs {
     /// Weight of the present performance w_p.
     #[arg(long, default_value_t = ModelConfig::default().w_p)]
     pub w_p: f64,
-    /// Performance term.
-    #[arg(long, value_enum, default_value = "intention")]
+    /// Performance term C~_H (eq. 9).
+    #[arg(long, value_enum, default_value = "intention-symmetric")]
     pub performance: Performance,
+    /// w_d of the first moving frame, at the start and after every stop (eq. 11).
+    #[arg(long, value_enum, default_value = "reference")]
+    pub first_frame: FirstFrameArg,
     /// Angle difference of eq. 11.
     #[arg(long, value_enum, default_value = "wrapped")]
     pub difference: Difference,
@@ -129,12 +141,16 @@ impl TrustArgs {
                 w_p: self.w_p,
                 performance: match self.performance {
                     Performance::Intention => PerformanceTerm::Intention,
-                    Performance::IntentionLiteral => PerformanceTerm::IntentionLiteral,
+                    Performance::IntentionSymmetric => PerformanceTerm::IntentionSymmetric,
                     Performance::Coherence => PerformanceTerm::Coherence,
                 },
                 difference: match self.difference {
                     Difference::Wrapped => AngleDifference::Wrapped,
                     Difference::Raw => AngleDifference::Raw,
+                },
+                first_frame: match self.first_frame {
+                    FirstFrameArg::Reference => FirstFrame::Reference,
+                    FirstFrameArg::Continuous => FirstFrame::Continuous,
                 },
             },
             gate: GateConfig {
