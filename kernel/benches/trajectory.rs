@@ -1,5 +1,6 @@
-//! Criterion benches of the trajectory generator: one 200 Hz re-solve for
-//! 6 DoF with 4 constraints, and one 1 kHz sample (see docs/trajectory.md and the dated Ruckig comparison in docs/benchmarks/).
+//! Criterion benches of the trajectory generator: one 200 Hz step (it
+//! advances along the solved optimum; no re-solve), a new plan every cycle
+//! for 6 DoF with 4 constraints, and one 1 kHz sample (see docs/trajectory.md and the dated Ruckig comparison in docs/benchmarks/).
 //!
 //! Run: `cargo bench -p tandem-kernel --bench trajectory`
 // Test and measurement code: unwraps, indexing and panics are fine here.
@@ -16,9 +17,9 @@ use tandem_kernel::trajectory::bench_support::{bench_generator, fresh_plan};
 
 fn benches(c: &mut Criterion) {
     let mut g = bench_generator();
-    c.bench_function("trajectory/resolve_6dof_4c", |b| {
+    c.bench_function("trajectory/step_6dof_4c", |b| {
         b.iter(|| {
-            // steady receding-horizon re-solve; re-arm the plan when it runs out
+            // steady receding-horizon step; re-arm the plan when it runs out
             if g.plan().len() < 4 {
                 g = bench_generator();
             }

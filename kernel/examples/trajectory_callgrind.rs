@@ -2,7 +2,7 @@
 //! valgrind callgrind with `--toggle-collect` on the `measure_*` functions
 //! (`cargo xtask bench-trajectory` does this).
 //!
-//! `trajectory_callgrind resolve|new_plan|sample ITERATIONS`
+//! `trajectory_callgrind step|new_plan|sample ITERATIONS`
 // Test and measurement code: unwraps, indexing and panics are fine here.
 #![allow(
     clippy::unwrap_used,
@@ -15,7 +15,7 @@ use std::hint::black_box;
 use tandem_kernel::trajectory::bench_support::{bench_generator, fresh_plan, BenchGenerator};
 
 #[inline(never)]
-fn measure_resolve(g: &mut BenchGenerator, n: u32) {
+fn measure_step(g: &mut BenchGenerator, n: u32) {
     for _ in 0..n {
         black_box(g.step());
     }
@@ -38,13 +38,13 @@ fn measure_sample(g: &BenchGenerator, n: u32) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let what = args.get(1).map(String::as_str).unwrap_or("resolve");
+    let what = args.get(1).map(String::as_str).unwrap_or("step");
     let n: u32 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
     let mut g = bench_generator();
     match what {
-        "resolve" => measure_resolve(&mut g, n),
+        "step" => measure_step(&mut g, n),
         "new_plan" => measure_new_plan(&mut g, n),
         "sample" => measure_sample(&g, n),
-        _ => eprintln!("usage: trajectory_callgrind resolve|new_plan|sample N"),
+        _ => eprintln!("usage: trajectory_callgrind step|new_plan|sample N"),
     }
 }

@@ -588,7 +588,7 @@ fn peaks_are_reported_per_dof() {
         assert!((p[d].acceleration - 10.0 / 3f64.sqrt() * dist / 4.0).abs() < 1e-9);
         assert!((p[d].jerk - 60.0 * dist / 8.0).abs() < 1e-9);
     }
-    assert_eq!(g.measure_peaks(), *p);
+    assert_eq!(g.measure_peaks(), p);
 }
 
 // ---------------------------------------------------------------- rejections

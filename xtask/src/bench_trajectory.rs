@@ -97,7 +97,7 @@ pub fn bench_trajectory() -> Result<()> {
         "--measurement-time",
         "3",
     ]))?;
-    let resolve_ns = criterion_median_ns("trajectory_resolve_6dof_4c")?;
+    let step_ns = criterion_median_ns("trajectory_step_6dof_4c")?;
     let new_plan_ns = criterion_median_ns("trajectory_new_plan_6dof_4c")?;
     let sample_ns = criterion_median_ns("trajectory_sample_6dof")?;
     // 2. Ruckig wall times (same machine, same run)
@@ -140,7 +140,7 @@ pub fn bench_trajectory() -> Result<()> {
         )?;
         Ok(total as f64 / n as f64)
     };
-    let ir_resolve = per("resolve", 1000)?;
+    let ir_step = per("step", 1000)?;
     let ir_new_plan = per("new_plan", 1000)?;
     let ir_sample = per("sample", 10_000)?;
     // Ruckig: stripped wheel, so difference of two whole-process runs
@@ -171,42 +171,34 @@ pub fn bench_trajectory() -> Result<()> {
     );
     println!("| call | tandem | Ruckig | ratio tandem/Ruckig |");
     println!("|---|---|---|---|");
+    let ruckig_calc_ns = ruckig_calc_us * 1e3;
     println!(
-        "| 200 Hz re-solve vs fresh calculation (time) | {:.0} ns | {:.0} ns (calculation_duration) | {:.3} |",
-        resolve_ns,
-        ruckig_calc_us * 1e3,
-        resolve_ns / (ruckig_calc_us * 1e3)
+        "| new plan every cycle (validate, solve, limit check) vs fresh calculation (time) | {new_plan_ns:.0} ns | {ruckig_calc_ns:.0} ns (calculation_duration) | {:.3} |",
+        new_plan_ns / ruckig_calc_ns
     );
     println!(
-        "| new plan every cycle vs fresh update (time) | {:.0} ns | {:.0} ns (Python call) | {:.3} |",
-        new_plan_ns,
-        ruckig_fresh_wall_ns,
+        "| new plan every cycle vs fresh update (time) | {new_plan_ns:.0} ns | {ruckig_fresh_wall_ns:.0} ns (Python call) | {:.3} |",
         new_plan_ns / ruckig_fresh_wall_ns
     );
     println!(
-        "| 1 kHz sample vs steady update (time) | {:.1} ns | {:.1} ns (Python call) | {:.3} |",
-        sample_ns,
-        ruckig_steady_ns,
+        "| 200 Hz step (advance along the optimum) vs fresh calculation (time) | {step_ns:.0} ns | {ruckig_calc_ns:.0} ns | {:.3} |",
+        step_ns / ruckig_calc_ns
+    );
+    println!(
+        "| 1 kHz sample vs steady update (time) | {sample_ns:.1} ns | {ruckig_steady_ns:.1} ns (Python call) | {:.3} |",
         sample_ns / ruckig_steady_ns
     );
     println!(
-        "| re-solve vs fresh (instructions) | {:.0} | {:.0} (incl. Python loop) | {:.3} |",
-        ir_resolve,
-        ir_ruckig_fresh,
-        ir_resolve / ir_ruckig_fresh
+        "| new plan vs fresh (instructions) | {ir_new_plan:.0} | {ir_ruckig_fresh:.0} (incl. Python loop) | {:.3} |",
+        ir_new_plan / ir_ruckig_fresh
     );
+    println!("| 200 Hz step (instructions) | {ir_step:.0} | | |");
     println!(
-        "| new plan every cycle (instructions) | {:.0} | | |",
-        ir_new_plan
-    );
-    println!(
-        "| sample vs steady (instructions) | {:.0} | {:.0} (incl. Python loop) | {:.3} |",
-        ir_sample,
-        ir_ruckig_steady,
+        "| sample vs steady (instructions) | {ir_sample:.0} | {ir_ruckig_steady:.0} (incl. Python loop) | {:.3} |",
         ir_sample / ir_ruckig_steady
     );
     println!(
-        "targets: re-solve ≤ 0.25 × Ruckig fresh calculation; sample ≤ 1 × Ruckig steady update"
+        "targets: new plan ≤ 0.5 × Ruckig fresh calculation; sample ≤ 1 × Ruckig steady update"
     );
     Ok(())
 }

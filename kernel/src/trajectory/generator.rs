@@ -169,8 +169,10 @@ pub struct Generator<const N: usize, const C: usize> {
     config: GeneratorConfig<N>,
     plan: Plan<N, C>,
     staged: Option<Plan<N, C>>,
-    solution: [DofSolution<C>; N],
-    peaks: [Peaks; N],
+    /// The current solution and a spare a new plan is solved into (so
+    /// applying a plan copies nothing); `active` says which is current.
+    solutions: [[DofSolution<C>; N]; 2],
+    active: bool,
     factor: f64,
     base: f64,
     steps: u64,
@@ -254,23 +256,25 @@ fn peaks_of<const N: usize, const C: usize>(
     out
 }
 
-/// The first limit violated by `peaks`, if any.
-fn violation<const N: usize>(peaks: &[Peaks; N], limits: &[DofLimits; N]) -> Option<PlanError> {
-    for (dof, (p, l)) in peaks.iter().zip(limits.iter()).enumerate() {
-        for (quantity, peak, limit) in [
-            (Quantity::Velocity, p.velocity, l.velocity),
-            (Quantity::Acceleration, p.acceleration, l.acceleration),
-            (Quantity::Jerk, p.jerk, l.jerk),
-        ] {
-            let within = peak <= limit * (1.0 + LIMIT_SLACK); // false for NaN
-            if !within {
-                return Some(PlanError::LimitExceeded {
-                    dof,
-                    quantity,
-                    peak,
-                    limit,
-                });
-            }
+/// The first limit the solution exceeds, if any (Bernstein bounds first,
+/// exact peaks where a bound exceeds its limit).
+fn violation<const N: usize, const C: usize>(
+    solution: &[DofSolution<C>; N],
+    limits: &[DofLimits; N],
+) -> Option<PlanError> {
+    for (dof, (s, l)) in solution.iter().zip(limits.iter()).enumerate() {
+        if let Some((quantity, peak)) = s.exceeds(l, LIMIT_SLACK) {
+            let limit = match quantity {
+                Quantity::Velocity => l.velocity,
+                Quantity::Acceleration => l.acceleration,
+                Quantity::Jerk => l.jerk,
+            };
+            return Some(PlanError::LimitExceeded {
+                dof,
+                quantity,
+                peak,
+                limit,
+            });
         }
     }
     None
@@ -286,14 +290,45 @@ fn finite_or_zero(s: &DofState) -> DofState {
 }
 
 impl<const N: usize, const C: usize> Generator<N, C> {
+    /// The current solution.
+    #[inline]
+    fn current(&self) -> &[DofSolution<C>; N] {
+        let [a, b] = &self.solutions;
+        if self.active {
+            b
+        } else {
+            a
+        }
+    }
+
+    /// The current solution, mutable.
+    fn current_mut(&mut self) -> &mut [DofSolution<C>; N] {
+        let [a, b] = &mut self.solutions;
+        if self.active {
+            b
+        } else {
+            a
+        }
+    }
+
+    /// The spare solution buffer.
+    fn spare_mut(&mut self) -> &mut [DofSolution<C>; N] {
+        let [a, b] = &mut self.solutions;
+        if self.active {
+            a
+        } else {
+            b
+        }
+    }
+
     /// A generator holding `state` (no plan; a moving state stops).
     pub fn new(config: GeneratorConfig<N>, state: [DofState; N]) -> Self {
         let mut g = Generator {
             config,
             plan: Plan::empty(),
             staged: None,
-            solution: [DofSolution::hold(0.0); N],
-            peaks: [Peaks::default(); N],
+            solutions: [[DofSolution::hold(0.0); N]; 2],
+            active: false,
             factor: 1.0,
             base: 0.0,
             steps: 0,
@@ -323,15 +358,15 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         self.plan = Plan::empty();
         self.staged = None;
         self.factor = 1.0;
+        let limits = self.config.limits;
         for ((sol, s), lim) in self
-            .solution
+            .current_mut()
             .iter_mut()
             .zip(state.iter())
-            .zip(self.config.limits.iter())
+            .zip(limits.iter())
         {
             *sol = DofSolution::stop_from(&finite_or_zero(s), lim);
         }
-        self.peaks = peaks_of(&self.solution, 0.0);
         self.base = if at.is_finite() { -at } else { 0.0 };
         self.steps = 0;
     }
@@ -395,7 +430,7 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     /// ever does).
     fn anchor(&self, t: f64) -> [DofState; N] {
         let mut anchor = [DofState::default(); N];
-        for (a, s) in anchor.iter_mut().zip(self.solution.iter()) {
+        for (a, s) in anchor.iter_mut().zip(self.current().iter()) {
             let next = s.state_at(t);
             *a = if next.is_finite() {
                 next
@@ -414,6 +449,9 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         self.steps = self.steps.wrapping_add(1);
         self.plan.shift(crate::SLOW_PERIOD_S, 0.0);
         let now = self.origin();
+        for sol in self.current_mut().iter_mut() {
+            sol.advance_to(now);
+        }
         let event = match self.staged.take() {
             Some(plan) => {
                 let anchor = self.anchor(now);
@@ -435,9 +473,9 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     /// Where the motion stands at the last step.
     pub fn motion(&self) -> Motion {
         let now = self.origin();
-        if self.solution.iter().any(|s| s.end_time() > now) {
+        if self.current().iter().any(|s| s.end_time() > now) {
             Motion::Working
-        } else if self.solution.iter().any(|s| s.rest_time() > now) {
+        } else if self.current().iter().any(|s| s.rest_time() > now) {
             Motion::Stopping
         } else {
             Motion::Finished
@@ -447,15 +485,15 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     /// Try to make `plan` current from `anchor` (the state now).
     fn apply(&mut self, anchor: &[DofState; N], plan: Plan<N, C>) -> PlanEvent {
         let limits = self.config.limits;
-        let mut candidate = self.solution;
-        if let Err(e) = solve_plan(anchor, &plan, &limits, &mut candidate) {
+        let spare = self.spare_mut();
+        if let Err(e) = solve_plan(anchor, &plan, &limits, spare) {
             return PlanEvent::Rejected(e);
         }
-        let peaks = peaks_of(&candidate, 0.0);
-        let Some(first) = violation(&peaks, &limits) else {
-            self.accept(plan, candidate, peaks, 1.0);
+        let Some(first) = violation(spare, &limits) else {
+            self.accept(plan, 1.0);
             return PlanEvent::Applied;
         };
+        let candidate = *spare;
         let LimitPolicy::Stretch {
             max_iterations,
             max_factor,
@@ -464,11 +502,10 @@ impl<const N: usize, const C: usize> Generator<N, C> {
             return PlanEvent::Rejected(first);
         };
         // feasible(s): solve the plan stretched by s, check the limits
-        let feasible = |s: f64, out: &mut [DofSolution<C>; N]| -> Result<[Peaks; N], PlanError> {
+        let feasible = |s: f64, out: &mut [DofSolution<C>; N]| -> Result<(), PlanError> {
             solve_plan(anchor, &plan.scaled(s), &limits, out)?;
-            let p = peaks_of(out, 0.0);
-            match violation(&p, &limits) {
-                None => Ok(p),
+            match violation(out, &limits) {
+                None => Ok(()),
                 Some(e) => Err(e),
             }
         };
@@ -490,9 +527,9 @@ impl<const N: usize, const C: usize> Generator<N, C> {
                 s * ratio
             };
             match feasible(s, &mut trial) {
-                Ok(p) => {
+                Ok(()) => {
                     best = trial;
-                    found = Some((s, p));
+                    found = Some(s);
                     break;
                 }
                 Err(e) => {
@@ -501,34 +538,28 @@ impl<const N: usize, const C: usize> Generator<N, C> {
                 }
             }
         }
-        let Some((mut hi, mut best_peaks)) = found else {
+        let Some(mut hi) = found else {
             return PlanEvent::Rejected(last_err);
         };
         for _ in 0..max_iterations {
             let mid = 0.5 * (lo + hi);
             match feasible(mid, &mut trial) {
-                Ok(p) => {
+                Ok(()) => {
                     hi = mid;
                     best = trial;
-                    best_peaks = p;
                 }
                 Err(_) => lo = mid,
             }
         }
-        self.accept(plan.scaled(hi), best, best_peaks, hi);
+        *self.spare_mut() = best;
+        self.accept(plan.scaled(hi), hi);
         PlanEvent::Stretched { factor: hi }
     }
 
-    fn accept(
-        &mut self,
-        plan: Plan<N, C>,
-        solution: [DofSolution<C>; N],
-        peaks: [Peaks; N],
-        factor: f64,
-    ) {
+    /// Make the spare solution current, with its plan and stretch factor.
+    fn accept(&mut self, plan: Plan<N, C>, factor: f64) {
+        self.active = !self.active;
         self.plan = plan;
-        self.solution = solution;
-        self.peaks = peaks;
         self.factor = factor;
     }
 
@@ -538,7 +569,7 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     pub fn sample(&self, dt: f64) -> [DofState; N] {
         let t = self.sample_time(dt);
         let mut out = [DofState::default(); N];
-        for (o, s) in out.iter_mut().zip(self.solution.iter()) {
+        for (o, s) in out.iter_mut().zip(self.current().iter()) {
             *o = s.state_at(t);
         }
         out
@@ -558,7 +589,7 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     pub fn jerk(&self, dt: f64) -> [f64; N] {
         let t = self.sample_time(dt);
         let mut out = [0.0; N];
-        for (o, s) in out.iter_mut().zip(self.solution.iter()) {
+        for (o, s) in out.iter_mut().zip(self.current().iter()) {
             *o = s.derivatives_at(t).jerk;
         }
         out
@@ -566,16 +597,16 @@ impl<const N: usize, const C: usize> Generator<N, C> {
 
     /// Peak |v|, |a|, |jerk| per DoF of the solution as of the last applied
     /// plan (or reset), from that moment on, the stop after the last knot
-    /// included. The receding horizon follows the same trajectory, so these
-    /// bound the rest of it.
-    pub fn peaks(&self) -> &[Peaks; N] {
-        &self.peaks
+    /// included (computed exactly on each call; a few µs). The receding
+    /// horizon follows the same trajectory, so these bound the rest of it.
+    pub fn peaks(&self) -> [Peaks; N] {
+        peaks_of(self.current(), 0.0)
     }
 
     /// Peak |v|, |a|, |jerk| per DoF of the current solution from the last
     /// step on, the stop included (recomputed; a few µs).
     pub fn measure_peaks(&self) -> [Peaks; N] {
-        peaks_of(&self.solution, self.origin())
+        peaks_of(self.current(), self.origin())
     }
 
     /// The current constraint set, times relative to the last step
@@ -602,7 +633,7 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     /// The current solution of DoF `dof`, in its own time τ (see
     /// [`solution_time`](Self::solution_time)).
     pub fn solution(&self, dof: usize) -> Option<&DofSolution<C>> {
-        self.solution.get(dof)
+        self.current().get(dof)
     }
 
     /// τ of the solution at `dt` s after the last step.
@@ -615,7 +646,7 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     pub fn time_to_rest(&self) -> f64 {
         let now = self.origin();
         let end = self
-            .solution
+            .current()
             .iter()
             .map(DofSolution::rest_time)
             .fold(0.0, f64::max);

@@ -142,6 +142,53 @@ impl Quintic {
         }
     }
 
+    /// Upper bounds of |x′|, |x″| and |x‴| on `[0, duration]` (finite
+    /// duration; zero otherwise): the largest Bernstein coefficient of each
+    /// derivative on the piece (the polynomial lies in the convex hull of
+    /// its Bernstein coefficients; the first and last are its end values).
+    /// About 40 operations, against a few hundred for [`peaks`](Self::peaks):
+    /// a limit check needs the exact peak only where the bound exceeds it.
+    pub fn bounds(&self) -> super::Peaks {
+        let h = self.duration;
+        if !h.is_finite() || h < 0.0 {
+            return super::Peaks::default();
+        }
+        let [_, c1, c2, c3, c4, c5] = self.coeffs;
+        let (h2, h3) = (h * h, h * h * h);
+        let max_abs = |xs: &[f64]| xs.iter().fold(0.0f64, |m, &x| m.max(libm::fabs(x)));
+        // x′(hu) = Σ b_k u^k, degree 4
+        let (b0, b1, b2, b3, b4) = (
+            c1,
+            2.0 * c2 * h,
+            3.0 * c3 * h2,
+            4.0 * c4 * h3,
+            5.0 * c5 * h3 * h,
+        );
+        let velocity = max_abs(&[
+            b0,
+            b0 + 0.25 * b1,
+            b0 + 0.5 * b1 + b2 / 6.0,
+            b0 + 0.75 * b1 + 0.5 * b2 + 0.25 * b3,
+            b0 + b1 + b2 + b3 + b4,
+        ]);
+        // x″(hu), degree 3
+        let (d0, d1, d2, d3) = (2.0 * c2, 6.0 * c3 * h, 12.0 * c4 * h2, 20.0 * c5 * h3);
+        let acceleration = max_abs(&[
+            d0,
+            d0 + d1 / 3.0,
+            d0 + (2.0 * d1 + d2) / 3.0,
+            d0 + d1 + d2 + d3,
+        ]);
+        // x‴(hu), degree 2
+        let (e0, e1, e2) = (6.0 * c3, 24.0 * c4 * h, 60.0 * c5 * h2);
+        let jerk = max_abs(&[e0, e0 + 0.5 * e1, e0 + e1 + e2]);
+        super::Peaks {
+            velocity,
+            acceleration,
+            jerk,
+        }
+    }
+
     /// The largest |x′|, |x″| and |x‴| on `[0, min(duration, until)]`.
     pub fn peaks(&self, until: f64) -> super::Peaks {
         self.peaks_on(0.0, until)
@@ -320,6 +367,26 @@ mod tests {
                 && p.acceleration - dense.acceleration < 1e-6
         );
         assert!(p.jerk >= dense.jerk - 1e-12 && p.jerk - dense.jerk < 1e-6);
+    }
+
+    #[test]
+    fn bounds_bound_the_dense_peaks_and_are_exact_at_the_ends() {
+        for (a, b, h) in [
+            (st(0.0, 1.0, -3.0), st(2.0, -1.0, 5.0), 2.0),
+            (st(0.3, 0.0, 0.0), st(0.3, 0.0, 0.0), 0.7),
+            (st(-1.0, 0.2, 0.1), st(1.0, 0.0, 0.0), 0.01),
+        ] {
+            let q = Quintic::hermite(&a, &b, h);
+            let bound = q.bounds();
+            let exact = q.peaks(f64::INFINITY);
+            let tol = |x: f64| 1e-9 * (1.0 + x.abs());
+            assert!(bound.velocity >= exact.velocity - tol(exact.velocity));
+            assert!(bound.acceleration >= exact.acceleration - tol(exact.acceleration));
+            assert!(bound.jerk >= exact.jerk - tol(exact.jerk));
+        }
+        // a constant-velocity piece: the bound is exact
+        let q = Quintic::hermite(&st(0.0, 1.0, 0.0), &st(1.0, 1.0, 0.0), 1.0);
+        assert!((q.bounds().velocity - 1.0).abs() < 1e-12);
     }
 
     #[test]

@@ -169,6 +169,9 @@ pub struct DofSolution<const C: usize> {
     n: usize,
     stop: Stop,
     tail_start: f64,
+    /// Index of the first piece not yet passed (a search hint, see
+    /// [`advance_to`](Self::advance_to)).
+    first: usize,
 }
 
 impl<const C: usize> DofSolution<C> {
@@ -180,6 +183,7 @@ impl<const C: usize> DofSolution<C> {
             n: 0,
             stop: Stop::from_state(state, limits),
             tail_start: 0.0,
+            first: 0,
         }
     }
 
@@ -215,6 +219,17 @@ impl<const C: usize> DofSolution<C> {
         self.n = n;
         self.stop = Stop::from_state(&prev, limits);
         self.tail_start = prev_t;
+        self.first = 0;
+    }
+
+    /// Note that time has reached τ = `t` (monotone in use): later lookups
+    /// at or after `t` start from the piece containing it. Lookups before it
+    /// stay correct (they search).
+    #[inline]
+    pub fn advance_to(&mut self, t: f64) {
+        while self.first < self.n && self.ends.get(self.first).is_some_and(|&e| e <= t) {
+            self.first += 1;
+        }
     }
 
     /// The pieces before the stop.
@@ -256,13 +271,20 @@ impl<const C: usize> DofSolution<C> {
     #[inline]
     fn piece_at(&self, t: f64) -> Option<(&Quintic, f64)> {
         let ends = self.piece_ends();
-        let i = ends.partition_point(|&e| e <= t);
-        let piece = self.pieces.get(i).filter(|_| i < self.n)?;
-        let start = match i.checked_sub(1) {
+        let start_of = |i: usize| match i.checked_sub(1) {
             Some(j) => ends.get(j).copied().unwrap_or(0.0),
             None => 0.0,
         };
-        Some((piece, start))
+        let mut i = self.first;
+        if t >= start_of(i) {
+            while ends.get(i).is_some_and(|&e| e <= t) {
+                i += 1;
+            }
+        } else {
+            i = ends.partition_point(|&e| e <= t);
+        }
+        let piece = self.pieces.get(i).filter(|_| i < self.n)?;
+        Some((piece, start_of(i)))
     }
 
     /// Position, velocity and acceleration at τ = `t ≥ 0`.
@@ -306,6 +328,35 @@ impl<const C: usize> DofSolution<C> {
     /// Peak |v|, |a|, |jerk| of the whole solution (from τ = 0).
     pub fn peaks(&self) -> super::Peaks {
         self.peaks_from(0.0)
+    }
+
+    /// The first limit the whole solution (from τ = 0, the stop included)
+    /// exceeds by more than the relative `slack`, with its exact peak; None
+    /// when within. Each piece is checked on its Bernstein bounds first and
+    /// exactly only where a bound exceeds a limit.
+    pub fn exceeds(&self, limits: &DofLimits, slack: f64) -> Option<(super::Quantity, f64)> {
+        use super::Quantity;
+        let over = |peak: f64, limit: f64| !(peak <= limit * (1.0 + slack)); // true for NaN
+        for q in self.pieces().iter().chain(self.stop.phases().iter()) {
+            let b = q.bounds();
+            if !(over(b.velocity, limits.velocity)
+                || over(b.acceleration, limits.acceleration)
+                || over(b.jerk, limits.jerk))
+            {
+                continue;
+            }
+            let p = q.peaks(f64::INFINITY);
+            for (quantity, peak, limit) in [
+                (Quantity::Velocity, p.velocity, limits.velocity),
+                (Quantity::Acceleration, p.acceleration, limits.acceleration),
+                (Quantity::Jerk, p.jerk, limits.jerk),
+            ] {
+                if over(peak, limit) {
+                    return Some((quantity, peak));
+                }
+            }
+        }
+        None
     }
 
     /// ∫ x‴² over the pieces (τ = 0 to the last knot).
