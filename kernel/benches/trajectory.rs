@@ -13,7 +13,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
-use tandem_kernel::trajectory::bench_support::{bench_generator, fresh_plan};
+use tandem_kernel::trajectory::bench_support::{bench_generator, fresh_plan, stretch_generator};
+use tandem_kernel::trajectory::PlanEvent;
 
 fn benches(c: &mut Criterion) {
     let mut g = bench_generator();
@@ -34,6 +35,19 @@ fn benches(c: &mut Criterion) {
             k = k.wrapping_add(1);
             let _ = g.set_plan(fresh_plan(k));
             black_box(g.step())
+        })
+    });
+    let mut g = stretch_generator();
+    let mut k = 0u32;
+    c.bench_function("trajectory/new_plan_stretched_6dof_4c", |b| {
+        b.iter(|| {
+            // a new plan every cycle that exceeds the velocity limit: the
+            // 16-point scan and 30 bisection steps of `Stretch`
+            k = k.wrapping_add(1);
+            let _ = g.set_plan(fresh_plan(k));
+            let r = g.step();
+            debug_assert!(matches!(r.plan, PlanEvent::Stretched { .. }));
+            black_box(r)
         })
     });
     let g = bench_generator();

@@ -100,6 +100,7 @@ pub fn bench_trajectory() -> Result<()> {
     let step_ns = criterion_median_ns("trajectory_step_6dof_4c")?;
     let new_plan_ns = criterion_median_ns("trajectory_new_plan_6dof_4c")?;
     let sample_ns = criterion_median_ns("trajectory_sample_6dof")?;
+    let stretched_ns = criterion_median_ns("trajectory_new_plan_stretched_6dof_4c")?;
     // 2. Ruckig wall times (same machine, same run)
     let py = venv_python().display().to_string();
     let script = "tools/bench/ruckig_bench.py".to_string();
@@ -179,6 +180,10 @@ pub fn bench_trajectory() -> Result<()> {
     println!(
         "| new plan every cycle vs fresh update (time) | {new_plan_ns:.0} ns | {ruckig_fresh_wall_ns:.0} ns (Python call) | {:.3} |",
         new_plan_ns / ruckig_fresh_wall_ns
+    );
+    println!(
+        "| new plan that must be stretched (scan + 30 bisections) vs fresh calculation (time) | {stretched_ns:.0} ns | {ruckig_calc_ns:.0} ns | {:.3} |",
+        stretched_ns / ruckig_calc_ns
     );
     println!(
         "| 200 Hz step (advance along the optimum) vs fresh calculation (time) | {step_ns:.0} ns | {ruckig_calc_ns:.0} ns | {:.3} |",

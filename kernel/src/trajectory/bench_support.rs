@@ -74,6 +74,25 @@ pub fn bench_generator() -> BenchGenerator {
     g
 }
 
+/// A generator whose limits the fresh plans exceed (velocity 0.1 m/s), with
+/// `Stretch` (30 bisection steps, factor up to 40): every new plan pays the
+/// stretch search.
+pub fn stretch_generator() -> BenchGenerator {
+    let limits = [DofLimits {
+        velocity: 0.1,
+        acceleration: 100.0,
+        jerk: 1000.0,
+    }; BENCH_DOF];
+    let policy = LimitPolicy::Stretch {
+        max_iterations: 30,
+        max_factor: 40.0,
+    };
+    match GeneratorConfig::new(60.0, limits, policy) {
+        Ok(cfg) => Generator::new(cfg, [DofState::default(); BENCH_DOF]),
+        Err(_) => bench_generator(),
+    }
+}
+
 fn unreachable_config() -> GeneratorConfig<BENCH_DOF> {
     // The constants above are valid; this exists only to avoid a panic path.
     GeneratorConfig {

@@ -1,10 +1,11 @@
 //! Minimum-jerk receding-horizon trajectory generation (design §6, seed 002 §V).
 //!
-//! Per degree of freedom (DoF), with times relative to now (t = 0), the
-//! generator finds the trajectory x(t) that minimises the squared jerk
-//! `J = ∫ x‴(t)² dt` subject to
+//! Per degree of freedom (DoF), with times relative to the instant a plan
+//! is applied (t = 0), the generator finds the trajectory x(t) that
+//! minimises the squared jerk `J = ∫ x‴(t)² dt` subject to
 //!
-//! - the initial **full** state (p₀, v₀, a₀) at t = 0 (the anchor),
+//! - the **full** state (p₀, v₀, a₀) at t = 0 (the anchor: the given
+//!   initial state, or the current solution's state),
 //! - **full** constraints: x, x′, x″ fixed at t_k,
 //! - **partial** constraints: x fixed at t_k (x′, x″ left to the optimum).
 //!
@@ -12,19 +13,22 @@
 //! x′ and x″ at the partial knots, found by a block-tridiagonal solve with
 //! 2×2 blocks in O(knots), no heap ([`solve`]). At an interior partial knot the
 //! trajectory is C⁴; at a last partial knot the natural end x‴ = x⁗ = 0
-//! holds. After the last knot the trajectory continues with zero jerk (which
-//! is the optimum of the problem on [0, ∞) — at rest for a plan that ends at
-//! rest; otherwise the generator reports [`Motion::Coasting`]).
+//! holds. After a DoF's last knot it stops on the time-optimal jerk-limited
+//! profile to rest ([`stop`]; reported as [`Motion::Stopping`]), then holds:
+//! it never accelerates without bound.
 //!
 //! The [`Generator`] runs it as a receding horizon at 200 Hz: every
-//! [`step`](Generator::step) shifts the constraints back by 5 ms, drops the
-//! passed ones, re-anchors on the current solution at t = 5 ms (so x, x′, x″
-//! are continuous across updates and plan changes) and re-solves; between
-//! steps [`sample`](Generator::sample) evaluates the current solution at
-//! 1 kHz. New [`Plan`]s are staged by [`set_plan`](Generator::set_plan) and
-//! applied at the next step, subject to the configured limits
-//! ([`LimitPolicy`]: reject, or stretch all constraint times by the smallest
-//! factor that satisfies them).
+//! [`step`](Generator::step) advances 5 ms along the solved optimum (by
+//! Bellman's principle re-solving from a state on it would reproduce it, so
+//! nothing is re-solved and no rounding is re-anchored) and applies a
+//! staged plan from the state there; between steps
+//! [`sample`](Generator::sample) evaluates the solution at 1 kHz. New
+//! [`Plan`]s are staged by [`set_plan`](Generator::set_plan) and applied at
+//! the next step, or at once from a given state with
+//! [`reset_at`](Generator::reset_at) + [`apply_at`](Generator::apply_at)
+//! (the first sample is then that state exactly), subject to the configured
+//! limits ([`LimitPolicy`]: reject, or stretch all constraint times by the
+//! smallest factor that satisfies them).
 //!
 //! ```
 //! use tandem_kernel::trajectory::*;

@@ -239,7 +239,7 @@ impl core::fmt::Display for PlanError {
 }
 
 /// A structurally valid constraint set of at most `C` constraints over `N`
-/// DoFs. An empty plan means: no constraints (hold / coast from the current
+/// DoFs. An empty plan means: no constraints (hold / stop from the current
 /// state).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plan<const N: usize, const C: usize> {
