@@ -1,5 +1,6 @@
 //! Runs `tandem replay trajectory` (the real binary) on the example plan and
-//! checks the output against closed forms.
+//! checks the output against closed forms and the exact oracle.
+#![allow(clippy::needless_range_loop)]
 
 use std::process::Command;
 

@@ -336,13 +336,19 @@ impl<const C: usize> DofSolution<C> {
     /// exactly only where a bound exceeds a limit.
     pub fn exceeds(&self, limits: &DofLimits, slack: f64) -> Option<(super::Quantity, f64)> {
         use super::Quantity;
-        let over = |peak: f64, limit: f64| !(peak <= limit * (1.0 + slack)); // true for NaN
+        // above the limit, or NaN
+        let over = |peak: f64, limit: f64| {
+            matches!(
+                peak.partial_cmp(&(limit * (1.0 + slack))),
+                Some(core::cmp::Ordering::Greater) | None
+            )
+        };
         for q in self.pieces().iter().chain(self.stop.phases().iter()) {
             let b = q.bounds();
-            if !(over(b.velocity, limits.velocity)
+            let any_over = over(b.velocity, limits.velocity)
                 || over(b.acceleration, limits.acceleration)
-                || over(b.jerk, limits.jerk))
-            {
+                || over(b.jerk, limits.jerk);
+            if !any_over {
                 continue;
             }
             let p = q.peaks(f64::INFINITY);
