@@ -5,6 +5,7 @@
 /// kernel can react without knowing the concrete type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[non_exhaustive]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum ErrorKind {
     /// No data was available when it was needed (deadline missed).
     Timeout,

@@ -9,6 +9,7 @@ use crate::time::Instant;
 /// CiA 402 power-drive-system state, as decoded from a statusword.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 #[repr(u8)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum DriveState {
     /// Not ready to switch on (internal initialisation).
     #[default]
@@ -63,6 +64,7 @@ impl DriveState {
 /// controlword by the bus implementation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 #[repr(u8)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum DriveRequest {
     /// Disable voltage (go to switch on disabled).
     #[default]
@@ -81,6 +83,7 @@ pub enum DriveRequest {
 
 /// The latest feedback of one joint.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct JointFeedback {
     /// Actual position (m for prismatic, rad for revolute joints).
     pub position: f64,
@@ -98,6 +101,7 @@ pub struct JointFeedback {
 
 /// The command to one joint for this cycle (cyclic synchronous position).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct JointCommand {
     /// Target position.
     pub position: f64,

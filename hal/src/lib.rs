@@ -24,6 +24,8 @@ pub mod joint;
 pub mod mock;
 pub mod msg;
 pub mod pose;
+#[cfg(feature = "record")]
+pub mod record;
 pub mod time;
 pub mod traits;
 pub mod wrench;

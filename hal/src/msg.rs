@@ -145,6 +145,7 @@ impl OperatorCode {
 /// A command from the operator or supervisor.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct OperatorCommand {
     /// Sequence number (monotonic per publisher).
     pub sequence: u32,
@@ -160,6 +161,7 @@ pub struct OperatorCommand {
 /// (seed 000 §III: Lucas–Kanade flow of points on the carried object).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct VisionSummary {
     /// Capture time of the frame, on the kernel's clock.
     pub stamp: Instant,
@@ -192,6 +194,7 @@ pub struct VisionSummary {
 /// (design §7), a non-finite one is rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct HandoverCues {
     /// Observation time, on the kernel's clock.
     pub stamp: Instant,
@@ -222,6 +225,7 @@ pub mod constraint_kind {
 /// One constraint of a plan: a time and, per task-space DoF, a kind and values.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PlanConstraint {
     /// Time of the constraint in s, relative to the moment the kernel applies
     /// the plan (must be > 0 and strictly increasing within a plan).
@@ -241,6 +245,7 @@ pub struct PlanConstraint {
 /// A candidate target for target selection (seed 003 eq. 1–5).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PlanTarget {
     /// Target pose as a task vector `[x, y, z, yaw]`.
     pub position: [f64; AXES],
@@ -257,6 +262,7 @@ pub struct PlanTarget {
 /// A planner result: optionally a new mode, a constraint set and a target list.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PlannerMessage {
     /// When the planner sent it.
     pub stamp: Instant,
@@ -279,6 +285,7 @@ pub struct PlannerMessage {
 /// A message from the host side to the kernel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[allow(clippy::large_enum_variant)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum HostMessage {
     /// A vision summary.
     Vision(VisionSummary),

@@ -5,6 +5,7 @@ use crate::time::Instant;
 /// A wrench (force and torque) in a stated frame, newtons and newton-metres.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Wrench {
     /// Force `[F_x, F_y, F_z]` in N.
     pub force: [f64; 3],
@@ -50,6 +51,7 @@ impl Wrench {
 
 /// One reading of the force/torque sensor, in the sensor frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct WrenchSample {
     /// When the sensor took the sample.
     pub stamp: Instant,

@@ -47,6 +47,11 @@ pub trait Kinematics<const J: usize> {
 
 /// Parameters of a Cartesian gantry (x, y, z, yaw: one joint per axis).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default, deny_unknown_fields)
+)]
 pub struct GantryConfig {
     /// Scale s_i (task units per joint unit); must be non-zero.
     pub scale: [f64; 4],

@@ -62,6 +62,8 @@ pub mod force;
 pub mod forest;
 pub mod kinematics;
 pub mod ramp;
+#[cfg(feature = "record")]
+pub mod record;
 pub mod reason;
 pub mod regulator;
 pub mod safety;

@@ -217,6 +217,9 @@ pub struct Simulation {
     pub record_every: u64,
     /// The in-process camera, if the scenario has vision.
     pub vision: Option<VisionSim>,
+    /// When set, every HAL call of every tick is recorded here
+    /// ([`crate::record`]).
+    pub recorder: Option<crate::record::Recorder>,
     ticks: u64,
 }
 
@@ -254,6 +257,7 @@ impl Simulation {
             records: Vec::new(),
             record_every: 1,
             vision: None,
+            recorder: None,
             ticks: 0,
         })
     }
@@ -274,7 +278,19 @@ impl Simulation {
         self.hal.joints.feedback = self.plant.feedback();
         self.hal.sensor.pending = Some(self.plant.sample());
         self.hal.clock.begin_tick(self.plant.time_ns());
-        let report = self.kernel.tick(&mut self.hal);
+        let report = match self.recorder.as_ref() {
+            None => self.kernel.tick(&mut self.hal),
+            Some(rec) => {
+                use crate::record::Recorded;
+                let mut hal = Parts::new(
+                    Recorded::new(&mut self.hal.clock, rec),
+                    Recorded::new(&mut self.hal.sensor, rec),
+                    Recorded::new(&mut self.hal.joints, rec),
+                    Recorded::new(&mut self.hal.host, rec),
+                );
+                self.kernel.tick(&mut hal)
+            }
+        };
         let cmds = self.hal.joints.commands;
         if self.record_every > 0 && self.ticks.is_multiple_of(self.record_every) {
             self.records.push(Record {

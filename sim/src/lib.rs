@@ -13,7 +13,9 @@
 //!   forest shipped in `data/`;
 //! - [`inproc`]: the in-process HAL that joins a kernel to the plant;
 //! - [`scenario`]: the scenario file format, its metrics and criteria, and
-//!   the in-process runner.
+//!   the in-process runner;
+//! - [`record`]: recording a session's HAL calls for the bit-identical
+//!   replay on the host and on a microcontroller.
 #![warn(missing_docs)]
 
 pub mod camera;
@@ -21,4 +23,5 @@ pub mod demos;
 pub mod forest_model;
 pub mod inproc;
 pub mod plant;
+pub mod record;
 pub mod scenario;

@@ -52,7 +52,24 @@ pub fn plan_message(seq: u32, p: &super::PlanSpec) -> anyhow::Result<PlannerMess
 }
 
 /// Run a scenario in process; `progress` is called about every simulated second.
-pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcome> {
+pub fn run(s: &Scenario, progress: impl FnMut(f64)) -> anyhow::Result<Outcome> {
+    run_inner(s, progress, None).map(|(outcome, _)| outcome)
+}
+
+/// A recorded session of a scenario's first `ticks` ticks (at most its
+/// duration): the session file (header + events, `tandem_kernel::record`)
+/// and the telemetry stream the kernel published (`u16` length + postcard
+/// per record), which a replay must reproduce byte for byte.
+pub fn record(s: &Scenario, ticks: u64) -> anyhow::Result<(Vec<u8>, Vec<u8>)> {
+    let (_, rec) = run_inner(s, |_| {}, Some(ticks))?;
+    rec.ok_or_else(|| anyhow::anyhow!("no recording"))
+}
+
+fn run_inner(
+    s: &Scenario,
+    mut progress: impl FnMut(f64),
+    record: Option<u64>,
+) -> anyhow::Result<(Outcome, Option<(Vec<u8>, Vec<u8>)>)> {
     let cfg = kernel_config(s)?;
     let mut sim = Simulation::new(
         cfg,
@@ -69,7 +86,11 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
     let mut events: Vec<_> = s.events.iter().collect();
     events.sort_by(|a, b| a.at.total_cmp(&b.at));
     let mut next = 0;
-    let n = (s.duration / tandem_kernel::TICK_PERIOD_S).round() as u64;
+    let mut n = (s.duration / tandem_kernel::TICK_PERIOD_S).round() as u64;
+    if let Some(limit) = record {
+        n = n.min(limit);
+        sim.recorder = Some(crate::record::Recorder::default());
+    }
     let mut transitions = Vec::new();
     let mut last = sim.kernel.state();
     let mut seq = 0u32;
@@ -113,11 +134,21 @@ pub fn run(s: &Scenario, mut progress: impl FnMut(f64)) -> anyhow::Result<Outcom
             progress(t);
         }
     }
-    Ok(finish(
-        s,
-        std::mem::take(&mut sim.records),
-        transitions,
-        None,
+    let recording = match sim.recorder.take() {
+        Some(rec) => {
+            let header = tandem_kernel::record::SessionHeader {
+                kernel: cfg,
+                gantry: GantryConfig::default(),
+                ticks: u32::try_from(n).unwrap_or(u32::MAX),
+            };
+            let file = crate::record::session_file(&header, &rec.events.borrow())?;
+            Some((file, rec.telemetry.into_inner()))
+        }
+        None => None,
+    };
+    Ok((
+        finish(s, std::mem::take(&mut sim.records), transitions, None),
+        recording,
     ))
 }
 
