@@ -51,6 +51,8 @@ enum Command {
     BusLoad(c::bus_load::BusLoadArgs),
     /// Write synthetic co-manipulation demonstrations (seed 004 protocol) as CSV.
     Demos(c::demos::DemosArgs),
+    /// Record a scenario's kernel session in process (every HAL call) and its telemetry.
+    Record(c::record::RecordArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -73,6 +75,7 @@ fn main() -> std::process::ExitCode {
         Command::Kernel(args) => c::kernel::run(&args),
         Command::BusLoad(args) => c::bus_load::run(args),
         Command::Demos(args) => c::demos::run(args),
+        Command::Record(args) => c::record::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -11,6 +11,7 @@ pub mod jitter;
 pub mod kernel;
 pub mod planner;
 pub mod plant;
+pub mod record;
 pub mod replay;
 pub mod run;
 pub mod sim_link;

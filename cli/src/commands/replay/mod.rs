@@ -7,6 +7,7 @@ use clap::Subcommand;
 
 pub mod forest;
 pub mod handover;
+pub mod session;
 pub mod trust;
 
 pub mod trajectory;
@@ -25,6 +26,9 @@ pub enum ReplayCommand {
 
     /// Run a forest table file (RF/WRF) over a wrench CSV, write velocities.
     Forest(forest::ForestArgs),
+
+    /// Replay a recorded kernel session (`tandem record`); write or compare its telemetry.
+    Session(session::SessionArgs),
 }
 
 /// Run a replay command.
@@ -36,5 +40,7 @@ pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
         ReplayCommand::Trajectory(args) => trajectory::run(&args),
 
         ReplayCommand::Forest(a) => forest::run(a),
+
+        ReplayCommand::Session(a) => session::run(&a),
     }
 }

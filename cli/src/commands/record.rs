@@ -1,0 +1,52 @@
+//! `tandem record`: record a scenario's kernel session in process — every
+//! HAL call's result, tick by tick, behind the kernel's configuration
+//! (`tandem_kernel::record`) — and the telemetry the kernel published, for
+//! the bit-identical replay on the host (`tandem replay session`) and on a
+//! microcontroller in QEMU (`firmware/`, `cargo xtask firmware`).
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use std::path::PathBuf;
+use tandem_sim::scenario::Scenario;
+
+/// Arguments of `tandem record`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// Scenario file (TOML) to run in process.
+    pub scenario: PathBuf,
+    /// Ticks to record (1 ms each), from the start; at most the scenario's duration.
+    #[arg(long, default_value_t = 3000)]
+    pub ticks: u64,
+    /// Session file to write (header + events).
+    #[arg(long)]
+    pub output: PathBuf,
+    /// Telemetry stream to write: every published record, u16 length + postcard bytes.
+    #[arg(long)]
+    pub telemetry: PathBuf,
+}
+
+/// Run the command.
+pub fn run(args: &RecordArgs) -> Result<()> {
+    if args.ticks == 0 || args.ticks > 600_000 {
+        bail!("--ticks must be in 1..=600000 (got {})", args.ticks);
+    }
+    let s = Scenario::load(&args.scenario)?;
+    let (session, telemetry) = tandem_sim::scenario::run::record(&s, args.ticks)
+        .with_context(|| format!("recording {}", args.scenario.display()))?;
+    crate::atomic::write_atomic(&args.output, |f| {
+        std::io::Write::write_all(f, &session)?;
+        Ok(())
+    })?;
+    crate::atomic::write_atomic(&args.telemetry, |f| {
+        std::io::Write::write_all(f, &telemetry)?;
+        Ok(())
+    })?;
+    log::info!(
+        "recorded {} ticks of `{}`: {} bytes of session, {} bytes of telemetry",
+        args.ticks.min((s.duration * 1000.0).round() as u64),
+        s.name,
+        session.len(),
+        telemetry.len()
+    );
+    Ok(())
+}
