@@ -5,6 +5,8 @@
 //! - [`commands`]: one file per command, each with its arguments and `run`;
 //! - [`session`]: a scenario as separate processes — what every process of a
 //!   session shares, the orchestration of `tandem run`, and the records;
+//! - [`io`]: atomic output files, CSV input with line and column in its
+//!   errors, input errors and the exit codes;
 //! - [`report`]: CSV, SVG plots and the HTML summary of a run;
 //! - [`benchhal`]: the deterministic kernel set-up that `tandem jitter` and
 //!   the benchmarks tick.
@@ -15,5 +17,6 @@
 
 pub mod benchhal;
 pub mod commands;
+pub mod io;
 pub mod report;
 pub mod session;

@@ -78,7 +78,8 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
+            // 1: a criterion or a run failed; 2: usage or input error (tandem_cli::io).
+            std::process::ExitCode::from(tandem_cli::io::exit_code(&e))
         }
     }
 }
