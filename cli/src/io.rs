@@ -109,7 +109,7 @@ impl OutputFile {
             // Like `File::create`: 0666 less the umask.
             .permissions(std::fs::Permissions::from_mode(0o666))
             .tempfile_in(dir)
-            .map_err(|e| input_error(format!("creating {}: {e}", path.display())))?;
+            .map_err(|e| input_error(format!("creating {}: {}", path.display(), io_msg(&e))))?;
         Ok(OutputFile {
             path: path.to_path_buf(),
             out: Some(BufWriter::with_capacity(1 << 16, tmp)),
@@ -153,6 +153,16 @@ impl Write for OutputFile {
     }
 }
 
+/// An I/O error's message without tempfile's "at path …" (of its own
+/// temporary name): the caller names the real path.
+fn io_msg(e: &std::io::Error) -> String {
+    let s = e.to_string();
+    match s.find(" at path \"") {
+        Some(i) => s[..i].to_owned(),
+        None => s,
+    }
+}
+
 fn named(path: &Path, e: std::io::Error) -> std::io::Error {
     std::io::Error::new(e.kind(), format!("writing {}: {e}", path.display()))
 }
@@ -180,13 +190,20 @@ pub fn ensure_writable_dir(dir: &Path, what: &str) -> Result<()> {
         .prefix(".tandem-write-check.")
         .tempfile_in(dir)
         .map(drop)
-        .map_err(|e| input_error(format!("{what} {} is not writable: {e}", dir.display())))
+        .map_err(|e| {
+            input_error(format!(
+                "{what} {} is not writable: {}",
+                dir.display(),
+                io_msg(&e)
+            ))
+        })
 }
 
 /// Read a whole text file; the error names it (`reading X: …`) and is an
 /// input error.
 pub fn read_text(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| input_error(format!("reading {}: {e}", path.display())))
+    std::fs::read_to_string(path)
+        .map_err(|e| input_error(format!("reading {}: {e}", path.display())))
 }
 
 /// A CSV input read one row at a time. Fields are trimmed; with
@@ -291,7 +308,14 @@ impl CsvInput {
                     _ => String::new(),
                 };
                 let msg = match e.kind() {
-                    csv::ErrorKind::Deserialize { err, .. } => deserialize_msg(err),
+                    csv::ErrorKind::Deserialize { err, .. } => {
+                        let value = err
+                            .field()
+                            .and_then(|f| self.record.get(f as usize))
+                            .map(|v| format!("`{v}` "))
+                            .unwrap_or_default();
+                        format!("{value}{}", deserialize_msg(err))
+                    }
                     _ => e.to_string(),
                 };
                 Err(input_error(format!(
@@ -318,7 +342,13 @@ impl CsvInput {
     pub fn finite(&self, col: usize) -> Result<f64> {
         let name = self.headers.get(col).unwrap_or("?");
         let s = self.record.get(col).unwrap_or("");
-        let here = || format!("{} line {}, column `{name}`", self.path.display(), self.line);
+        let here = || {
+            format!(
+                "{} line {}, column `{name}`",
+                self.path.display(),
+                self.line
+            )
+        };
         let v: f64 = s
             .parse()
             .map_err(|_| input_error(format!("reading {}: `{s}` is not a number", here())))?;
@@ -333,7 +363,11 @@ impl CsvInput {
 
     fn where_(&self, e: &csv::Error) -> String {
         match e.position() {
-            Some(p) => format!(" line {}: {}", self.rdr.get_ref().real(p.line()), csv_err(e)),
+            Some(p) => format!(
+                " line {}: {}",
+                self.rdr.get_ref().real(p.line()),
+                csv_err(e)
+            ),
             None => format!(": {}", csv_err(e)),
         }
     }
@@ -370,7 +404,10 @@ impl Lines {
     /// The file's line of the `n`-th line passed on (1-based).
     fn real(&self, n: u64) -> u64 {
         let i = self.skips.partition_point(|&(e, _)| e < n);
-        n + i.checked_sub(1).and_then(|i| self.skips.get(i)).map_or(0, |s| s.1)
+        n + i
+            .checked_sub(1)
+            .and_then(|i| self.skips.get(i))
+            .map_or(0, |s| s.1)
     }
 }
 
@@ -417,8 +454,8 @@ fn csv_err(e: &csv::Error) -> String {
 
 fn deserialize_msg(e: &csv::DeserializeError) -> String {
     match e.kind() {
-        csv::DeserializeErrorKind::ParseInt(p) => format!("not an integer in range ({p})"),
-        csv::DeserializeErrorKind::ParseFloat(_) => "not a number".into(),
+        csv::DeserializeErrorKind::ParseInt(_) => "is not a whole number in range".into(),
+        csv::DeserializeErrorKind::ParseFloat(_) => "is not a number".into(),
         csv::DeserializeErrorKind::Message(m) => m.clone(),
         k => k.to_string(),
     }
@@ -472,7 +509,10 @@ mod tests {
         assert_eq!((c.line(), c.finite(1).unwrap()), (3, 2.0));
         c.next_row().unwrap().unwrap();
         let e = format!("{:#}", c.finite(1).unwrap_err());
-        assert!(e.ends_with("i.csv line 6, column `b`: `x` is not a number"), "{e}");
+        assert!(
+            e.ends_with("i.csv line 6, column `b`: `x` is not a number"),
+            "{e}"
+        );
         assert!(c.next_row().unwrap().is_none());
         std::fs::write(&p, "").unwrap();
         let e = format!("{:#}", CsvInput::open(&p, true).err().unwrap());
@@ -502,6 +542,9 @@ mod tests {
         let mut c = CsvInput::open(&p, false).unwrap();
         assert!(c.next_as::<R>().unwrap().is_some());
         let e = format!("{:#}", c.next_as::<R>().err().unwrap());
-        assert!(e.contains("line 3, column `a`: not an integer"), "{e}");
+        assert!(
+            e.contains("line 3, column `a`: `-1` is not a whole number in range"),
+            "{e}"
+        );
     }
 }

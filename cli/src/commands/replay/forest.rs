@@ -5,10 +5,16 @@
 //! (shortest round-trip decimal of the `f64` the kernel computed). With
 //! `--leaves`, also the tree-local leaf index of every tree of every forest
 //! (`f<forest>_t<tree>` columns), for comparison with scikit-learn's `apply`.
-//! A malformed table file or a non-finite input row is an error naming what
-//! and where.
+//!
+//! Rows are read, run and written one at a time (memory does not grow with
+//! the input). Every output appears complete or not at all (written to a
+//! temporary file, renamed at the end). An empty input, a header without
+//! data rows, a missing column, a value that is not a finite number and a
+//! malformed table file are errors naming the file, the 1-based line and
+//! the column (exit code 2).
 
-use anyhow::{bail, Context, Result};
+use crate::io::{input_error, CsvInput, OutputFile};
+use anyhow::Result;
 use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
@@ -38,10 +44,12 @@ pub struct ForestArgs {
     /// Forest table file (`tools/forest` export, format v1).
     #[arg(long)]
     pub tables: PathBuf,
-    /// Input CSV with columns fx,fy,fz,tx,ty,tz.
+    /// Input CSV: a header naming fx,fy,fz,tx,ty,tz (other columns ignored,
+    /// `#` lines are comments), at least one data row, finite numbers.
     #[arg(long)]
     pub input: PathBuf,
-    /// Output CSV (vx,vy,vz).
+    /// Output CSV (vx,vy,vz), one row per input row; written only when
+    /// every row succeeded.
     #[arg(long)]
     pub output: PathBuf,
     /// RF mean or WRF weighted sum.
@@ -54,7 +62,8 @@ pub struct ForestArgs {
 
 /// Load a table file into memory (the caller keeps the bytes alive).
 pub fn read_tables(path: &std::path::Path) -> Result<Vec<u8>> {
-    std::fs::read(path).with_context(|| format!("reading forest tables {}", path.display()))
+    std::fs::read(path)
+        .map_err(|e| input_error(format!("reading forest tables {}: {e}", path.display())))
 }
 
 /// Check the bytes as a model.
@@ -64,48 +73,54 @@ pub fn model<'a>(
     combine: Combine,
 ) -> Result<Model<'a, LittleEndian>> {
     Model::from_bytes(bytes, combine)
-        .map_err(|e| anyhow::anyhow!("forest tables {}: {e}", path.display()))
+        .map_err(|e| input_error(format!("reading forest tables {}: {e}", path.display())))
 }
 
-/// Read the wrench columns of a CSV.
-pub fn read_wrenches(path: &std::path::Path) -> Result<Vec<[f64; FEATURES]>> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .comment(Some(b'#'))
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .with_context(|| format!("reading {}", path.display()))?;
-    let headers = rdr.headers()?.clone();
-    let mut cols = [0usize; FEATURES];
-    for (c, name) in cols.iter_mut().zip(["fx", "fy", "fz", "tx", "ty", "tz"]) {
-        *c = headers
-            .iter()
-            .position(|h| h == name)
-            .with_context(|| format!("{}: no `{name}` column", path.display()))?;
-    }
-    let mut out = vec![];
-    for (row, rec) in rdr.records().enumerate() {
-        let rec = rec?;
-        let mut w = [0.0; FEATURES];
-        for (i, (v, &c)) in w.iter_mut().zip(cols.iter()).enumerate() {
-            let s = rec.get(c).unwrap_or("");
-            *v = s.parse::<f64>().with_context(|| {
-                format!("{} row {}: `{s}` in column {i}", path.display(), row + 1)
-            })?;
+/// The wrench columns of a CSV, read one row at a time.
+pub struct Wrenches {
+    csv: CsvInput,
+    cols: [usize; FEATURES],
+}
+
+impl Wrenches {
+    /// Open `path` and find the `fx … tz` columns (named in the error when missing).
+    pub fn open(path: &std::path::Path) -> Result<Self> {
+        let csv = CsvInput::open(path, true)?;
+        let mut cols = [0usize; FEATURES];
+        for (c, name) in cols.iter_mut().zip(["fx", "fy", "fz", "tx", "ty", "tz"]) {
+            *c = csv.column(name)?;
         }
-        out.push(w);
+        Ok(Wrenches { csv, cols })
     }
-    Ok(out)
+
+    /// The next row's wrench; a value that is not a finite number is an
+    /// error naming the line and the column.
+    pub fn next_wrench(&mut self) -> Result<Option<[f64; FEATURES]>> {
+        if self.csv.next_row()?.is_none() {
+            return Ok(None);
+        }
+        let mut w = [0.0; FEATURES];
+        for (v, &c) in w.iter_mut().zip(self.cols.iter()) {
+            *v = self.csv.finite(c)?;
+        }
+        Ok(Some(w))
+    }
+
+    /// The 1-based line of the latest row.
+    pub fn line(&self) -> u64 {
+        self.csv.line()
+    }
 }
 
 /// Run the command.
 pub fn run(args: ForestArgs) -> Result<()> {
     let bytes = read_tables(&args.tables)?;
     let model = model(&bytes, &args.tables, args.combine.into())?;
-    let inputs = read_wrenches(&args.input)?;
-    let mut out = std::io::BufWriter::new(std::fs::File::create(&args.output)?);
+    let mut inputs = Wrenches::open(&args.input)?;
+    let mut out = OutputFile::create(&args.output)?;
     writeln!(out, "vx,vy,vz")?;
     let mut leaves = match &args.leaves {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p)?)),
+        Some(p) => Some(OutputFile::create(p)?),
         None => None,
     };
     let forests: Vec<_> = (0..3).filter_map(|i| model.forest(i)).collect();
@@ -118,15 +133,22 @@ pub fn run(args: ForestArgs) -> Result<()> {
         writeln!(l, "{}", names.join(","))?;
     }
     let mut buf = vec![0u32; forests.iter().map(|f| f.n_trees()).max().unwrap_or(0)];
-    for (row, w) in inputs.iter().enumerate() {
-        let v = match model.predict(w) {
+    let mut line = String::new();
+    while let Some(w) = inputs.next_wrench()? {
+        let v = match model.predict(&w) {
             Ok(v) => v,
-            Err(e) => bail!("{} row {}: {e}", args.input.display(), row + 1),
+            Err(e) => {
+                return Err(input_error(format!(
+                    "{} line {}: {e}",
+                    args.input.display(),
+                    inputs.line()
+                )))
+            }
         };
         writeln!(out, "{},{},{}", v[0], v[1], v[2])?;
         if let Some(l) = leaves.as_mut() {
             let x = w.map(|c| c as f32);
-            let mut line = String::new();
+            line.clear();
             for f in &forests {
                 let n = f.n_trees();
                 f.apply(&x, &mut buf[..n]);
@@ -140,9 +162,9 @@ pub fn run(args: ForestArgs) -> Result<()> {
             writeln!(l, "{line}")?;
         }
     }
-    out.flush()?;
-    if let Some(l) = leaves.as_mut() {
-        l.flush()?;
+    out.commit()?;
+    if let Some(l) = leaves {
+        l.commit()?;
     }
     Ok(())
 }

@@ -1,10 +1,12 @@
 //! `tandem replay handover`: run the hand-over trust (seed 001) over a
 //! recorded cues CSV: belief, τ = z·B(s'), level, grab/recede, and the
 //! episode state s0–s5, exactly as the kernel does for each cue message.
+//! Rows are read, replayed and written one at a time; the output appears
+//! complete or not at all.
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use crate::io::{input_error, CsvInput, OutputFile};
 use serde::{Deserialize, Serialize};
 use tandem_hal::msg::HandoverCues;
 use tandem_hal::Instant;
@@ -12,14 +14,21 @@ use tandem_kernel::trust::{HandoverConfig, HandoverEpisode, HandoverTrust};
 
 /// Column documentation shown by `--help`.
 pub const HANDOVER_COLUMNS: &str = "\
-Input CSV (header row required), one row per observation:
+Input CSV: a header row naming the columns, then at least one data row, one
+per observation (read and written one at a time; memory does not grow with the
+input):
   stamp_ns           observation time, ns
   sequence           sequence number (+1 per observation)
   is_holding_object  1/0: the human holds an object
   arm_extended       1/0: the arm is extended toward the robot
   palm_downward      1/0: the palm faces downward
   held_at_end        1/0: the object is held at one end
-  force              normalised grip force z in [0, 1] (outside: too low)
+  force              normalised grip force z in [0, 1] (outside: too low;
+                     nan/inf: the kernel rejects the cues, non-finite-force)
+An empty file, a header without rows, a missing column or a value that does
+not parse (e.g. a negative or fractional integer) is an error naming the file,
+the 1-based line and the column (exit code 2). The output is written to a
+temporary file and renamed when complete: no partial output on an error.
 
 Output CSV, one row per input row:
   stamp_ns, sequence  as read
@@ -91,38 +100,54 @@ pub struct HandoverRow {
     pub state: String,
 }
 
-/// Run the hand-over trust over `rows`.
-pub fn replay(cfg: HandoverConfig, rows: &[CuesRow]) -> anyhow::Result<Vec<HandoverRow>> {
-    let mut trust = HandoverTrust::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut episode = HandoverEpisode::new();
-    Ok(rows
-        .iter()
-        .map(|r| {
-            let cues = HandoverCues {
-                stamp: Instant::from_nanos(r.stamp_ns),
-                sequence: r.sequence,
-                is_holding_object: r.is_holding_object,
-                arm_extended: r.arm_extended,
-                palm_downward: r.palm_downward,
-                held_at_end: r.held_at_end,
-                force: r.force,
-            };
-            let a = trust.update(&cues);
-            let state = episode.step(&a);
-            HandoverRow {
-                stamp_ns: r.stamp_ns,
-                sequence: r.sequence,
-                rejected: a.rejected.map(|x| x.name().to_string()).unwrap_or_default(),
-                belief: a.belief,
-                force: a.force,
-                tau: a.tau,
-                level: a.level.name().to_string(),
-                decision: a.decision.name().to_string(),
-                estimate: a.estimate.name().to_string(),
-                state: state.name().to_string(),
-            }
+/// The hand-over trust replayed one observation at a time.
+pub struct HandoverReplay {
+    trust: HandoverTrust,
+    episode: HandoverEpisode,
+}
+
+impl HandoverReplay {
+    /// The trust with `cfg` (validated).
+    pub fn new(cfg: HandoverConfig) -> anyhow::Result<Self> {
+        Ok(HandoverReplay {
+            trust: HandoverTrust::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?,
+            episode: HandoverEpisode::new(),
         })
-        .collect())
+    }
+
+    /// One observation, exactly as the kernel handles a cue message.
+    pub fn feed(&mut self, r: &CuesRow) -> HandoverRow {
+        let cues = HandoverCues {
+            stamp: Instant::from_nanos(r.stamp_ns),
+            sequence: r.sequence,
+            is_holding_object: r.is_holding_object,
+            arm_extended: r.arm_extended,
+            palm_downward: r.palm_downward,
+            held_at_end: r.held_at_end,
+            force: r.force,
+        };
+        let a = self.trust.update(&cues);
+        let state = self.episode.step(&a);
+        HandoverRow {
+            stamp_ns: r.stamp_ns,
+            sequence: r.sequence,
+            rejected: a.rejected.map(|x| x.name().to_string()).unwrap_or_default(),
+            belief: a.belief,
+            force: a.force,
+            tau: a.tau,
+            level: a.level.name().to_string(),
+            decision: a.decision.name().to_string(),
+            estimate: a.estimate.name().to_string(),
+            state: state.name().to_string(),
+        }
+    }
+}
+
+/// Run the hand-over trust over `rows` (all in memory; `tandem replay
+/// handover` streams with [`HandoverReplay`]).
+pub fn replay(cfg: HandoverConfig, rows: &[CuesRow]) -> anyhow::Result<Vec<HandoverRow>> {
+    let mut r = HandoverReplay::new(cfg)?;
+    Ok(rows.iter().map(|x| r.feed(x)).collect())
 }
 
 /// `tandem replay handover`.
@@ -130,24 +155,22 @@ pub fn run(args: &HandoverArgs) -> anyhow::Result<()> {
     let cfg = HandoverConfig {
         observation_ratio: args.observation_ratio,
     };
-    let mut rd = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(&args.input)
-        .with_context(|| format!("reading {}", args.input.display()))?;
-    let mut rows = Vec::new();
-    for (i, r) in rd.deserialize::<CuesRow>().enumerate() {
-        rows.push(r.with_context(|| format!("{}: data row {}", args.input.display(), i + 1))?);
+    let mut replay =
+        HandoverReplay::new(cfg).map_err(|e| input_error(format!("--observation-ratio: {e}")))?;
+    let mut input = CsvInput::open(&args.input, false)?;
+    let mut out = OutputFile::create(&args.output)?;
+    let mut n = 0u64;
+    {
+        let mut wr = csv::Writer::from_writer(&mut out);
+        while let Some(r) = input.next_as::<CuesRow>()? {
+            n += 1;
+            wr.serialize(replay.feed(&r))?;
+        }
+        wr.flush()?;
     }
-    let out = replay(cfg, &rows)?;
-    let mut wr = csv::Writer::from_path(&args.output)
-        .with_context(|| format!("writing {}", args.output.display()))?;
-    for r in &out {
-        wr.serialize(r)?;
-    }
-    wr.flush()?;
+    out.commit()?;
     log::info!(
-        "replay handover: {} observations, wrote {}",
-        rows.len(),
+        "replay handover: {n} observations, wrote {}",
         args.output.display()
     );
     Ok(())

@@ -2,10 +2,13 @@
 //! gate, gain ramp) over a recorded vision CSV, exactly as the kernel does:
 //! 1 kHz ticks for the gain ramp, the staleness check every 5th tick, and
 //! each summary handled when it arrives.
+//!
+//! Rows are read, replayed and written one at a time (memory does not grow
+//! with the input); the output appears complete or not at all.
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use crate::io::{input_error, CsvInput, OutputFile};
 use serde::{Deserialize, Serialize};
 use tandem_hal::msg::VisionSummary;
 use tandem_hal::{Duration, Instant};
@@ -16,7 +19,9 @@ use tandem_kernel::trust::{
 
 /// Column documentation shown by `--help`.
 pub const TRUST_COLUMNS: &str = "\
-Input CSV (header row required), one row per vision summary:
+Input CSV: a header row naming the columns, then at least one data row, one
+per vision summary (read and written one at a time; memory does not grow with
+the input):
   stamp_ns      capture time of the frame, ns on the kernel clock
   sequence      frame sequence number (+1 per frame)
   tracked       points tracked
@@ -27,6 +32,12 @@ Input CSV (header row required), one row per vision summary:
   direction     circular mean direction atan2(sum V_y, sum V_x), rad
   coherence     mean resultant length of the flow directions, [0, 1]
   arrival_ns    optional: kernel time the summary arrived (default stamp_ns)
+Integers must be non-negative and in range; flow_u, flow_v, direction and
+coherence may be nan/inf (the kernel's validation rejects such a summary, and
+the output row says why). An empty file, a header without rows, a missing
+column or a value that does not parse is an error naming the file, the
+1-based line and the column (exit code 2). The output is written to a
+temporary file and renamed when complete: no partial output on an error.
 
 Output CSV, one row per input row (event=vision) plus one per staleness
 timeout (event=stale):
@@ -274,68 +285,97 @@ fn row(
 /// Ticks stepped at most across one gap between rows (longer gaps jump).
 const MAX_GAP_TICKS: u64 = 20_000;
 
-/// Run the trust stage over `rows`.
-pub fn replay(cfg: TrustConfig, rows: &[VisionRow]) -> anyhow::Result<Vec<TrustRow>> {
-    let mut stage = TrustStage::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut out = Vec::with_capacity(rows.len());
-    let tick = tandem_kernel::TICK_PERIOD_NS;
-    let mut now: Option<u64> = None;
-    let mut tick_count: u64 = 0;
-    for r in rows {
+/// The trust stage replayed one summary at a time, exactly as the kernel
+/// runs it (memory does not grow with the input).
+pub struct TrustReplay {
+    stage: TrustStage,
+    now: Option<u64>,
+    tick_count: u64,
+}
+
+impl TrustReplay {
+    /// A stage with `cfg` (validated).
+    pub fn new(cfg: TrustConfig) -> anyhow::Result<Self> {
+        Ok(TrustReplay {
+            stage: TrustStage::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?,
+            now: None,
+            tick_count: 0,
+        })
+    }
+
+    /// Run the kernel's ticks up to the row's arrival, then hand it the
+    /// summary; every update (stale timeouts, then the summary's) goes to `emit`.
+    pub fn feed(
+        &mut self,
+        r: &VisionRow,
+        mut emit: impl FnMut(TrustRow) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let tick = tandem_kernel::TICK_PERIOD_NS;
         let arrival = r.arrival_ns.unwrap_or(r.stamp_ns);
-        let mut t = now.unwrap_or(arrival);
+        let mut t = self.now.unwrap_or(arrival);
         // Kernel ticks up to the arrival: ramp every tick, staleness every 5th.
         let mut steps = 0;
-        while t + tick <= arrival && steps < MAX_GAP_TICKS {
+        while t.saturating_add(tick) <= arrival && steps < MAX_GAP_TICKS {
             t += tick;
-            tick_count += 1;
+            self.tick_count += 1;
             steps += 1;
-            if tick_count.is_multiple_of(u64::from(tandem_kernel::SLOW_DIVIDER)) {
-                if let Some(rep) = stage.poll(Instant::from_nanos(t)) {
-                    out.push(row("stale", t, None, &rep, &stage));
+            if self
+                .tick_count
+                .is_multiple_of(u64::from(tandem_kernel::SLOW_DIVIDER))
+            {
+                if let Some(rep) = self.stage.poll(Instant::from_nanos(t)) {
+                    emit(row("stale", t, None, &rep, &self.stage))?;
                 }
             }
-            stage.step();
+            self.stage.step();
         }
         t = t.max(arrival);
-        if let Some(rep) = stage.poll(Instant::from_nanos(t)) {
-            out.push(row("stale", t, None, &rep, &stage));
+        if let Some(rep) = self.stage.poll(Instant::from_nanos(t)) {
+            emit(row("stale", t, None, &rep, &self.stage))?;
         }
-        now = Some(t);
-        let rep = stage.on_vision(&r.summary(), Instant::from_nanos(t));
-        out.push(row("vision", t, Some(r.sequence), &rep, &stage));
+        self.now = Some(t);
+        let rep = self.stage.on_vision(&r.summary(), Instant::from_nanos(t));
+        emit(row("vision", t, Some(r.sequence), &rep, &self.stage))
+    }
+}
+
+/// Run the trust stage over `rows` (all in memory; `tandem replay trust`
+/// streams with [`TrustReplay`]).
+pub fn replay(cfg: TrustConfig, rows: &[VisionRow]) -> anyhow::Result<Vec<TrustRow>> {
+    let mut r = TrustReplay::new(cfg)?;
+    let mut out = Vec::with_capacity(rows.len());
+    for row in rows {
+        r.feed(row, |x| {
+            out.push(x);
+            Ok(())
+        })?;
     }
     Ok(out)
 }
 
 /// `tandem replay trust`.
 pub fn run(args: &TrustArgs) -> anyhow::Result<()> {
-    let cfg = args.config()?;
-    let mut rd = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(&args.input)
-        .with_context(|| format!("reading {}", args.input.display()))?;
-    let mut rows = Vec::new();
-    for (i, r) in rd.deserialize::<VisionRow>().enumerate() {
-        rows.push(r.with_context(|| format!("{}: data row {}", args.input.display(), i + 1))?);
+    let cfg = args.config().map_err(input_error)?;
+    let mut input = CsvInput::open(&args.input, false)?;
+    let mut replay = TrustReplay::new(cfg)?;
+    let mut out = OutputFile::create(&args.output)?;
+    let (mut n, mut rejected, mut opened) = (0u64, 0u64, 0u64);
+    {
+        let mut wr = csv::Writer::from_writer(&mut out);
+        while let Some(r) = input.next_as::<VisionRow>()? {
+            n += 1;
+            replay.feed(&r, |row| {
+                rejected += u64::from(row.event == "vision" && row.accepted == 0);
+                opened += u64::from(row.gate_open == 1);
+                wr.serialize(&row)?;
+                Ok(())
+            })?;
+        }
+        wr.flush()?;
     }
-    let out = replay(cfg, &rows)?;
-    let mut wr = csv::Writer::from_path(&args.output)
-        .with_context(|| format!("writing {}", args.output.display()))?;
-    for r in &out {
-        wr.serialize(r)?;
-    }
-    wr.flush()?;
-    let rejected = out
-        .iter()
-        .filter(|r| r.event == "vision" && r.accepted == 0)
-        .count();
-    let opened = out.iter().filter(|r| r.gate_open == 1).count();
+    out.commit()?;
     log::info!(
-        "replay trust: {} summaries, {} rejected, gate open after {} updates, wrote {}",
-        rows.len(),
-        rejected,
-        opened,
+        "replay trust: {n} summaries, {rejected} rejected, gate open after {opened} updates, wrote {}",
         args.output.display()
     );
     Ok(())
