@@ -144,8 +144,6 @@ fn every_scenario_meets_its_criteria_as_processes() {
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        // Not a session scenario: the planner's own step format.
-        .filter(|p| !p.ends_with("planner_demo.toml"))
         .collect();
     files.sort();
     assert!(files.len() >= 6, "{files:?}");

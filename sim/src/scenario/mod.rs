@@ -8,6 +8,7 @@
 
 pub mod handover;
 pub mod metrics;
+pub mod ranges;
 pub mod run;
 
 use crate::plant::human::HumanParams;
@@ -63,11 +64,83 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
     }
 }
 
+/// `[kernel.admittance]` as per-axis arrays: `mass`, `damping` (D) or
+/// `damping_ratio` (ζ), `stiffness`, each `[x, y, z]` or `[x, y, z, yaw]`
+/// (with three values, yaw keeps its default), rewritten into the kernel's
+/// `axes = [{ mass, damping, stiffness }, …]`.
+fn admittance_arrays(over: &mut toml::Table) -> Result<(), String> {
+    const KEYS: [&str; 4] = ["mass", "damping", "damping_ratio", "stiffness"];
+    let Some(toml::Value::Table(adm)) = over.get_mut("admittance") else {
+        return Ok(());
+    };
+    if !KEYS.iter().any(|k| adm.contains_key(*k)) {
+        return Ok(());
+    }
+    if adm.contains_key("axes") {
+        return Err("kernel.admittance: give either `axes` or the per-axis arrays (`mass`, `damping` or `damping_ratio`, `stiffness`), not both".into());
+    }
+    if adm.contains_key("damping") && adm.contains_key("damping_ratio") {
+        return Err(
+            "kernel.admittance: give either `damping` (D) or `damping_ratio` (ζ), not both".into(),
+        );
+    }
+    let defaults =
+        toml::Value::try_from(default_kernel().admittance.axes).map_err(|e| e.to_string())?;
+    let toml::Value::Array(mut axes) = defaults else {
+        return Err("kernel.admittance: default axes".into());
+    };
+    for key in KEYS {
+        let Some(v) = adm.remove(key) else { continue };
+        let values = match &v {
+            toml::Value::Array(a) if a.len() == 3 || a.len() == 4 => a.clone(),
+            toml::Value::Array(a) => {
+                return Err(format!(
+                    "kernel.admittance.{key}: 3 values (x, y, z) or 4 (x, y, z, yaw), got {}",
+                    a.len()
+                ))
+            }
+            _ => {
+                return Err(format!(
+                    "kernel.admittance.{key}: an array [x, y, z] or [x, y, z, yaw]"
+                ))
+            }
+        };
+        for (axis, x) in axes.iter_mut().zip(values) {
+            let Some(t) = axis.as_table_mut() else {
+                continue;
+            };
+            match key {
+                "damping" => {
+                    t.insert(
+                        "damping".into(),
+                        toml::Value::Table(toml::Table::from_iter([(
+                            "coefficient".to_string(),
+                            x,
+                        )])),
+                    );
+                }
+                "damping_ratio" => {
+                    t.insert(
+                        "damping".into(),
+                        toml::Value::Table(toml::Table::from_iter([("ratio".to_string(), x)])),
+                    );
+                }
+                k => {
+                    t.insert(k.into(), x);
+                }
+            }
+        }
+    }
+    adm.insert("axes".into(), toml::Value::Array(axes));
+    Ok(())
+}
+
 /// `[kernel]`: the scenario's table laid over [`default_kernel`]; an unknown
 /// key or a value of the wrong type is refused by name.
 fn kernel_over_defaults<'de, D: serde::Deserializer<'de>>(d: D) -> Result<KernelConfig, D::Error> {
     use serde::de::Error;
-    let over = toml::Table::deserialize(d)?;
+    let mut over = toml::Table::deserialize(d)?;
+    admittance_arrays(&mut over).map_err(D::Error::custom)?;
     let mut base = toml::Table::try_from(default_kernel()).map_err(D::Error::custom)?;
     merge(&mut base, over);
     KernelConfig::deserialize(toml::Value::Table(base)).map_err(D::Error::custom)
@@ -244,9 +317,21 @@ impl Scenario {
         Ok(())
     }
 
-    /// Parse and validate a scenario from TOML text; `origin` names it in errors.
+    /// Parse and validate a scenario from TOML text; `origin` names it in
+    /// errors. The checks, in order: TOML syntax; a planner script
+    /// (`[[step]]` tables) is named as such; unknown keys and wrong types;
+    /// every number within its plausible range ([`ranges`]); the kernel's
+    /// own checks and the rest of [`Scenario::validate`].
     pub fn from_toml(text: &str, origin: &str) -> anyhow::Result<Self> {
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+        if table.contains_key("step") && !table.contains_key("duration") {
+            anyhow::bail!(
+                "{origin}: a planner script (`[[step]]` tables, for `tandem planner --scenario FILE`), not a scenario"
+            );
+        }
         let s: Scenario = toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+        ranges::check(&table).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
         s.validate().map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
         Ok(s)
     }
