@@ -73,7 +73,10 @@ fn the_admittance_takes_per_axis_arrays() {
     )
     .unwrap();
     let a = s.kernel.admittance.axes;
-    assert_eq!([a[0].mass, a[1].mass, a[2].mass, a[3].mass], [5.0, 6.0, 7.0, 0.5]);
+    assert_eq!(
+        [a[0].mass, a[1].mass, a[2].mass, a[3].mass],
+        [5.0, 6.0, 7.0, 0.5]
+    );
     assert_eq!(a[3].damping, Damping::Coefficient(3.0));
     let s = Scenario::from_toml(
         &format!(
@@ -88,10 +91,10 @@ fn the_admittance_takes_per_axis_arrays() {
         .contains("kernel.admittance.mass: 3 values (x, y, z) or 4 (x, y, z, yaw), got 2"));
     assert!(err("[kernel.admittance]\nmass = [1e9, 1.0, 1.0]\n")
         .contains("[kernel.admittance] mass[0] = 1e9: outside the plausible range"));
-    assert!(err(
-        "[kernel.admittance]\nmass = [1.0, 1.0, 1.0]\naxes = []\n"
-    )
-    .contains("either `axes` or the per-axis arrays"));
+    assert!(
+        err("[kernel.admittance]\nmass = [1.0, 1.0, 1.0]\naxes = []\n")
+            .contains("either `axes` or the per-axis arrays")
+    );
 }
 
 #[test]

@@ -6,10 +6,14 @@
 //! real time. `--in-process` runs the same scenario with kernel, plant and
 //! partner in this process ([`tandem_sim::inproc`]), deterministic and faster
 //! than real time. The telemetry, plots and criteria go into the report
-//! folder (`index.html` at the top). The exit code is non-zero when a
-//! criterion fails or a run fails; the report is written in every case.
+//! folder (`index.html` at the top). Every scenario file, `--max-seconds`
+//! and the report folder (created, checked writable) are checked before
+//! any process starts; bad input exits 2 naming the file, the key and the
+//! problem. A criterion or a run that fails exits 1; the report is written
+//! in every case.
 
 use crate::report;
+use anyhow::Context;
 use clap::Args;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -28,7 +32,7 @@ use tandem_sim::scenario::DEFAULT_SCENARIO;
 pub struct RunArgs {
     /// Scenario files (TOML). Without any, the default lateral co-carry.
     pub scenarios: Vec<PathBuf>,
-    /// Report folder.
+    /// Report folder (created if missing; checked writable before anything starts).
     #[arg(long, default_value = "reports/latest")]
     pub report: PathBuf,
     /// Shorten every scenario to at most this many seconds (for quick checks).
@@ -113,7 +117,7 @@ fn run_one(
         Runner::InProcess => tandem_sim::scenario::run::run(s, |_| dot("")),
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");
-            std::fs::write(&file, &src.text)?;
+            crate::io::write_atomic(&file, src.text.as_bytes())?;
             let session = crate::session::SessionArgs {
                 session: Some(file),
                 variant: variant.map(str::to_owned),
@@ -143,7 +147,7 @@ pub fn run_scenarios(
     dir: &std::path::Path,
     quiet: bool,
 ) -> anyhow::Result<bool> {
-    std::fs::create_dir_all(dir)?;
+    crate::io::ensure_writable_dir(dir, "report folder")?;
     let mut done: Vec<Done> = Vec::new();
     let mut order_lines = Vec::new();
     let mut all_ok = true;
@@ -157,7 +161,8 @@ pub fn run_scenarios(
                 let _ = std::io::stdout().flush();
             }
             let sub = dir.join(&s.name);
-            std::fs::create_dir_all(&sub)?;
+            std::fs::create_dir_all(&sub)
+                .with_context(|| format!("creating report folder {}", sub.display()))?;
             let outcome = run_one(runner, src, variant.as_deref(), &s, &sub, quiet);
             let outcome = match outcome {
                 Ok(o) => {
@@ -260,7 +265,7 @@ pub fn run_scenarios(
             1,
         );
     }
-    std::fs::write(dir.join("index.html"), html)?;
+    crate::io::write_atomic(&dir.join("index.html"), html.as_bytes())?;
     Ok(all_ok)
 }
 
@@ -281,23 +286,23 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         println!("{}", report::csv::columns_help());
         return Ok(());
     }
+    // Bad input is refused here, before any process starts (exit code 2):
+    // every scenario file, --max-seconds, the report folder.
     let mut sources = Vec::new();
     if args.scenarios.is_empty() {
-        sources.push(Source::new(
-            DEFAULT_SCENARIO,
-            "default scenario",
-            args.max_seconds,
-        )?);
+        sources.push(
+            Source::new(DEFAULT_SCENARIO, "default scenario", args.max_seconds)
+                .map_err(crate::io::input_error)?,
+        );
     }
     for p in &args.scenarios {
-        let text =
-            std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-        sources.push(Source::new(
-            &text,
-            &p.display().to_string(),
-            args.max_seconds,
-        )?);
+        let text = crate::io::read_text(p)?;
+        sources.push(
+            Source::new(&text, &p.display().to_string(), args.max_seconds)
+                .map_err(crate::io::input_error)?,
+        );
     }
+    crate::io::ensure_writable_dir(&args.report, "report folder")?;
     let runner = if args.in_process {
         Runner::InProcess
     } else {

@@ -54,8 +54,12 @@ impl SessionArgs {
         let Some(path) = &self.session else {
             return Ok(None);
         };
-        let base = Scenario::load(path)?;
-        select(&base, self.variant.as_deref(), self.max_seconds).map(Some)
+        let text = crate::io::read_text(path)?;
+        let base = Scenario::from_toml(&text, &path.display().to_string())
+            .map_err(crate::io::input_error)?;
+        select(&base, self.variant.as_deref(), self.max_seconds)
+            .map(Some)
+            .map_err(crate::io::input_error)
     }
 
     /// The command-line arguments that select the same scenario in a child.

@@ -1,0 +1,96 @@
+//! Bad input to `tandem run` is refused before anything starts: exit code
+//! 2, a message naming the file, the key or the folder, and no report
+//! folder or process left behind.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn folder(tag: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("run-bad-{tag}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .arg("run")
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn scenarios() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+}
+
+#[test]
+fn bad_scenarios_and_report_folders_exit_2_before_anything_starts() {
+    let d = folder("all");
+    let report = d.join("report");
+    let r = report.to_str().unwrap();
+    let mass = d.join("mass.toml");
+    std::fs::write(
+        &mass,
+        "name = \"m\"\nduration = 2.0\n[plant]\nobject_mass = 1e300\n",
+    )
+    .unwrap();
+    let unknown = d.join("unknown.toml");
+    std::fs::write(&unknown, "name = \"u\"\nduration = 2.0\n[human]\nmas = 1\n").unwrap();
+    let planner =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/planner/planner_demo.toml");
+    let missing = d.join("missing.toml");
+    let good = scenarios().join("handover.toml");
+    let file = d.join("file");
+    std::fs::write(&file, "").unwrap();
+    let in_file = file.join("r");
+    let cases: Vec<(Vec<&str>, String)> = vec![
+        (
+            vec![mass.to_str().unwrap(), "--report", r],
+            format!(
+                "{}: [plant] object_mass = 1e300: outside the plausible range [0, 200] kg",
+                mass.display()
+            ),
+        ),
+        (
+            vec![unknown.to_str().unwrap(), "--report", r],
+            "unknown field `mas`".into(),
+        ),
+        (
+            vec![planner.to_str().unwrap(), "--report", r],
+            "a planner script".into(),
+        ),
+        (
+            vec![missing.to_str().unwrap(), "--report", r],
+            format!("reading {}: No such file or directory", missing.display()),
+        ),
+        (
+            vec![good.to_str().unwrap(), "--report", "/proc/x"],
+            "creating report folder /proc/x: No such file or directory".into(),
+        ),
+        (
+            vec![
+                good.to_str().unwrap(),
+                "--report",
+                in_file.to_str().unwrap(),
+            ],
+            format!(
+                "creating report folder {}: Not a directory",
+                in_file.display()
+            ),
+        ),
+    ];
+    for (args, want) in cases {
+        let (code, err) = run(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(&want), "{args:?}: `{want}` not in {err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!report.exists(), "{args:?} created the report folder");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
