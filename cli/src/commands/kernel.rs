@@ -165,6 +165,10 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     let mut last_state = kernel.state();
     let mut tick = 0u64;
     let mut disable_left: Option<u32> = None;
+    // Every tick's execution time, for the report's histogram (allocated
+    // here; recording a value does not allocate).
+    let mut exec_hist = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3)
+        .map_err(|e| anyhow::anyhow!("tick histogram: {e}"))?;
     loop {
         tandem_hostio::rt::sleep_until_ns(t0 + slot * period);
         let start = tandem_hostio::rt::now_ns();
@@ -173,6 +177,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
             disable_left = Some(20);
         }
         kernel.tick(&mut hal);
+        exec_hist.saturating_record(u64::from(kernel.telemetry().exec_ns).max(1));
         let state = kernel.state();
         if state != last_state {
             let tr = kernel.last_transition();
@@ -226,6 +231,17 @@ pub fn run(args: &KernelArgs) -> Result<()> {
             ),
             ft: format!("{:?}", hal.sensor.counters()),
             link: format!("{:?}", hal.host.stats()),
+            exec_histogram: exec_hist
+                .iter_recorded()
+                .map(|v| (v.value_iterated_to(), v.count_at_value()))
+                .collect(),
+            counters: serde_json::json!({
+                "kernel": c,
+                "joint bus": hal.joints.counters(),
+                "joint bus fault": hal.joints.fault().map_or("none".to_owned(), |f| f.to_string()),
+                "F/T sensor": hal.sensor.counters(),
+                "host link": hal.host.stats(),
+            }),
         },
         format!(
             "tandem kernel: stopped after {tick} ticks in {}; late {} missed {}; {c:?}",

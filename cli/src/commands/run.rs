@@ -94,7 +94,17 @@ impl Source {
 
 struct Done {
     scenario: Scenario,
-    outcome: Result<Outcome, String>,
+    outcome: Result<(Outcome, RunInfo), String>,
+    plots: Vec<String>,
+}
+
+/// What a multi-process run adds to the [`Outcome`] for the report.
+#[derive(Debug, Default)]
+pub struct RunInfo {
+    /// `bus: …` and `NAME: exit status …` per process (empty in process).
+    pub processes: Vec<String>,
+    /// The kernel's end line, if it wrote one.
+    pub end: Option<crate::session::record::KernelLine>,
 }
 
 /// Run one expanded scenario with `runner`; `sub` is its report folder.
@@ -105,7 +115,7 @@ fn run_one(
     s: &Scenario,
     sub: &std::path::Path,
     quiet: bool,
-) -> anyhow::Result<Outcome> {
+) -> anyhow::Result<(Outcome, RunInfo)> {
     let dot = |_: &str| {
         if !quiet {
             use std::io::Write;
@@ -114,7 +124,9 @@ fn run_one(
         }
     };
     match runner {
-        Runner::InProcess => tandem_sim::scenario::run::run(s, |_| dot("")),
+        Runner::InProcess => {
+            tandem_sim::scenario::run::run(s, |_| dot("")).map(|o| (o, RunInfo::default()))
+        }
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");
             crate::io::write_atomic(&file, src.text.as_bytes())?;
@@ -128,13 +140,15 @@ fn run_one(
                     dot(line);
                 }
             })?;
-            let mut transitions = vec![format!("bus {}; {}", r.bus, r.processes.join(", "))];
-            transitions.extend(r.transitions);
-            Ok(tandem_sim::scenario::run::finish(
-                s,
-                r.records,
-                transitions,
-                r.failure,
+            let mut processes = vec![format!("bus: {}", r.bus)];
+            processes.extend(r.processes);
+            let info = RunInfo {
+                processes,
+                end: r.end,
+            };
+            Ok((
+                tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure),
+                info,
             ))
         }
     }
@@ -164,10 +178,17 @@ pub fn run_scenarios(
             std::fs::create_dir_all(&sub)
                 .with_context(|| format!("creating report folder {}", sub.display()))?;
             let outcome = run_one(runner, src, variant.as_deref(), &s, &sub, quiet);
+            let mut plots = Vec::new();
             let outcome = match outcome {
-                Ok(o) => {
+                Ok((o, info)) => {
                     report::csv::write(&sub.join("telemetry.csv"), &o.records)?;
-                    report::plots::all(&sub, &o.records)?;
+                    let hist = match &info.end {
+                        Some(crate::session::record::KernelLine::End {
+                            exec_histogram, ..
+                        }) => report::plots::Timing::AllTicks(exec_histogram),
+                        _ => report::plots::Timing::Recorded,
+                    };
+                    plots = report::plots::all(&sub, &s, &o.records, hist)?;
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;
                     if !quiet {
@@ -176,11 +197,13 @@ pub fn run_scenarios(
                             println!("    run failed: {f}");
                         }
                         for v in &o.verdicts {
+                            let unit = report::html::unit(&v.criterion.metric);
                             println!(
-                                "    {:<4} {:<20} = {:>10.4}  {}",
+                                "    {:<4} {:<20} = {:>10} {}  {}",
                                 if v.pass { "ok" } else { "FAIL" },
                                 v.criterion.metric,
-                                v.value,
+                                report::html::value(v.value),
+                                if unit == "1" { "" } else { unit },
                                 bound(v)
                             );
                         }
@@ -188,7 +211,7 @@ pub fn run_scenarios(
                     if let Some(vn) = &variant {
                         by_variant.insert(vn.clone(), o.metrics.clone());
                     }
-                    Ok(o)
+                    Ok((o, info))
                 }
                 Err(e) => {
                     all_ok = false;
@@ -201,6 +224,7 @@ pub fn run_scenarios(
             done.push(Done {
                 scenario: s,
                 outcome,
+                plots,
             });
         }
         for o in &base.orderings {
@@ -237,12 +261,20 @@ pub fn run_scenarios(
     let reports: Vec<report::html::ScenarioReport<'_>> = done
         .iter()
         .map(|d| match &d.outcome {
-            Ok(o) => report::html::ScenarioReport {
+            Ok((o, info)) => report::html::ScenarioReport {
                 scenario: &d.scenario,
                 metrics: &o.metrics,
                 verdicts: &o.verdicts,
                 transitions: &o.transitions,
                 error: o.failure.clone(),
+                processes: &info.processes,
+                counters: match &info.end {
+                    Some(crate::session::record::KernelLine::End { counters, .. }) => {
+                        report::html::counter_rows(counters)
+                    }
+                    _ => Vec::new(),
+                },
+                plots: &d.plots,
             },
             Err(e) => report::html::ScenarioReport {
                 scenario: &d.scenario,
@@ -250,6 +282,9 @@ pub fn run_scenarios(
                 verdicts: &[],
                 transitions: &[],
                 error: Some(e.clone()),
+                processes: &[],
+                counters: Vec::new(),
+                plots: &[],
             },
         })
         .collect();

@@ -58,7 +58,7 @@ pub const COLUMNS: &[(&str, &str)] = &[
 
 /// Write the records as CSV.
 pub fn write(path: &std::path::Path, records: &[Record]) -> anyhow::Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut w = crate::io::OutputFile::create(path)?;
     let header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
     writeln!(w, "{}", header.join(","))?;
     for r in records {
@@ -100,7 +100,7 @@ pub fn write(path: &std::path::Path, records: &[Record]) -> anyhow::Result<()> {
             t.handover_state,
         )?;
     }
-    Ok(())
+    w.commit()
 }
 
 /// The column documentation as text (for `--help`).

@@ -1,4 +1,7 @@
-//! `index.html`: one section per scenario with its metrics, criteria and plots.
+//! `index.html`: one section per scenario with its criteria, metrics (each
+//! with its unit; "—" where a metric does not apply), transitions and
+//! counters as tables, the failure (the child's log preformatted) and the
+//! plots that were written.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -13,16 +16,124 @@ pub struct ScenarioReport<'a> {
     pub metrics: &'a BTreeMap<String, f64>,
     /// Its criteria verdicts.
     pub verdicts: &'a [Verdict],
-    /// State transitions as text lines.
+    /// State transitions as text lines (`t = … s  from -> to  (reason)…`).
     pub transitions: &'a [String],
-    /// A failure that ended the run early, if any.
+    /// A failure that ended the run early, if any (may hold log lines).
     pub error: Option<String>,
+    /// How the run ran: the bus and each process's exit status (empty for
+    /// an in-process run).
+    pub processes: &'a [String],
+    /// Counters `(part, counter, value)` ([`counter_rows`]).
+    pub counters: Vec<(String, String, String)>,
+    /// The plots written under `NAME/` (file stems), in order.
+    pub plots: &'a [String],
 }
 
-fn esc(s: &str) -> String {
+/// Escape text for HTML.
+pub fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// The unit of a metric (of [`tandem_sim::scenario::metrics::METRICS`], or a
+/// hand-over phase metric `handover_….LABEL`); "1" for a plain number.
+pub fn unit(metric: &str) -> &'static str {
+    match metric.split('.').next().unwrap_or(metric) {
+        "max_displacement" | "final_displacement" | "lag_rms" | "final_target_error" => "m",
+        "peak_force" | "mean_force" => "N",
+        "effort" => "N·s",
+        "execution_time" | "gate_open_delay" | "trust_zero_after_stop" => "s",
+        "max_exec_us" => "µs",
+        "fault" => "flag (0/1)",
+        "active_fraction" | "gate_open_fraction" => "fraction (0–1)",
+        "trust_max" => "T (0–0.5)",
+        "gate_openings" => "count",
+        "handover_tau" => "τ (0–1)",
+        "handover_level" => "code (1 too-low … 5 very-high)",
+        "handover_decision" => "code (1 grab, 2 recede)",
+        "handover_state" => "state index (s0–s5)",
+        _ => "1",
+    }
+}
+
+/// A metric's value: 4 decimals; "—" where it does not apply (NaN) and
+/// "— (never)" for an infinite time (the event never happened).
+pub fn value(v: f64) -> String {
+    if v.is_nan() {
+        "—".into()
+    } else if v.is_infinite() {
+        "— (never)".into()
+    } else {
+        format!("{v:.4}")
+    }
+}
+
+/// Rows `(part, counter, value)` of the kernel's counters (the JSON object
+/// of its end line: one member per part, nested objects flattened with `.`).
+pub fn counter_rows(counters: &serde_json::Value) -> Vec<(String, String, String)> {
+    fn flat(part: &str, key: &str, v: &serde_json::Value, out: &mut Vec<(String, String, String)>) {
+        use serde_json::Value as V;
+        match v {
+            V::Object(m) => {
+                for (k, x) in m {
+                    let k = if key.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{key}.{k}")
+                    };
+                    flat(part, &k, x, out);
+                }
+            }
+            V::Array(a) => {
+                let items: Vec<String> = a.iter().map(|x| x.to_string()).collect();
+                out.push((part.into(), key.into(), items.join(", ")));
+            }
+            V::Null => out.push((part.into(), key.into(), "—".into())),
+            V::String(s) => out.push((part.into(), key.into(), s.clone())),
+            x => out.push((part.into(), key.into(), x.to_string())),
+        }
+    }
+    let mut out = Vec::new();
+    if let serde_json::Value::Object(m) = counters {
+        for (part, v) in m {
+            flat(part, "", v, &mut out);
+        }
+    }
+    out
+}
+
+/// A transition line split into (time, from, to, reason and detail); `None`
+/// for a line of another form.
+fn transition(line: &str) -> Option<(String, String, String, String)> {
+    let rest = line.strip_prefix("t =")?;
+    let (t, rest) = rest.split_once(" s  ")?;
+    let (from, rest) = rest.split_once(" -> ")?;
+    let (to, reason) = match rest.split_once("  (") {
+        Some((to, r)) => (to, r),
+        None => (rest, ""),
+    };
+    let reason = match reason.split_once(')') {
+        Some((r, detail)) => format!("{r}{detail}"),
+        None => reason.to_owned(),
+    };
+    Some((
+        t.trim().to_owned(),
+        from.trim().to_owned(),
+        to.trim().to_owned(),
+        reason,
+    ))
+}
+
+fn bound(v: &Verdict, unit: &str) -> String {
+    let u = if unit == "1" { "" } else { unit };
+    match (v.criterion.min, v.criterion.max) {
+        (Some(a), Some(b)) => format!("[{a}, {b}] {u}"),
+        (Some(a), None) => format!("≥ {a} {u}"),
+        (None, Some(b)) => format!("≤ {b} {u}"),
+        (None, None) => String::new(),
+    }
 }
 
 /// Render the index page.
@@ -32,8 +143,11 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
         h,
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>{}</title><style>\
          body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}\
-         table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:left}}\
+         table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:left;vertical-align:top}}\
+         td.num{{text-align:right;font-variant-numeric:tabular-nums}}\
          .pass{{color:#070;font-weight:bold}}.fail{{color:#b00;font-weight:bold}}img{{max-width:100%;border:1px solid #eee}}\
+         pre{{white-space:pre-wrap;overflow-wrap:anywhere;background:#f6f6f6;padding:0.6em;border:1px solid #ddd}}\
+         pre.fail{{font-weight:normal;color:#600;background:#fff3f3;border-color:#e0b0b0}}\
          </style></head><body><h1>{}</h1>",
         esc(title),
         esc(title)
@@ -61,49 +175,151 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
             esc(&r.scenario.description)
         );
         if let Some(e) = &r.error {
-            let _ = write!(h, "<p class=\"fail\">run failed: {}</p>", esc(e));
-        }
-        h.push_str("<h3>Criteria</h3><table><tr><th>metric</th><th>value</th><th>bound</th><th>meaning</th><th></th></tr>");
-        for v in r.verdicts {
-            let bound = match (v.criterion.min, v.criterion.max) {
-                (Some(a), Some(b)) => format!("[{a}, {b}]"),
-                (Some(a), None) => format!("≥ {a}"),
-                (None, Some(b)) => format!("≤ {b}"),
-                (None, None) => String::new(),
-            };
             let _ = write!(
                 h,
-                "<tr><td>{}</td><td>{:.4}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>",
+                "<p class=\"fail\">run failed:</p><pre class=\"fail\">{}</pre>",
+                esc(e)
+            );
+        }
+        h.push_str("<h3>Criteria</h3><table><tr><th>metric</th><th>value</th><th>unit</th><th>bound</th><th>meaning</th><th></th></tr>");
+        for v in r.verdicts {
+            let u = unit(&v.criterion.metric);
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td class=\"num\">{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>",
                 esc(&v.criterion.metric),
-                v.value,
-                bound,
+                value(v.value),
+                esc(u),
+                esc(&bound(v, u)),
                 esc(&v.criterion.description),
                 if v.pass { "pass" } else { "fail" },
                 if v.pass { "pass" } else { "FAIL" }
             );
         }
-        h.push_str("</table><h3>Metrics</h3><table>");
-        for (k, v) in r.metrics {
-            let _ = write!(h, "<tr><td>{}</td><td>{:.4}</td></tr>", esc(k), v);
-        }
-        h.push_str("</table><h3>Transitions</h3><pre>");
-        for t in r.transitions {
-            h.push_str(&esc(t));
-            h.push('\n');
-        }
-        h.push_str("</pre>");
-        let handover = r.scenario.handover.is_some().then_some("handover");
-        for plot in ["positions", "forces", "trust", "modes", "timing"]
-            .into_iter()
-            .chain(handover)
-        {
-            let _ = write!(
-                h,
-                "<h4>{plot}</h4><img src=\"{n}/{plot}.svg\" alt=\"{plot}\">"
+        h.push_str("</table>");
+        if !r.metrics.is_empty() {
+            h.push_str(
+                "<h3>Metrics</h3><table><tr><th>metric</th><th>value</th><th>unit</th></tr>",
             );
+            for (k, v) in r.metrics {
+                let _ = write!(
+                    h,
+                    "<tr><td>{}</td><td class=\"num\">{}</td><td>{}</td></tr>",
+                    esc(k),
+                    value(*v),
+                    esc(unit(k))
+                );
+            }
+            h.push_str("</table>");
         }
-        let _ = write!(h, "<p><a href=\"{n}/telemetry.csv\">telemetry.csv</a></p>");
+        let mut other = Vec::new();
+        let rows: Vec<_> = r
+            .transitions
+            .iter()
+            .filter_map(|t| {
+                let p = transition(t);
+                if p.is_none() {
+                    other.push(t.as_str());
+                }
+                p
+            })
+            .collect();
+        if !rows.is_empty() {
+            h.push_str("<h3>Transitions</h3><table><tr><th>t [s]</th><th>from</th><th>to</th><th>reason</th></tr>");
+            for (t, from, to, reason) in rows {
+                let _ = write!(
+                    h,
+                    "<tr><td class=\"num\">{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    esc(&t),
+                    esc(&from),
+                    esc(&to),
+                    esc(&reason)
+                );
+            }
+            h.push_str("</table>");
+        }
+        if !r.processes.is_empty() {
+            h.push_str("<h3>Processes</h3><table><tr><th>process</th><th>ended with</th></tr>");
+            for p in r.processes {
+                let (name, status) = p.split_once(": ").unwrap_or((p, ""));
+                let _ = write!(h, "<tr><td>{}</td><td>{}</td></tr>", esc(name), esc(status));
+            }
+            h.push_str("</table>");
+        }
+        // Lines of another form (the kernel's summary): without the raw
+        // counter text when the counters table below has them.
+        let notes: Vec<&str> = other
+            .iter()
+            .map(|l| match l.split_once("; joint bus: ") {
+                Some((head, _)) if !r.counters.is_empty() => head,
+                _ => l,
+            })
+            .collect();
+        if !notes.is_empty() {
+            h.push_str("<ul>");
+            for l in notes {
+                let _ = write!(h, "<li>{}</li>", esc(l));
+            }
+            h.push_str("</ul>");
+        }
+        if !r.counters.is_empty() {
+            h.push_str(
+                "<h3>Counters</h3><table><tr><th>part</th><th>counter</th><th>value</th></tr>",
+            );
+            for (part, k, v) in &r.counters {
+                let _ = write!(
+                    h,
+                    "<tr><td>{}</td><td>{}</td><td class=\"num\">{}</td></tr>",
+                    esc(part),
+                    esc(k),
+                    esc(v)
+                );
+            }
+            h.push_str("</table>");
+        }
+        if !r.plots.is_empty() {
+            h.push_str("<h3>Plots</h3>");
+        }
+        for plot in r.plots {
+            let p = esc(plot);
+            let _ = write!(h, "<h4>{p}</h4><img src=\"{n}/{p}.svg\" alt=\"{p}\">");
+        }
+        let _ = write!(h, "<p><a href=\"{n}/telemetry.csv\">telemetry.csv</a>");
+        if !r.processes.is_empty() {
+            let _ = write!(h, " · logs: <a href=\"{n}/logs/\">{n}/logs/</a>");
+        }
+        h.push_str("</p>");
     }
     h.push_str("</body></html>\n");
     h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_metric_has_a_unit() {
+        for (m, _) in tandem_sim::scenario::metrics::METRICS {
+            assert_ne!(unit(m), "1", "{m}");
+        }
+        assert_eq!(unit("handover_tau.give"), "τ (0–1)");
+    }
+
+    #[test]
+    fn transitions_split_into_columns() {
+        let t = transition("t =   1.234 s  active -> fault  (feedback-timeout); joint bus: x");
+        assert_eq!(
+            t,
+            Some((
+                "1.234".into(),
+                "active".into(),
+                "fault".into(),
+                "feedback-timeout; joint bus: x".into()
+            ))
+        );
+        assert_eq!(transition("kernel: 5 ticks"), None);
+        assert_eq!(value(f64::NAN), "—");
+        assert_eq!(value(f64::INFINITY), "— (never)");
+    }
 }

@@ -4,11 +4,17 @@
 //!
 //! - `NAME/telemetry.csv` — one row per recorded tick; columns in
 //!   [`csv::COLUMNS`];
-//! - `NAME/trust.svg`, `NAME/forces.svg`, `NAME/positions.svg`,
-//!   `NAME/modes.svg`, `NAME/timing.svg` — the plots;
+//! - the plots of the signals that act ([`plots::all`]): `positions.svg`,
+//!   `forces.svg`, `modes.svg` always; `follower.svg` (RF/WRF followers),
+//!   `trust.svg` (scenarios with vision), `timing.svg` (every tick of the
+//!   kernel process), `handover.svg` (hand-over cues); none for a run with
+//!   fewer than two records;
 //!
-//! and `index.html` with one table row per scenario: its metrics, each
-//! criterion with its bound and pass/fail, and links to the plots.
+//! and `index.html` ([`html::render`]) with a summary row per scenario and,
+//! per scenario, its criteria and metrics with units ("—" where a metric
+//! does not apply), transitions, processes and counters as tables, a
+//! failure with the child's log preformatted, and the plots written. Every
+//! file is written atomically ([`crate::io::OutputFile`]).
 
 pub mod csv;
 pub mod html;

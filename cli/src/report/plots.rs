@@ -1,10 +1,36 @@
 //! SVG plots of a run (plotters, SVG backend).
+//!
+//! Every plot has its legend below the plotting area (never over the
+//! data), and shows only signals that act: f_a only at the ticks where
+//! g_a > 0 (the blend applies it), the forest follower's own output for
+//! RF/WRF runs instead of the blend's f_a, the trust plot only for a
+//! scenario with vision, the hand-over plot only when cues arrived. The
+//! timing histogram counts every tick when the kernel process kept a
+//! histogram of all of them ([`Timing::AllTicks`]), else the recorded ticks.
 
 use plotters::prelude::*;
 use std::path::Path;
+use tandem_kernel::FollowerKind;
 use tandem_sim::inproc::Record;
+use tandem_sim::scenario::Scenario;
 
-type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+/// A named series; a non-finite y is a gap in the line.
+pub type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+
+/// The tick execution times the timing histogram is drawn from.
+#[derive(Debug, Clone, Copy)]
+pub enum Timing<'a> {
+    /// Every tick's execution time: `(ns, count)` buckets (the kernel
+    /// process's histogram, [`crate::session::record::KernelLine::End`]).
+    AllTicks(&'a [(u64, u64)]),
+    /// Only the recorded ticks (in-process runs, or a kernel record
+    /// without a histogram).
+    Recorded,
+}
+
+fn err(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}
 
 fn bounds(series: &[Series<'_>]) -> (f64, f64, f64, f64) {
     let mut x0 = f64::INFINITY;
@@ -31,216 +57,346 @@ fn bounds(series: &[Series<'_>]) -> (f64, f64, f64, f64) {
     (x0, x1, y0 - pad, y1 + pad)
 }
 
-/// A line chart of several series against time.
+/// The runs of finite points of a series (a non-finite y splits it).
+fn segments(pts: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
+    let mut out = Vec::new();
+    let mut cur = Vec::new();
+    for &(x, y) in pts {
+        if x.is_finite() && y.is_finite() {
+            cur.push((x, y));
+        } else if !cur.is_empty() {
+            out.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+const WIDTH: u32 = 900;
+const CHART_HEIGHT: u32 = 340;
+const LEGEND_COLUMNS: usize = 3;
+const LEGEND_ROW: u32 = 22;
+
+/// Draw the legend entries in `area` (below the chart), three per row.
+fn legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: &[(&str, RGBColor)],
+) -> anyhow::Result<()> {
+    let col_w = (WIDTH as i32 - 80) / LEGEND_COLUMNS as i32;
+    for (i, (name, color)) in entries.iter().enumerate() {
+        let x = 70 + (i % LEGEND_COLUMNS) as i32 * col_w;
+        let y = 6 + (i / LEGEND_COLUMNS) as i32 * LEGEND_ROW as i32;
+        area.draw(&PathElement::new(
+            vec![(x, y + 7), (x + 22, y + 7)],
+            color.stroke_width(3),
+        ))
+        .map_err(err)?;
+        area.draw(&Text::new(
+            name.to_string(),
+            (x + 30, y),
+            ("sans-serif", 14).into_font(),
+        ))
+        .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// A line chart of several series against time, the legend below it.
 pub fn lines(path: &Path, title: &str, y_label: &str, series: &[Series<'_>]) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (900, 360)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (x0, x1, y0, y1) = bounds(series);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(y_label)
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    for (name, color, pts) in series {
-        let c = *color;
+    let rows = series.len().div_ceil(LEGEND_COLUMNS) as u32;
+    let height = CHART_HEIGHT + rows * LEGEND_ROW + 10;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (top, bottom) = root.split_vertically(CHART_HEIGHT);
+        let (x0, x1, y0, y1) = bounds(series);
+        let mut chart = ChartBuilder::on(&top)
+            .caption(title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
         chart
-            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(y_label)
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        for (_, color, pts) in series {
+            for seg in segments(pts) {
+                chart
+                    .draw_series(LineSeries::new(seg, color.stroke_width(2)))
+                    .map_err(err)?;
+            }
+        }
+        let entries: Vec<(&str, RGBColor)> = series.iter().map(|s| (s.0, s.1)).collect();
+        legend(&bottom, &entries)?;
+        root.present().map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(())
+    crate::io::write_atomic(path, svg.as_bytes())
 }
 
-/// A histogram of tick execution times, µs.
-pub fn timing(path: &Path, records: &[Record]) -> anyhow::Result<()> {
-    let us: Vec<f64> = records
-        .iter()
-        .map(|r| r.telemetry.exec_ns as f64 * 1e-3)
-        .collect();
-    let mut sorted = us.clone();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let hi = sorted
-        .get((sorted.len() as f64 * 0.999) as usize)
-        .copied()
-        .unwrap_or(1.0)
-        .max(1.0);
-    let bins = 60usize;
+/// A histogram of tick execution times, µs, from `(ns, count)` buckets.
+pub fn timing(path: &Path, buckets: &[(u64, u64)], title: &str) -> anyhow::Result<()> {
+    let total: u64 = buckets.iter().map(|b| b.1).sum();
+    let max_ns = buckets.iter().map(|b| b.0).max().unwrap_or(0);
+    // The x range: up to the worst tick, so that the tail is visible.
+    let hi = (max_ns as f64 * 1e-3).max(1.0);
+    let bins = 80usize;
     let w = hi / bins as f64;
-    let mut counts = vec![0u32; bins + 1];
-    for v in &us {
-        let b = ((v / w) as usize).min(bins);
-        counts[b] += 1;
+    let mut counts = vec![0u64; bins + 1];
+    for &(ns, n) in buckets {
+        let b = ((ns as f64 * 1e-3 / w) as usize).min(bins);
+        counts[b] += n;
     }
-    let root = SVGBackend::new(path, (900, 320)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let ymax = counts.iter().copied().max().unwrap_or(1).max(1);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "tick execution time (last bin: ≥ p99.9)",
-            ("sans-serif", 18),
-        )
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..hi + w, 0u32..ymax + ymax / 10 + 1)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("µs")
-        .y_desc("ticks")
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    chart
-        .draw_series(counts.iter().enumerate().map(|(i, c)| {
-            let x = i as f64 * w;
-            Rectangle::new([(x, 0), (x + w * 0.9, *c)], BLUE.mix(0.6).filled())
-        }))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(())
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 340)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let ymax = counts.iter().copied().max().unwrap_or(1).max(1);
+        // A log count axis: the rare slow ticks stay visible next to the bulk.
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!(
+                    "{title}: {total} ticks, worst {:.1} µs",
+                    max_ns as f64 * 1e-3
+                ),
+                ("sans-serif", 18),
+            )
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..hi + w, (1u64..ymax * 2).log_scale())
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("tick execution time [µs]")
+            .y_desc("ticks (log)")
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(
+                counts
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| **c > 0)
+                    .map(|(i, c)| {
+                        let x = i as f64 * w;
+                        Rectangle::new([(x, 1), (x + w * 0.9, (*c).max(1))], BLUE.mix(0.6).filled())
+                    }),
+            )
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    crate::io::write_atomic(path, svg.as_bytes())
 }
 
-/// All plots of one scenario into `dir`.
-pub fn all(dir: &Path, records: &[Record]) -> anyhow::Result<()> {
+/// The plots of one scenario's run into `dir`; returns the names written
+/// (`NAME` for `dir/NAME.svg`), in report order. A run with fewer than two
+/// records gets no plot at all.
+pub fn all(
+    dir: &Path,
+    scenario: &Scenario,
+    records: &[Record],
+    timing_from: Timing<'_>,
+) -> anyhow::Result<Vec<String>> {
+    let mut written = Vec::new();
+    if records.len() < 2 {
+        return Ok(written);
+    }
     let pick = |f: &dyn Fn(&Record) -> f64| records.iter().map(|r| (r.t, f(r))).collect::<Vec<_>>();
+    let acts = |f: &dyn Fn(&Record) -> bool| records.iter().any(f);
+    let svg = |name: &str| dir.join(format!("{name}.svg"));
+
+    // Positions.
+    let des = |i: usize| {
+        pick(&|r| {
+            if r.telemetry.target >= 0 || r.telemetry.autonomy_gain > 0.0 {
+                r.telemetry.x_des[i]
+            } else {
+                f64::NAN
+            }
+        })
+    };
+    let mut pos: Vec<Series<'_>> = vec![
+        ("x true", RGBColor(200, 30, 30), pick(&|r| r.pose[0])),
+        ("y true", RGBColor(30, 30, 200), pick(&|r| r.pose[1])),
+        (
+            "x intent (partner)",
+            RGBColor(230, 150, 150),
+            pick(&|r| r.intended[0]),
+        ),
+        (
+            "y intent (partner)",
+            RGBColor(150, 150, 230),
+            pick(&|r| r.intended[1]),
+        ),
+    ];
+    if acts(&|r| r.telemetry.target >= 0 || r.telemetry.autonomy_gain > 0.0) {
+        pos.push(("x_d (plan)", RGBColor(120, 0, 0), des(0)));
+        pos.push(("y_d (plan)", RGBColor(0, 0, 120), des(1)));
+    }
     lines(
-        &dir.join("trust.svg"),
-        "trust T, gate and follower gain",
-        "",
-        &[
+        &svg("positions"),
+        "positions, partner's intent and targets",
+        "m",
+        &pos,
+    )?;
+    written.push("positions".into());
+
+    // Forces: f_a only where the blend applies it (g_a > 0), never for the
+    // forest followers (they do not use it).
+    let forest = matches!(
+        scenario.kernel.follower,
+        FollowerKind::Rf | FollowerKind::Wrf
+    );
+    let mut forces: Vec<Series<'_>> = vec![
+        (
+            "f_h x (kernel)",
+            RGBColor(200, 30, 30),
+            pick(&|r| r.telemetry.human_force[0]),
+        ),
+        (
+            "f_h y (kernel)",
+            RGBColor(230, 130, 30),
+            pick(&|r| r.telemetry.human_force[1]),
+        ),
+        (
+            "f_h x (true)",
+            RGBColor(120, 60, 60),
+            pick(&|r| r.human_force[0]),
+        ),
+        (
+            "f_h y (true)",
+            RGBColor(120, 100, 60),
+            pick(&|r| r.human_force[1]),
+        ),
+    ];
+    let applied = |i: usize| {
+        pick(&|r| {
+            if r.telemetry.autonomy_gain > 0.0 {
+                r.telemetry.autonomous_force[i]
+            } else {
+                f64::NAN
+            }
+        })
+    };
+    if !forest && acts(&|r| r.telemetry.autonomy_gain > 0.0) {
+        forces.push(("f_a x (where g_a > 0)", RGBColor(30, 30, 200), applied(0)));
+        forces.push(("f_a y (where g_a > 0)", RGBColor(30, 150, 200), applied(1)));
+    }
+    lines(&svg("forces"), "human and robot forces", "N", &forces)?;
+    written.push("forces".into());
+
+    if forest {
+        let name = match scenario.kernel.follower {
+            FollowerKind::Rf => "RF",
+            _ => "WRF",
+        };
+        lines(
+            &svg("follower"),
+            &format!("{name} follower: commanded velocity"),
+            "m/s",
+            &[
+                (
+                    "vx_cmd",
+                    RGBColor(200, 30, 30),
+                    pick(&|r| r.telemetry.v_cmd[0]),
+                ),
+                (
+                    "vy_cmd",
+                    RGBColor(30, 30, 200),
+                    pick(&|r| r.telemetry.v_cmd[1]),
+                ),
+            ],
+        )?;
+        written.push("follower".into());
+    }
+
+    if scenario.vision.is_some() {
+        let mut trust: Vec<Series<'_>> = vec![
             (
                 "trust T",
                 RGBColor(200, 30, 30),
                 pick(&|r| r.telemetry.trust),
             ),
             (
-                "gate open",
+                "gate open (1)",
                 RGBColor(30, 30, 200),
-                pick(&|r| r.telemetry.gate_open as f64),
+                pick(&|r| f64::from(r.telemetry.gate_open)),
             ),
-            (
-                "follow gain",
+        ];
+        if scenario.kernel.trust_gating {
+            trust.push((
+                "follower gain",
                 RGBColor(30, 150, 30),
                 pick(&|r| r.telemetry.follow_gain),
-            ),
-            (
-                "g_a",
-                RGBColor(150, 100, 0),
-                pick(&|r| r.telemetry.autonomy_gain),
-            ),
-        ],
-    )?;
-    lines(
-        &dir.join("forces.svg"),
-        "human and robot forces",
-        "N",
-        &[
-            (
-                "f_h x (kernel)",
-                RGBColor(200, 30, 30),
-                pick(&|r| r.telemetry.human_force[0]),
-            ),
-            (
-                "f_h y (kernel)",
-                RGBColor(230, 130, 30),
-                pick(&|r| r.telemetry.human_force[1]),
-            ),
-            (
-                "f_h x (true)",
-                RGBColor(120, 60, 60),
-                pick(&|r| r.human_force[0]),
-            ),
-            (
-                "f_h y (true)",
-                RGBColor(120, 100, 60),
-                pick(&|r| r.human_force[1]),
-            ),
-            (
-                "f_a x",
-                RGBColor(30, 30, 200),
-                pick(&|r| r.telemetry.autonomous_force[0]),
-            ),
-            (
-                "f_a y",
-                RGBColor(30, 150, 200),
-                pick(&|r| r.telemetry.autonomous_force[1]),
-            ),
-        ],
-    )?;
-    // x_d / y_d only while a target is active.
-    let des = |i: usize| {
-        records
-            .iter()
-            .filter(|r| r.telemetry.target >= 0 || r.telemetry.autonomy_gain > 0.0)
-            .map(|r| (r.t, r.telemetry.x_des[i]))
-            .collect::<Vec<_>>()
-    };
-    lines(
-        &dir.join("positions.svg"),
-        "positions, partner's intent and targets",
-        "m",
-        &[
-            ("x true", RGBColor(200, 30, 30), pick(&|r| r.pose[0])),
-            ("y true", RGBColor(30, 30, 200), pick(&|r| r.pose[1])),
-            (
-                "x intent",
-                RGBColor(230, 150, 150),
-                pick(&|r| r.intended[0]),
-            ),
-            (
-                "y intent",
-                RGBColor(150, 150, 230),
-                pick(&|r| r.intended[1]),
-            ),
-            ("x_d", RGBColor(120, 0, 0), des(0)),
-            ("y_d", RGBColor(0, 0, 120), des(1)),
-        ],
-    )?;
-    lines(
-        &dir.join("modes.svg"),
-        "kernel state and mode",
-        "code",
-        &[
-            (
-                "state (0 init … 3 active, 4 hold, 5 fault)",
-                RGBColor(200, 30, 30),
-                pick(&|r| r.telemetry.state as f64),
-            ),
-            (
-                "mode (0 passive, 1 guided, 2 proactive)",
-                RGBColor(30, 30, 200),
-                pick(&|r| r.telemetry.mode as f64),
-            ),
-            (
-                "target index",
-                RGBColor(30, 150, 30),
-                pick(&|r| r.telemetry.target as f64),
-            ),
-        ],
-    )?;
-    timing(&dir.join("timing.svg"), records)?;
-    if records.iter().any(|r| r.telemetry.handover_level != 0) {
-        handover(&dir.join("handover.svg"), records)?;
+            ));
+        }
+        lines(
+            &svg("trust"),
+            "trust T, gate and follower gain",
+            "T, gate, gain",
+            &trust,
+        )?;
+        written.push("trust".into());
     }
-    Ok(())
+
+    let mut modes: Vec<Series<'_>> = vec![
+        (
+            "state (0 init … 3 active, 4 hold, 5 fault)",
+            RGBColor(200, 30, 30),
+            pick(&|r| f64::from(r.telemetry.state)),
+        ),
+        (
+            "mode (0 passive, 1 guided, 2 proactive)",
+            RGBColor(30, 30, 200),
+            pick(&|r| f64::from(r.telemetry.mode)),
+        ),
+    ];
+    if acts(&|r| r.telemetry.target >= 0) {
+        modes.push((
+            "target index (−1 none)",
+            RGBColor(30, 150, 30),
+            pick(&|r| f64::from(r.telemetry.target)),
+        ));
+    }
+    if acts(&|r| r.telemetry.autonomy_gain > 0.0) {
+        modes.push((
+            "autonomy gain g_a",
+            RGBColor(150, 100, 0),
+            pick(&|r| r.telemetry.autonomy_gain),
+        ));
+    }
+    lines(&svg("modes"), "kernel state and mode", "code", &modes)?;
+    written.push("modes".into());
+
+    let (buckets, title) = match timing_from {
+        Timing::AllTicks(b) if !b.is_empty() => (b.to_vec(), "tick execution time, every tick"),
+        _ => {
+            let mut b: Vec<(u64, u64)> = records
+                .iter()
+                .map(|r| (u64::from(r.telemetry.exec_ns), 1))
+                .collect();
+            b.sort_unstable();
+            (b, "tick execution time, recorded ticks only")
+        }
+    };
+    if buckets.iter().any(|b| b.0 > 0) {
+        timing(&svg("timing"), &buckets, title)?;
+        written.push("timing".into());
+    }
+
+    if records.iter().any(|r| r.telemetry.handover_level != 0) {
+        handover(&svg("handover"), records)?;
+        written.push("handover".into());
+    }
+    Ok(written)
 }
 
 /// The hand-over trust over time (seed 001): τ, the level, the decision and
@@ -258,7 +414,7 @@ pub fn handover(path: &Path, records: &[Record]) -> anyhow::Result<()> {
                 pick(&|r| r.telemetry.handover_tau),
             ),
             (
-                "level (1 too low, 2 very low, 3 low, 4 high, 5 very high)",
+                "level (1 too low … 5 very high)",
                 RGBColor(30, 30, 200),
                 pick(&|r| f64::from(r.telemetry.handover_level)),
             ),

@@ -74,6 +74,9 @@ pub struct ProcRun {
     pub bus: String,
     /// One line per process: name, exit status.
     pub processes: Vec<String>,
+    /// The kernel's end line (its counters and every tick's execution-time
+    /// histogram), if it wrote one.
+    pub end: Option<KernelLine>,
 }
 
 struct Proc {
@@ -438,5 +441,6 @@ pub fn run(
         failure,
         bus,
         processes,
+        end: kernel.end,
     })
 }

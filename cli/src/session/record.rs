@@ -54,6 +54,17 @@ pub enum KernelLine {
         ft: String,
         /// The host link's counters, as text.
         link: String,
+        /// Every tick's execution time (not only the recorded ticks):
+        /// `(ns, count)` per non-empty bucket of an HDR histogram (3
+        /// significant digits; `ns` is the bucket's highest value). Empty in
+        /// records of older versions.
+        #[serde(default)]
+        exec_histogram: Vec<(u64, u64)>,
+        /// The counters by part (`kernel`, `joint bus`, `F/T sensor`, `host
+        /// link`) as JSON objects, for the report's table. Null in records
+        /// of older versions.
+        #[serde(default)]
+        counters: serde_json::Value,
     },
 }
 

@@ -46,7 +46,7 @@ impl tandem_hal::Error for FtError {
 }
 
 /// Counters of the F/T consumer.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct FtCounters {
     /// Samples received.
     pub samples: u64,

@@ -216,7 +216,7 @@ impl tandem_hal::Error for JointBusError {
 }
 
 /// Counters of everything the bus ignored or noticed.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct BusCounters {
     /// Cycles (SYNCs sent).
     pub cycles: u64,

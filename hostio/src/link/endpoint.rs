@@ -17,7 +17,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 /// What the start-up clean-up of dead nodes found and did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct CleanupReport {
     /// Dead nodes of this instance listed by `Node::list` before this node
     /// was created.

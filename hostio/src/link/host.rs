@@ -25,7 +25,7 @@ use tandem_hal::msg::{
 use tandem_hal::{HostLink, Instant};
 
 /// Counters of one inbound channel.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct ChannelStats {
     /// Messages delivered to the kernel.
     pub accepted: u64,
@@ -53,7 +53,7 @@ impl ChannelStats {
 }
 
 /// Counters of the host link.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct LinkStats {
     /// Vision channel.
     pub vision: ChannelStats,

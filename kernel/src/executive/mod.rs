@@ -249,6 +249,7 @@ impl Default for KernelConfig {
 
 /// Counters of everything that went wrong but did not (yet) stop the kernel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Counters {
     /// Ticks executed.
     pub ticks: u64,
