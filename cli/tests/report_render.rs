@@ -103,7 +103,7 @@ fn a_passing_and_a_failing_run() {
     );
     let counters = serde_json::json!({
         "joint bus": { "cycles": 4000, "lost": 0 },
-        "host link": { "vision": { "accepted": 120, "last_accepted": null } },
+        "host link": { "vision": { "accepted": 120, "last_accepted": null, "rejected": [0, 3, 0] } },
     });
     let processes = vec!["bus: shm:x".to_owned(), "kernel: exit status 0".to_owned()];
 
@@ -152,7 +152,9 @@ fn a_passing_and_a_failing_run() {
         "{page}"
     );
     assert!(page.contains("<td>peak_force</td><td class=\"num\">5.0000</td><td>N</td>"));
-    assert!(page.contains("≤ 0.5 m"));
+    assert!(page.contains(
+        "<td>max_displacement</td><td class=\"num\">0.1998</td><td>≤ 0.5</td><td>m</td>"
+    ));
     // Not applicable: the gate never opened (no vision).
     assert!(page.contains("<td>gate_open_delay</td><td class=\"num\">— (never)</td><td>s</td>"));
     // Tables: transitions, processes, counters.
@@ -160,10 +162,11 @@ fn a_passing_and_a_failing_run() {
         "<tr><td class=\"num\">0.250</td><td>taring</td><td>active</td><td>auto-enable</td></tr>"
     ));
     assert!(page.contains("<tr><td>kernel</td><td>exit status 0</td></tr>"));
-    assert!(page.contains("<tr><td>joint bus</td><td>cycles</td><td class=\"num\">4000</td></tr>"));
-    assert!(
-        page.contains("<td>host link</td><td>vision.last_accepted</td><td class=\"num\">—</td>")
-    );
+    assert!(page.contains(
+        "<table><tr><th colspan=\"2\">joint bus</th></tr><tr><td>cycles</td><td class=\"num\">4000</td></tr>"
+    ));
+    assert!(page.contains("<tr><td>vision.rejected</td><td class=\"num\">3 (0, 3, 0)</td></tr>"));
+    assert!(!page.contains("last_accepted"));
     assert!(page.contains("<li>kernel: 4000 ticks, 0 late, 0 missed, worst tick 526.0 µs</li>"));
     // The failure: preformatted, escaped, line breaks kept; no images.
     assert!(page.contains(

@@ -235,13 +235,20 @@ pub fn run(args: &KernelArgs) -> Result<()> {
                 .iter_recorded()
                 .map(|v| (v.value_iterated_to(), v.count_at_value()))
                 .collect(),
-            counters: serde_json::json!({
-                "kernel": c,
-                "joint bus": hal.joints.counters(),
-                "joint bus fault": hal.joints.fault().map_or("none".to_owned(), |f| f.to_string()),
-                "F/T sensor": hal.sensor.counters(),
-                "host link": hal.host.stats(),
-            }),
+            counters: {
+                let mut bus = serde_json::json!(hal.joints.counters());
+                bus["fault"] = hal
+                    .joints
+                    .fault()
+                    .map_or("none".into(), |f| f.to_string())
+                    .into();
+                serde_json::json!({
+                    "kernel": c,
+                    "joint bus": bus,
+                    "F/T sensor": hal.sensor.counters(),
+                    "host link": hal.host.stats(),
+                })
+            },
         },
         format!(
             "tandem kernel: stopped after {tick} ticks in {}; late {} missed {}; {c:?}",

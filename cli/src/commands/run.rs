@@ -203,7 +203,7 @@ pub fn run_scenarios(
                                 if v.pass { "ok" } else { "FAIL" },
                                 v.criterion.metric,
                                 report::html::value(v.value),
-                                if unit == "1" { "" } else { unit },
+                                unit,
                                 bound(v)
                             );
                         }

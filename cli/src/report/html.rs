@@ -38,7 +38,9 @@ pub fn esc(s: &str) -> String {
 }
 
 /// The unit of a metric (of [`tandem_sim::scenario::metrics::METRICS`], or a
-/// hand-over phase metric `handover_….LABEL`); "1" for a plain number.
+/// hand-over phase metric `handover_….LABEL`): an SI unit, `1` for a plain
+/// number, or what the number is (`count`, `flag`, `code`; the meaning
+/// column says which codes). Empty for a metric this table does not know.
 pub fn unit(metric: &str) -> &'static str {
     match metric.split('.').next().unwrap_or(metric) {
         "max_displacement" | "final_displacement" | "lag_rms" | "final_target_error" => "m",
@@ -46,15 +48,13 @@ pub fn unit(metric: &str) -> &'static str {
         "effort" => "N·s",
         "execution_time" | "gate_open_delay" | "trust_zero_after_stop" => "s",
         "max_exec_us" => "µs",
-        "fault" => "flag (0/1)",
-        "active_fraction" | "gate_open_fraction" => "fraction (0–1)",
-        "trust_max" => "T (0–0.5)",
+        "fault" => "flag",
+        "active_fraction" | "gate_open_fraction" => "fraction",
+        "trust_max" | "handover_tau" => "1",
         "gate_openings" => "count",
-        "handover_tau" => "τ (0–1)",
-        "handover_level" => "code (1 too-low … 5 very-high)",
-        "handover_decision" => "code (1 grab, 2 recede)",
-        "handover_state" => "state index (s0–s5)",
-        _ => "1",
+        "handover_level" | "handover_decision" => "code",
+        "handover_state" => "state",
+        _ => "",
     }
 }
 
@@ -78,6 +78,10 @@ pub fn counter_rows(counters: &serde_json::Value) -> Vec<(String, String, String
         match v {
             V::Object(m) => {
                 for (k, x) in m {
+                    // A time stamp, not a counter.
+                    if k == "last_accepted" {
+                        continue;
+                    }
                     let k = if key.is_empty() {
                         k.clone()
                     } else {
@@ -86,9 +90,16 @@ pub fn counter_rows(counters: &serde_json::Value) -> Vec<(String, String, String
                     flat(part, &k, x, out);
                 }
             }
+            // Per-reason counts: the total, and the list when any is non-zero.
             V::Array(a) => {
-                let items: Vec<String> = a.iter().map(|x| x.to_string()).collect();
-                out.push((part.into(), key.into(), items.join(", ")));
+                let total: u64 = a.iter().filter_map(V::as_u64).sum();
+                let text = if total == 0 {
+                    "0".to_owned()
+                } else {
+                    let items: Vec<String> = a.iter().map(|x| x.to_string()).collect();
+                    format!("{total} ({})", items.join(", "))
+                };
+                out.push((part.into(), key.into(), text));
             }
             V::Null => out.push((part.into(), key.into(), "—".into())),
             V::String(s) => out.push((part.into(), key.into(), s.clone())),
@@ -126,12 +137,12 @@ fn transition(line: &str) -> Option<(String, String, String, String)> {
     ))
 }
 
-fn bound(v: &Verdict, unit: &str) -> String {
-    let u = if unit == "1" { "" } else { unit };
+fn bound(v: &Verdict) -> String {
     match (v.criterion.min, v.criterion.max) {
-        (Some(a), Some(b)) => format!("[{a}, {b}] {u}"),
-        (Some(a), None) => format!("≥ {a} {u}"),
-        (None, Some(b)) => format!("≤ {b} {u}"),
+        (Some(a), Some(b)) if a == b => format!("= {a}"),
+        (Some(a), Some(b)) => format!("[{a}, {b}]"),
+        (Some(a), None) => format!("≥ {a}"),
+        (None, Some(b)) => format!("≤ {b}"),
         (None, None) => String::new(),
     }
 }
@@ -147,6 +158,7 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
          td.num{{text-align:right;font-variant-numeric:tabular-nums}}\
          .pass{{color:#070;font-weight:bold}}.fail{{color:#b00;font-weight:bold}}img{{max-width:100%;border:1px solid #eee}}\
          pre{{white-space:pre-wrap;overflow-wrap:anywhere;background:#f6f6f6;padding:0.6em;border:1px solid #ddd}}\
+         .counters{{display:flex;flex-wrap:wrap;gap:0 1.5em;align-items:flex-start}}\
          pre.fail{{font-weight:normal;color:#600;background:#fff3f3;border-color:#e0b0b0}}\
          </style></head><body><h1>{}</h1>",
         esc(title),
@@ -181,16 +193,15 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
                 esc(e)
             );
         }
-        h.push_str("<h3>Criteria</h3><table><tr><th>metric</th><th>value</th><th>unit</th><th>bound</th><th>meaning</th><th></th></tr>");
+        h.push_str("<h3>Criteria</h3><table><tr><th>metric</th><th>value</th><th>bound</th><th>unit</th><th>meaning</th><th></th></tr>");
         for v in r.verdicts {
-            let u = unit(&v.criterion.metric);
             let _ = write!(
                 h,
                 "<tr><td>{}</td><td class=\"num\">{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>",
                 esc(&v.criterion.metric),
                 value(v.value),
-                esc(u),
-                esc(&bound(v, u)),
+                esc(&bound(v)),
+                esc(unit(&v.criterion.metric)),
                 esc(&v.criterion.description),
                 if v.pass { "pass" } else { "fail" },
                 if v.pass { "pass" } else { "FAIL" }
@@ -263,19 +274,25 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
             h.push_str("</ul>");
         }
         if !r.counters.is_empty() {
-            h.push_str(
-                "<h3>Counters</h3><table><tr><th>part</th><th>counter</th><th>value</th></tr>",
-            );
-            for (part, k, v) in &r.counters {
+            // One small table per part, side by side.
+            h.push_str("<h3>Counters</h3><div class=\"counters\">");
+            let mut part: Option<&str> = None;
+            for (p, k, v) in &r.counters {
+                if part != Some(p.as_str()) {
+                    if part.is_some() {
+                        h.push_str("</table>");
+                    }
+                    let _ = write!(h, "<table><tr><th colspan=\"2\">{}</th></tr>", esc(p));
+                    part = Some(p);
+                }
                 let _ = write!(
                     h,
-                    "<tr><td>{}</td><td>{}</td><td class=\"num\">{}</td></tr>",
-                    esc(part),
+                    "<tr><td>{}</td><td class=\"num\">{}</td></tr>",
                     esc(k),
                     esc(v)
                 );
             }
-            h.push_str("</table>");
+            h.push_str("</table></div>");
         }
         if !r.plots.is_empty() {
             h.push_str("<h3>Plots</h3>");
@@ -301,9 +318,9 @@ mod tests {
     #[test]
     fn every_metric_has_a_unit() {
         for (m, _) in tandem_sim::scenario::metrics::METRICS {
-            assert_ne!(unit(m), "1", "{m}");
+            assert!(!unit(m).is_empty(), "{m} has no unit");
         }
-        assert_eq!(unit("handover_tau.give"), "τ (0–1)");
+        assert_eq!(unit("handover_level.give"), "code");
     }
 
     #[test]

@@ -171,12 +171,13 @@ pub fn timing(path: &Path, buckets: &[(u64, u64)], title: &str) -> anyhow::Resul
             .margin(10)
             .x_label_area_size(35)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..hi + w, (1u64..ymax * 2).log_scale())
+            .build_cartesian_2d(0.0..hi + w, (0.5f64..ymax as f64 * 2.0).log_scale())
             .map_err(err)?;
         chart
             .configure_mesh()
             .x_desc("tick execution time [µs]")
             .y_desc("ticks (log)")
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .draw()
             .map_err(err)?;
         chart
@@ -187,7 +188,8 @@ pub fn timing(path: &Path, buckets: &[(u64, u64)], title: &str) -> anyhow::Resul
                     .filter(|(_, c)| **c > 0)
                     .map(|(i, c)| {
                         let x = i as f64 * w;
-                        Rectangle::new([(x, 1), (x + w * 0.9, (*c).max(1))], BLUE.mix(0.6).filled())
+                        // From 0.5 so that a bin of one tick has a visible bar.
+                        Rectangle::new([(x, 0.5), (x + w * 0.9, *c as f64)], BLUE.mix(0.6).filled())
                     }),
             )
             .map_err(err)?;
