@@ -309,7 +309,7 @@ impl Scenario {
     pub fn shorten(&mut self, max: f64) -> anyhow::Result<()> {
         anyhow::ensure!(
             max.is_finite() && max > 0.0,
-            "max_seconds must be positive, got {max}"
+            "--max-seconds: must be finite and > 0 s, got {max}"
         );
         self.duration = self.duration.min(max);
         let end = self.duration;
