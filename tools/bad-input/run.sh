@@ -52,7 +52,7 @@ row() {
     left=$(comm -13 <(echo "$before") <(echo "$after") | tr '\n' ' ')
   fi
   local msg
-  msg=$(grep -v '^\s*$' err.txt | grep -v '^\[' | head -3 | sed "s#$W/##g; s#$ROOT/##g" | tr '\n' ' ' | sed 's/|/\\|/g; s/ *$//')
+  msg=$(grep -v '^\s*$' err.txt | grep -v '^\[' | head -8 | sed "s#$W/##g; s#$ROOT/##g" | tr '\n' ' ' | sed 's/|/\\|/g; s/ *$//')
   grep -q panicked err.txt && msg="PANIC: $msg"
   printf '| `%s` | %s | %s | %s |\n' "$shown" "$code" "$msg" "$left"
 }

@@ -6,10 +6,14 @@
 //! real time. `--in-process` runs the same scenario with kernel, plant and
 //! partner in this process ([`tandem_sim::inproc`]), deterministic and faster
 //! than real time. The telemetry, plots and criteria go into the report
-//! folder (`index.html` at the top). The exit code is non-zero when a
-//! criterion fails or a run fails; the report is written in every case.
+//! folder (`index.html` at the top). Every scenario file, `--max-seconds`
+//! and the report folder (created, checked writable) are checked before
+//! any process starts; bad input exits 2 naming the file, the key and the
+//! problem. A criterion or a run that fails exits 1; the report is written
+//! in every case.
 
 use crate::report;
+use anyhow::Context;
 use clap::Args;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -28,7 +32,7 @@ use tandem_sim::scenario::DEFAULT_SCENARIO;
 pub struct RunArgs {
     /// Scenario files (TOML). Without any, the default lateral co-carry.
     pub scenarios: Vec<PathBuf>,
-    /// Report folder.
+    /// Report folder (created if missing; checked writable before anything starts).
     #[arg(long, default_value = "reports/latest")]
     pub report: PathBuf,
     /// Shorten every scenario to at most this many seconds (for quick checks).
@@ -90,7 +94,17 @@ impl Source {
 
 struct Done {
     scenario: Scenario,
-    outcome: Result<Outcome, String>,
+    outcome: Result<(Outcome, RunInfo), String>,
+    plots: Vec<String>,
+}
+
+/// What a multi-process run adds to the [`Outcome`] for the report.
+#[derive(Debug, Default)]
+pub struct RunInfo {
+    /// `bus: …` and `NAME: exit status …` per process (empty in process).
+    pub processes: Vec<String>,
+    /// The kernel's end line, if it wrote one.
+    pub end: Option<crate::session::record::KernelLine>,
 }
 
 /// Run one expanded scenario with `runner`; `sub` is its report folder.
@@ -101,7 +115,7 @@ fn run_one(
     s: &Scenario,
     sub: &std::path::Path,
     quiet: bool,
-) -> anyhow::Result<Outcome> {
+) -> anyhow::Result<(Outcome, RunInfo)> {
     let dot = |_: &str| {
         if !quiet {
             use std::io::Write;
@@ -110,10 +124,12 @@ fn run_one(
         }
     };
     match runner {
-        Runner::InProcess => tandem_sim::scenario::run::run(s, |_| dot("")),
+        Runner::InProcess => {
+            tandem_sim::scenario::run::run(s, |_| dot("")).map(|o| (o, RunInfo::default()))
+        }
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");
-            std::fs::write(&file, &src.text)?;
+            crate::io::write_atomic(&file, src.text.as_bytes())?;
             let session = crate::session::SessionArgs {
                 session: Some(file),
                 variant: variant.map(str::to_owned),
@@ -124,13 +140,15 @@ fn run_one(
                     dot(line);
                 }
             })?;
-            let mut transitions = vec![format!("bus {}; {}", r.bus, r.processes.join(", "))];
-            transitions.extend(r.transitions);
-            Ok(tandem_sim::scenario::run::finish(
-                s,
-                r.records,
-                transitions,
-                r.failure,
+            let mut processes = vec![format!("bus: {}", r.bus)];
+            processes.extend(r.processes);
+            let info = RunInfo {
+                processes,
+                end: r.end,
+            };
+            Ok((
+                tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure),
+                info,
             ))
         }
     }
@@ -143,7 +161,7 @@ pub fn run_scenarios(
     dir: &std::path::Path,
     quiet: bool,
 ) -> anyhow::Result<bool> {
-    std::fs::create_dir_all(dir)?;
+    crate::io::ensure_writable_dir(dir, "report folder")?;
     let mut done: Vec<Done> = Vec::new();
     let mut order_lines = Vec::new();
     let mut all_ok = true;
@@ -157,12 +175,20 @@ pub fn run_scenarios(
                 let _ = std::io::stdout().flush();
             }
             let sub = dir.join(&s.name);
-            std::fs::create_dir_all(&sub)?;
+            std::fs::create_dir_all(&sub)
+                .with_context(|| format!("creating report folder {}", sub.display()))?;
             let outcome = run_one(runner, src, variant.as_deref(), &s, &sub, quiet);
+            let mut plots = Vec::new();
             let outcome = match outcome {
-                Ok(o) => {
+                Ok((o, info)) => {
                     report::csv::write(&sub.join("telemetry.csv"), &o.records)?;
-                    report::plots::all(&sub, &o.records)?;
+                    let hist = match &info.end {
+                        Some(crate::session::record::KernelLine::End {
+                            exec_histogram, ..
+                        }) => report::plots::Timing::AllTicks(exec_histogram),
+                        _ => report::plots::Timing::Recorded,
+                    };
+                    plots = report::plots::all(&sub, &s, &o.records, hist)?;
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;
                     if !quiet {
@@ -171,11 +197,13 @@ pub fn run_scenarios(
                             println!("    run failed: {f}");
                         }
                         for v in &o.verdicts {
+                            let unit = report::html::unit(&v.criterion.metric);
                             println!(
-                                "    {:<4} {:<20} = {:>10.4}  {}",
+                                "    {:<4} {:<20} = {:>10} {}  {}",
                                 if v.pass { "ok" } else { "FAIL" },
                                 v.criterion.metric,
-                                v.value,
+                                report::html::value(v.value),
+                                unit,
                                 bound(v)
                             );
                         }
@@ -183,7 +211,7 @@ pub fn run_scenarios(
                     if let Some(vn) = &variant {
                         by_variant.insert(vn.clone(), o.metrics.clone());
                     }
-                    Ok(o)
+                    Ok((o, info))
                 }
                 Err(e) => {
                     all_ok = false;
@@ -196,6 +224,7 @@ pub fn run_scenarios(
             done.push(Done {
                 scenario: s,
                 outcome,
+                plots,
             });
         }
         for o in &base.orderings {
@@ -232,12 +261,20 @@ pub fn run_scenarios(
     let reports: Vec<report::html::ScenarioReport<'_>> = done
         .iter()
         .map(|d| match &d.outcome {
-            Ok(o) => report::html::ScenarioReport {
+            Ok((o, info)) => report::html::ScenarioReport {
                 scenario: &d.scenario,
                 metrics: &o.metrics,
                 verdicts: &o.verdicts,
                 transitions: &o.transitions,
                 error: o.failure.clone(),
+                processes: &info.processes,
+                counters: match &info.end {
+                    Some(crate::session::record::KernelLine::End { counters, .. }) => {
+                        report::html::counter_rows(counters)
+                    }
+                    _ => Vec::new(),
+                },
+                plots: &d.plots,
             },
             Err(e) => report::html::ScenarioReport {
                 scenario: &d.scenario,
@@ -245,6 +282,9 @@ pub fn run_scenarios(
                 verdicts: &[],
                 transitions: &[],
                 error: Some(e.clone()),
+                processes: &[],
+                counters: Vec::new(),
+                plots: &[],
             },
         })
         .collect();
@@ -260,7 +300,7 @@ pub fn run_scenarios(
             1,
         );
     }
-    std::fs::write(dir.join("index.html"), html)?;
+    crate::io::write_atomic(&dir.join("index.html"), html.as_bytes())?;
     Ok(all_ok)
 }
 
@@ -281,23 +321,23 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         println!("{}", report::csv::columns_help());
         return Ok(());
     }
+    // Bad input is refused here, before any process starts (exit code 2):
+    // every scenario file, --max-seconds, the report folder.
     let mut sources = Vec::new();
     if args.scenarios.is_empty() {
-        sources.push(Source::new(
-            DEFAULT_SCENARIO,
-            "default scenario",
-            args.max_seconds,
-        )?);
+        sources.push(
+            Source::new(DEFAULT_SCENARIO, "default scenario", args.max_seconds)
+                .map_err(crate::io::input_error)?,
+        );
     }
     for p in &args.scenarios {
-        let text =
-            std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-        sources.push(Source::new(
-            &text,
-            &p.display().to_string(),
-            args.max_seconds,
-        )?);
+        let text = crate::io::read_text(p)?;
+        sources.push(
+            Source::new(&text, &p.display().to_string(), args.max_seconds)
+                .map_err(crate::io::input_error)?,
+        );
     }
+    crate::io::ensure_writable_dir(&args.report, "report folder")?;
     let runner = if args.in_process {
         Runner::InProcess
     } else {
