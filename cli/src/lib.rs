@@ -8,7 +8,6 @@
 //! - [`io`]: atomic output files, CSV input with line and column in its
 //!   errors, input errors and the exit codes;
 //! - [`report`]: CSV, SVG plots and the HTML summary of a run;
-//! - [`atomic`]: output files written whole or not at all;
 //! - [`benchhal`]: the deterministic kernel set-up that `tandem jitter` and
 //!   the benchmarks tick.
 //!
@@ -16,7 +15,6 @@
 //! real-time set-up are [`tandem_hostio`]. Nothing depends on this crate.
 #![warn(missing_docs)]
 
-pub mod atomic;
 pub mod benchhal;
 pub mod commands;
 pub mod io;

@@ -38,7 +38,10 @@ pub enum Event {
     Now(Result<Instant, ErrorKind>),
     /// `JointBus::read`: its result and the feedback it left in the
     /// kernel's buffer (one entry per joint).
-    JointsRead(Result<(), ErrorKind>, heapless::Vec<JointFeedback, MAX_RECORDED_JOINTS>),
+    JointsRead(
+        Result<(), ErrorKind>,
+        heapless::Vec<JointFeedback, MAX_RECORDED_JOINTS>,
+    ),
     /// `JointBus::write`.
     JointsWrite(Result<(), ErrorKind>),
     /// `ForceTorqueSensor::read`.

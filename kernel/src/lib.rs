@@ -62,9 +62,9 @@ pub mod force;
 pub mod forest;
 pub mod kinematics;
 pub mod ramp;
+pub mod reason;
 #[cfg(feature = "record")]
 pub mod record;
-pub mod reason;
 pub mod regulator;
 pub mod safety;
 pub mod setpoint;

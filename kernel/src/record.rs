@@ -85,7 +85,11 @@ pub fn write_header(header: &SessionHeader, out: &mut [u8]) -> Result<usize, Ses
     let head = out.get_mut(..12).ok_or(SessionError::Full)?;
     let (magic, len) = head.split_at_mut(8);
     magic.copy_from_slice(&SESSION_MAGIC);
-    len.copy_from_slice(&u32::try_from(n).map_err(|_| SessionError::Full)?.to_le_bytes());
+    len.copy_from_slice(
+        &u32::try_from(n)
+            .map_err(|_| SessionError::Full)?
+            .to_le_bytes(),
+    );
     Ok(12 + n)
 }
 

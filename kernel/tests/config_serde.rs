@@ -46,6 +46,7 @@ fn a_toml_snippet_is_a_kernel_config() {
         w_h = 0.7
         w_p = 0.3
         performance = "intention"
+        first_frame = "continuous"
 
         [trust.gate]
         policy = "seed-strict"
@@ -77,6 +78,10 @@ fn a_toml_snippet_is_a_kernel_config() {
     assert_eq!(cfg.admittance.axes[1].stiffness, 100.0);
     assert_eq!(cfg.trust.model.w_h, 0.7);
     assert_eq!(cfg.trust.model.performance, PerformanceTerm::Intention);
+    assert_eq!(
+        cfg.trust.model.first_frame,
+        tandem_kernel::trust::FirstFrame::Continuous
+    );
     assert_eq!(cfg.trust.gate.policy, GatePolicy::SeedStrict);
     assert_eq!((cfg.trust.gate.t_open, cfg.trust.gate.t_close), (0.3, 0.1));
     assert_eq!(cfg.trust.gate.confirm, 2);

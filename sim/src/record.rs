@@ -115,9 +115,8 @@ impl<H: HostLink> HostLink for Recorded<'_, '_, H> {
     fn publish(&mut self, telemetry: &Telemetry) -> Result<(), H::Error> {
         telemetry_stream_push(&mut self.recorder.telemetry.borrow_mut(), telemetry);
         let r = self.inner.publish(telemetry);
-        self.recorder.push(&Event::Publish(
-            r.as_ref().map(|_| ()).map_err(Error::kind),
-        ));
+        self.recorder
+            .push(&Event::Publish(r.as_ref().map(|_| ()).map_err(Error::kind)));
         r
     }
 }
@@ -189,7 +188,8 @@ mod tests {
     /// for byte, on the same machine.
     #[test]
     fn a_recorded_session_replays_identically() {
-        let s = crate::scenario::Scenario::from_toml(crate::scenario::DEFAULT_SCENARIO, "default").unwrap();
+        let s = crate::scenario::Scenario::from_toml(crate::scenario::DEFAULT_SCENARIO, "default")
+            .unwrap();
         let (file, telemetry) = crate::scenario::run::record(&s, 1500).unwrap();
         assert!(telemetry.len() > 1000 * 50);
         let replayed = replay(&file).unwrap();

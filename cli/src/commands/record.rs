@@ -4,7 +4,7 @@
 //! the bit-identical replay on the host (`tandem replay session`) and on a
 //! microcontroller in QEMU (`firmware/`, `cargo xtask firmware`).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
 use tandem_sim::scenario::Scenario;
@@ -28,19 +28,16 @@ pub struct RecordArgs {
 /// Run the command.
 pub fn run(args: &RecordArgs) -> Result<()> {
     if args.ticks == 0 || args.ticks > 600_000 {
-        bail!("--ticks must be in 1..=600000 (got {})", args.ticks);
+        return Err(crate::io::input_error(format!(
+            "--ticks must be in 1..=600000 (got {})",
+            args.ticks
+        )));
     }
-    let s = Scenario::load(&args.scenario)?;
+    let s = Scenario::load(&args.scenario).map_err(crate::io::input_error)?;
     let (session, telemetry) = tandem_sim::scenario::run::record(&s, args.ticks)
         .with_context(|| format!("recording {}", args.scenario.display()))?;
-    crate::atomic::write_atomic(&args.output, |f| {
-        std::io::Write::write_all(f, &session)?;
-        Ok(())
-    })?;
-    crate::atomic::write_atomic(&args.telemetry, |f| {
-        std::io::Write::write_all(f, &telemetry)?;
-        Ok(())
-    })?;
+    crate::io::write_atomic(&args.output, &session)?;
+    crate::io::write_atomic(&args.telemetry, &telemetry)?;
     log::info!(
         "recorded {} ticks of `{}`: {} bytes of session, {} bytes of telemetry",
         args.ticks.min((s.duration * 1000.0).round() as u64),

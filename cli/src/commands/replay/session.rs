@@ -1,7 +1,7 @@
 //! `tandem replay session`: replay a recorded kernel session (`tandem
 //! record`) on this machine and write, or compare, the telemetry stream.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -45,19 +45,17 @@ pub fn first_difference(a: &[u8], b: &[u8]) -> Option<(usize, usize)> {
 
 /// Run the command.
 pub fn run(args: &SessionArgs) -> Result<()> {
-    let file =
-        std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
-    let telemetry = tandem_sim::record::replay(&file)
-        .with_context(|| format!("replaying {}", args.input.display()))?;
+    let file = std::fs::read(&args.input)
+        .map_err(|e| crate::io::input_error(format!("reading {}: {e}", args.input.display())))?;
+    let telemetry = tandem_sim::record::replay(&file).map_err(|e| {
+        crate::io::input_error(format!("replaying {}: {e:#}", args.input.display()))
+    })?;
     if let Some(out) = &args.output {
-        crate::atomic::write_atomic(out, |f| {
-            std::io::Write::write_all(f, &telemetry)?;
-            Ok(())
-        })?;
+        crate::io::write_atomic(out, &telemetry)?;
     }
     if let Some(expect) = &args.expect {
-        let want =
-            std::fs::read(expect).with_context(|| format!("reading {}", expect.display()))?;
+        let want = std::fs::read(expect)
+            .map_err(|e| crate::io::input_error(format!("reading {}: {e}", expect.display())))?;
         if let Some((record, byte)) = first_difference(&telemetry, &want) {
             bail!(
                 "telemetry differs from {} at record {record} (byte {byte}; {} vs {} bytes)",

@@ -3,7 +3,7 @@
 //! as the kernel does (a 200 Hz step every 5 ticks, a sample every 1 ms
 //! tick), and write the sampled trajectory.
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
@@ -105,8 +105,11 @@ pub struct ParsedPlan {
     pub lines: Vec<u64>,
 }
 
-fn field(rec: &csv::StringRecord, i: usize) -> &str {
-    rec.get(i).map(str::trim).unwrap_or("")
+/// One input line's comma-separated fields (the format has no quoting).
+type Fields<'t> = Vec<&'t str>;
+
+fn field<'t>(rec: &Fields<'t>, i: usize) -> &'t str {
+    rec.get(i).copied().map(str::trim).unwrap_or("")
 }
 
 const COLUMNS: [&str; 6] = [
@@ -118,7 +121,7 @@ const COLUMNS: [&str; 6] = [
     "acceleration",
 ];
 
-fn number(rec: &csv::StringRecord, i: usize, line: u64) -> Result<f64> {
+fn number(rec: &Fields<'_>, i: usize, line: u64) -> Result<f64> {
     let s = field(rec, i);
     let what = COLUMNS.get(i).copied().unwrap_or("value");
     if s.is_empty() {
@@ -135,25 +138,20 @@ fn number(rec: &csv::StringRecord, i: usize, line: u64) -> Result<f64> {
 
 /// Parse a constraint file (errors name the line and the column).
 pub fn parse(text: &str) -> Result<ParsedPlan> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .comment(Some(b'#'))
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(text.as_bytes());
     let mut initial = [DofState::default(); AXES];
     let mut initial_set = [false; AXES];
     let mut constraints: Vec<Constraint<AXES>> = Vec::new();
     let mut lines: Vec<u64> = Vec::new();
     let mut seen = [false; AXES]; // DoFs given at the current time
     let mut last: Option<(f64, u64)> = None;
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| {
-            let line = e.position().map_or(0, |p| p.line());
-            anyhow!("line {line}: {e}")
-        })?;
-        let line = rec.position().map_or(0, |p| p.line());
-        if field(&rec, 0) == "time_s" || rec.iter().all(str::is_empty) {
+    for (i, raw) in text.lines().enumerate() {
+        let line = i as u64 + 1;
+        let trimmed = raw.trim();
+        if trimmed.is_empty() || trimmed.starts_with('#') {
+            continue;
+        }
+        let rec: Fields<'_> = trimmed.split(',').collect();
+        if field(&rec, 0) == "time_s" || rec.iter().all(|f| f.trim().is_empty()) {
             continue;
         }
         if rec.len() > COLUMNS.len() {
@@ -374,10 +372,11 @@ impl Replay {
 
 /// Run the command.
 pub fn run(args: &TrajectoryArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&args.input)
-        .with_context(|| format!("reading {}", args.input.display()))?;
-    let parsed = parse(&text).with_context(|| format!("{}", args.input.display()))?;
-    let mut replay = Replay::new(&parsed, args)?;
+    use crate::io::{input_error, read_text, OutputFile};
+    let text = read_text(&args.input)?;
+    let parsed =
+        parse(&text).map_err(|e| input_error(format!("{}: {e:#}", args.input.display())))?;
+    let mut replay = Replay::new(&parsed, args).map_err(input_error)?;
     match replay.event {
         PlanEvent::Rejected(e) => {
             log::warn!("plan rejected: {e}; the initial state is brought to rest within the limits")
@@ -387,27 +386,26 @@ pub fn run(args: &TrajectoryArgs) -> Result<()> {
         }
         _ => log::info!("plan applied ({} constraints)", parsed.constraints.len()),
     }
-    let rows = crate::atomic::write_atomic(&args.output, |out| {
-        let mut header = String::from("t_s");
-        for d in 0..args.dofs {
-            header.push_str(&format!(",p{d},v{d},a{d}"));
-        }
-        writeln!(out, "{header}")?;
-        let mut n = 0u64;
-        let mut line = String::new();
-        while let Some(row) = replay.next_row() {
-            line.clear();
-            for (i, v) in row.iter().enumerate() {
-                if i > 0 {
-                    line.push(',');
-                }
-                line.push_str(&format!("{v:.12}"));
+    let mut out = OutputFile::create(&args.output)?;
+    let mut header = String::from("t_s");
+    for d in 0..args.dofs {
+        header.push_str(&format!(",p{d},v{d},a{d}"));
+    }
+    writeln!(out, "{header}")?;
+    let mut rows = 0u64;
+    let mut line = String::new();
+    while let Some(row) = replay.next_row() {
+        line.clear();
+        for (i, v) in row.iter().enumerate() {
+            if i > 0 {
+                line.push(',');
             }
-            writeln!(out, "{line}")?;
-            n += 1;
+            line.push_str(&format!("{v:.12}"));
         }
-        Ok(n)
-    })?;
+        writeln!(out, "{line}")?;
+        rows += 1;
+    }
+    out.commit()?;
     log::info!("wrote {rows} samples to {}", args.output.display());
     Ok(())
 }
