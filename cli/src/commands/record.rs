@@ -14,6 +14,9 @@ use tandem_sim::scenario::Scenario;
 pub struct RecordArgs {
     /// Scenario file (TOML) to run in process.
     pub scenario: PathBuf,
+    /// The variant to record (`[[variants]] name`), for a scenario that has them.
+    #[arg(long)]
+    pub variant: Option<String>,
     /// Ticks to record (1 ms each), from the start; at most the scenario's duration.
     #[arg(long, default_value_t = 3000)]
     pub ticks: u64,
@@ -33,7 +36,30 @@ pub fn run(args: &RecordArgs) -> Result<()> {
             args.ticks
         )));
     }
-    let s = Scenario::load(&args.scenario).map_err(crate::io::input_error)?;
+    let base = Scenario::load(&args.scenario).map_err(crate::io::input_error)?;
+    let mut runs = base.expand();
+    let s = match (&args.variant, runs.len()) {
+        (None, 1) => runs.remove(0).1,
+        (None, _) => {
+            return Err(crate::io::input_error(format!(
+                "{} has variants; choose one with --variant ({})",
+                args.scenario.display(),
+                runs.iter()
+                    .filter_map(|(n, _)| n.clone())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )))
+        }
+        (Some(v), _) => match runs.into_iter().find(|(n, _)| n.as_deref() == Some(v)) {
+            Some((_, s)) => s,
+            None => {
+                return Err(crate::io::input_error(format!(
+                    "{}: no variant `{v}`",
+                    args.scenario.display()
+                )))
+            }
+        },
+    };
     let (session, telemetry) = tandem_sim::scenario::run::record(&s, args.ticks)
         .with_context(|| format!("recording {}", args.scenario.display()))?;
     crate::io::write_atomic(&args.output, &session)?;
