@@ -6,6 +6,7 @@
 //! - [`session`]: a scenario as separate processes — what every process of a
 //!   session shares, the orchestration of `tandem run`, and the records;
 //! - [`report`]: CSV, SVG plots and the HTML summary of a run;
+//! - [`exit`]: the exit codes;
 //! - [`benchhal`]: the deterministic kernel set-up that `tandem jitter` and
 //!   the benchmarks tick.
 //!
@@ -15,5 +16,6 @@
 
 pub mod benchhal;
 pub mod commands;
+pub mod exit;
 pub mod report;
 pub mod session;

@@ -123,6 +123,24 @@ pub fn set_fifo(priority: i32) -> Setting {
     }
 }
 
+/// Switch the calling thread back to normal scheduling (`SCHED_OTHER`), e.g.
+/// when a real-time loop is asked to stop and must not keep the CPU.
+pub fn set_normal() -> Setting {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pthread_self() is the calling thread; param outlives the call.
+    let rc =
+        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) };
+    if rc == 0 {
+        Setting::ok("SCHED_OTHER".to_string(), true)
+    } else {
+        Setting::refused(
+            "SCHED_OTHER".to_string(),
+            explain(&std::io::Error::from_raw_os_error(rc), "SCHED_OTHER"),
+            true,
+        )
+    }
+}
+
 /// Set the calling thread's timer slack to 1 ns (the default 50 µs delays
 /// every wake-up of a non-real-time thread; `SCHED_FIFO` threads ignore it).
 pub fn set_timer_slack() -> Setting {

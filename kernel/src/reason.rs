@@ -68,6 +68,9 @@ pub enum Reason {
     FollowingError = 34,
     /// The host link failed.
     HostLink = 35,
+    /// A protective stop requested from outside the control chain (a
+    /// supervisor; the kernel process on SIGTERM, SIGINT or SIGHUP).
+    StopRequested = 36,
 }
 
 impl Reason {
@@ -112,6 +115,7 @@ impl Reason {
             33 => Reason::Workspace,
             34 => Reason::FollowingError,
             35 => Reason::HostLink,
+            36 => Reason::StopRequested,
             _ => return None,
         })
     }
@@ -147,6 +151,7 @@ impl Reason {
             Reason::Workspace => "workspace",
             Reason::FollowingError => "following-error",
             Reason::HostLink => "host-link",
+            Reason::StopRequested => "stop-requested",
         }
     }
 }
@@ -169,7 +174,8 @@ mod tests {
             }
         }
         assert_eq!(Reason::from_code(35), Some(Reason::HostLink));
-        assert_eq!(Reason::from_code(36), None);
+        assert_eq!(Reason::from_code(36), Some(Reason::StopRequested));
+        assert_eq!(Reason::from_code(37), None);
         assert!(Reason::ForceLimit.is_fault());
         assert!(!Reason::GateClosed.is_fault());
     }

@@ -13,11 +13,17 @@
 //! under SCHED_FIFO when permitted. A late tick is counted by the kernel and
 //! never caught up: the next deadline is the first slot of the 1 ms grid
 //! at least half a period after the late tick, so the drives always have
-//! time to answer its SYNC before the feedback deadline. On SIGTERM/SIGINT or after the scenario's duration
-//! the kernel disables (Active → Ready, the drives hold), runs 20 more ticks
-//! so the drives see it, writes its record and exits 0. A bus fault is not
-//! an error of the process: the kernel goes to Fault with its reason, the
-//! drives are told to quick-stop, and the record shows it.
+//! time to answer its SYNC before the feedback deadline. After the
+//! scenario's duration the kernel disables (Active → Ready, the drives
+//! hold), runs 20 more ticks so the drives see it, writes its record and
+//! exits 0. On SIGTERM, SIGINT or SIGHUP (`tandem run` interrupted, or its
+//! death: the kernel's `PR_SET_PDEATHSIG`) it makes a protective stop
+//! instead: Fault with reason `stop-requested`, the drives told to
+//! quick-stop, the loop back to normal scheduling (no SCHED_FIFO once
+//! stopping); 20 more ticks, the record (its end line names the signal),
+//! exit 0. A bus fault is not an error of the process: the kernel goes to
+//! Fault with its reason, the drives are told to quick-stop, and the record
+//! shows it.
 
 use crate::commands::IpcArgs;
 use crate::session::record::{KernelLine, Recorder};
@@ -25,7 +31,6 @@ use crate::session::SessionArgs;
 use anyhow::bail;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
 use std::time::Duration;
 use tandem_hal::msg::Telemetry;
 use tandem_hal::msg::{KernelState, OperatorCode};
@@ -132,7 +137,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     let host = IoxHostLink::open(&ipc, HostLinkConfig::default())
         .context("opening the host link (iceoryx2)")?;
     // After the iceoryx2 node (which installs its own handler): ours chains to it.
-    let stop = crate::session::stop_flag()?;
+    let stop = crate::session::lifetime::stop_signal(crate::session::EXIT_GRACE)?;
     let rt = tandem_hostio::rt::set_fifo(args.rt_priority).applied;
     let _ = tandem_hostio::rt::set_timer_slack();
     println!(
@@ -165,12 +170,24 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     let mut last_state = kernel.state();
     let mut tick = 0u64;
     let mut disable_left: Option<u32> = None;
+    let mut stopped_by: Option<i32> = None;
     loop {
         tandem_hostio::rt::sleep_until_ns(t0 + slot * period);
         let start = tandem_hostio::rt::now_ns();
-        if disable_left.is_none() && (tick >= n || stop.load(Ordering::Relaxed)) {
-            kernel.operator(OperatorCode::Disable, None);
-            disable_left = Some(20);
+        if disable_left.is_none() {
+            if let Some(sig) = stop.signal() {
+                // Interrupted: a protective stop, and no real-time priority
+                // for a process that is ending.
+                kernel.protective_stop();
+                if rt {
+                    let _ = tandem_hostio::rt::set_normal();
+                }
+                stopped_by = Some(sig);
+                disable_left = Some(20);
+            } else if tick >= n {
+                kernel.operator(OperatorCode::Disable, None);
+                disable_left = Some(20);
+            }
         }
         kernel.tick(&mut hal);
         let state = kernel.state();
@@ -226,9 +243,14 @@ pub fn run(args: &KernelArgs) -> Result<()> {
             ),
             ft: format!("{:?}", hal.sensor.counters()),
             link: format!("{:?}", hal.host.stats()),
+            stopped_by: stopped_by.map(crate::session::lifetime::signal_name),
         },
         format!(
-            "tandem kernel: stopped after {tick} ticks in {}; late {} missed {}; {c:?}",
+            "tandem kernel: stopped{} after {tick} ticks in {}; late {} missed {}; {c:?}",
+            stopped_by.map_or(String::new(), |s| format!(
+                " by {} (protective stop)",
+                crate::session::lifetime::signal_name(s)
+            )),
             kernel.state().name(),
             t.late_ticks,
             t.missed_ticks

@@ -6,8 +6,13 @@
 //! real time. `--in-process` runs the same scenario with kernel, plant and
 //! partner in this process ([`tandem_sim::inproc`]), deterministic and faster
 //! than real time. The telemetry, plots and criteria go into the report
-//! folder (`index.html` at the top). The exit code is non-zero when a
-//! criterion fails or a run fails; the report is written in every case.
+//! folder (`index.html` at the top). Exit codes ([`crate::exit`]): 0 every
+//! criterion passed, 1 a criterion or a run failed, 2 a usage or input error
+//! (e.g. a bad `--bus`, or a bus another session holds) before anything
+//! started, 130 / 143 / 129 interrupted by SIGINT / SIGTERM / SIGHUP: the
+//! scenario running is stopped (the kernel with its protective stop), none
+//! of the rest is started, and the report, marked interrupted, is written.
+//! The report is written in every case but a usage error.
 
 use crate::report;
 use clap::Args;
@@ -42,7 +47,9 @@ pub struct RunArgs {
     #[arg(long)]
     pub in_process: bool,
     /// Joint bus of the processes: `auto` (vcan0 if it exists, else a
-    /// shared-memory bus of this run), an interface (`vcan0`), or `shm:NAME`.
+    /// shared-memory bus of this run), an existing CAN interface (`vcan0`),
+    /// or `shm:NAME` (NAME of A-Z a-z 0-9 _ -; refused while another session
+    /// holds it). Checked before anything starts; removed at the end.
     #[arg(long, default_value = "auto")]
     pub bus: String,
     /// Host stalls (ms) the kernel process tolerates before a feedback or
@@ -93,6 +100,15 @@ struct Done {
     outcome: Result<Outcome, String>,
 }
 
+/// What [`run_scenarios_until`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Summary {
+    /// Every criterion and ordering passed and no run failed.
+    pub ok: bool,
+    /// The stop signal that interrupted the runs, if one did.
+    pub interrupted: Option<i32>,
+}
+
 /// Run one expanded scenario with `runner`; `sub` is its report folder.
 fn run_one(
     runner: &Runner,
@@ -101,7 +117,7 @@ fn run_one(
     s: &Scenario,
     sub: &std::path::Path,
     quiet: bool,
-) -> anyhow::Result<Outcome> {
+) -> anyhow::Result<(Outcome, Option<i32>)> {
     let dot = |_: &str| {
         if !quiet {
             use std::io::Write;
@@ -110,7 +126,7 @@ fn run_one(
         }
     };
     match runner {
-        Runner::InProcess => tandem_sim::scenario::run::run(s, |_| dot("")),
+        Runner::InProcess => tandem_sim::scenario::run::run(s, |_| dot("")).map(|o| (o, None)),
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");
             std::fs::write(&file, &src.text)?;
@@ -126,12 +142,8 @@ fn run_one(
             })?;
             let mut transitions = vec![format!("bus {}; {}", r.bus, r.processes.join(", "))];
             transitions.extend(r.transitions);
-            Ok(tandem_sim::scenario::run::finish(
-                s,
-                r.records,
-                transitions,
-                r.failure,
-            ))
+            let o = tandem_sim::scenario::run::finish(s, r.records, transitions, r.failure);
+            Ok((o, r.interrupted))
         }
     }
 }
@@ -143,7 +155,26 @@ pub fn run_scenarios(
     dir: &std::path::Path,
     quiet: bool,
 ) -> anyhow::Result<bool> {
+    Ok(run_scenarios_until(sources, runner, dir, quiet, None)?.ok)
+}
+
+/// [`run_scenarios`], stopping at a stop signal recorded in `interrupt` (or
+/// in the runner's [`crate::session::orchestrate::ProcOptions::interrupt`]):
+/// the scenario running is stopped, the rest are reported as not run, and
+/// the report is marked interrupted.
+pub fn run_scenarios_until(
+    sources: &[Source],
+    runner: &Runner,
+    dir: &std::path::Path,
+    quiet: bool,
+    interrupt: Option<&crate::session::lifetime::Interrupt>,
+) -> anyhow::Result<Summary> {
     std::fs::create_dir_all(dir)?;
+    let interrupt = interrupt.or(match runner {
+        Runner::Processes(o) => o.interrupt.as_ref(),
+        Runner::InProcess => None,
+    });
+    let mut interrupted: Option<i32> = None;
     let mut done: Vec<Done> = Vec::new();
     let mut order_lines = Vec::new();
     let mut all_ok = true;
@@ -151,6 +182,21 @@ pub fn run_scenarios(
         let base = &src.scenario;
         let mut by_variant: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
         for (variant, s) in base.expand() {
+            if let Some(sig) = interrupted.or_else(|| interrupt.and_then(|i| i.signal())) {
+                interrupted = Some(sig);
+                all_ok = false;
+                if !quiet {
+                    println!("{:<36}  not run (interrupted)", s.name);
+                }
+                done.push(Done {
+                    scenario: s,
+                    outcome: Err(format!(
+                        "not run: the run was interrupted by {}",
+                        crate::session::lifetime::signal_name(sig)
+                    )),
+                });
+                continue;
+            }
             if !quiet {
                 use std::io::Write;
                 print!("{:<36} ", s.name);
@@ -160,7 +206,10 @@ pub fn run_scenarios(
             std::fs::create_dir_all(&sub)?;
             let outcome = run_one(runner, src, variant.as_deref(), &s, &sub, quiet);
             let outcome = match outcome {
-                Ok(o) => {
+                Ok((o, int)) => {
+                    if int.is_some() {
+                        interrupted = int;
+                    }
                     report::csv::write(&sub.join("telemetry.csv"), &o.records)?;
                     report::plots::all(&sub, &o.records)?;
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
@@ -248,7 +297,24 @@ pub fn run_scenarios(
             },
         })
         .collect();
-    let mut html = report::html::render("tandem run report", &reports);
+    let title = match interrupted {
+        Some(sig) => format!(
+            "tandem run report (interrupted by {})",
+            crate::session::lifetime::signal_name(sig)
+        ),
+        None => "tandem run report".to_owned(),
+    };
+    let mut html = report::html::render(&title, &reports);
+    if let Some(sig) = interrupted {
+        let name = crate::session::lifetime::signal_name(sig);
+        html = html.replacen(
+            "<h2>Summary</h2>",
+            &format!(
+                "<p class=\"interrupted\"><strong>Interrupted by {name}.</strong> The scenario running was stopped (the kernel with its protective stop, in its transitions); the scenarios after it were not run.</p><h2>Summary</h2>"
+            ),
+            1,
+        );
+    }
     if !order_lines.is_empty() {
         let extra: String = order_lines
             .iter()
@@ -261,7 +327,10 @@ pub fn run_scenarios(
         );
     }
     std::fs::write(dir.join("index.html"), html)?;
-    Ok(all_ok)
+    Ok(Summary {
+        ok: all_ok,
+        interrupted,
+    })
 }
 
 static EMPTY: BTreeMap<String, f64> = BTreeMap::new();
@@ -280,6 +349,19 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     if args.help_columns {
         println!("{}", report::csv::columns_help());
         return Ok(());
+    }
+    // From here on a stop signal ends the run in order (docs/sessions.md).
+    let interrupt = crate::session::lifetime::Interrupt::install()?;
+    let mut bus_claim = None;
+    if !args.in_process {
+        let choice =
+            tandem_hostio::bus::BusChoice::parse(&args.bus).map_err(crate::exit::Exit::usage)?;
+        if let (tandem_hostio::bus::BusChoice::Shm(name), true) = (&choice, args.bus != "auto") {
+            bus_claim = Some(
+                crate::session::lifetime::BusClaim::claim(name)
+                    .map_err(|e| crate::exit::Exit::usage(e.to_string()))?,
+            );
+        }
     }
     let mut sources = Vec::new();
     if args.scenarios.is_empty() {
@@ -304,6 +386,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         Runner::Processes(crate::session::orchestrate::ProcOptions {
             bus: args.bus.clone(),
             stall_tolerance_ms: args.stall_tolerance_ms,
+            interrupt: Some(interrupt.clone()),
+            bus_claimed: bus_claim.is_some(),
             ..Default::default()
         })
     };
@@ -323,9 +407,21 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         sources.len(),
         args.report.display()
     );
-    let ok = run_scenarios(&sources, &runner, &args.report, false)?;
-    println!("report: {}", args.report.join("index.html").display());
-    if !ok {
+    let summary = run_scenarios_until(&sources, &runner, &args.report, false, Some(&interrupt))?;
+    drop(bus_claim);
+    let index = args.report.join("index.html");
+    println!("report: {}", index.display());
+    if let Some(sig) = summary.interrupted {
+        return Err(crate::exit::Exit::interrupted(
+            sig,
+            format!(
+                "interrupted by {}: the session was stopped; the report is marked interrupted ({})",
+                crate::session::lifetime::signal_name(sig),
+                index.display()
+            ),
+        ));
+    }
+    if !summary.ok {
         anyhow::bail!("a criterion failed (see the report)");
     }
     Ok(())

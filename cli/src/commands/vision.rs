@@ -36,6 +36,8 @@ pub fn run_vision(
 ) -> Result<()> {
     config.validate()?;
     let endpoint = Endpoint::open(ipc, "tandem-vision")?;
+    // After the iceoryx2 node (which installs its own handler): ours chains to it.
+    let stop = crate::session::stop_flag()?;
     let truth_rx = match source {
         TruthSource::Service => Some(endpoint.receiver::<PlantTruth>(Channel::Truth)?),
         TruthSource::Builtin(_) => None,
@@ -69,6 +71,7 @@ pub fn run_vision(
             .node()
             .wait(core::time::Duration::from_nanos(wait.as_nanos()))
             .is_err()
+            || stop.load(std::sync::atomic::Ordering::Relaxed)
         {
             break;
         }

@@ -25,6 +25,7 @@
 //! [`SessionArgs`] (`--session FILE [--variant NAME] [--max-seconds S]`), so
 //! each one can also be started by hand in its own terminal.
 
+pub mod lifetime;
 pub mod orchestrate;
 pub mod record;
 
@@ -110,13 +111,19 @@ pub fn select(
     Ok(s)
 }
 
-/// A flag set by SIGTERM or SIGINT: the session processes end their loop,
-/// write their records and exit 0 when it is set.
+/// How long a session process may take to end after a stop signal before
+/// its [`lifetime::exit_guard`] ends it.
+pub const EXIT_GRACE: std::time::Duration = std::time::Duration::from_millis(1500);
+
+/// A flag set by SIGTERM, SIGINT or SIGHUP: the session processes end their
+/// loop, write their records and exit 0 when it is set; one still running
+/// [`EXIT_GRACE`] later exits anyway ([`lifetime::exit_guard`]).
 pub fn stop_flag() -> Result<Arc<AtomicBool>> {
     let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+    for sig in lifetime::STOP_SIGNALS {
         signal_hook::flag::register(sig, Arc::clone(&flag))
             .with_context(|| format!("installing the handler of signal {sig}"))?;
     }
+    lifetime::stop_signal(EXIT_GRACE)?;
     Ok(flag)
 }

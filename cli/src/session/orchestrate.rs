@@ -3,18 +3,32 @@
 //! planner — started from this binary, joined by the joint bus and
 //! iceoryx2, each with its own log in the report folder.
 //!
-//! - Start: plant, vision, planner, then the kernel (which waits for the
-//!   drives' heartbeats). Each run gets its own iceoryx2 instance and, on
-//!   the shared-memory bus, its own bus, so runs never see each other.
+//! - Start: stale resources of sessions that are gone are removed
+//!   ([`lifetime::sweep_stale`]); the shared-memory bus is claimed
+//!   ([`lifetime::BusClaim`]); the session's iceoryx2 configuration (its own
+//!   prefix and root folder) is written to `iceoryx2.toml` in the scenario's
+//!   report folder and every child loads it. Then plant, vision, planner,
+//!   then the kernel (which waits for the drives' heartbeats), all in one
+//!   process group of their own, each with `PR_SET_PDEATHSIG` (SIGTERM for
+//!   the kernel, so it makes its protective stop; SIGKILL for the others).
 //! - Progress: the kernel's status lines (one per second) are passed on.
 //! - Stop: the kernel ends itself after the scenario's duration; then the
 //!   others get SIGTERM and [`STOP_TIMEOUT`] to exit, then SIGKILL.
+//! - Interrupt (SIGINT, SIGTERM, SIGHUP to `tandem run`, see
+//!   [`ProcOptions::interrupt`]): the kernel gets SIGTERM (its protective
+//!   stop, recorded) and [`INTERRUPT_KERNEL_TIMEOUT`], the others SIGTERM and
+//!   [`INTERRUPT_TIMEOUT`], then the group SIGKILL; the run is marked
+//!   interrupted ([`ProcRun::interrupted`]).
 //! - Failure: a child that exits before the kernel is done, a kernel that
 //!   does not start within [`START_TIMEOUT`] or does not finish within the
 //!   duration plus [`RUN_MARGIN`], or a kernel exiting non-zero ends the
-//!   run with that reason (the child's name and exit status, the last lines
+//!   run with that reason (the child's name and how it ended, the last lines
 //!   of its log). Whatever was recorded up to then still goes into the report.
+//! - End, however it ends: no process of the group is left, the bus file and
+//!   its lock are removed, and so is every iceoryx2 resource of the session
+//!   ([`tandem_hostio::link::config::remove_session_resources`]).
 
+use super::lifetime::{self, BusClaim, Interrupt};
 use super::SessionArgs;
 use crate::session::record::{self, KernelLine, KernelRecord, PlantLine};
 use anyhow::{Context, Result};
@@ -36,6 +50,10 @@ pub const RUN_MARGIN: Duration = Duration::from_secs(30);
 pub const GRACE: Duration = Duration::from_secs(1);
 /// Time a child has to exit after SIGTERM.
 pub const STOP_TIMEOUT: Duration = Duration::from_secs(5);
+/// On an interrupt: time the kernel has for its protective stop and record.
+pub const INTERRUPT_KERNEL_TIMEOUT: Duration = Duration::from_millis(1200);
+/// On an interrupt: time the other children have after SIGTERM.
+pub const INTERRUPT_TIMEOUT: Duration = Duration::from_millis(400);
 
 /// How to run the processes.
 #[derive(Debug, Clone)]
@@ -48,6 +66,12 @@ pub struct ProcOptions {
     pub stall_tolerance_ms: u32,
     /// Extra arguments for the plant (e.g. `--inject exit:3000`).
     pub plant_args: Vec<String>,
+    /// Set by a stop signal to the caller (`tandem run` installs it): the
+    /// run stops at once, the kernel with its protective stop.
+    pub interrupt: Option<Interrupt>,
+    /// The caller already holds the claim of an explicit `shm:NAME` bus
+    /// (for all its runs); otherwise each run claims its bus.
+    pub bus_claimed: bool,
 }
 
 impl Default for ProcOptions {
@@ -57,6 +81,8 @@ impl Default for ProcOptions {
             exe: None,
             stall_tolerance_ms: 50,
             plant_args: Vec::new(),
+            interrupt: None,
+            bus_claimed: false,
         }
     }
 }
@@ -74,6 +100,8 @@ pub struct ProcRun {
     pub bus: String,
     /// One line per process: name, exit status.
     pub processes: Vec<String>,
+    /// The stop signal that interrupted the run, if one did.
+    pub interrupted: Option<i32>,
 }
 
 struct Proc {
@@ -91,8 +119,8 @@ impl Proc {
         self.status
     }
 
-    /// SIGTERM, wait up to `STOP_TIMEOUT`, then SIGKILL. Returns a note if it had to be killed.
-    fn stop(&mut self) -> Option<String> {
+    /// SIGTERM, wait up to `timeout`, then SIGKILL. Returns a note if it had to be killed.
+    fn stop(&mut self, timeout: Duration) -> Option<String> {
         if self.poll().is_some() {
             return None;
         }
@@ -101,7 +129,7 @@ impl Proc {
             libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
         }
         let t = Instant::now();
-        while t.elapsed() < STOP_TIMEOUT {
+        while t.elapsed() < timeout {
             if self.poll().is_some() {
                 return None;
             }
@@ -110,8 +138,8 @@ impl Proc {
         let _ = self.child.kill();
         self.status = self.child.wait().ok();
         Some(format!(
-            "{} did not stop within {:?} of SIGTERM and was killed",
-            self.name, STOP_TIMEOUT
+            "{} did not stop within {timeout:?} of SIGTERM and was killed",
+            self.name
         ))
     }
 
@@ -128,9 +156,21 @@ fn describe(s: Option<ExitStatus>) -> String {
         None => "still running".into(),
         Some(s) => match (s.code(), s.signal()) {
             (Some(c), _) => format!("exit status {c}"),
-            (None, Some(sig)) => format!("killed by signal {sig}"),
+            (None, Some(sig)) => {
+                format!("killed by {} (signal {sig})", lifetime::signal_name(sig))
+            }
             _ => format!("{s}"),
         },
+    }
+}
+
+/// How a child ended, as a sentence part: `ended with exit status 3`, `was
+/// killed by SIGKILL (signal 9)`.
+fn ended(s: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match s.signal() {
+        Some(_) => format!("was {}", describe(Some(s))),
+        None => format!("ended with {}", describe(Some(s))),
     }
 }
 
@@ -140,6 +180,7 @@ fn spawn(
     args: &[String],
     logs: &Path,
     pipe_stdout: bool,
+    group: u32,
 ) -> Result<Proc> {
     let log = logs.join(format!("{name}.log"));
     // Truncate, then append: stderr (this handle) and the stdout relay share the file.
@@ -159,6 +200,14 @@ fn spawn(
     } else {
         cmd.stdout(Stdio::from(out));
     }
+    // The kernel makes its protective stop when this process dies; the
+    // others just die.
+    let death = if name == "kernel" {
+        libc::SIGTERM
+    } else {
+        libc::SIGKILL
+    };
+    lifetime::child_setup(&mut cmd, group, death);
     let child = cmd
         .spawn()
         .with_context(|| format!("starting the {name} process ({})", exe.display()))?;
@@ -168,25 +217,6 @@ fn spawn(
         log,
         status: None,
     })
-}
-
-/// Removes a file when dropped.
-struct RemoveOnDrop(Option<PathBuf>);
-
-impl Drop for RemoveOnDrop {
-    fn drop(&mut self) {
-        if let Some(p) = self.0.take() {
-            let _ = std::fs::remove_file(p);
-        }
-    }
-}
-
-/// The file of a `shm:NAME` bus.
-fn shm_path(bus: &str) -> Option<PathBuf> {
-    match BusChoice::resolve(bus) {
-        BusChoice::Shm(name) => Some(tandem_hostio::bus::shm::path_for(&name)),
-        _ => None,
-    }
 }
 
 /// Run `s` as processes. `scenario_file` holds the scenario's source (the
@@ -203,17 +233,34 @@ pub fn run(
     static RUNS: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
     let k = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let instance = format!("run-{}-{k}", std::process::id());
-    let bus = match BusChoice::resolve(&opts.bus) {
+    let choice = BusChoice::parse(&opts.bus).map_err(anyhow::Error::msg)?;
+    let bus = match choice {
         BusChoice::Shm(_) if opts.bus == "auto" => format!("shm:tandem-{instance}"),
         _ => opts.bus.clone(),
     };
-    // The shared-memory bus this run made for itself is removed when the
-    // run ends, however it ends (a bus the caller named is the caller's).
-    let _own_bus = RemoveOnDrop(if bus != opts.bus {
-        shm_path(&bus)
-    } else {
-        None
-    });
+    let mut start_notes = lifetime::sweep_stale();
+    // The shared-memory bus is this session's until it ends (and removed then).
+    let _claim = match BusChoice::resolve(&bus) {
+        BusChoice::Shm(name) if !(opts.bus_claimed && bus == opts.bus) => {
+            Some(BusClaim::claim(&name)?)
+        }
+        _ => None,
+    };
+    // An explicit bus held by the caller: a fresh bus file per run.
+    let _fresh = match BusChoice::resolve(&bus) {
+        BusChoice::Shm(name) if opts.bus_claimed && bus == opts.bus => {
+            let f = tandem_hostio::bus::shm::path_for(&name);
+            let _ = std::fs::remove_file(&f);
+            Some(RemoveOnDrop(f))
+        }
+        _ => None,
+    };
+    let ipc_cfg = tandem_hostio::link::IpcConfig::new(&instance)?.for_session(&instance)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let ipc_file = dir.join("iceoryx2.toml");
+    ipc_cfg.write_file(&ipc_file)?;
+    // However the run ends: its iceoryx2 resources go (after its processes).
+    let _ipc_cleanup = IpcCleanup(ipc_cfg);
     let exe = match &opts.exe {
         Some(e) => e.clone(),
         None => std::env::current_exe().context("locating the tandem binary")?,
@@ -225,7 +272,12 @@ pub fn run(
     let _ = std::fs::remove_file(&kernel_rec);
     let _ = std::fs::remove_file(&plant_rec);
     let sess = session.to_args();
-    let ipc = ["--instance".to_string(), instance.clone()];
+    let ipc = [
+        "--instance".to_string(),
+        instance.clone(),
+        "--iox2-config".to_string(),
+        ipc_file.display().to_string(),
+    ];
     // Every child bounds its own life too, in case this process dies.
     let life = format!(
         "{:.0}",
@@ -242,6 +294,8 @@ pub fn run(
 
     let mut procs: Vec<Proc> = Vec::new();
     let mut failure: Option<String> = None;
+    // The session's process group: led by the first child (the plant).
+    let mut group = 0u32;
     let started = (|| -> Result<()> {
         procs.push(spawn(
             &exe,
@@ -261,7 +315,9 @@ pub fn run(
             ),
             &logs,
             false,
+            0,
         )?);
+        group = procs[0].child.id();
         if s.vision.is_some() {
             procs.push(spawn(
                 &exe,
@@ -269,6 +325,7 @@ pub fn run(
                 &with(&["vision"], &["--duration".into(), life.clone()]),
                 &logs,
                 false,
+                group,
             )?);
         }
         procs.push(spawn(
@@ -277,6 +334,7 @@ pub fn run(
             &with(&["planner"], &["--linger".into(), life.clone()]),
             &logs,
             false,
+            group,
         )?);
         procs.push(spawn(
             &exe,
@@ -292,6 +350,7 @@ pub fn run(
             ),
             &logs,
             true,
+            group,
         )?);
         Ok(())
     })();
@@ -323,7 +382,16 @@ pub fn run(
     let mut loop_started: Option<Instant> = None;
     let run_limit = Duration::from_secs_f64(s.duration) + RUN_MARGIN;
     let mut died: Option<Instant> = None;
+    let mut interrupted: Option<i32> = None;
     loop {
+        if let Some(sig) = opts.interrupt.as_ref().and_then(Interrupt::signal) {
+            interrupted = Some(sig);
+            failure = Some(format!(
+                "interrupted by {}: the session was stopped (the kernel with a protective stop)",
+                lifetime::signal_name(sig)
+            ));
+            break;
+        }
         // After a child died, let the kernel react (its fault is the point
         // of a protective stop) for GRACE before stopping it.
         if failure.is_some() && died.is_none_or(|d| d.elapsed() >= GRACE) {
@@ -345,16 +413,16 @@ pub fn run(
                     kernel_done = true;
                     if !st.success() && failure.is_none() {
                         failure = Some(format!(
-                            "the kernel process ended with {}:\n    {}",
-                            describe(Some(st)),
+                            "the kernel process {}:\n    {}",
+                            ended(st),
                             p.tail(6)
                         ));
                     }
                 } else {
                     failure = Some(format!(
-                        "the {} process ended with {} before the kernel finished:\n    {}",
+                        "the {} process {} before the kernel finished:\n    {}",
                         p.name,
-                        describe(Some(st)),
+                        ended(st),
                         p.tail(6)
                     ));
                     died = Some(Instant::now());
@@ -381,13 +449,23 @@ pub fn run(
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    // Kernel first (it writes its record on SIGTERM), then the others.
+    // Kernel first (it makes its protective stop and writes its record on
+    // SIGTERM), then the others; then nothing of the group may be left.
     let mut notes = Vec::new();
     procs.sort_by_key(|p| p.name != "kernel");
     for p in procs.iter_mut() {
-        if let Some(n) = p.stop() {
+        let timeout = match (interrupted, p.name) {
+            (None, _) => STOP_TIMEOUT,
+            (Some(_), "kernel") => INTERRUPT_KERNEL_TIMEOUT,
+            (Some(_), _) => INTERRUPT_TIMEOUT,
+        };
+        if let Some(n) = p.stop(timeout) {
             notes.push(n);
         }
+    }
+    if lifetime::group_alive(group) {
+        lifetime::signal_group(group, libc::SIGKILL);
+        notes.push("processes of the session's group were left and were killed".into());
     }
     while let Ok(line) = rx.try_recv() {
         progress(&line);
@@ -407,6 +485,18 @@ pub fn run(
     } else {
         Vec::new()
     };
+    if let (
+        Some(KernelLine::End {
+            stopped_by: Some(sig),
+            ..
+        }),
+        Some(f),
+    ) = (&kernel.end, failure.as_mut())
+    {
+        f.push_str(&format!(
+            "\n    the kernel recorded its protective stop on {sig}"
+        ));
+    }
     if failure.is_none() && kernel.end.is_none() {
         failure = Some("the kernel's record has no end line".into());
     }
@@ -416,19 +506,27 @@ pub fn run(
     if let (Some(f), false) = (failure.as_mut(), notes.is_empty()) {
         f.push_str(&format!("\n    {}", notes.join("\n    ")));
     }
-    let mut transitions = kernel.transitions;
+    let mut transitions = std::mem::take(&mut start_notes)
+        .into_iter()
+        .map(|n| format!("start-up: {n}"))
+        .collect::<Vec<_>>();
+    transitions.extend(kernel.transitions);
     if let Some(KernelLine::End {
         ticks,
         late_ticks,
         missed_ticks,
         exec_max_ns,
         bus: b,
+        stopped_by,
         ..
     }) = &kernel.end
     {
         transitions.push(format!(
-            "kernel: {ticks} ticks, {late_ticks} late, {missed_ticks} missed, worst tick {:.1} µs; joint bus: {b}",
-            *exec_max_ns as f64 * 1e-3
+            "kernel: {ticks} ticks, {late_ticks} late, {missed_ticks} missed, worst tick {:.1} µs{}; joint bus: {b}",
+            *exec_max_ns as f64 * 1e-3,
+            stopped_by
+                .as_ref()
+                .map_or(String::new(), |s| format!("; protective stop on {s}"))
         ));
     }
     let records = record::merge(&kernel.ticks, &plant);
@@ -438,5 +536,24 @@ pub fn run(
         failure,
         bus,
         processes,
+        interrupted,
     })
+}
+
+/// Removes a file when dropped.
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// Removes a session's iceoryx2 resources when dropped.
+struct IpcCleanup(tandem_hostio::link::IpcConfig);
+
+impl Drop for IpcCleanup {
+    fn drop(&mut self) {
+        tandem_hostio::link::config::remove_session_resources(&self.0);
+    }
 }

@@ -54,6 +54,9 @@ pub enum KernelLine {
         ft: String,
         /// The host link's counters, as text.
         link: String,
+        /// The signal that stopped the kernel (a protective stop), if one did.
+        #[serde(default)]
+        stopped_by: Option<String>,
     },
 }
 

@@ -111,6 +111,58 @@ impl BusChoice {
         }
     }
 
+    /// Check a `--bus` argument before anything opens it: `auto`, `shm`,
+    /// `shm:NAME` with NAME of `[A-Za-z0-9_-]` (1 to 64 characters), or the
+    /// name of an existing CAN network interface (`/sys/class/net/NAME`
+    /// with type 280, `ARPHRD_CAN`). The error says what is wrong with it.
+    pub fn parse(arg: &str) -> Result<BusChoice, String> {
+        if let Some(name) = arg.strip_prefix("shm:") {
+            if name.is_empty()
+                || name.len() > 64
+                || !name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                return Err(format!(
+                    "--bus {arg:?}: a shared-memory bus name must be 1 to 64 characters of A-Z a-z 0-9 _ - (it names /dev/shm/tandem-bus-NAME)"
+                ));
+            }
+            return Ok(BusChoice::Shm(name.into()));
+        }
+        if arg == "auto" || arg == "shm" {
+            return Ok(Self::resolve(arg));
+        }
+        let valid_name = !arg.is_empty()
+            && arg.len() <= 15
+            && !arg.contains('/')
+            && arg != "."
+            && arg != ".."
+            && !arg.chars().any(char::is_whitespace);
+        if !valid_name {
+            return Err(format!(
+                "--bus {arg:?}: expected auto, shm, shm:NAME or a CAN interface name (at most 15 characters, no '/')"
+            ));
+        }
+        if !interface_exists(arg) {
+            return Err(format!(
+                "--bus {arg:?}: no network interface {arg} on this machine (expected auto, shm, shm:NAME or an existing CAN interface such as vcan0)"
+            ));
+        }
+        let kind = std::fs::read_to_string(
+            std::path::Path::new("/sys/class/net")
+                .join(arg)
+                .join("type"),
+        )
+        .unwrap_or_default();
+        if kind.trim() != "280" {
+            return Err(format!(
+                "--bus {arg:?}: network interface {arg} is not a CAN interface (type {}, CAN is 280)",
+                kind.trim()
+            ));
+        }
+        Ok(BusChoice::SocketCan(arg.into()))
+    }
+
     /// Open a new attachment.
     pub fn open(&self) -> anyhow::Result<Box<dyn BusPort>> {
         Ok(match self {
@@ -126,6 +178,31 @@ impl std::fmt::Display for BusChoice {
             BusChoice::SocketCan(i) => write!(f, "socketcan:{i}"),
             BusChoice::Shm(n) => write!(f, "shm:{n} ({})", shm::path_for(n).display()),
         }
+    }
+}
+
+#[cfg(test)]
+mod parse_tests {
+    use super::BusChoice;
+
+    #[test]
+    fn bus_arguments_are_checked_before_use() {
+        assert_eq!(
+            BusChoice::parse("shm:a-1_B"),
+            Ok(BusChoice::Shm("a-1_B".into()))
+        );
+        assert!(BusChoice::parse("auto").is_ok());
+        assert!(BusChoice::parse("shm").is_ok());
+        for bad in [
+            "shm:../x", "shm:", "shm:a b", "bogus", "can99", "a/b", "", "..",
+        ] {
+            let e = BusChoice::parse(bad).unwrap_err();
+            assert!(e.starts_with(&format!("--bus {bad:?}")), "{e}");
+        }
+        // `lo` exists everywhere and is not CAN.
+        assert!(BusChoice::parse("lo")
+            .unwrap_err()
+            .contains("not a CAN interface"));
     }
 }
 

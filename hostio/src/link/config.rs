@@ -2,12 +2,21 @@
 //! every tandem process uses, the service names (all under
 //! `tandem/<instance>/`), and the quality-of-service settings of each channel.
 //!
-//! The iceoryx2 configuration is built explicitly in code
-//! ([`IpcConfig::iceoryx`]), never found by iceoryx2's own search, which
-//! starts at `./config/iceoryx2.toml` relative to the working directory — so
-//! two processes started in different folders could otherwise end up on
-//! different configurations and never see each other (design §10). A file can
-//! still be given explicitly (`--iox2-config FILE`, or `TANDEM_IOX2_CONFIG`).
+//! The iceoryx2 configuration is explicit: the repository's
+//! `config/iceoryx2.toml` ([`SHIPPED_CONFIG`], compiled into the binary) or a
+//! file given explicitly (`--iox2-config FILE`, or `TANDEM_IOX2_CONFIG`) —
+//! never one found by iceoryx2's own search, which starts at
+//! `./config/iceoryx2.toml` relative to the working directory, so two
+//! processes started in different folders could otherwise end up on
+//! different configurations and never see each other (design §10). A file
+//! given explicitly also becomes iceoryx2's global configuration
+//! ([`Config::setup_global_config_from_file`]), so iceoryx2's internal
+//! fallbacks use it too and never log "No config file was loaded".
+//!
+//! `tandem run` gives every session its own resource prefix and root folder
+//! ([`IpcConfig::for_session`]) and writes them to a file its children load,
+//! so that everything iceoryx2 creates for a session can be found and removed
+//! when it ends ([`remove_session_resources`]), even after a child was killed.
 
 use anyhow::{bail, Context, Result};
 use iceoryx2::config::Config;
@@ -17,6 +26,10 @@ use iceoryx2::prelude::{FileName, FilePath, SemanticString, ServiceName};
 /// tandem creates, so that tandem never mixes with other iceoryx2 users on the
 /// machine. The Python example sets the same prefix.
 pub const RESOURCE_PREFIX: &str = "tandem_";
+
+/// tandem's iceoryx2 configuration as shipped in `config/iceoryx2.toml`:
+/// iceoryx2's defaults with the resource prefix [`RESOURCE_PREFIX`].
+pub const SHIPPED_CONFIG: &str = include_str!("../../../config/iceoryx2.toml");
 
 /// Root of all tandem service names.
 pub const SERVICE_ROOT: &str = "tandem";
@@ -159,9 +172,8 @@ pub struct IpcConfig {
 }
 
 impl IpcConfig {
-    /// The built-in configuration for `instance`: iceoryx2's defaults except
-    /// the resource prefix [`RESOURCE_PREFIX`]. If [`CONFIG_ENV`] is set, that
-    /// file is loaded instead.
+    /// The built-in configuration for `instance` ([`SHIPPED_CONFIG`]). If
+    /// [`CONFIG_ENV`] is set, that file is loaded instead.
     pub fn new(instance: &str) -> Result<Self> {
         match std::env::var_os(CONFIG_ENV) {
             Some(path) => Self::from_file(instance, std::path::Path::new(&path)),
@@ -176,6 +188,10 @@ impl IpcConfig {
             .map_err(|e| anyhow::anyhow!("iceoryx2 config path {text:?}: {e:?}"))?;
         let cfg = Config::from_file(&fp)
             .map_err(|e| anyhow::anyhow!("iceoryx2 config file {text:?}: {e:?}"))?;
+        // The same file as iceoryx2's global configuration (the first file
+        // wins; the call fails only if the file could not be read, which
+        // `from_file` just did).
+        let _ = Config::setup_global_config_from_file(&fp);
         Self::with_iceoryx(instance, cfg)
     }
 
@@ -188,12 +204,35 @@ impl IpcConfig {
         })
     }
 
-    /// iceoryx2's defaults with tandem's resource prefix.
+    /// The shipped configuration ([`SHIPPED_CONFIG`]).
     pub fn builtin_iceoryx() -> Result<Config> {
-        let mut cfg = Config::default();
-        cfg.global.prefix = FileName::new(RESOURCE_PREFIX.as_bytes())
-            .map_err(|e| anyhow::anyhow!("prefix: {e:?}"))?;
-        Ok(cfg)
+        toml::from_str(SHIPPED_CONFIG).context("the shipped config/iceoryx2.toml")
+    }
+
+    /// The configuration of one `tandem run` session `instance`: this
+    /// configuration with the resource prefix [`session_prefix`] and the
+    /// root folder [`session_root`], so that nothing of the session mixes
+    /// with other tandem processes and all of it can be removed at its end.
+    pub fn for_session(&self, instance: &str) -> Result<Self> {
+        validate_instance(instance)?;
+        let mut cfg = self.iceoryx.clone();
+        let prefix = session_prefix(instance);
+        cfg.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|e| anyhow::anyhow!("prefix {prefix:?}: {e:?}"))?;
+        let root = session_root(&self.iceoryx, instance);
+        let root = format!("{}/", root.display());
+        cfg.global.set_root_path(
+            &iceoryx2::prelude::Path::new(root.as_bytes())
+                .map_err(|e| anyhow::anyhow!("root path {root:?}: {e:?}"))?,
+        );
+        Self::with_iceoryx(instance, cfg)
+    }
+
+    /// Write this iceoryx2 configuration as a TOML file (that
+    /// [`IpcConfig::from_file`] loads).
+    pub fn write_file(&self, path: &std::path::Path) -> Result<()> {
+        let text = toml::to_string(&self.iceoryx).context("serialising the iceoryx2 config")?;
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
     }
 
     /// The instance name.
@@ -216,6 +255,54 @@ impl IpcConfig {
         let path = self.service_path(channel);
         ServiceName::new(&path).map_err(|e| anyhow::anyhow!("service name {path:?}: {e:?}"))
     }
+}
+
+/// The iceoryx2 resource prefix of session `instance`: `tandem_<instance>_`.
+pub fn session_prefix(instance: &str) -> String {
+    format!("{RESOURCE_PREFIX}{instance}_")
+}
+
+/// The iceoryx2 root folder of session `instance`: `<root>/tandem_<instance>`
+/// inside `base`'s root folder (iceoryx2's default: `/tmp/iceoryx2`).
+pub fn session_root(base: &Config, instance: &str) -> std::path::PathBuf {
+    let root = String::from_utf8_lossy(base.global.root_path().as_bytes()).into_owned();
+    std::path::Path::new(&root).join(format!("{RESOURCE_PREFIX}{instance}"))
+}
+
+/// Remove every iceoryx2 resource of session `cfg` (made by
+/// [`IpcConfig::for_session`]): the stale resources of its dead nodes through
+/// iceoryx2 (`Node::list`, `try_remove_stale_resources`), then whatever is left
+/// under its prefix in `/dev/shm` and its root folder. Only call it when no
+/// process of the session runs any more. Returns the paths removed by name.
+pub fn remove_session_resources(cfg: &IpcConfig) -> Vec<std::path::PathBuf> {
+    use iceoryx2::node::NodeState;
+    let _ = iceoryx2::node::Node::<iceoryx2::prelude::ipc::Service>::list(cfg.iceoryx(), |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        iceoryx2::prelude::CallbackProgression::Continue
+    });
+    let prefix = String::from_utf8_lossy(cfg.iceoryx().global.prefix.as_bytes()).into_owned();
+    let mut removed = Vec::new();
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for e in dir.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix)
+                && std::fs::remove_file(e.path()).is_ok()
+            {
+                removed.push(e.path());
+            }
+        }
+    }
+    let root = String::from_utf8_lossy(cfg.iceoryx().global.root_path().as_bytes()).into_owned();
+    let root = std::path::PathBuf::from(root.trim_end_matches('/'));
+    // Only a session's own folder (never iceoryx2's shared root).
+    let own = root
+        .file_name()
+        .is_some_and(|n| n.to_string_lossy() == prefix.trim_end_matches('_'));
+    if own && root.exists() && std::fs::remove_dir_all(&root).is_ok() {
+        removed.push(root);
+    }
+    removed
 }
 
 /// The default instance: `$TANDEM_INSTANCE` or `default`.
@@ -251,6 +338,40 @@ mod tests {
         }
         assert_eq!(c.service_path(Channel::Vision), "tandem/t1/vision");
         assert_eq!(c.iceoryx().global.prefix.as_bytes(), b"tandem_");
+    }
+
+    /// The shipped file is iceoryx2's defaults with tandem's prefix, every
+    /// key written out (so the configuration in use can be read off it).
+    #[test]
+    fn the_shipped_config_is_the_defaults_with_the_prefix_in_full() {
+        let mut expected = Config::default();
+        expected.global.prefix = FileName::new(RESOURCE_PREFIX.as_bytes()).unwrap();
+        let shipped = IpcConfig::builtin_iceoryx().unwrap();
+        let full = toml::to_string(&expected).unwrap();
+        assert_eq!(shipped, expected, "config/iceoryx2.toml should be:\n{full}");
+        for line in full.lines().filter(|l| l.contains(" = ")) {
+            let key = line.split(" = ").next().unwrap();
+            assert!(
+                SHIPPED_CONFIG.contains(&format!("{key} = ")),
+                "{key} missing"
+            );
+        }
+    }
+
+    #[test]
+    fn a_session_config_has_its_own_prefix_and_root_and_round_trips() {
+        let base = IpcConfig::with_iceoryx("x", IpcConfig::builtin_iceoryx().unwrap()).unwrap();
+        let s = base.for_session("run-7-0").unwrap();
+        assert_eq!(s.iceoryx().global.prefix.as_bytes(), b"tandem_run-7-0_");
+        let root = String::from_utf8_lossy(s.iceoryx().global.root_path().as_bytes()).into_owned();
+        assert!(root.ends_with("/tandem_run-7-0/"), "{root}");
+        let dir = std::env::temp_dir().join(format!("tandem-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("iceoryx2.toml");
+        s.write_file(&f).unwrap();
+        let back = IpcConfig::from_file("run-7-0", &f).unwrap();
+        assert_eq!(back.iceoryx(), s.iceoryx());
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

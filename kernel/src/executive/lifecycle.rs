@@ -59,6 +59,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                     | Reason::BusError
                     | Reason::FeedbackTimeout
                     | Reason::FollowingError
+                    | Reason::StopRequested
             )
         {
             DriveRequest::QuickStop
@@ -109,6 +110,14 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if self.state != KernelState::Fault {
             self.transition(KernelState::Fault, reason);
         }
+    }
+
+    /// A protective stop requested from outside the control chain (a
+    /// supervisor, or the kernel process asked to stop by a signal): Fault
+    /// with [`Reason::StopRequested`], the commanded motion brought to rest
+    /// and the drives told to quick-stop. Only an operator reset leaves it.
+    pub fn protective_stop(&mut self) {
+        self.fault(Reason::StopRequested);
     }
 
     /// Apply an operator command (the same as one arriving over the host link).
