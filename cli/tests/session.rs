@@ -133,36 +133,4 @@ fn a_plant_that_dies_ends_the_run_with_its_status_and_the_kernel_in_fault() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// Every scenario file in `scenarios/` as processes, one after another (so
-/// the runs do not load each other), through the same `run_scenarios` as
-/// `tandem run`; the criteria and orderings are checked on each run's
-/// merged telemetry.
-#[test]
-fn every_scenario_meets_its_criteria_as_processes() {
-    let dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios"));
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        // Not a session scenario: the planner's own step format.
-        .filter(|p| !p.ends_with("planner_demo.toml"))
-        .collect();
-    files.sort();
-    assert!(files.len() >= 6, "{files:?}");
-    let sources: Vec<Source> = files
-        .iter()
-        .map(|p| {
-            let text = std::fs::read_to_string(p).unwrap();
-            Source::new(&text, &p.display().to_string(), None).unwrap()
-        })
-        .collect();
-    let out = out_dir("all");
-    let runner = tandem_cli::commands::run::Runner::Processes(opts());
-    let ok = tandem_cli::commands::run::run_scenarios(&sources, &runner, &out, false).unwrap();
-    assert!(
-        ok,
-        "a criterion failed: see {}",
-        out.join("index.html").display()
-    );
-    std::fs::remove_dir_all(&out).ok();
-}
+// Every scenario file as processes: tests/session_load.rs (under a CPU hog on each core).

@@ -816,3 +816,25 @@ fn telemetry_fingerprint_is_unchanged() {
 }
 
 const FINGERPRINT: u64 = 0x757c_2ce4_3ac3_7a73;
+
+#[test]
+fn a_requested_protective_stop_quick_stops_the_drives_until_a_reset() {
+    let (mut k, mut h) = active();
+    k.protective_stop();
+    assert_eq!(k.state(), KernelState::Fault);
+    assert_eq!(k.fault_reason(), Reason::StopRequested);
+    let tr = k.last_transition();
+    assert_eq!(
+        (tr.from, tr.to, tr.reason),
+        (
+            KernelState::Active,
+            KernelState::Fault,
+            Reason::StopRequested
+        )
+    );
+    expect_stopped(&mut k, &mut h, DriveRequest::QuickStop);
+    // A second request changes nothing; only a reset leaves it.
+    k.protective_stop();
+    assert_eq!(k.last_transition().reason, Reason::StopRequested);
+    recover(&mut k, &mut h);
+}

@@ -17,6 +17,7 @@
 mod bench_kernel;
 mod bench_trajectory;
 mod layers;
+mod load_soak;
 
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
@@ -187,6 +188,13 @@ pub const COMMANDS: &[Cmd] = &[
         args: "",
         about: "regenerate the shipped default forest (data/default_forest.tdf)",
         run: |a| no_args(a, forest_default),
+    },
+    Cmd {
+        name: "load-soak",
+        alias: None,
+        args: load_soak::ARGS,
+        about: "every scenario as processes with every core busy, N times (default 10)",
+        run: load_soak::load_soak,
     },
     Cmd {
         name: "help",

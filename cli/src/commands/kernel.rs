@@ -174,6 +174,9 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     loop {
         tandem_hostio::rt::sleep_until_ns(t0 + slot * period);
         let start = tandem_hostio::rt::now_ns();
+        // SYNCs sent before this tick: the plant's state after the last of
+        // them is what this tick reads (the record's pairing key).
+        let sync = hal.joints.counters().cycles;
         if disable_left.is_none() {
             if let Some(sig) = stop.signal() {
                 // Interrupted: a protective stop, and no real-time priority
@@ -207,6 +210,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
             if tick.is_multiple_of(every) {
                 out.send(Out::Tick {
                     mono_ns: start,
+                    sync,
                     telemetry: *kernel.telemetry(),
                 });
             }
@@ -266,9 +270,19 @@ pub fn run(args: &KernelArgs) -> Result<()> {
 /// What the loop hands to the output thread: plain values, no allocation
 /// on the loop's side except on a state transition (rare).
 enum Out {
-    Tick { mono_ns: u64, telemetry: Telemetry },
-    Progress { tick: u64, telemetry: Telemetry },
-    Transition { tick: u64, text: String },
+    Tick {
+        mono_ns: u64,
+        sync: u64,
+        telemetry: Telemetry,
+    },
+    Progress {
+        tick: u64,
+        telemetry: Telemetry,
+    },
+    Transition {
+        tick: u64,
+        text: String,
+    },
     End(KernelLine, String),
 }
 
@@ -289,8 +303,13 @@ impl Output {
             file,
             |file, m: Out| -> Result<()> {
                 let line = match m {
-                    Out::Tick { mono_ns, telemetry } => Some(KernelLine::Tick {
+                    Out::Tick {
                         mono_ns,
+                        sync,
+                        telemetry,
+                    } => Some(KernelLine::Tick {
+                        mono_ns,
+                        sync,
                         telemetry: Box::new(telemetry),
                     }),
                     Out::Progress { tick, telemetry: t } => {

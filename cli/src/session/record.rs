@@ -10,9 +10,14 @@
 //!   kernel cannot see (object pose and velocity, the human's force, the
 //!   partner's intended pose).
 //!
-//! Merging is causal: each kernel tick gets the newest plant line written
-//! before the tick started (both processes stamp with the same system-wide
-//! monotonic clock).
+//! Merging is on the kernel's clock, not the host's: each kernel tick gets
+//! the plant's state after the last SYNC the kernel had sent before the tick
+//! (the state that tick read back), matched by SYNC count — the kernel
+//! records how many SYNCs its joint bus had sent, the plant how many it
+//! handled. So a host stall of either process (which moves the monotonic
+//! stamps, not the SYNC count) cannot pair a tick with the wrong plant
+//! state, and cannot turn into a false stop of the partner; the kernel's
+//! late and missed ticks report the stall (design §4, docs/sessions.md).
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -28,6 +33,10 @@ pub enum KernelLine {
     Tick {
         /// `CLOCK_MONOTONIC` at the tick's start, ns.
         mono_ns: u64,
+        /// SYNCs the joint bus had sent before this tick (the pairing key
+        /// with the plant's [`PlantLine::sync`]).
+        #[serde(default)]
+        sync: u64,
         /// The kernel's telemetry of the tick.
         telemetry: Box<Telemetry>,
     },
@@ -218,7 +227,8 @@ pub fn read_lines<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
 /// What the kernel's record holds, split by kind.
 #[derive(Debug, Default)]
 pub struct KernelRecord {
-    /// `(mono_ns, telemetry)` of the recorded ticks.
+    /// `(sync, telemetry)` of the recorded ticks: the SYNCs sent before
+    /// the tick, and its telemetry.
     pub ticks: Vec<(u64, Telemetry)>,
     /// Transitions as report text (`t = …  from -> to (reason)`).
     pub transitions: Vec<String>,
@@ -232,7 +242,9 @@ impl KernelRecord {
         let mut r = KernelRecord::default();
         for l in lines {
             match l {
-                KernelLine::Tick { mono_ns, telemetry } => r.ticks.push((mono_ns, *telemetry)),
+                KernelLine::Tick {
+                    sync, telemetry, ..
+                } => r.ticks.push((sync, *telemetry)),
                 KernelLine::Transition { t, text } => {
                     r.transitions.push(format!("t = {t:7.3} s  {text}"));
                 }
@@ -243,15 +255,17 @@ impl KernelRecord {
     }
 }
 
-/// Join the kernel's ticks with the plant's truth: each tick takes the
-/// newest plant line stamped at or before its start (or the first line, for
-/// ticks before the plant's first SYNC). `t` is the kernel's time, tick × 1 ms.
+/// Join the kernel's ticks `(sync, telemetry)` with the plant's truth: each
+/// tick takes the plant line of the last SYNC sent before it (the newest
+/// line with `sync` at most the tick's; the first line, for ticks before the
+/// plant's first SYNC). `t` is the kernel's time, tick × 1 ms. Host time
+/// (the monotonic stamps) plays no part.
 pub fn merge(kernel: &[(u64, Telemetry)], plant: &[PlantLine]) -> Vec<Record> {
     let mut j = 0usize;
     kernel
         .iter()
-        .map(|(mono, tel)| {
-            while plant.get(j + 1).is_some_and(|p| p.mono_ns <= *mono) {
+        .map(|(sync, tel)| {
+            while plant.get(j + 1).is_some_and(|p| p.sync <= *sync) {
                 j += 1;
             }
             let p = plant.get(j);
@@ -272,10 +286,10 @@ pub fn merge(kernel: &[(u64, Telemetry)], plant: &[PlantLine]) -> Vec<Record> {
 mod tests {
     use super::*;
 
-    fn plant(mono_ns: u64, x: f64) -> PlantLine {
+    fn plant(sync: u64, x: f64) -> PlantLine {
         PlantLine {
-            mono_ns,
-            sync: 0,
+            mono_ns: sync * 1_000_000,
+            sync,
             t: 0.0,
             pose: [x, 0.0, 0.0, 0.0],
             velocity: [0.0; 4],
@@ -293,18 +307,29 @@ mod tests {
     }
 
     #[test]
-    fn merge_takes_the_newest_plant_line_before_each_tick() {
-        let p = [plant(100, 1.0), plant(200, 2.0), plant(300, 3.0)];
-        let k = [
-            (50, tick(0)),
-            (200, tick(1)),
-            (250, tick(2)),
-            (900, tick(3)),
-        ];
+    fn merge_takes_the_plant_line_of_the_last_sync_before_each_tick() {
+        let p = [plant(1, 1.0), plant(2, 2.0), plant(3, 3.0)];
+        let k = [(0, tick(0)), (2, tick(1)), (2, tick(2)), (9, tick(3))];
         let r = merge(&k, &p);
         let xs: Vec<f64> = r.iter().map(|r| r.pose[0]).collect();
         assert_eq!(xs, [1.0, 2.0, 2.0, 3.0]);
         assert_eq!(r[2].t, 0.002);
+    }
+
+    #[test]
+    fn a_host_stall_does_not_shift_the_pairing() {
+        // The plant stalls 14 ms after SYNC 5 and then works off the SYNCs
+        // that queued up: its stamps bunch, its SYNC count does not. Pairing
+        // by stamp would give ticks 6..19 the state of SYNC 5 (a "stop").
+        let mut p: Vec<PlantLine> = (1..=30).map(|s| plant(s, s as f64)).collect();
+        for l in p.iter_mut().filter(|l| l.sync > 5 && l.sync <= 20) {
+            l.mono_ns = 20_000_000 + l.sync * 1000;
+        }
+        let k: Vec<(u64, Telemetry)> = (0..30).map(|i| (i, tick(i))).collect();
+        let r = merge(&k, &p);
+        for (i, rec) in r.iter().enumerate().skip(1) {
+            assert_eq!(rec.pose[0], i as f64, "tick {i}");
+        }
     }
 
     #[test]
@@ -327,10 +352,13 @@ mod tests {
         assert!(e.contains(":1:"), "{e}");
         let tel = KernelLine::Tick {
             mono_ns: 5,
+            sync: 4,
             telemetry: Box::new(tick(7)),
         };
         let back: KernelLine = serde_json::from_str(&serde_json::to_string(&tel).unwrap()).unwrap();
-        assert!(matches!(back, KernelLine::Tick { mono_ns: 5, telemetry } if telemetry.tick == 7));
+        assert!(
+            matches!(back, KernelLine::Tick { mono_ns: 5, sync: 4, telemetry } if telemetry.tick == 7)
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

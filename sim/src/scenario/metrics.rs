@@ -1,4 +1,14 @@
 //! Metrics computed from a run's records, and criteria checks.
+//!
+//! Every metric is read off the record of what the kernel saw and did, on
+//! the kernel's own clock: a record's `t` is its tick × 1 ms, its state and
+//! signals are the kernel's telemetry, and the plant's truth paired with it
+//! is the state after the SYNC the kernel had sent (paired by SYNC count in
+//! a multi-process run, never by host time). No metric reads a time gap
+//! between records: the partner's motion is his intended velocity in each
+//! record, not a difference of poses. A host stall therefore cannot turn
+//! into a stop; it shows as the kernel's late and missed ticks
+//! (`late_ticks`, `missed_ticks`).
 
 use super::{Criterion, Scenario};
 use crate::inproc::Record;
@@ -50,6 +60,14 @@ pub const METRICS: &[(&str, &str)] = &[
         "final_target_error",
         "xy distance of the object at the end from the last target of the last plan, m",
     ),
+    (
+        "late_ticks",
+        "ticks the kernel started late (host stalls; 0 in one process)",
+    ),
+    (
+        "missed_ticks",
+        "1 ms slots the kernel skipped (host stalls, never caught up; 0 in one process)",
+    ),
 ];
 
 /// The metric names, comma-separated.
@@ -74,7 +92,7 @@ pub fn compute(records: &[Record], dt: f64, goal: Option<[f64; 2]>) -> BTreeMap<
     let (mut trust_max, mut gate_n, mut max_exec) = (0.0f64, 0usize, 0u32);
     let mut t_intent_move = None;
     let mut t_gate = None;
-    for (i, r) in records.iter().enumerate() {
+    for r in records {
         let t = &r.telemetry;
         max_disp = max_disp.max(norm2(r.pose[0] - start[0], r.pose[1] - start[1]));
         let f =
@@ -92,12 +110,8 @@ pub fn compute(records: &[Record], dt: f64, goal: Option<[f64; 2]>) -> BTreeMap<
             t_first_move.get_or_insert(r.t);
             t_last_move = Some(r.t);
         }
-        if t_intent_move.is_none() && i > 0 {
-            let p = &records[i - 1];
-            let v = norm2(r.intended[0] - p.intended[0], r.intended[1] - p.intended[1]) / dt;
-            if v > 0.01 {
-                t_intent_move = Some(r.t);
-            }
+        if t_intent_move.is_none() && norm2(r.intended_velocity[0], r.intended_velocity[1]) > 0.01 {
+            t_intent_move = Some(r.t);
         }
         if t.gate_open != 0 && t_gate.is_none() {
             t_gate = Some(r.t);
@@ -185,6 +199,11 @@ pub fn compute(records: &[Record], dt: f64, goal: Option<[f64; 2]>) -> BTreeMap<
         },
     );
     m.insert("max_exec_us".into(), f64::from(max_exec) * 1e-3);
+    m.insert("late_ticks".into(), f64::from(last.telemetry.late_ticks));
+    m.insert(
+        "missed_ticks".into(),
+        f64::from(last.telemetry.missed_ticks),
+    );
     m
 }
 
@@ -268,6 +287,22 @@ mod tests {
         let m = compute(&run(1.0, 0.15, true), 0.005, None);
         let d = m["trust_zero_after_stop"];
         assert!((d - 0.15).abs() < 0.006, "{d}");
+    }
+
+    #[test]
+    fn a_host_stall_is_counted_and_is_not_a_stop() {
+        // The kernel misses 14 slots at t = 0.5 s (a host stall): its tick
+        // count, and so the records' time, skips nothing; the telemetry
+        // counts the missed slots. The partner keeps moving throughout.
+        let mut r = run(1.0, 0.15, false);
+        for rec in r.iter_mut().filter(|x| x.t >= 0.5) {
+            rec.telemetry.missed_ticks = 14;
+            rec.telemetry.late_ticks = 1;
+        }
+        let m = compute(&r, 0.005, None);
+        assert!((m["trust_zero_after_stop"] - 0.15).abs() < 0.006);
+        assert_eq!(m["missed_ticks"], 14.0);
+        assert_eq!(m["late_ticks"], 1.0);
     }
 
     #[test]
