@@ -181,6 +181,29 @@ impl std::fmt::Display for BusChoice {
     }
 }
 
+/// True when a network interface of this name exists.
+pub fn interface_exists(name: &str) -> bool {
+    std::path::Path::new("/sys/class/net").join(name).exists()
+}
+
+impl BusPort for Box<dyn BusPort> {
+    fn send(&mut self, frame: &BusFrame) -> Result<(), PortError> {
+        (**self).send(frame)
+    }
+    fn try_recv(&mut self) -> Result<Option<BusFrame>, PortError> {
+        (**self).try_recv()
+    }
+    fn wait(&mut self, timeout: Duration) -> Result<(), PortError> {
+        (**self).wait(timeout)
+    }
+    fn lost(&self) -> u64 {
+        (**self).lost()
+    }
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+}
+
 #[cfg(test)]
 mod parse_tests {
     use super::BusChoice;
@@ -203,28 +226,5 @@ mod parse_tests {
         assert!(BusChoice::parse("lo")
             .unwrap_err()
             .contains("not a CAN interface"));
-    }
-}
-
-/// True when a network interface of this name exists.
-pub fn interface_exists(name: &str) -> bool {
-    std::path::Path::new("/sys/class/net").join(name).exists()
-}
-
-impl BusPort for Box<dyn BusPort> {
-    fn send(&mut self, frame: &BusFrame) -> Result<(), PortError> {
-        (**self).send(frame)
-    }
-    fn try_recv(&mut self) -> Result<Option<BusFrame>, PortError> {
-        (**self).try_recv()
-    }
-    fn wait(&mut self, timeout: Duration) -> Result<(), PortError> {
-        (**self).wait(timeout)
-    }
-    fn lost(&self) -> u64 {
-        (**self).lost()
-    }
-    fn describe(&self) -> String {
-        (**self).describe()
     }
 }
