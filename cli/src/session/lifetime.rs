@@ -108,7 +108,9 @@ pub fn exit_guard(interrupt: &Interrupt, grace: Duration) {
 /// Prepare `cmd` as a child of this session: in process group `group` (0:
 /// a new group led by the child) and with `death_signal` delivered to it
 /// when this process dies (`PR_SET_PDEATHSIG`; a child whose parent died
-/// before the call exits at once).
+/// before the call exits at once). Linux sends the death signal when the
+/// *thread* that spawned the child ends, so spawn from a thread that lives
+/// as long as the session (`tandem run`: the main thread).
 pub fn child_setup(cmd: &mut Command, group: u32, death_signal: i32) {
     use std::os::unix::process::CommandExt;
     cmd.process_group(group as i32);
