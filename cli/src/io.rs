@@ -53,10 +53,17 @@ pub fn input_error(e: impl fmt::Display) -> anyhow::Error {
     anyhow::Error::new(InputError(format!("{e:#}")))
 }
 
-/// The exit code of a command that failed with `e`: [`EXIT_INPUT`] when
-/// any error of its chain is an [`InputError`], else [`EXIT_FAILED`].
+/// The exit code of a command that failed with `e`: the code of an
+/// interrupted run ([`crate::exit::Exit`], 128 + the signal), else
+/// [`EXIT_INPUT`] when any error of its chain is an [`InputError`], else
+/// [`EXIT_FAILED`].
 pub fn exit_code(e: &anyhow::Error) -> u8 {
-    if e.chain().any(|c| c.is::<InputError>()) {
+    if let Some(x) = e
+        .chain()
+        .find_map(|c| c.downcast_ref::<crate::exit::Exit>())
+    {
+        x.code
+    } else if e.chain().any(|c| c.is::<InputError>()) {
         EXIT_INPUT
     } else {
         EXIT_FAILED

@@ -8,6 +8,7 @@
 //! - [`io`]: atomic output files, CSV input with line and column in its
 //!   errors, input errors and the exit codes;
 //! - [`report`]: CSV, SVG plots and the HTML summary of a run;
+//! - [`exit`]: the exit codes;
 //! - [`benchhal`]: the deterministic kernel set-up that `tandem jitter` and
 //!   the benchmarks tick.
 //!
@@ -17,6 +18,7 @@
 
 pub mod benchhal;
 pub mod commands;
+pub mod exit;
 pub mod io;
 pub mod report;
 pub mod session;

@@ -13,11 +13,17 @@
 //! under SCHED_FIFO when permitted. A late tick is counted by the kernel and
 //! never caught up: the next deadline is the first slot of the 1 ms grid
 //! at least half a period after the late tick, so the drives always have
-//! time to answer its SYNC before the feedback deadline. On SIGTERM/SIGINT or after the scenario's duration
-//! the kernel disables (Active → Ready, the drives hold), runs 20 more ticks
-//! so the drives see it, writes its record and exits 0. A bus fault is not
-//! an error of the process: the kernel goes to Fault with its reason, the
-//! drives are told to quick-stop, and the record shows it.
+//! time to answer its SYNC before the feedback deadline. After the
+//! scenario's duration the kernel disables (Active → Ready, the drives
+//! hold), runs 20 more ticks so the drives see it, writes its record and
+//! exits 0. On SIGTERM, SIGINT or SIGHUP (`tandem run` interrupted, or its
+//! death: the kernel's `PR_SET_PDEATHSIG`) it makes a protective stop
+//! instead: Fault with reason `stop-requested`, the drives told to
+//! quick-stop, the loop back to normal scheduling (no SCHED_FIFO once
+//! stopping); 20 more ticks, the record (its end line names the signal),
+//! exit 0. A bus fault is not an error of the process: the kernel goes to
+//! Fault with its reason, the drives are told to quick-stop, and the record
+//! shows it.
 
 use crate::commands::IpcArgs;
 use crate::session::record::{KernelLine, Recorder};
@@ -25,7 +31,6 @@ use crate::session::SessionArgs;
 use anyhow::bail;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
 use std::time::Duration;
 use tandem_hal::msg::Telemetry;
 use tandem_hal::msg::{KernelState, OperatorCode};
@@ -132,7 +137,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     let host = IoxHostLink::open(&ipc, HostLinkConfig::default())
         .context("opening the host link (iceoryx2)")?;
     // After the iceoryx2 node (which installs its own handler): ours chains to it.
-    let stop = crate::session::stop_flag()?;
+    let stop = crate::session::lifetime::stop_signal(crate::session::EXIT_GRACE)?;
     let rt = tandem_hostio::rt::set_fifo(args.rt_priority).applied;
     let _ = tandem_hostio::rt::set_timer_slack();
     println!(
@@ -169,12 +174,27 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     // here; recording a value does not allocate).
     let mut exec_hist = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3)
         .map_err(|e| anyhow::anyhow!("tick histogram: {e}"))?;
+    let mut stopped_by: Option<i32> = None;
     loop {
         tandem_hostio::rt::sleep_until_ns(t0 + slot * period);
         let start = tandem_hostio::rt::now_ns();
-        if disable_left.is_none() && (tick >= n || stop.load(Ordering::Relaxed)) {
-            kernel.operator(OperatorCode::Disable, None);
-            disable_left = Some(20);
+        // SYNCs sent before this tick: the plant's state after the last of
+        // them is what this tick reads (the record's pairing key).
+        let sync = hal.joints.counters().cycles;
+        if disable_left.is_none() {
+            if let Some(sig) = stop.signal() {
+                // Interrupted: a protective stop, and no real-time priority
+                // for a process that is ending.
+                kernel.protective_stop();
+                if rt {
+                    let _ = tandem_hostio::rt::set_normal();
+                }
+                stopped_by = Some(sig);
+                disable_left = Some(20);
+            } else if tick >= n {
+                kernel.operator(OperatorCode::Disable, None);
+                disable_left = Some(20);
+            }
         }
         kernel.tick(&mut hal);
         exec_hist.saturating_record(u64::from(kernel.telemetry().exec_ns).max(1));
@@ -195,6 +215,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
             if tick.is_multiple_of(every) {
                 out.send(Out::Tick {
                     mono_ns: start,
+                    sync,
                     telemetry: *kernel.telemetry(),
                 });
             }
@@ -249,9 +270,14 @@ pub fn run(args: &KernelArgs) -> Result<()> {
                     "host link": hal.host.stats(),
                 })
             },
+            stopped_by: stopped_by.map(crate::session::lifetime::signal_name),
         },
         format!(
-            "tandem kernel: stopped after {tick} ticks in {}; late {} missed {}; {c:?}",
+            "tandem kernel: stopped{} after {tick} ticks in {}; late {} missed {}; {c:?}",
+            stopped_by.map_or(String::new(), |s| format!(
+                " by {} (protective stop)",
+                crate::session::lifetime::signal_name(s)
+            )),
             kernel.state().name(),
             t.late_ticks,
             t.missed_ticks
@@ -267,9 +293,19 @@ pub fn run(args: &KernelArgs) -> Result<()> {
 /// What the loop hands to the output thread: plain values, no allocation
 /// on the loop's side except on a state transition (rare).
 enum Out {
-    Tick { mono_ns: u64, telemetry: Telemetry },
-    Progress { tick: u64, telemetry: Telemetry },
-    Transition { tick: u64, text: String },
+    Tick {
+        mono_ns: u64,
+        sync: u64,
+        telemetry: Telemetry,
+    },
+    Progress {
+        tick: u64,
+        telemetry: Telemetry,
+    },
+    Transition {
+        tick: u64,
+        text: String,
+    },
     End(KernelLine, String),
 }
 
@@ -290,8 +326,13 @@ impl Output {
             file,
             |file, m: Out| -> Result<()> {
                 let line = match m {
-                    Out::Tick { mono_ns, telemetry } => Some(KernelLine::Tick {
+                    Out::Tick {
                         mono_ns,
+                        sync,
+                        telemetry,
+                    } => Some(KernelLine::Tick {
+                        mono_ns,
+                        sync,
                         telemetry: Box::new(telemetry),
                     }),
                     Out::Progress { tick, telemetry: t } => {

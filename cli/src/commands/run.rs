@@ -6,11 +6,16 @@
 //! real time. `--in-process` runs the same scenario with kernel, plant and
 //! partner in this process ([`tandem_sim::inproc`]), deterministic and faster
 //! than real time. The telemetry, plots and criteria go into the report
-//! folder (`index.html` at the top). Every scenario file, `--max-seconds`
-//! and the report folder (created, checked writable) are checked before
-//! any process starts; bad input exits 2 naming the file, the key and the
-//! problem. A criterion or a run that fails exits 1; the report is written
-//! in every case.
+//! folder (`index.html` at the top). Every scenario file, `--max-seconds`,
+//! `--bus` and the report folder (created, checked writable) are checked
+//! before any process starts. Exit codes ([`crate::io`]): 0 every criterion
+//! passed, 1 a criterion or a run failed, 2 a usage or input error (naming
+//! the file, the key and the problem; e.g. a bad `--bus`, or a bus another
+//! session holds) before anything started, 130 / 143 / 129 interrupted by
+//! SIGINT / SIGTERM / SIGHUP ([`crate::exit`]): the scenario running is
+//! stopped (the kernel with its protective stop), none of the rest is
+//! started, and the report, marked interrupted, is written. The report is
+//! written in every case but a usage or input error.
 
 use crate::report;
 use anyhow::Context;
@@ -46,7 +51,9 @@ pub struct RunArgs {
     #[arg(long)]
     pub in_process: bool,
     /// Joint bus of the processes: `auto` (vcan0 if it exists, else a
-    /// shared-memory bus of this run), an interface (`vcan0`), or `shm:NAME`.
+    /// shared-memory bus of this run), an existing CAN interface (`vcan0`),
+    /// or `shm:NAME` (NAME of A-Z a-z 0-9 _ -; refused while another session
+    /// holds it). Checked before anything starts; removed at the end.
     #[arg(long, default_value = "auto")]
     pub bus: String,
     /// Host stalls (ms) the kernel process tolerates before a feedback or
@@ -105,6 +112,17 @@ pub struct RunInfo {
     pub processes: Vec<String>,
     /// The kernel's end line, if it wrote one.
     pub end: Option<crate::session::record::KernelLine>,
+    /// The stop signal that interrupted the run, if one did.
+    pub interrupted: Option<i32>,
+}
+
+/// What [`run_scenarios_until`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Summary {
+    /// Every criterion and ordering passed and no run failed.
+    pub ok: bool,
+    /// The stop signal that interrupted the runs, if one did.
+    pub interrupted: Option<i32>,
 }
 
 /// Run one expanded scenario with `runner`; `sub` is its report folder.
@@ -145,6 +163,7 @@ fn run_one(
             let info = RunInfo {
                 processes,
                 end: r.end,
+                interrupted: r.interrupted,
             };
             Ok((
                 tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure),
@@ -161,7 +180,26 @@ pub fn run_scenarios(
     dir: &std::path::Path,
     quiet: bool,
 ) -> anyhow::Result<bool> {
+    Ok(run_scenarios_until(sources, runner, dir, quiet, None)?.ok)
+}
+
+/// [`run_scenarios`], stopping at a stop signal recorded in `interrupt` (or
+/// in the runner's [`crate::session::orchestrate::ProcOptions::interrupt`]):
+/// the scenario running is stopped, the rest are reported as not run, and
+/// the report is marked interrupted.
+pub fn run_scenarios_until(
+    sources: &[Source],
+    runner: &Runner,
+    dir: &std::path::Path,
+    quiet: bool,
+    interrupt: Option<&crate::session::lifetime::Interrupt>,
+) -> anyhow::Result<Summary> {
     crate::io::ensure_writable_dir(dir, "report folder")?;
+    let interrupt = interrupt.or(match runner {
+        Runner::Processes(o) => o.interrupt.as_ref(),
+        Runner::InProcess => None,
+    });
+    let mut interrupted: Option<i32> = None;
     let mut done: Vec<Done> = Vec::new();
     let mut order_lines = Vec::new();
     let mut all_ok = true;
@@ -169,6 +207,22 @@ pub fn run_scenarios(
         let base = &src.scenario;
         let mut by_variant: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
         for (variant, s) in base.expand() {
+            if let Some(sig) = interrupted.or_else(|| interrupt.and_then(|i| i.signal())) {
+                interrupted = Some(sig);
+                all_ok = false;
+                if !quiet {
+                    println!("{:<36}  not run (interrupted)", s.name);
+                }
+                done.push(Done {
+                    scenario: s,
+                    outcome: Err(format!(
+                        "not run: the run was interrupted by {}",
+                        crate::session::lifetime::signal_name(sig)
+                    )),
+                    plots: Vec::new(),
+                });
+                continue;
+            }
             if !quiet {
                 use std::io::Write;
                 print!("{:<36} ", s.name);
@@ -181,6 +235,9 @@ pub fn run_scenarios(
             let mut plots = Vec::new();
             let outcome = match outcome {
                 Ok((o, info)) => {
+                    if info.interrupted.is_some() {
+                        interrupted = info.interrupted;
+                    }
                     report::csv::write(&sub.join("telemetry.csv"), &o.records)?;
                     let hist = match &info.end {
                         Some(crate::session::record::KernelLine::End {
@@ -288,7 +345,24 @@ pub fn run_scenarios(
             },
         })
         .collect();
-    let mut html = report::html::render("tandem run report", &reports);
+    let title = match interrupted {
+        Some(sig) => format!(
+            "tandem run report (interrupted by {})",
+            crate::session::lifetime::signal_name(sig)
+        ),
+        None => "tandem run report".to_owned(),
+    };
+    let mut html = report::html::render(&title, &reports);
+    if let Some(sig) = interrupted {
+        let name = crate::session::lifetime::signal_name(sig);
+        html = html.replacen(
+            "<h2>Summary</h2>",
+            &format!(
+                "<p class=\"interrupted\"><strong>Interrupted by {name}.</strong> The scenario running was stopped (the kernel with its protective stop, in its transitions); the scenarios after it were not run.</p><h2>Summary</h2>"
+            ),
+            1,
+        );
+    }
     if !order_lines.is_empty() {
         let extra: String = order_lines
             .iter()
@@ -301,7 +375,10 @@ pub fn run_scenarios(
         );
     }
     crate::io::write_atomic(&dir.join("index.html"), html.as_bytes())?;
-    Ok(all_ok)
+    Ok(Summary {
+        ok: all_ok,
+        interrupted,
+    })
 }
 
 static EMPTY: BTreeMap<String, f64> = BTreeMap::new();
@@ -322,7 +399,19 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     // Bad input is refused here, before any process starts (exit code 2):
-    // every scenario file, --max-seconds, the report folder.
+    // every scenario file, --max-seconds, --bus, the report folder.
+    // From here on a stop signal ends the run in order (docs/sessions.md).
+    let interrupt = crate::session::lifetime::Interrupt::install()?;
+    let mut bus_claim = None;
+    if !args.in_process {
+        let choice =
+            tandem_hostio::bus::BusChoice::parse(&args.bus).map_err(crate::io::input_error)?;
+        if let (tandem_hostio::bus::BusChoice::Shm(name), true) = (&choice, args.bus != "auto") {
+            bus_claim = Some(
+                crate::session::lifetime::BusClaim::claim(name).map_err(crate::io::input_error)?,
+            );
+        }
+    }
     let mut sources = Vec::new();
     if args.scenarios.is_empty() {
         sources.push(
@@ -344,6 +433,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         Runner::Processes(crate::session::orchestrate::ProcOptions {
             bus: args.bus.clone(),
             stall_tolerance_ms: args.stall_tolerance_ms,
+            interrupt: Some(interrupt.clone()),
+            bus_claimed: bus_claim.is_some(),
             ..Default::default()
         })
     };
@@ -363,9 +454,21 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         sources.len(),
         args.report.display()
     );
-    let ok = run_scenarios(&sources, &runner, &args.report, false)?;
-    println!("report: {}", args.report.join("index.html").display());
-    if !ok {
+    let summary = run_scenarios_until(&sources, &runner, &args.report, false, Some(&interrupt))?;
+    drop(bus_claim);
+    let index = args.report.join("index.html");
+    println!("report: {}", index.display());
+    if let Some(sig) = summary.interrupted {
+        return Err(crate::exit::Exit::interrupted(
+            sig,
+            format!(
+                "interrupted by {}: the session was stopped; the report is marked interrupted ({})",
+                crate::session::lifetime::signal_name(sig),
+                index.display()
+            ),
+        ));
+    }
+    if !summary.ok {
         anyhow::bail!("a criterion failed (see the report)");
     }
     Ok(())
