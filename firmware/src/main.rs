@@ -34,9 +34,7 @@ mod semihost;
 
 include!(concat!(env!("OUT_DIR"), "/session_len.rs"));
 
-/// The recorded session, in PSRAM (see `memory.x`).
-#[link_section = ".session"]
-#[used]
+/// The recorded session, read-only data in flash (see `memory.x`).
 static SESSION: [u8; SESSION_LEN] = *include_bytes!(concat!(env!("OUT_DIR"), "/session.bin"));
 
 /// The shipped default forest (the host's `tandem_sim::forest_model`).
@@ -58,7 +56,6 @@ const TELEMETRY_CAP: usize = 2 * 1024 * 1024;
 
 /// Per-tick cost, in SysTick counts (× 1e9 / SYSCLK instructions when QEMU
 /// runs with `-icount shift=0`, one instruction per virtual ns).
-#[derive(Default)]
 struct Stats {
     fast: (u64, u64, u64), // (count, sum, max) of 1 kHz-only ticks
     slow: (u64, u64, u64), // … of ticks that ran the 200 Hz stage
@@ -118,53 +115,97 @@ fn elapsed(t0: u32, t1: u32, wrapped: &mut u64) -> u64 {
     }
 }
 
+/// Everything the SysTick handler keeps between ticks.
+struct State {
+    run: Option<Run>,
+    telemetry: [u8; TELEMETRY_CAP],
+    len: usize,
+    overflow: bool,
+    stats: Stats,
+    tick_stack: usize,
+}
+
 #[exception]
 fn SysTick() {
-    static mut RUN: Option<Run> = None;
-    static mut TELEMETRY: [u8; TELEMETRY_CAP] = [0; TELEMETRY_CAP];
-    static mut LEN: usize = 0;
-    static mut OVERFLOW: bool = false;
-    static mut STATS: Option<Stats> = None;
-    let stats = STATS.get_or_insert_with(Stats::default);
-    let run = RUN.get_or_insert_with(start);
+    static mut STATE: State = State {
+        run: None,
+        telemetry: [0; TELEMETRY_CAP],
+        len: 0,
+        overflow: false,
+        stats: Stats {
+            fast: (0, 0, 0),
+            slow: (0, 0, 0),
+            logged: 0,
+            wrapped: 0,
+        },
+        tick_stack: 0,
+    };
+    step(STATE);
+}
+
+/// Build the kernel from the session (once; it takes more stack than a
+/// tick, so it has its own frame, and the stack is painted after it).
+#[inline(never)]
+fn init(slot: &mut Option<Run>) {
+    *slot = Some(start());
+}
+
+/// One tick of the kernel through the player; every published telemetry
+/// record is appended to the buffer.
+#[inline(never)]
+fn tick_once(
+    run: &mut Run,
+    telemetry: &mut [u8],
+    len: &mut usize,
+    overflow: &mut bool,
+) -> tandem_kernel::TickReport {
+    let mut hal = Parts::new(
+        PlayerClock(&run.player),
+        PlayerSensor(&run.player),
+        PlayerJoints {
+            player: &run.player,
+            commands: heapless::Vec::new(),
+        },
+        PlayerHost {
+            player: &run.player,
+            sink: |t: &tandem_hal::msg::Telemetry| {
+                let at = *len;
+                let ok = telemetry.get_mut(at + 2..).and_then(|body| {
+                    tandem_hal::record::telemetry_bytes(t, body)
+                        .ok()
+                        .map(|b| b.len())
+                });
+                match (ok, telemetry.get_mut(at..at + 2)) {
+                    (Some(n), Some(prefix)) => {
+                        prefix.copy_from_slice(&(n as u16).to_le_bytes());
+                        *len = at + 2 + n;
+                    }
+                    _ => *overflow = true,
+                }
+            },
+        },
+    );
+    run.kernel.tick(&mut hal)
+}
+
+#[inline(never)]
+fn step(st: &mut State) {
+    if st.run.is_none() {
+        init(&mut st.run);
+        paint::paint();
+    }
+    let Some(run) = st.run.as_mut() else {
+        return;
+    };
     if run.done >= run.ticks {
         return;
     }
     let logs_before = logger::count();
+    let sp_entry = cortex_m::register::msp::read() as usize;
     let t0 = SYST::get_current();
-    let report = {
-        let telemetry: &mut [u8] = TELEMETRY;
-        let len: &mut usize = LEN;
-        let overflow: &mut bool = OVERFLOW;
-        let mut hal = Parts::new(
-            PlayerClock(&run.player),
-            PlayerSensor(&run.player),
-            PlayerJoints {
-                player: &run.player,
-                commands: heapless::Vec::new(),
-            },
-            PlayerHost {
-                player: &run.player,
-                sink: |t: &tandem_hal::msg::Telemetry| {
-                    let at = *len;
-                    let ok = telemetry.get_mut(at + 2..).and_then(|body| {
-                        tandem_hal::record::telemetry_bytes(t, body)
-                            .ok()
-                            .map(|b| b.len())
-                    });
-                    match (ok, telemetry.get_mut(at..at + 2)) {
-                        (Some(n), Some(prefix)) => {
-                            prefix.copy_from_slice(&(n as u16).to_le_bytes());
-                            *len = at + 2 + n;
-                        }
-                        _ => *overflow = true,
-                    }
-                },
-            },
-        );
-        run.kernel.tick(&mut hal)
-    };
+    let report = tick_once(run, &mut st.telemetry, &mut st.len, &mut st.overflow);
     let t1 = SYST::get_current();
+    let stats = &mut st.stats;
     let cost = elapsed(t0, t1, &mut stats.wrapped);
     if logger::count() != logs_before {
         stats.logged += 1;
@@ -178,30 +219,43 @@ fn SysTick() {
         s.1 += cost;
         s.2 = s.2.max(cost);
     }
+    st.tick_stack = st.tick_stack.max(sp_entry.saturating_sub(paint::deepest()));
     run.done += 1;
-    if run.done < run.ticks {
-        return;
+    if run.done >= run.ticks {
+        finish(st);
     }
-    // ---- the end: check the playback, write the telemetry, report ---------
-    let player = run.player.borrow();
-    if player.error().is_some() || !player.finished() {
-        fail("playback failed: the kernel asked for other calls than the recording holds");
+}
+
+/// The end: check the playback, write the telemetry, print the budget, exit.
+#[inline(never)]
+fn finish(st: &mut State) {
+    let Some(run) = st.run.as_ref() else {
+        fail("no run");
+    };
+    {
+        let player = run.player.borrow();
+        if player.error().is_some() || !player.finished() {
+            fail("playback failed: the kernel asked for other calls than the recording holds");
+        }
     }
-    if *OVERFLOW {
+    if st.overflow {
         fail("telemetry buffer full");
     }
-    if semihost::write_file("telemetry.bin\0", TELEMETRY.get(..*LEN).unwrap_or(&[])).is_err() {
+    if semihost::write_file("telemetry.bin\0", st.telemetry.get(..st.len).unwrap_or(&[])).is_err()
+    {
         fail("cannot write telemetry.bin over semihosting");
     }
     let insn = |counts: u64| counts * (1_000_000_000 / u64::from(BOARD.1));
     let mean = |(n, sum, _): (u64, u64, u64)| if n == 0 { 0 } else { sum / n };
-    let stack = paint::used();
+    let stats = &st.stats;
+    let calibration = calibrate();
     if let Ok(mut out) = hio::hstdout() {
         let _ = writeln!(
             out,
             "budget board=\"{}\" ticks={} fast_ticks={} fast_mean_insn={} fast_max_insn={} \
              slow_ticks={} slow_mean_insn={} slow_max_insn={} logged_ticks={} over_period={} \
-             stack_bytes={} kernel_bytes={} telemetry_bytes={}",
+             tick_stack_bytes={} stack_bytes={} kernel_bytes={} telemetry_bytes={} \
+             calibration_insn={}",
             BOARD.0,
             run.ticks,
             stats.fast.0,
@@ -212,12 +266,38 @@ fn SysTick() {
             insn(stats.slow.2),
             stats.logged,
             stats.wrapped,
-            stack,
+            st.tick_stack,
+            paint::used(),
             core::mem::size_of::<Kernel<Gantry, 4>>(),
-            *LEN,
+            st.len,
+            calibration,
         );
     }
     debug::exit(debug::EXIT_SUCCESS);
+}
+
+/// The measurement checked on a loop of known length: 10 000 iterations of
+/// `nop; subs; bne` (30 000 instructions) read through the same SysTick
+/// counts as a tick.
+#[inline(never)]
+fn calibrate() -> u64 {
+    let t0 = SYST::get_current();
+    let mut n: u32 = 10_000;
+    // SAFETY: a counted loop of three instructions per iteration.
+    unsafe {
+        core::arch::asm!(
+            "2:",
+            "nop",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            n = inout(reg) n,
+            options(nomem, nostack)
+        );
+    }
+    let _ = n;
+    let t1 = SYST::get_current();
+    let mut w = 0;
+    elapsed(t0, t1, &mut w) * (1_000_000_000 / u64::from(BOARD.1))
 }
 
 #[entry]
@@ -320,14 +400,20 @@ mod paint {
         }
     }
 
-    /// Bytes of stack used at the deepest point since `paint`.
-    pub fn used() -> usize {
+    /// The lowest address the stack has reached since `paint`.
+    pub fn deepest() -> usize {
         let (lo, hi) = bounds();
         let mut p = (lo + 3) & !3;
         // SAFETY: reads of the painted region.
         while p < hi && unsafe { core::ptr::read_volatile(p as *const u32) } == PATTERN {
             p += 4;
         }
-        hi - p
+        p
+    }
+
+    /// Bytes of stack used at the deepest point since `paint`, from the
+    /// top of the stack.
+    pub fn used() -> usize {
+        bounds().1 - deepest()
     }
 }

@@ -485,6 +485,7 @@ impl<const N: usize, const C: usize> Generator<N, C> {
     /// Try to make `plan` current from `anchor` (the state now).
     fn apply(&mut self, anchor: &[DofState; N], plan: Plan<N, C>) -> PlanEvent {
         let limits = self.config.limits;
+        let policy = self.config.policy;
         let spare = self.spare_mut();
         if let Err(e) = solve_plan(anchor, &plan, &limits, spare) {
             return PlanEvent::Rejected(e);
@@ -493,15 +494,17 @@ impl<const N: usize, const C: usize> Generator<N, C> {
             self.accept(plan, 1.0);
             return PlanEvent::Applied;
         };
-        let candidate = *spare;
         let LimitPolicy::Stretch {
             max_iterations,
             max_factor,
-        } = self.config.policy
+        } = policy
         else {
             return PlanEvent::Rejected(first);
         };
-        // feasible(s): solve the plan stretched by s, check the limits
+        // feasible(s): solve the plan stretched by s into the spare
+        // solution, check the limits. Only the factor is kept between
+        // trials (no copy of a solution on the stack); the accepted factor
+        // is solved once more at the end.
         let feasible = |s: f64, out: &mut [DofSolution<C>; N]| -> Result<(), PlanError> {
             solve_plan(anchor, &plan.scaled(s), &limits, out)?;
             match violation(out, &limits) {
@@ -513,8 +516,6 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         // is moving (a longer plan lets the initial velocity carry further),
         // so first scan geometrically for the first feasible factor, then
         // bisect the bracket below it.
-        let mut best = candidate;
-        let mut trial = candidate;
         let ratio = libm::pow(max_factor, 1.0 / f64::from(STRETCH_SCAN));
         let mut lo = 1.0;
         let mut found = None;
@@ -526,9 +527,8 @@ impl<const N: usize, const C: usize> Generator<N, C> {
             } else {
                 s * ratio
             };
-            match feasible(s, &mut trial) {
+            match feasible(s, spare) {
                 Ok(()) => {
-                    best = trial;
                     found = Some(s);
                     break;
                 }
@@ -543,15 +543,14 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         };
         for _ in 0..max_iterations {
             let mid = 0.5 * (lo + hi);
-            match feasible(mid, &mut trial) {
-                Ok(()) => {
-                    hi = mid;
-                    best = trial;
-                }
+            match feasible(mid, spare) {
+                Ok(()) => hi = mid,
                 Err(_) => lo = mid,
             }
         }
-        *self.spare_mut() = best;
+        if let Err(e) = feasible(hi, spare) {
+            return PlanEvent::Rejected(e); // cannot happen: `hi` passed before
+        }
         self.accept(plan.scaled(hi), hi);
         PlanEvent::Stretched { factor: hi }
     }
