@@ -20,7 +20,10 @@ fn main() {
     std::fs::write(out.join("session.bin"), &bytes).expect("session.bin");
     std::fs::write(
         out.join("session_len.rs"),
-        format!("/// Bytes of the embedded session.\npub const SESSION_LEN: usize = {};\n", bytes.len()),
+        format!(
+            "/// Bytes of the embedded session.\npub const SESSION_LEN: usize = {};\n",
+            bytes.len()
+        ),
     )
     .expect("session_len.rs");
 }

@@ -118,7 +118,6 @@ fn elapsed(t0: u32, t1: u32, wrapped: &mut u64) -> u64 {
 /// Everything the SysTick handler keeps between ticks.
 struct State {
     run: Option<Run>,
-    telemetry: [u8; TELEMETRY_CAP],
     len: usize,
     overflow: bool,
     stats: Stats,
@@ -127,9 +126,10 @@ struct State {
 
 #[exception]
 fn SysTick() {
+    // zero-initialised, so in .bss (not a 2 MiB image in flash)
+    static mut TELEMETRY: [u8; TELEMETRY_CAP] = [0; TELEMETRY_CAP];
     static mut STATE: State = State {
         run: None,
-        telemetry: [0; TELEMETRY_CAP],
         len: 0,
         overflow: false,
         stats: Stats {
@@ -140,7 +140,7 @@ fn SysTick() {
         },
         tick_stack: 0,
     };
-    step(STATE);
+    step(STATE, TELEMETRY);
 }
 
 /// Build the kernel from the session (once; it takes more stack than a
@@ -189,7 +189,7 @@ fn tick_once(
 }
 
 #[inline(never)]
-fn step(st: &mut State) {
+fn step(st: &mut State, telemetry: &mut [u8]) {
     if st.run.is_none() {
         init(&mut st.run);
         paint::paint();
@@ -203,7 +203,7 @@ fn step(st: &mut State) {
     let logs_before = logger::count();
     let sp_entry = cortex_m::register::msp::read() as usize;
     let t0 = SYST::get_current();
-    let report = tick_once(run, &mut st.telemetry, &mut st.len, &mut st.overflow);
+    let report = tick_once(run, telemetry, &mut st.len, &mut st.overflow);
     let t1 = SYST::get_current();
     let stats = &mut st.stats;
     let cost = elapsed(t0, t1, &mut stats.wrapped);
@@ -222,13 +222,13 @@ fn step(st: &mut State) {
     st.tick_stack = st.tick_stack.max(sp_entry.saturating_sub(paint::deepest()));
     run.done += 1;
     if run.done >= run.ticks {
-        finish(st);
+        finish(st, telemetry);
     }
 }
 
 /// The end: check the playback, write the telemetry, print the budget, exit.
 #[inline(never)]
-fn finish(st: &mut State) {
+fn finish(st: &mut State, telemetry: &[u8]) {
     let Some(run) = st.run.as_ref() else {
         fail("no run");
     };
@@ -241,8 +241,7 @@ fn finish(st: &mut State) {
     if st.overflow {
         fail("telemetry buffer full");
     }
-    if semihost::write_file("telemetry.bin\0", st.telemetry.get(..st.len).unwrap_or(&[])).is_err()
-    {
+    if semihost::write_file("telemetry.bin\0", telemetry.get(..st.len).unwrap_or(&[])).is_err() {
         fail("cannot write telemetry.bin over semihosting");
     }
     let insn = |counts: u64| counts * (1_000_000_000 / u64::from(BOARD.1));

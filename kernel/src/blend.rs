@@ -221,7 +221,7 @@ impl Blender {
             }
         };
         self.ramp.set_target(target);
-        let g = self.ramp.step().clamp(0.0, 1.0);
+        let g = crate::num::clamp(self.ramp.step(), 0.0, 1.0);
         let mut out = self.forces(input, g);
         out.engaged = engaged;
         out
@@ -260,7 +260,7 @@ impl Blender {
                     self.cfg.max_autonomous_force
                 };
                 *out = if f.is_finite() {
-                    f.clamp(-lim, lim)
+                    crate::num::clamp(f, -lim, lim)
                 } else {
                     0.0
                 };

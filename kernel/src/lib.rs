@@ -61,6 +61,7 @@ pub mod executive;
 pub mod force;
 pub mod forest;
 pub mod kinematics;
+pub mod num;
 pub mod ramp;
 pub mod reason;
 #[cfg(feature = "record")]

@@ -208,7 +208,7 @@ impl<const N: usize> JerkLimitedRamp<N> {
 
     /// Advance one step and return the new output.
     pub fn step(&mut self) -> f64 {
-        let d = (self.target - self.u).clamp(-self.step, self.step);
+        let d = crate::num::clamp(self.target - self.u, -self.step, self.step);
         self.u += d;
         let y1 = self.w1.push(self.u);
         let y = self.w2.push(y1);

@@ -246,7 +246,7 @@ impl Regulator {
             .zip(measured.iter())
         {
             let raw = m + (g.kp * ei + *i) * dt;
-            *ui = raw.clamp(-lim, lim);
+            *ui = crate::num::clamp(raw, -lim, lim);
             if g.ki > 0.0 {
                 let pushing_out = (raw >= lim && *ei > 0.0) || (raw <= -lim && *ei < 0.0);
                 if !pushing_out {

@@ -198,7 +198,7 @@ impl SafetyLimiter {
                 self.cfg.workspace_max.get(i),
             ) {
                 if xi.is_finite() {
-                    *p = xi.clamp(*lo, *hi);
+                    *p = crate::num::clamp(*xi, *lo, *hi);
                 }
             }
         }
@@ -294,7 +294,7 @@ impl SafetyLimiter {
 
             let mut target = *vdi;
             if target.abs() > vmax {
-                target = target.clamp(-vmax, vmax);
+                target = crate::num::clamp(target, -vmax, vmax);
                 flags |= safety_flag::VELOCITY;
             }
             let up = Self::braking_speed(hi - x, amax, jmax, h);
@@ -317,25 +317,29 @@ impl SafetyLimiter {
             let mut a_new = a_star;
             let (jlo, jhi) = (a - jmax * h, a + jmax * h);
             if a_new < jlo || a_new > jhi {
-                a_new = a_new.clamp(jlo, jhi);
+                a_new = crate::num::clamp(a_new, jlo, jhi);
                 flags |= safety_flag::JERK;
             }
             if a_new.abs() > amax {
-                a_new = a_new.clamp(-amax, amax);
+                a_new = crate::num::clamp(a_new, -amax, amax);
                 flags |= safety_flag::ACCELERATION;
             }
             let mut v_new = v + a_new * h;
             if v_new.abs() > vmax {
-                v_new = v_new.clamp(-vmax, vmax);
+                v_new = crate::num::clamp(v_new, -vmax, vmax);
                 a_new = (v_new - v) / h;
                 flags |= safety_flag::VELOCITY;
             }
             let mut x_new = x + 0.5 * (v + v_new) * h;
             // Hard guarantee of the box: never leave it.
             if x_new > hi || x_new < lo {
-                x_new = x_new.clamp(lo, hi);
+                x_new = crate::num::clamp(x_new, lo, hi);
                 let v_fit = 2.0 * (x_new - x) / h - v;
-                let v_lim = v_fit.clamp(v - amax * h, v + amax * h).clamp(-vmax, vmax);
+                let v_lim = crate::num::clamp(
+                    crate::num::clamp(v_fit, v - amax * h, v + amax * h),
+                    -vmax,
+                    vmax,
+                );
                 v_new = v_lim;
                 a_new = (v_new - v) / h;
                 flags |= safety_flag::WORKSPACE | safety_flag::JERK_OVERRIDDEN;

@@ -16,6 +16,7 @@
 
 mod bench_kernel;
 mod bench_trajectory;
+mod firmware;
 mod layers;
 mod load_soak;
 
@@ -197,6 +198,13 @@ pub const COMMANDS: &[Cmd] = &[
         run: load_soak::load_soak,
     },
     Cmd {
+        name: "firmware",
+        alias: None,
+        args: "[--write-docs]",
+        about: "the kernel on Cortex-M7/M4F in QEMU: byte-identical replays, no-panic check, budget table",
+        run: firmware::firmware,
+    },
+    Cmd {
         name: "help",
         alias: Some("--help"),
         args: "",
@@ -334,7 +342,7 @@ fn embedded_package_args() -> Vec<&'static str> {
     EMBEDDED_PACKAGES.iter().flat_map(|p| ["-p", *p]).collect()
 }
 
-fn setup_targets() -> Result<()> {
+pub fn setup_targets() -> Result<()> {
     let out = Command::new("rustup")
         .args(["target", "list", "--installed"])
         .output();
@@ -528,37 +536,49 @@ fn msrv() -> Result<()> {
     .with_context(|| format!("the workspace does not build with its declared MSRV {version}"))
 }
 
+/// Install the Debian package `package` with apt (as root, or through
+/// `sudo -n`) when `probe` does not run; an error if it still does not.
+pub fn apt_install_if_missing(package: &str, probe: &[&str]) -> Result<()> {
+    let have = || {
+        probe
+            .split_first()
+            .is_some_and(|(c, a)| Command::new(c).args(a).output().is_ok())
+    };
+    if have() {
+        return Ok(());
+    }
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false);
+    let apt = |args: &[&str]| -> Result<()> {
+        let mut c = if root {
+            Command::new("apt-get")
+        } else {
+            let mut c = Command::new("sudo");
+            c.args(["-n", "apt-get"]);
+            c
+        };
+        c.args(args).env("DEBIAN_FRONTEND", "noninteractive");
+        run(&mut c)
+    };
+    if apt(&["install", "-y", "-q", package]).is_err() {
+        apt(&["update", "-q"])?;
+        apt(&["install", "-y", "-q", package])?;
+    }
+    if !have() {
+        bail!("{package} installed but `{}` does not run", probe.join(" "));
+    }
+    Ok(())
+}
+
 /// `cyclictest` (Debian package `rt-tests`) for the `tandem jitter` tests:
 /// installed with apt when missing (as root, or through `sudo -n`), and
 /// required from then on (`TANDEM_REQUIRE_CYCLICTEST`), so that its test
 /// cannot skip silently.
 fn setup_rt_tests() -> Result<()> {
-    let have = || Command::new("cyclictest").arg("--help").output().is_ok();
-    if !have() {
-        let root = Command::new("id")
-            .arg("-u")
-            .output()
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
-            .unwrap_or(false);
-        let apt = |args: &[&str]| -> Result<()> {
-            let mut c = if root {
-                Command::new("apt-get")
-            } else {
-                let mut c = Command::new("sudo");
-                c.args(["-n", "apt-get"]);
-                c
-            };
-            c.args(args).env("DEBIAN_FRONTEND", "noninteractive");
-            run(&mut c)
-        };
-        if apt(&["install", "-y", "-q", "rt-tests"]).is_err() {
-            apt(&["update", "-q"])?;
-            apt(&["install", "-y", "-q", "rt-tests"])?;
-        }
-        if !have() {
-            bail!("rt-tests installed but cyclictest is not on PATH");
-        }
-    }
+    apt_install_if_missing("rt-tests", &["cyclictest", "--help"])?;
     std::env::set_var("TANDEM_REQUIRE_CYCLICTEST", "1");
     Ok(())
 }
@@ -833,8 +853,17 @@ fn test() -> Result<()> {
         ("SocketCAN tests on vcan0", vcan::vcan_tests),
         ("Python example against the host link", ipc_python_test),
         ("forest Python tests", forest_python_tests),
+        (
+            "firmware in QEMU: byte-identical replays on Cortex-M7 and M4F, no-panic check",
+            firmware_replays,
+        ),
     ]);
     run_steps("test", &steps)
+}
+
+/// The firmware step of `test` (`cargo xtask firmware`).
+fn firmware_replays() -> Result<()> {
+    firmware::firmware(&[]).map(|_| ())
 }
 
 /// Print a usage error with the usage and exit 2.

@@ -226,12 +226,14 @@ fn solve_plan<const N: usize, const C: usize>(
     solution: &mut [DofSolution<C>; N],
 ) -> Result<(), PlanError> {
     let mut knots = [Knot::default(); C];
-    for (dof, ((a, sol), lim)) in anchor
-        .iter()
-        .zip(solution.iter_mut())
-        .zip(limits.iter())
-        .enumerate()
-    {
+    // indexed (not a zip of three iterators, whose adapter keeps an
+    // `unreachable!` the optimiser cannot remove: design §10)
+    for dof in 0..N {
+        let (Some(a), Some(sol), Some(lim)) =
+            (anchor.get(dof), solution.get_mut(dof), limits.get(dof))
+        else {
+            continue;
+        };
         let n = gather(plan, dof, &mut knots);
         let ks = knots.get_mut(..n).unwrap_or(&mut []);
         if !solve_knots::<C>(a, ks) {

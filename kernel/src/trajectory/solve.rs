@@ -136,7 +136,12 @@ pub fn solve_knots<const C: usize>(anchor: &DofState, knots: &mut [Knot]) -> boo
     }
     // back substitution: u_k = y_k − M_k u_{k+1}
     let mut next_u: V2 = [0.0; 2];
-    for ((knot, mk), yk) in knots.iter_mut().take(m).zip(ms.iter()).zip(ys.iter()).rev() {
+    // indexed from the end (a reversed zip of three iterators keeps an
+    // `unreachable!` the optimiser cannot remove: design §10)
+    for k in (0..m).rev() {
+        let (Some(knot), Some(mk), Some(yk)) = (knots.get_mut(k), ms.get(k), ys.get(k)) else {
+            return false;
+        };
         if knot.full {
             next_u = [0.0; 2];
             continue;
@@ -205,11 +210,12 @@ impl<const C: usize> DofSolution<C> {
         let mut prev_t = 0.0;
         let mut prev = *anchor;
         let mut n = 0;
-        for ((knot, piece), end) in knots
-            .iter()
-            .zip(self.pieces.iter_mut())
-            .zip(self.ends.iter_mut())
-        {
+        // indexed, not a zip of three iterators (whose adapter keeps an
+        // `unreachable!` the optimiser cannot remove: design §10)
+        for (i, knot) in knots.iter().enumerate().take(C) {
+            let (Some(piece), Some(end)) = (self.pieces.get_mut(i), self.ends.get_mut(i)) else {
+                break;
+            };
             *piece = Quintic::hermite(&prev, &knot.state, knot.time - prev_t);
             *end = knot.time;
             prev_t = knot.time;

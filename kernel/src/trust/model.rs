@@ -82,7 +82,7 @@ impl PerformanceTerm {
             PerformanceTerm::Coherence => coherence,
         };
         if c.is_finite() {
-            c.clamp(0.0, 1.0)
+            crate::num::clamp(c, 0.0, 1.0)
         } else {
             0.0
         }
@@ -272,7 +272,7 @@ impl TrustUpdate {
 pub fn trust_step(w_d: f64, w_h: f64, previous: f64, w_p: f64, performance: f64) -> f64 {
     let t = 1.0 - 1.0 / (w_d * (w_h * previous + w_p * performance) + 1.0);
     if t.is_finite() {
-        t.clamp(0.0, 0.5)
+        crate::num::clamp(t, 0.0, 0.5)
     } else {
         0.0
     }
