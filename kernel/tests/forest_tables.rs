@@ -11,7 +11,7 @@
 use tandem_kernel::forest::format::{crc32, KIND_MULTI, KIND_PER_AXIS};
 use tandem_kernel::forest::{
     Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF, LEAF_FEATURE,
-    NODE_INDEX_SHIFT,
+    LINK_OFFSET_SHIFT, MAX_LINK_OFFSET,
 };
 
 #[derive(Clone)]
@@ -20,44 +20,63 @@ struct F {
     c0: Vec<f32>,
     node_off: Vec<u32>,
     leaf_off: Vec<u32>,
-    node: Vec<u64>,
+    value: Vec<u32>,
+    link: Vec<u16>,
     leaf: Vec<f32>,
     weight: Vec<f32>,
 }
 
-/// A packed split: threshold, feature, left child `e` (right = `e + 1`).
-fn split(thr: f32, feature: u64, left: u64) -> u64 {
-    u64::from(thr.to_bits()) | feature << 32 | left << NODE_INDEX_SHIFT
+/// A split: threshold, feature, distance `d` to the left child (right = `d + 1`).
+fn split(thr: f32, feature: u16, d: u16) -> (u32, u16) {
+    (thr.to_bits(), feature | d << LINK_OFFSET_SHIFT)
 }
 
-/// A packed leaf node `own` with leaf row `row`.
-fn leafn(row: u32, own: u64) -> u64 {
-    u64::from(row) | LEAF_FEATURE << 32 | own << NODE_INDEX_SHIFT
+/// A leaf node holding `value` (a value's bits or a leaf row), distance 0.
+fn leafn(value: u32) -> (u32, u16) {
+    (value, LEAF_FEATURE)
+}
+
+impl F {
+    fn set(&mut self, i: usize, (v, l): (u32, u16)) {
+        self.value[i] = v;
+        self.link[i] = l;
+    }
 }
 
 /// Tree 0: x0 <= 0.5 ? (x1 <= -1 ? a : b) : c. Tree 1: a single leaf d.
 /// Nodes, siblings adjacent: 0 split (children 1, 2), 1 split (children
 /// 3, 4), 2 = c (row 2), 3 = a (row 0), 4 = b (row 1); tree 1: 5 = d (row 3).
+/// One output: no leaf rows, the leaf nodes hold the values.
 fn small(n_out: usize, scale: f32) -> F {
     let vals = |v: f32| (0..n_out).map(|o| v * scale + o as f32).collect::<Vec<_>>();
     let mut leaf = vec![];
     for v in [1.0, 2.0, 3.0, 7.0] {
         leaf.extend(vals(v));
     }
+    let one = n_out == 1;
+    let lv = |row: u32| {
+        if one {
+            leafn(leaf[row as usize].to_bits())
+        } else {
+            leafn(row)
+        }
+    };
+    let nodes = [
+        split(0.5, 0, 1),
+        split(-1.0, 1, 2),
+        lv(2),
+        lv(0),
+        lv(1),
+        lv(3),
+    ];
     F {
         n_out: n_out as u32,
         c0: (0..n_out).map(|o| 0.5 + o as f32).collect(),
         node_off: vec![0, 5, 6],
-        leaf_off: vec![0, 3, 4],
-        node: vec![
-            split(0.5, 0, 1),
-            split(-1.0, 1, 3),
-            leafn(2, 2),
-            leafn(0, 3),
-            leafn(1, 4),
-            leafn(3, 5),
-        ],
-        leaf,
+        leaf_off: if one { vec![0, 0, 0] } else { vec![0, 3, 4] },
+        value: nodes.iter().map(|n| n.0).collect(),
+        link: nodes.iter().map(|n| n.1).collect(),
+        leaf: if one { vec![] } else { leaf.clone() },
         weight: (0..2 * n_out).map(|i| 0.25 + i as f32 * 0.125).collect(),
     }
 }
@@ -66,7 +85,7 @@ fn body(f: &F, out: &mut Vec<u8>) {
     let n_trees = f.node_off.len().saturating_sub(1) as u32;
     for v in [
         n_trees,
-        f.node.len() as u32,
+        f.value.len() as u32,
         (f.leaf.len() / f.n_out.max(1) as usize) as u32,
         f.n_out,
     ] {
@@ -75,7 +94,8 @@ fn body(f: &F, out: &mut Vec<u8>) {
     f.c0.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.node_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.node.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.value.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.link.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.weight.iter().for_each(|v| out.extend(v.to_le_bytes()));
 }
@@ -84,7 +104,7 @@ fn encode(kind: u8, forests: &[F]) -> Vec<u8> {
     let mut b = vec![];
     forests.iter().for_each(|f| body(f, &mut b));
     let mut out = b"TDFR".to_vec();
-    out.extend(3u16.to_le_bytes());
+    out.extend(4u16.to_le_bytes());
     out.extend([kind, 0]);
     out.extend((b.len() as u32).to_le_bytes());
     out.extend(crc32(&b).to_le_bytes());
@@ -145,9 +165,10 @@ fn small_forest_predicts_by_hand_both_combines_both_shapes() {
             0.5 * 4.0 + 0.875 * 9.0 + 2.5
         ]
     );
+    // apply: the leaf nodes reached, tree-local (b is node 4 of tree 0, d node 0 of tree 1)
     let mut leaves = [0u32; 2];
     f.apply(&[0.0, -0.9, 0.0, 0.0, 0.0, 0.0], &mut leaves);
-    assert_eq!(leaves, [1, 0]);
+    assert_eq!(leaves, [4, 0]);
 
     // per-axis: three single-output forests with different scales
     let bytes = encode(
@@ -159,29 +180,49 @@ fn small_forest_predicts_by_hand_both_combines_both_shapes() {
         m.predict(&[0.0, -2.0, 0.0, 0.0, 0.0, 0.0]).unwrap(),
         [4.0, 40.0, 400.0]
     );
+    let f = m.forest(1).unwrap();
+    assert_eq!(
+        (f.n_trees(), f.n_nodes(), f.n_leaves(), f.depth()),
+        (2, 6, 4, 2)
+    );
+    let mut leaves = [0u32; 2];
+    f.apply(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], &mut leaves);
+    assert_eq!(leaves, [2, 0]);
 }
 
 #[test]
 fn static_form_equals_byte_form() {
     let s = small(3, 1.0);
-    let native = Forest::<Native>::new(Parts {
-        n_outputs: 3,
-        node_offset: &s.node_off,
-        leaf_offset: &s.leaf_off,
-        node: &s.node,
-        leaf: &s.leaf,
-        weight: &s.weight,
-        c0: &s.c0,
-    })
-    .unwrap();
+    let native = Forest::<Native>::new(parts(&s)).unwrap();
     let a = Model::multi(native, Combine::Weighted).unwrap();
     let bytes = multi(s.clone());
     let b = Model::from_bytes(&bytes, Combine::Weighted).unwrap();
+    let axes = [small(1, 1.0), small(1, 10.0), small(1, 100.0)];
+    let forests = axes
+        .each_ref()
+        .map(|f| Forest::<Native>::new(parts(f)).unwrap());
+    let c = Model::per_axis(forests, Combine::Weighted).unwrap();
+    let bytes = encode(KIND_PER_AXIS, &axes);
+    let d = Model::from_bytes(&bytes, Combine::Weighted).unwrap();
     for x0 in [-1.0, 0.5, 0.6] {
         for x1 in [-2.0, -1.0, 0.0] {
             let x = [x0, x1, 0.0, 0.0, 0.0, 0.0];
             assert_eq!(a.predict(&x).unwrap(), b.predict(&x).unwrap());
+            assert_eq!(c.predict(&x).unwrap(), d.predict(&x).unwrap());
         }
+    }
+}
+
+fn parts(s: &F) -> Parts<'_, Native> {
+    Parts {
+        n_outputs: s.n_out as usize,
+        node_offset: &s.node_off,
+        leaf_offset: &s.leaf_off,
+        node_value: &s.value,
+        node_link: &s.link,
+        leaf: &s.leaf,
+        weight: &s.weight,
+        c0: &s.c0,
     }
 }
 
@@ -216,15 +257,25 @@ fn rejects_bad_magic() {
 
 #[test]
 fn rejects_bad_version() {
-    // versions 1 and 2 (other node layouts) are refused
+    // versions 1, 2 and 3 (other node layouts) are refused
     let mut b = multi(small(3, 1.0));
-    for v in [1u8, 2, 4] {
+    for v in [1u8, 2, 3, 5] {
         b[4] = v;
         assert_eq!(
             load(&b).unwrap_err(),
             TableError::BadVersion { found: v.into() }
         );
     }
+}
+
+#[test]
+fn rejects_reserved_header_byte() {
+    let mut b = multi(small(3, 1.0));
+    b[7] = 1;
+    assert_eq!(
+        load(&b).unwrap_err(),
+        TableError::ReservedHeader { found: 1 }
+    );
 }
 
 #[test]
@@ -293,7 +344,8 @@ fn rejects_no_trees() {
     let mut f = small(3, 1.0);
     f.node_off = vec![0];
     f.leaf_off = vec![0];
-    f.node.clear();
+    f.value.clear();
+    f.link.clear();
     f.leaf.clear();
     f.weight.clear();
     assert_eq!(rejects(f), TableError::NoTrees);
@@ -331,15 +383,48 @@ fn rejects_tree_without_leaf() {
 #[test]
 fn rejects_tree_without_node() {
     let mut f = small(3, 1.0);
-    f.node.pop();
+    f.value.pop();
+    f.link.pop();
     f.node_off = vec![0, 5, 5];
     assert_eq!(rejects(f), TableError::BadTreeSize { tree: 1 });
 }
 
 #[test]
+fn rejects_link_column_of_another_length() {
+    let mut f = small(3, 1.0);
+    f.link.pop();
+    let e = Forest::<Native>::new(parts(&f)).unwrap_err();
+    assert_eq!(
+        e,
+        TableError::SizeMismatch {
+            column: "node_link",
+            expected: 6,
+            found: 5
+        }
+    );
+}
+
+#[test]
+fn rejects_leaf_rows_with_one_output() {
+    // One output keeps its values in the leaf nodes: a `leaf` column is an error.
+    let mut f = small(1, 1.0);
+    f.leaf = vec![1.0, 2.0, 3.0, 7.0];
+    f.leaf_off = vec![0, 3, 4];
+    let e = Forest::<Native>::new(parts(&f)).unwrap_err();
+    assert_eq!(
+        e,
+        TableError::SizeMismatch {
+            column: "leaf",
+            expected: 0,
+            found: 4
+        }
+    );
+}
+
+#[test]
 fn rejects_right_child_out_of_range() {
     let mut f = small(3, 1.0);
-    f.node[1] = split(-1.0, 1, 4); // children 4 and 5; node 5 is tree 1's
+    f.set(1, split(-1.0, 1, 3)); // children 4 and 5; node 5 is tree 1's
     assert_eq!(
         rejects(f),
         TableError::ChildOutOfRange {
@@ -353,7 +438,7 @@ fn rejects_right_child_out_of_range() {
 #[test]
 fn rejects_left_child_out_of_range() {
     let mut f = small(3, 1.0);
-    f.node[0] = split(0.5, 0, 5); // node 5 is tree 1's
+    f.set(0, split(0.5, 0, 5)); // node 5 is tree 1's
     assert_eq!(
         rejects(f),
         TableError::ChildOutOfRange {
@@ -367,7 +452,7 @@ fn rejects_left_child_out_of_range() {
 #[test]
 fn rejects_leaf_row_out_of_range() {
     let mut f = small(3, 1.0);
-    f.node[3] = leafn(3, 3); // row 3 is tree 1's
+    f.set(3, leafn(3)); // row 3 is tree 1's
     assert_eq!(
         rejects(f),
         TableError::ChildOutOfRange {
@@ -381,19 +466,19 @@ fn rejects_leaf_row_out_of_range() {
 #[test]
 fn rejects_leaf_node_not_pointing_at_itself() {
     let mut f = small(3, 1.0);
-    f.node[2] = leafn(2, 3);
+    f.link[2] |= 1 << LINK_OFFSET_SHIFT; // distance 1
     assert_eq!(rejects(f), TableError::BadLeafNode { tree: 0, node: 2 });
 }
 
 #[test]
 fn rejects_cycle() {
-    // node 0's children are nodes 0 and 1: a self-loop
+    // node 0's children are nodes 0 and 1: a self-loop. (A back edge to an
+    // earlier node cannot be written: the distance is unsigned.)
     let mut f = small(3, 1.0);
-    f.node[0] = split(0.5, 0, 0);
+    f.set(0, split(0.5, 0, 0));
     assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 0 });
-    // node 1's children are nodes 0 and 1 (a back edge to the root)
-    let mut f = small(3, 1.0);
-    f.node[1] = split(-1.0, 1, 0);
+    let mut f = small(1, 1.0);
+    f.set(1, split(-1.0, 1, 0));
     assert_eq!(rejects(f), TableError::Cyclic { tree: 0, node: 1 });
 }
 
@@ -401,14 +486,14 @@ fn rejects_cycle() {
 fn rejects_shared_nodes() {
     // Nodes 1 and 2 both have children 3, 4: a DAG, not a tree.
     let mut f = small(3, 1.0);
-    f.node[2] = split(2.0, 2, 3);
+    f.set(2, split(2.0, 2, 1));
     assert_eq!(rejects(f), TableError::NotATree { tree: 0 });
 }
 
 #[test]
 fn rejects_feature_out_of_range() {
     let mut f = small(3, 1.0);
-    f.node[1] |= 6 << 32; // 1 | 6 = 7
+    f.link[1] |= 6; // 1 | 6 = 7
     assert_eq!(
         rejects(f),
         TableError::BadFeature {
@@ -420,17 +505,40 @@ fn rejects_feature_out_of_range() {
 }
 
 #[test]
-fn rejects_reserved_bits() {
-    let mut f = small(3, 1.0);
-    f.node[1] |= 1 << 38;
-    assert_eq!(rejects(f), TableError::ReservedBits { tree: 0, node: 1 });
+fn link_holds_the_largest_distance() {
+    // A split whose children are MAX_LINK_OFFSET nodes after it is
+    // accepted (the leaf nodes in between are unreachable, which the check
+    // allows: it rejects sharing and depth, not unused nodes).
+    let d = MAX_LINK_OFFSET as u16;
+    assert_eq!(d, 8191);
+    let n = MAX_LINK_OFFSET + 2;
+    let mut value = vec![0u32; n];
+    let mut link = vec![LEAF_FEATURE; n];
+    (value[0], link[0]) = split(0.0, 0, d);
+    value[1..].iter_mut().for_each(|v| *v = 1.0f32.to_bits());
+    value[n - 1] = 2.0f32.to_bits();
+    let s = F {
+        n_out: 1,
+        c0: vec![0.0],
+        node_off: vec![0, n as u32],
+        leaf_off: vec![0, 0],
+        value,
+        link,
+        leaf: vec![],
+        weight: vec![1.0],
+    };
+    let f = Forest::<Native>::new(parts(&s)).unwrap();
+    assert_eq!(f.depth(), 1);
+    let m = Model::per_axis([f, f, f], Combine::Mean).unwrap();
+    assert_eq!(m.predict(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap()[0], 2.0);
+    assert_eq!(m.predict(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap()[0], 1.0);
 }
 
 #[test]
 fn rejects_non_finite_threshold() {
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let mut f = small(3, 1.0);
-        f.node[0] = split(bad, 0, 1);
+        f.set(0, split(bad, 0, 1));
         assert_eq!(
             rejects(f),
             TableError::NonFiniteThreshold { tree: 0, node: 0 }
@@ -443,6 +551,19 @@ fn rejects_non_finite_leaf() {
     let mut f = small(3, 1.0);
     f.leaf[3 * 2 + 1] = f32::NAN;
     assert_eq!(rejects(f), TableError::NonFiniteLeaf { leaf: 2 });
+}
+
+#[test]
+fn rejects_non_finite_leaf_value_in_a_node() {
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let mut f = small(1, 1.0);
+        f.set(4, leafn(bad.to_bits()));
+        let b = encode(KIND_PER_AXIS, &[small(1, 1.0), f, small(1, 1.0)]);
+        assert_eq!(
+            load(&b).unwrap_err(),
+            TableError::NonFiniteLeafNode { tree: 0, node: 4 }
+        );
+    }
 }
 
 #[test]
@@ -460,13 +581,8 @@ fn rejects_size_mismatch_in_static_form() {
     let s = small(3, 1.0);
     let short = &s.weight[..5];
     let e = Forest::<Native>::new(Parts {
-        n_outputs: 3,
-        node_offset: &s.node_off,
-        leaf_offset: &s.leaf_off,
-        node: &s.node,
-        leaf: &s.leaf,
         weight: short,
-        c0: &s.c0,
+        ..parts(&s)
     })
     .unwrap_err();
     assert_eq!(
@@ -483,7 +599,7 @@ fn rejects_size_mismatch_in_static_form() {
 #[test]
 fn errors_say_what_and_where() {
     let mut f = small(3, 1.0);
-    f.node[1] |= 7 << 32;
+    f.link[1] |= 7;
     let msg = rejects(f).to_string();
     assert!(
         msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 7"),

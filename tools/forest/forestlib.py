@@ -14,13 +14,14 @@ import numpy as np
 
 LEAF = 0x8000_0000
 MAX_TREE_NODES = 0x00FF_FFFF
-NODE_INDEX_SHIFT = 40
+LINK_OFFSET_SHIFT = 3
+MAX_LINK_OFFSET = 0xFFFF >> LINK_OFFSET_SHIFT  # 8191
 LEAF_FEATURE = 6
 FEATURES = ["fx", "fy", "fz", "tx", "ty", "tz"]
 TARGETS = ["vx", "vy", "vz"]
 KIND_PER_AXIS = 1
 KIND_MULTI = 2
-VERSION = 3
+VERSION = 4
 
 
 MAX_HALVINGS = 20
@@ -56,12 +57,13 @@ class Flat:
 
     n_outputs: int
     node_offset: np.ndarray
-    leaf_offset: np.ndarray
-    node: np.ndarray  # (N,) uint64 packed nodes, splits and leaves (kernel/src/forest/table.rs)
-    leaf: np.ndarray  # (L, O) float32
+    leaf_offset: np.ndarray  # (T+1,) uint32, all 0 for one output
+    node_value: np.ndarray  # (N,) uint32: threshold bits; leaf value bits (1 output) or leaf row
+    node_link: np.ndarray  # (N,) uint16: feature bits 0-2, child distance bits 3-15 (kernel/src/forest/table.rs)
+    leaf: np.ndarray  # (L, O) float32; (0, 1) for one output (the values are in the leaf nodes)
     weight: np.ndarray  # (T, O) float32
     c0: np.ndarray  # (O,) float32
-    leaf_map: list = field(default_factory=list)  # per tree: sklearn node id -> tree-local leaf
+    leaf_map: list = field(default_factory=list)  # per tree: sklearn leaf node id -> tree-local node index
 
     @property
     def n_trees(self):
@@ -69,33 +71,54 @@ class Flat:
 
     @property
     def feature(self):
-        return ((self.node >> np.uint64(32)) & np.uint64(7)).astype(np.uint8)
+        return (self.node_link & np.uint16(7)).astype(np.uint8)
+
+    @property
+    def distance(self):
+        return (self.node_link >> np.uint16(LINK_OFFSET_SHIFT)).astype(np.int64)
 
     @property
     def n_splits(self):
         return int(np.sum(self.feature < LEAF_FEATURE))
 
+    def leaf_values(self, tree, local):
+        """(len(local), O) float32 values of tree `tree`'s leaf nodes at
+        tree-local node indices `local` (what the kernel's `apply` returns)."""
+        g = self.node_offset[tree] + np.asarray(local, dtype=np.int64)
+        assert np.all(self.feature[g] == LEAF_FEATURE)
+        v = self.node_value[g]
+        if self.n_outputs == 1:
+            return v.view(np.float32).reshape(-1, 1)
+        return self.leaf[v]
 
-def pack_split(threshold32, feature, left):
-    """A split node (u64): threshold f32 bits 0-31, feature 32-34, left child
-    bits 40-63 (the right child is left + 1)."""
+
+def pack_split(threshold32, feature, distance):
+    """A split node: (value, link) = (threshold f32 bits, feature | distance << 3);
+    the left child is `distance` nodes after it, the right child next to it."""
     bits = int(np.float32(threshold32).view(np.uint32))
-    return bits | (int(feature) << 32) | (int(left) << NODE_INDEX_SHIFT)
+    if not 1 <= distance <= MAX_LINK_OFFSET:
+        raise ValueError(
+            f"a child {distance} nodes after its parent: the node link holds 1..{MAX_LINK_OFFSET} "
+            "(trees of at most 8192 nodes always fit)"
+        )
+    return bits, int(feature) | (int(distance) << LINK_OFFSET_SHIFT)
 
 
-def pack_leaf(row, own):
-    """A leaf node (u64): leaf row bits 0-31, feature field 6, e = its own index."""
-    return int(row) | (LEAF_FEATURE << 32) | (int(own) << NODE_INDEX_SHIFT)
+def pack_leaf(value_bits):
+    """A leaf node: (value, link) = (leaf value f32 bits or leaf row, feature 6 | distance 0)."""
+    return int(value_bits), LEAF_FEATURE
 
 
 LAYOUTS = ("dfs", "bfs")  # dfs measured faster (docs/forest.md)
 
 
 def _tree_tables(t, nb, lb, layout="dfs"):
-    """Nodes of one sklearn tree whose first node/leaf are forest-wide nb/lb,
-    siblings adjacent, root first; "bfs": level by level, "dfs": each
+    """Nodes of one sklearn tree whose first node/leaf row are forest-wide
+    nb/lb, siblings adjacent, root first; "bfs": level by level, "dfs": each
     children pair followed by the left child's subtree, then the right's.
-    Returns (packed nodes, leaf sklearn node ids in row order)."""
+    One output: a leaf node holds its value's f32 bits; several: its row.
+    Returns (node values, node links, leaf sklearn node ids in row order,
+    {leaf sklearn node id: tree-local node index})."""
     cl, cr = t.children_left, t.children_right
     order = [0]
     if layout == "bfs":
@@ -115,20 +138,25 @@ def _tree_tables(t, nb, lb, layout="dfs"):
     else:
         raise ValueError(f"layout must be one of {LAYOUTS}")
     if nb + len(order) > MAX_TREE_NODES or lb + len(order) > MAX_TREE_NODES:
-        raise ValueError("forest too large for 24-bit indices")
-    pos = {n: nb + i for i, n in enumerate(order)}
+        raise ValueError(f"forest too large: more than {MAX_TREE_NODES} nodes or leaves")
+    pos = {n: i for i, n in enumerate(order)}
     leafs = [n for n in order if cl[n] == -1]
     row = {n: lb + i for i, n in enumerate(leafs)}
     internal = [n for n in order if cl[n] != -1]
     thr = dict(zip(internal, f32_not_above(t.threshold[internal]))) if internal else {}
-    nodes = []
+    one = t.value.shape[1] == 1
+    values, links = [], []
     for n in order:
         if cl[n] == -1:
-            nodes.append(pack_leaf(row[n], pos[n]))
+            bits = np.float32(t.value[n, 0, 0]).view(np.uint32) if one else row[n]
+            v, l = pack_leaf(bits)
         else:
             assert pos[cr[n]] == pos[cl[n]] + 1 and pos[cl[n]] > pos[n]
-            nodes.append(pack_split(thr[n], t.feature[n], pos[cl[n]]))
-    return np.array(nodes, dtype=np.uint64), leafs
+            v, l = pack_split(thr[n], t.feature[n], pos[cl[n]] - pos[n])
+        values.append(v)
+        links.append(l)
+    return (np.array(values, dtype=np.uint32), np.array(links, dtype=np.uint16), leafs,
+            {int(n): pos[n] for n in leafs})
 
 
 def flatten(rf, weights=None, c0=None, layout="dfs"):
@@ -137,15 +165,17 @@ def flatten(rf, weights=None, c0=None, layout="dfs"):
     est = rf.estimators_
     n_out = rf.n_outputs_
     node_off, leaf_off = [0], [0]
-    nodes, leaves, maps = [], [], []
+    values, links, leaves, maps = [], [], [], []
     for e in est:
         t = e.tree_
-        packed, leafs = _tree_tables(t, node_off[-1], leaf_off[-1], layout)
-        nodes.append(packed)
-        leaves.append(t.value[leafs, :, 0].astype(np.float32).reshape(len(leafs), n_out))
-        maps.append({int(n): int(i) for i, n in enumerate(leafs)})
-        node_off.append(node_off[-1] + len(packed))
-        leaf_off.append(leaf_off[-1] + len(leafs))
+        v, l, leafs, m = _tree_tables(t, node_off[-1], leaf_off[-1], layout)
+        values.append(v)
+        links.append(l)
+        if n_out > 1:
+            leaves.append(t.value[leafs, :, 0].astype(np.float32).reshape(len(leafs), n_out))
+        maps.append(m)
+        node_off.append(node_off[-1] + len(v))
+        leaf_off.append(leaf_off[-1] + (len(leafs) if n_out > 1 else 0))
     T = len(est)
     w = np.full((T, n_out), 1.0 / T) if weights is None else np.asarray(weights).reshape(T, n_out)
     c = np.zeros(n_out) if c0 is None else np.asarray(c0, dtype=np.float64).reshape(n_out)
@@ -153,8 +183,9 @@ def flatten(rf, weights=None, c0=None, layout="dfs"):
         n_outputs=n_out,
         node_offset=np.array(node_off, dtype=np.uint32),
         leaf_offset=np.array(leaf_off, dtype=np.uint32),
-        node=np.concatenate(nodes).astype(np.uint64),
-        leaf=np.concatenate(leaves),
+        node_value=np.concatenate(values).astype(np.uint32),
+        node_link=np.concatenate(links).astype(np.uint16),
+        leaf=np.concatenate(leaves) if leaves else np.zeros((0, 1), dtype=np.float32),
         weight=w.astype(np.float32),
         c0=c.astype(np.float32),
         leaf_map=maps,
@@ -163,11 +194,12 @@ def flatten(rf, weights=None, c0=None, layout="dfs"):
 
 def _body(f: Flat) -> bytes:
     parts = [
-        struct.pack("<4I", f.n_trees, len(f.node), len(f.leaf), f.n_outputs),
+        struct.pack("<4I", f.n_trees, len(f.node_value), len(f.leaf), f.n_outputs),
         f.c0.astype("<f4").tobytes(),
         f.node_offset.astype("<u4").tobytes(),
         f.leaf_offset.astype("<u4").tobytes(),
-        f.node.astype("<u8").tobytes(),
+        f.node_value.astype("<u4").tobytes(),
+        f.node_link.astype("<u2").tobytes(),
         f.leaf.astype("<f4").tobytes(),
         f.weight.astype("<f4").tobytes(),
     ]
@@ -175,7 +207,7 @@ def _body(f: Flat) -> bytes:
 
 
 def to_bytes(forests: list[Flat]) -> bytes:
-    """The table file (format v3) for 3 per-axis forests or 1 multi-output forest."""
+    """The table file (format v4) for 3 per-axis forests or 1 multi-output forest."""
     kind = KIND_PER_AXIS if len(forests) == 3 else KIND_MULTI
     if kind == KIND_MULTI and (len(forests) != 1 or forests[0].n_outputs != 3):
         raise ValueError("need 3 single-output forests or 1 three-output forest")
@@ -200,11 +232,12 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
     out = [f"// @generated by tools/forest — do not edit.\n{header}"]
     out.append("#![no_std]\n#![allow(missing_docs, clippy::all)]\n" if data_only else "")
     for name, f in zip(names, forests):
-        out.append(f"/// Forest `{name}`: {f.n_trees} trees, {len(f.node)} nodes, {len(f.leaf)} leaves.\npub mod {name} {{\n")
+        out.append(f"/// Forest `{name}`: {f.n_trees} trees, {len(f.node_value)} nodes, {f.n_splits} splits.\npub mod {name} {{\n")
         out.append(f"pub const N_OUTPUTS: usize = {f.n_outputs};\n")
         out.append(_arr("NODE_OFFSET", "u32", f.node_offset, str))
         out.append(_arr("LEAF_OFFSET", "u32", f.leaf_offset, str))
-        out.append(_arr("NODE", "u64", f.node, lambda v: f"{int(v):#x}"))
+        out.append(_arr("NODE_VALUE", "u32", f.node_value, lambda v: f"{int(v):#x}"))
+        out.append(_arr("NODE_LINK", "u16", f.node_link, str))
         out.append(_arr("LEAF", "f32", f.leaf.reshape(-1), _f32))
         out.append(_arr("WEIGHT", "f32", f.weight.reshape(-1), _f32))
         out.append(_arr("C0", "f32", f.c0, _f32))
@@ -212,7 +245,7 @@ def to_rust(forests: list[Flat], kernel="tandem_kernel", data_only=False, header
             out.append(
                 f"/// The columns of this forest.\npub fn parts() -> {kernel}::forest::Parts<'static, {kernel}::forest::Native> {{\n"
                 f"    {kernel}::forest::Parts {{ n_outputs: N_OUTPUTS, node_offset: &NODE_OFFSET, leaf_offset: &LEAF_OFFSET, "
-                "node: &NODE, leaf: &LEAF, "
+                "node_value: &NODE_VALUE, node_link: &NODE_LINK, leaf: &LEAF, "
                 "weight: &WEIGHT, c0: &C0 }\n}\n"
             )
         out.append("}\n")

@@ -70,17 +70,17 @@ macro_rules! le_column {
         }
     };
 }
+le_column!(u16, 2);
 le_column!(u32, 4);
-le_column!(u64, 8);
 le_column!(f32, 4);
 
 /// How a table stores its columns.
 pub trait Repr<'a> {
-    /// `u32` column (per-tree offsets, roots).
+    /// `u32` column (per-tree offsets, node values).
     type U32: Column<u32>;
-    /// `u64` column (packed nodes).
-    type U64: Column<u64>;
-    /// `f32` column (thresholds, leaves, weights).
+    /// `u16` column (node links).
+    type U16: Column<u16>;
+    /// `f32` column (leaves, weights, `C_0`).
     type F32: Column<f32>;
 }
 
@@ -89,7 +89,7 @@ pub trait Repr<'a> {
 pub enum Native {}
 impl<'a> Repr<'a> for Native {
     type U32 = &'a [u32];
-    type U64 = &'a [u64];
+    type U16 = &'a [u16];
     type F32 = &'a [f32];
 }
 
@@ -98,6 +98,6 @@ impl<'a> Repr<'a> for Native {
 pub enum LittleEndian {}
 impl<'a> Repr<'a> for LittleEndian {
     type U32 = Le<'a, u32>;
-    type U64 = Le<'a, u64>;
+    type U16 = Le<'a, u16>;
     type F32 = Le<'a, f32>;
 }

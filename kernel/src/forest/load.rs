@@ -32,6 +32,9 @@ pub(super) fn header(bytes: &[u8]) -> Result<(u8, &[u8]), TableError> {
     if kind != KIND_PER_AXIS && kind != KIND_MULTI {
         return Err(TableError::BadKind { found: kind });
     }
+    if let Some(found) = bytes.get(7).copied().filter(|b| *b != 0) {
+        return Err(TableError::ReservedHeader { found });
+    }
     let declared = u32_at(bytes, 8).ok_or(TableError::BadLength {
         declared: 0,
         actual: 0,
@@ -102,7 +105,8 @@ impl<'a> Reader<'a> {
         let t1 = n_trees.checked_add(1).ok_or(TableError::NoTrees)?;
         let node_offset = Le::new(self.take("node_offset", t1, 4)?);
         let leaf_offset = Le::new(self.take("leaf_offset", t1, 4)?);
-        let node = Le::new(self.take("node", n_nodes, 8)?);
+        let node_value = Le::new(self.take("node_value", n_nodes, 4)?);
+        let node_link = Le::new(self.take("node_link", n_nodes, 2)?);
         let n_leaf_values = n_leaves
             .checked_mul(n_outputs)
             .ok_or(TableError::Truncated {
@@ -122,7 +126,8 @@ impl<'a> Reader<'a> {
             n_outputs,
             node_offset,
             leaf_offset,
-            node,
+            node_value,
+            node_link,
             leaf,
             weight,
             c0,

@@ -11,9 +11,11 @@
 //!   Algorithm 4.1 on a dataset the trees were not trained on
 //!   (`fit_wrf` in `tools/forest/forestlib.py`).
 //!
-//! Tables: one packed 8-byte word per node (threshold, feature, index of
-//! the left child, the right child next to it; leaf nodes point at
-//! themselves) — one load, one compare and one add per step.
+//! Tables: 6 bytes per node in two parallel columns, a 32-bit value
+//! (threshold; a leaf node's value or row) and a 16-bit link (feature and
+//! the distance to the left child, the right child next to it; leaf nodes
+//! point at themselves) — two independent loads, one compare and two adds
+//! per step.
 //!
 //! Two shapes: [`Shape::PerAxis`] (the paper's three single-output models,
 //! one per axis) and [`Shape::Multi`] (one multi-output forest: one traversal,
@@ -27,7 +29,8 @@
 //! Exactness: scikit-learn casts the input to `float32` and compares
 //! `x <= threshold` against a `float64` threshold. The exporter stores the
 //! largest `f32` not above that threshold, so `x32 <= t32 ⇔ x32 <= t64`: the
-//! same leaf for every input. Leaf values are stored as `f32` and summed in
+//! same leaf for every input. Leaf values are stored as `f32` (in the leaf
+//! node for one output, in the `leaf` column for several) and summed in
 //! `f64` in tree order, then divided by `T` — the same arithmetic as
 //! scikit-learn, so the prediction differs from scikit-learn's only by the
 //! `f32` rounding of the leaf values.
@@ -39,8 +42,8 @@ pub mod table;
 
 pub use column::{Column, Le, LittleEndian, Native, Repr};
 pub use table::{
-    Forest, Parts, TableError, FEATURES, LEAF, LEAF_FEATURE, MAX_DEPTH, MAX_OUTPUTS,
-    MAX_TREE_NODES, NODE_INDEX_SHIFT, NODE_RESERVED,
+    Forest, Parts, TableError, FEATURES, LEAF, LEAF_FEATURE, LINK_OFFSET_SHIFT, MAX_DEPTH,
+    MAX_LINK_OFFSET, MAX_OUTPUTS, MAX_TREE_NODES,
 };
 
 use core::fmt;

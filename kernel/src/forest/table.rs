@@ -2,40 +2,46 @@
 //! traversal.
 //!
 //! Layout (per forest of `T` trees, `N` nodes — splits and leaves — `L`
-//! leaves, `O` outputs):
+//! leaf rows, `O` outputs):
 //!
 //! | column | length | meaning |
 //! |---|---|---|
 //! | `node_offset` | T + 1 | tree t's nodes are `node_offset[t] .. node_offset[t+1]`, its root first |
-//! | `leaf_offset` | T + 1 | tree t's leaf values are rows `leaf_offset[t] .. leaf_offset[t+1]` of `leaf` |
-//! | `node` | N | one packed 8-byte node (below) |
-//! | `leaf` | L · O | leaf values, output-minor |
+//! | `leaf_offset` | T + 1 | tree t's leaf rows are `leaf_offset[t] .. leaf_offset[t+1]` of `leaf` (all 0 when `O` = 1) |
+//! | `node_value` | N | 32 bits per node (below) |
+//! | `node_link` | N | 16 bits per node (below) |
+//! | `leaf` | L · O | leaf values, output-minor; empty when `O` = 1 (the values are in the nodes) |
 //! | `weight` | T · O | WRF weights `w_j` per output, tree-minor (eq. 7) |
 //! | `c0` | O | WRF offset `C_0` per output (eq. 7) |
 //!
-//! A node is one `u64`, so a split is one load and a 64-byte cache line
-//! holds 8 nodes:
+//! A node is 6 bytes in two parallel columns, so a step is two independent
+//! loads at the same index:
 //!
-//! | bits | split node | leaf node |
+//! | column, bits | split node | leaf node |
 //! |---|---|---|
-//! | 0–31 | threshold, `f32` bits: `x <= threshold` goes left (design §8) | the leaf's row in `leaf` (forest-wide) |
-//! | 32–34 | feature `f < 6` (F_x, F_y, F_z, T_x, T_y, T_z) | [`LEAF_FEATURE`] = 6 |
-//! | 35–39 | reserved, zero | reserved, zero |
-//! | 40–63 | `e`: the left child; the right child is `e + 1` (forest-wide node indices) | `e`: the node's own index |
+//! | `node_value` 0–31 | threshold, `f32` bits: `x <= threshold` goes left (design §8) | `O` = 1: the leaf value, `f32` bits; `O` > 1: its row in `leaf` (forest-wide) |
+//! | `node_link` 0–2 | feature `f < 6` (F_x, F_y, F_z, T_x, T_y, T_z) | [`LEAF_FEATURE`] = 6 |
+//! | `node_link` 3–15 | `d ≥ 1`: the left child is this node + `d`, the right child + `d + 1` | `d = 0`: the node itself |
 //!
-//! Siblings are adjacent (one cache line, almost always). The exporter
-//! lays each tree out depth-first by sibling pairs (a pair, then the left
-//! child's subtree, then the right child's), so a path going left stays in
-//! nearby lines; measured faster than breadth-first here (docs/forest.md, kernel
-//! section). The traversal pads the input with `x[6] = −∞`: at a leaf node
-//! `−∞ <= threshold` holds, so it "goes left" to `e` = itself and stays.
-//! Every step is then the same branch-free
-//! `i ← e + (x[f] > t)`, and after [`Forest::depth`] steps every tree is at
-//! its leaf — no leaf flag to test, no early exit.
+//! Siblings are adjacent (one cache line, almost always) and a child's
+//! distance `d` from its parent is at most [`MAX_LINK_OFFSET`] = 8191: the
+//! exporter lays each tree out depth-first by sibling pairs (a pair, then
+//! the left child's subtree, then the right child's), so a left child's
+//! children are 2 nodes after it and a right child's come after its
+//! sibling's subtree — `d` < the tree's node count, and every tree of at
+//! most 8192 nodes (every tree of depth ≤ 12) fits. The layout keeps a path
+//! going left in nearby lines; measured faster than breadth-first here
+//! (docs/forest.md, kernel section). The traversal pads the input with
+//! `x[6] = −∞`: at a leaf node `−∞ <= value` holds (the check keeps the
+//! value finite, a row's bits are a finite `f32`), so it "goes left" to
+//! itself (`d = 0`) and stays. Every step is then the same branch-free
+//! `i ← i + d + (x[f] > t)`, and after [`Forest::depth`] steps every tree
+//! is at its leaf — no leaf flag to test, no early exit.
 //!
 //! The check confines every index of tree t to tree t's own nodes and
-//! leaves, requires `e > i` at a split (so no walk can loop) and `e = i` at
-//! a leaf node, and walks every tree once to bound its depth.
+//! leaves, requires `d ≥ 1` at a split (children after their parent, so no
+//! walk can loop) and `d = 0` at a leaf node, and walks every tree once to
+//! bound its depth.
 
 use super::column::{Column, Repr};
 use core::fmt;
@@ -47,14 +53,14 @@ pub const FEATURES: usize = 6;
 pub const MAX_OUTPUTS: usize = 3;
 /// Flag marking a leaf row (not a node) in [`TableError::ChildOutOfRange`].
 pub const LEAF: u32 = 0x8000_0000;
-/// Maximum nodes (and leaves) per forest (24-bit index `e`).
+/// Maximum nodes (and leaf rows) per forest.
 pub const MAX_TREE_NODES: usize = 0x00FF_FFFF;
-/// Feature field of a leaf node.
-pub const LEAF_FEATURE: u64 = 6;
-/// Node bits that must be zero.
-pub const NODE_RESERVED: u64 = 0b1_1111 << 35;
-/// Shift of the index `e` in a node.
-pub const NODE_INDEX_SHIFT: u32 = 40;
+/// Feature field (`node_link` bits 0–2) of a leaf node.
+pub const LEAF_FEATURE: u16 = 6;
+/// Shift of the child distance `d` in `node_link`.
+pub const LINK_OFFSET_SHIFT: u32 = 3;
+/// Largest child distance `d` a `node_link` holds (13 bits).
+pub const MAX_LINK_OFFSET: usize = (u16::MAX >> LINK_OFFSET_SHIFT) as usize;
 /// Maximum root-to-leaf depth accepted (number of splits on a path).
 pub const MAX_DEPTH: usize = 48;
 /// Trees evaluated in lock-step (independent chains for the CPU to overlap).
@@ -67,7 +73,8 @@ pub struct Parts<'a, R: Repr<'a>> {
     pub n_outputs: usize,
     pub node_offset: R::U32,
     pub leaf_offset: R::U32,
-    pub node: R::U64,
+    pub node_value: R::U32,
+    pub node_link: R::U16,
     pub leaf: R::F32,
     pub weight: R::F32,
     pub c0: R::F32,
@@ -153,7 +160,8 @@ pub enum TableError {
         /// The index (forest-wide; `LEAF | row` for a leaf row).
         child: u32,
     },
-    /// A child does not come after its parent: the tree may be cyclic.
+    /// A split whose child distance `d` is 0 (its left child would be
+    /// itself): the walk could loop.
     Cyclic {
         /// The tree.
         tree: usize,
@@ -165,19 +173,17 @@ pub enum TableError {
         /// The tree.
         tree: usize,
     },
-    /// A leaf node whose index `e` is not its own.
+    /// A leaf node whose child distance `d` is not 0 (it does not point at itself).
     BadLeafNode {
         /// The tree.
         tree: usize,
         /// Tree-local node.
         node: usize,
     },
-    /// Reserved bits 35–39 of a node are not zero.
-    ReservedBits {
-        /// The tree.
-        tree: usize,
-        /// Tree-local internal node.
-        node: usize,
+    /// The header's reserved byte (offset 7) is not zero.
+    ReservedHeader {
+        /// Byte found.
+        found: u8,
     },
     /// A split feature index `>= 6`.
     BadFeature {
@@ -195,10 +201,17 @@ pub enum TableError {
         /// Tree-local internal node.
         node: usize,
     },
-    /// A NaN or infinite leaf value.
+    /// A NaN or infinite leaf value in the `leaf` column.
     NonFiniteLeaf {
-        /// Global leaf index.
+        /// Global leaf row.
         leaf: usize,
+    },
+    /// A NaN or infinite leaf value held in a leaf node (one output).
+    NonFiniteLeafNode {
+        /// The tree.
+        tree: usize,
+        /// Tree-local leaf node.
+        node: usize,
     },
     /// A NaN or infinite weight or `C_0`.
     NonFiniteWeight {
@@ -270,7 +283,7 @@ impl fmt::Display for TableError {
             }
             Cyclic { tree, node } => write!(
                 f,
-                "tree {tree} node {node}: child not after its parent (cycle)"
+                "tree {tree} node {node}: split with child distance 0 (a cycle)"
             ),
             NotATree { tree } => {
                 write!(
@@ -288,8 +301,8 @@ impl fmt::Display for TableError {
                     "tree {tree} node {node}: feature {feature} >= {FEATURES}"
                 )
             }
-            ReservedBits { tree, node } => {
-                write!(f, "tree {tree} node {node}: reserved bits 35-39 not zero")
+            ReservedHeader { found } => {
+                write!(f, "header byte 7 (reserved) is {found}, must be 0")
             }
             BadLeafNode { tree, node } => {
                 write!(
@@ -301,6 +314,9 @@ impl fmt::Display for TableError {
                 write!(f, "tree {tree} node {node}: threshold not finite")
             }
             NonFiniteLeaf { leaf } => write!(f, "leaf value {leaf} not finite"),
+            NonFiniteLeafNode { tree, node } => {
+                write!(f, "tree {tree} node {node}: leaf value not finite")
+            }
             NonFiniteWeight { index } => write!(f, "weight/C_0 entry {index} not finite"),
         }
     }
@@ -312,6 +328,7 @@ impl fmt::Display for TableError {
 pub struct Forest<'a, R: Repr<'a>> {
     p: Parts<'a, R>,
     n_trees: usize,
+    n_leaves: usize,
     depth: usize,
     _r: PhantomData<R>,
 }
@@ -353,17 +370,16 @@ fn check_offsets<C: Column<u32>>(
     Ok(())
 }
 
-/// The split of a packed node: `(threshold, feature)` (for a leaf node the
-/// "threshold" is its leaf row's bits and the feature is 6).
+/// The feature (bits 0–2) of a node link.
 #[inline(always)]
-fn split(n: u64) -> (f32, usize) {
-    (f32::from_bits(n as u32), ((n >> 32) & 7) as usize)
+fn feature(link: u16) -> u16 {
+    link & 7
 }
 
-/// The index field `e` of a packed node.
+/// The child distance `d` (bits 3–15) of a node link.
 #[inline(always)]
-fn index(n: u64) -> u32 {
-    (n >> NODE_INDEX_SHIFT) as u32
+fn distance(link: u16) -> u32 {
+    u32::from(link >> LINK_OFFSET_SHIFT)
 }
 
 impl<'a, R: Repr<'a>> Forest<'a, R> {
@@ -378,20 +394,24 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if n_trees == 0 {
             return Err(TableError::NoTrees);
         }
-        let n_nodes = p.node.len();
+        let n_nodes = p.node_value.len();
+        check_len("node_link", p.node_link.len(), n_nodes)?;
         check_len("leaf_offset", p.leaf_offset.len(), n_trees + 1)?;
-        if p.leaf.len() % o != 0 {
+        if o == 1 {
+            // One output: the values are in the leaf nodes.
+            check_len("leaf", p.leaf.len(), 0)?;
+        } else if p.leaf.len() % o != 0 {
             return Err(TableError::SizeMismatch {
                 column: "leaf",
                 expected: p.leaf.len() / o * o,
                 found: p.leaf.len(),
             });
         }
-        let n_leaves = p.leaf.len() / o;
+        let n_rows = p.leaf.len() / o;
         check_len("weight", p.weight.len(), n_trees * o)?;
         check_len("c0", p.c0.len(), o)?;
         check_offsets("node_offset", &p.node_offset, n_nodes)?;
-        check_offsets("leaf_offset", &p.leaf_offset, n_leaves)?;
+        check_offsets("leaf_offset", &p.leaf_offset, n_rows)?;
         for i in 0..p.leaf.len() {
             if !p.leaf.at(i).is_some_and(f32::is_finite) {
                 return Err(TableError::NonFiniteLeaf { leaf: i / o });
@@ -410,69 +430,83 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
             }
         }
         let mut depth = 0;
+        let mut n_leaves = 0;
         for t in 0..n_trees {
-            depth = depth.max(Self::check_tree(&p, t)?);
+            let (d, l) = Self::check_tree(&p, t)?;
+            depth = depth.max(d);
+            n_leaves += l;
         }
         Ok(Forest {
             p,
             n_trees,
+            n_leaves,
             depth,
             _r: PhantomData,
         })
     }
 
-    /// Check one tree, return its depth.
-    fn check_tree(p: &Parts<'a, R>, t: usize) -> Result<usize, TableError> {
+    /// Check one tree, return its depth and number of leaf nodes.
+    fn check_tree(p: &Parts<'a, R>, t: usize) -> Result<(usize, usize), TableError> {
         let nb = p.node_offset.at(t).unwrap_or(0) as usize;
         let nn = (p.node_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(nb);
         let lb = p.leaf_offset.at(t).unwrap_or(0) as usize;
         let nl = (p.leaf_offset.at(t + 1).unwrap_or(0) as usize).saturating_sub(lb);
-        if nl == 0 || nn == 0 {
+        let one = p.n_outputs == 1;
+        if nn == 0 || (!one && nl == 0) {
             return Err(TableError::BadTreeSize { tree: t });
         }
         let node_in = |g: usize| g.wrapping_sub(nb) < nn;
+        let mut leaves = 0;
         for n in 0..nn {
             let g = nb + n;
-            let node = p.node.at(g).unwrap_or(u64::MAX);
-            let (thr, feature) = split(node);
-            if feature > LEAF_FEATURE as usize {
+            let value = p.node_value.at(g).unwrap_or(u32::MAX);
+            let link = p.node_link.at(g).unwrap_or(u16::MAX);
+            let f = feature(link);
+            if f > LEAF_FEATURE {
                 return Err(TableError::BadFeature {
                     tree: t,
                     node: n,
-                    feature: feature as u8,
+                    feature: f as u8,
                 });
             }
-            if node & NODE_RESERVED != 0 {
-                return Err(TableError::ReservedBits { tree: t, node: n });
-            }
-            let e = index(node) as usize;
-            let out = |child: usize| TableError::ChildOutOfRange {
-                tree: t,
-                node: Some(n),
-                child: child as u32,
-            };
-            if feature == LEAF_FEATURE as usize {
-                if e != g {
+            let d = distance(link) as usize;
+            if f == LEAF_FEATURE {
+                if d != 0 {
                     return Err(TableError::BadLeafNode { tree: t, node: n });
                 }
-                let row = node as u32;
-                if (row as usize).wrapping_sub(lb) >= nl {
-                    return Err(out((row | LEAF) as usize));
+                leaves += 1;
+                if one {
+                    if !f32::from_bits(value).is_finite() {
+                        return Err(TableError::NonFiniteLeafNode { tree: t, node: n });
+                    }
+                } else if (value as usize).wrapping_sub(lb) >= nl {
+                    // (a row < MAX_TREE_NODES: its bits are a finite f32)
+                    return Err(TableError::ChildOutOfRange {
+                        tree: t,
+                        node: Some(n),
+                        child: value | LEAF,
+                    });
                 }
                 continue;
             }
-            if !thr.is_finite() {
+            if !f32::from_bits(value).is_finite() {
                 return Err(TableError::NonFiniteThreshold { tree: t, node: n });
             }
-            if !node_in(e) {
-                return Err(out(e));
-            }
-            if !node_in(e + 1) {
-                return Err(out(e + 1));
-            }
-            if e <= g {
+            if d == 0 {
                 return Err(TableError::Cyclic { tree: t, node: n });
             }
+            for e in [g + d, g + d + 1] {
+                if !node_in(e) {
+                    return Err(TableError::ChildOutOfRange {
+                        tree: t,
+                        node: Some(n),
+                        child: e as u32,
+                    });
+                }
+            }
+        }
+        if !one && leaves == 0 {
+            return Err(TableError::BadTreeSize { tree: t });
         }
         // Depth-first walk with a bounded stack: every path at most MAX_DEPTH
         // splits, and at most nn visits (more means nodes are shared).
@@ -499,16 +533,16 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
             if visits > nn {
                 return Err(TableError::NotATree { tree: t });
             }
-            let node = p.node.at(g).unwrap_or(0);
-            if split(node).1 == LEAF_FEATURE as usize {
+            let link = p.node_link.at(g).unwrap_or(LEAF_FEATURE);
+            if feature(link) == LEAF_FEATURE {
                 depth = depth.max(d);
                 continue;
             }
-            let e = index(node) as usize;
+            let e = g + distance(link) as usize;
             push(&mut stack, &mut sp, e + 1, d + 1)?;
             push(&mut stack, &mut sp, e, d + 1)?;
         }
-        Ok(depth)
+        Ok((depth, leaves))
     }
 
     /// Number of trees `T`.
@@ -521,11 +555,11 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     }
     /// Number of nodes (splits and leaf nodes).
     pub fn n_nodes(&self) -> usize {
-        self.p.node.len()
+        self.p.node_value.len()
     }
-    /// Number of leaves.
+    /// Number of leaf nodes.
     pub fn n_leaves(&self) -> usize {
-        self.p.leaf.len() / self.p.n_outputs
+        self.n_leaves
     }
     /// Longest root-to-leaf path (splits).
     pub fn depth(&self) -> usize {
@@ -545,38 +579,37 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         self.p.c0.at(out)
     }
 
-    /// Tree-local leaf reached by `x` in every tree, written to `out`
-    /// (`out.len()` trees at most). Same numbering as the exporter's leaf map.
+    /// The leaf node reached by `x` in every tree, as its index among the
+    /// tree's nodes (tree-local), written to `out` (`out.len()` trees at
+    /// most). Same numbering as the exporter's leaf map.
     pub fn apply(&self, x: &[f32; FEATURES], out: &mut [u32]) {
         let x8 = pad(x);
         for (t, slot) in out.iter_mut().enumerate().take(self.n_trees) {
-            let mut g = self.p.node_offset.at(t).unwrap_or(0);
+            let nb = self.p.node_offset.at(t).unwrap_or(0);
+            let mut g = nb;
             for _ in 0..self.depth {
                 g = self.step(&x8, g);
             }
-            let lb = self.p.leaf_offset.at(t).unwrap_or(0);
-            *slot = self.row(g).wrapping_sub(lb);
+            *slot = g.wrapping_sub(nb);
         }
     }
 
-    /// One step from node `g`: `e` (left) or `e + 1` (right); a leaf
-    /// node's `e` is itself and its padded input `−∞` always goes left.
-    /// One 8-byte load, one compare, one add.
+    /// One step from node `g`: `g + d` (left) or `g + d + 1` (right); a
+    /// leaf node's `d` is 0 and its padded input `−∞` always goes left.
+    /// Two independent loads (value, link), one compare, two adds.
     #[inline(always)]
     fn step(&self, x8: &[f32; 8], g: u32) -> u32 {
-        let n = self.p.node.at(g as usize).unwrap_or(0);
-        let (thr, f) = split(n);
-        let v = x8.get(f).copied().unwrap_or(f32::NEG_INFINITY);
-        index(n).wrapping_add(u32::from(v <= thr) ^ 1)
+        let thr = f32::from_bits(self.p.node_value.at(g as usize).unwrap_or(0));
+        let link = self.p.node_link.at(g as usize).unwrap_or(LEAF_FEATURE);
+        let v = x8
+            .get(usize::from(feature(link)))
+            .copied()
+            .unwrap_or(f32::NEG_INFINITY);
+        g.wrapping_add(distance(link))
+            .wrapping_add(u32::from(v <= thr) ^ 1)
     }
 
-    /// The leaf row of (leaf) node `g`.
-    #[inline(always)]
-    fn row(&self, g: u32) -> u32 {
-        self.p.node.at(g as usize).unwrap_or(0) as u32
-    }
-
-    /// Visit every tree's leaf, in tree order: `f(tree, leaf_row)`.
+    /// Visit every tree's leaf node, in tree order: `f(tree, node)`.
     #[inline(always)]
     pub(super) fn for_each_leaf(&self, x: &[f32; FEATURES], mut f: impl FnMut(usize, usize)) {
         let x8 = pad(x);
@@ -593,16 +626,25 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
                 }
             }
             for (k, gs) in g.iter().enumerate().take(lanes) {
-                f(t0 + k, self.row(*gs) as usize);
+                f(t0 + k, *gs as usize);
             }
             t0 += LANES;
         }
     }
 
-    /// Leaf value `out` of leaf row `g`.
+    /// Leaf value `out` of leaf node `g`: the node's own value (one output)
+    /// or its row of `leaf`.
     #[inline(always)]
     pub(super) fn leaf_value(&self, g: usize, out: usize) -> f32 {
-        self.p.leaf.at(g * self.p.n_outputs + out).unwrap_or(0.0)
+        let v = self.p.node_value.at(g).unwrap_or(0);
+        if self.p.n_outputs == 1 {
+            f32::from_bits(v)
+        } else {
+            self.p
+                .leaf
+                .at(v as usize * self.p.n_outputs + out)
+                .unwrap_or(0.0)
+        }
     }
     /// Weight column entry, `tree · O + out`.
     #[inline(always)]

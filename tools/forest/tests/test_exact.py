@@ -57,10 +57,9 @@ def check(rfs, flats, X, tmp, tandem):
             assert len(bad) == 0, f"forest {fi} tree {t}: {len(bad)} leaf mismatches, first input {X[bad[0]]}"
         col += T
         # f64 mean of the f32 leaves in tree order: what the kernel computes
-        base = flat.leaf_offset[:-1]
         acc = np.zeros((len(X), flat.n_outputs))
         for t in range(T):
-            acc += flat.leaf[base[t] + leaves[:, col - T + t]].astype(np.float64)
+            acc += flat.leaf_values(t, leaves[:, col - T + t]).astype(np.float64)
         acc /= T
         if len(rfs) == 1:
             emul[:] = acc
@@ -68,7 +67,8 @@ def check(rfs, flats, X, tmp, tandem):
             emul[:, fi] = acc[:, 0]
     assert np.array_equal(v, emul), "kernel differs from the f64 mean of its f32 leaves"
     # vs scikit-learn: at most half an f32 ulp of the largest leaf magnitude
-    bound = np.max([np.abs(f.leaf).max() for f in flats]) * 2.0**-24
+    biggest = max(np.abs(e.tree_.value).max() for rf in rfs for e in rf.estimators_)
+    bound = float(np.float32(biggest)) * 2.0**-24
     err = np.abs(v - sk).max()
     assert err <= bound, f"max |kernel - sklearn| = {err} > {bound}"
     return err
