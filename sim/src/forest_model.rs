@@ -1,7 +1,7 @@
 //! The default trained forest shipped with the repository, so the main job
 //! runs without Python.
 //!
-//! `sim/data/default_forest.tdf` (table format v3, per-axis, 20 trees of
+//! `sim/data/default_forest.tdf` (table format v4, per-axis, 20 trees of
 //! depth ≤ 8 per axis, WRF weights): trained by `tools/forest/train.py` on the
 //! synthetic human-like demonstrations of `tandem demos --seed 4` with the
 //! dataset roles of seed 004 Fig. 9. Regenerate with
