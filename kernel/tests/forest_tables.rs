@@ -10,7 +10,7 @@
 
 use tandem_kernel::forest::format::{crc32, KIND_MULTI, KIND_PER_AXIS};
 use tandem_kernel::forest::{
-    Combine, Forest, InputError, Model, Native, Parts, TableError, LEAF, LEAF_FEATURE,
+    Combine, Forest, InputError, Model, Native, Node, Parts, TableError, LEAF, LEAF_FEATURE,
     LINK_OFFSET_SHIFT, MAX_LINK_OFFSET,
 };
 
@@ -20,26 +20,29 @@ struct F {
     c0: Vec<f32>,
     node_off: Vec<u32>,
     leaf_off: Vec<u32>,
-    value: Vec<u32>,
-    link: Vec<u16>,
+    node: Vec<Node>,
     leaf: Vec<f32>,
     weight: Vec<f32>,
 }
 
 /// A split: threshold, feature, distance `d` to the left child (right = `d + 1`).
-fn split(thr: f32, feature: u16, d: u16) -> (u32, u16) {
-    (thr.to_bits(), feature | d << LINK_OFFSET_SHIFT)
+fn split(thr: f32, feature: u16, d: u16) -> Node {
+    Node::split(thr, feature, d)
 }
 
 /// A leaf node holding `value` (a value's bits or a leaf row), distance 0.
-fn leafn(value: u32) -> (u32, u16) {
-    (value, LEAF_FEATURE)
+fn leafn(value: u32) -> Node {
+    Node::leaf(value)
 }
 
 impl F {
-    fn set(&mut self, i: usize, (v, l): (u32, u16)) {
-        self.value[i] = v;
-        self.link[i] = l;
+    fn set(&mut self, i: usize, n: Node) {
+        self.node[i] = n;
+    }
+    /// Change node `i`'s link.
+    fn relink(&mut self, i: usize, f: impl Fn(u16) -> u16) {
+        let n = self.node[i];
+        self.node[i] = Node::new(n.value(), f(n.link()));
     }
 }
 
@@ -74,8 +77,7 @@ fn small(n_out: usize, scale: f32) -> F {
         c0: (0..n_out).map(|o| 0.5 + o as f32).collect(),
         node_off: vec![0, 5, 6],
         leaf_off: if one { vec![0, 0, 0] } else { vec![0, 3, 4] },
-        value: nodes.iter().map(|n| n.0).collect(),
-        link: nodes.iter().map(|n| n.1).collect(),
+        node: nodes.to_vec(),
         leaf: if one { vec![] } else { leaf.clone() },
         weight: (0..2 * n_out).map(|i| 0.25 + i as f32 * 0.125).collect(),
     }
@@ -85,7 +87,7 @@ fn body(f: &F, out: &mut Vec<u8>) {
     let n_trees = f.node_off.len().saturating_sub(1) as u32;
     for v in [
         n_trees,
-        f.value.len() as u32,
+        f.node.len() as u32,
         (f.leaf.len() / f.n_out.max(1) as usize) as u32,
         f.n_out,
     ] {
@@ -94,8 +96,10 @@ fn body(f: &F, out: &mut Vec<u8>) {
     f.c0.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.node_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.leaf_off.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.value.iter().for_each(|v| out.extend(v.to_le_bytes()));
-    f.link.iter().for_each(|v| out.extend(v.to_le_bytes()));
+    f.node.iter().for_each(|n| {
+        out.extend(n.value().to_le_bytes());
+        out.extend(n.link().to_le_bytes());
+    });
     f.leaf.iter().for_each(|v| out.extend(v.to_le_bytes()));
     f.weight.iter().for_each(|v| out.extend(v.to_le_bytes()));
 }
@@ -122,6 +126,16 @@ fn load(bytes: &[u8]) -> Result<Model<'_, tandem_kernel::forest::LittleEndian>, 
 
 fn rejects(f: F) -> TableError {
     load(&multi(f)).unwrap_err()
+}
+
+#[test]
+fn node_is_six_bytes() {
+    assert_eq!(std::mem::size_of::<Node>(), Node::BYTES);
+    assert_eq!(Node::BYTES, 6);
+    let n = Node::split(0.5, 3, 17);
+    assert_eq!((n.value(), n.link()), (0.5f32.to_bits(), 3 | 17 << 3));
+    assert_eq!(Node::from_le_bytes([1, 2, 3, 4, 5, 6]), Node::new(0x0403_0201, 0x0605));
+    assert_eq!(Node::leaf(9).link(), LEAF_FEATURE);
 }
 
 #[test]
@@ -218,8 +232,7 @@ fn parts(s: &F) -> Parts<'_, Native> {
         n_outputs: s.n_out as usize,
         node_offset: &s.node_off,
         leaf_offset: &s.leaf_off,
-        node_value: &s.value,
-        node_link: &s.link,
+        node: &s.node,
         leaf: &s.leaf,
         weight: &s.weight,
         c0: &s.c0,
@@ -344,8 +357,7 @@ fn rejects_no_trees() {
     let mut f = small(3, 1.0);
     f.node_off = vec![0];
     f.leaf_off = vec![0];
-    f.value.clear();
-    f.link.clear();
+    f.node.clear();
     f.leaf.clear();
     f.weight.clear();
     assert_eq!(rejects(f), TableError::NoTrees);
@@ -383,25 +395,9 @@ fn rejects_tree_without_leaf() {
 #[test]
 fn rejects_tree_without_node() {
     let mut f = small(3, 1.0);
-    f.value.pop();
-    f.link.pop();
+    f.node.pop();
     f.node_off = vec![0, 5, 5];
     assert_eq!(rejects(f), TableError::BadTreeSize { tree: 1 });
-}
-
-#[test]
-fn rejects_link_column_of_another_length() {
-    let mut f = small(3, 1.0);
-    f.link.pop();
-    let e = Forest::<Native>::new(parts(&f)).unwrap_err();
-    assert_eq!(
-        e,
-        TableError::SizeMismatch {
-            column: "node_link",
-            expected: 6,
-            found: 5
-        }
-    );
 }
 
 #[test]
@@ -466,7 +462,7 @@ fn rejects_leaf_row_out_of_range() {
 #[test]
 fn rejects_leaf_node_not_pointing_at_itself() {
     let mut f = small(3, 1.0);
-    f.link[2] |= 1 << LINK_OFFSET_SHIFT; // distance 1
+    f.relink(2, |l| l | 1 << LINK_OFFSET_SHIFT); // distance 1
     assert_eq!(rejects(f), TableError::BadLeafNode { tree: 0, node: 2 });
 }
 
@@ -493,7 +489,7 @@ fn rejects_shared_nodes() {
 #[test]
 fn rejects_feature_out_of_range() {
     let mut f = small(3, 1.0);
-    f.link[1] |= 6; // 1 | 6 = 7
+    f.relink(1, |l| l | 6); // 1 | 6 = 7
     assert_eq!(
         rejects(f),
         TableError::BadFeature {
@@ -512,18 +508,15 @@ fn link_holds_the_largest_distance() {
     let d = MAX_LINK_OFFSET as u16;
     assert_eq!(d, 8191);
     let n = MAX_LINK_OFFSET + 2;
-    let mut value = vec![0u32; n];
-    let mut link = vec![LEAF_FEATURE; n];
-    (value[0], link[0]) = split(0.0, 0, d);
-    value[1..].iter_mut().for_each(|v| *v = 1.0f32.to_bits());
-    value[n - 1] = 2.0f32.to_bits();
+    let mut node = vec![leafn(1.0f32.to_bits()); n];
+    node[0] = split(0.0, 0, d);
+    node[n - 1] = leafn(2.0f32.to_bits());
     let s = F {
         n_out: 1,
         c0: vec![0.0],
         node_off: vec![0, n as u32],
         leaf_off: vec![0, 0],
-        value,
-        link,
+        node,
         leaf: vec![],
         weight: vec![1.0],
     };
@@ -599,7 +592,7 @@ fn rejects_size_mismatch_in_static_form() {
 #[test]
 fn errors_say_what_and_where() {
     let mut f = small(3, 1.0);
-    f.link[1] |= 7;
+    f.relink(1, |l| l | 7);
     let msg = rejects(f).to_string();
     assert!(
         msg.contains("tree 0") && msg.contains("node 1") && msg.contains("feature 7"),

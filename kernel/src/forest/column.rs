@@ -2,6 +2,7 @@
 //! source) or little-endian bytes (a loaded table file), behind one trait so
 //! validation and inference are the same code for both forms.
 
+use super::table::Node;
 use core::marker::PhantomData;
 
 /// A read-only column of `T`: bounds-checked access, nothing else.
@@ -70,16 +71,30 @@ macro_rules! le_column {
         }
     };
 }
-le_column!(u16, 2);
 le_column!(u32, 4);
 le_column!(f32, 4);
 
+impl Column<Node> for Le<'_, Node> {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        self.bytes.len() / Node::BYTES
+    }
+    #[inline(always)]
+    fn at(&self, i: usize) -> Option<Node> {
+        let start = i.checked_mul(Node::BYTES)?;
+        let s = self.bytes.get(start..start.checked_add(Node::BYTES)?)?;
+        let mut b = [0u8; Node::BYTES];
+        b.copy_from_slice(s);
+        Some(Node::from_le_bytes(b))
+    }
+}
+
 /// How a table stores its columns.
 pub trait Repr<'a> {
-    /// `u32` column (per-tree offsets, node values).
+    /// `u32` column (per-tree offsets).
     type U32: Column<u32>;
-    /// `u16` column (node links).
-    type U16: Column<u16>;
+    /// Node column.
+    type Node: Column<Node>;
     /// `f32` column (leaves, weights, `C_0`).
     type F32: Column<f32>;
 }
@@ -89,7 +104,7 @@ pub trait Repr<'a> {
 pub enum Native {}
 impl<'a> Repr<'a> for Native {
     type U32 = &'a [u32];
-    type U16 = &'a [u16];
+    type Node = &'a [Node];
     type F32 = &'a [f32];
 }
 
@@ -98,6 +113,6 @@ impl<'a> Repr<'a> for Native {
 pub enum LittleEndian {}
 impl<'a> Repr<'a> for LittleEndian {
     type U32 = Le<'a, u32>;
-    type U16 = Le<'a, u16>;
+    type Node = Le<'a, Node>;
     type F32 = Le<'a, f32>;
 }

@@ -3,8 +3,8 @@
 //! `feature`/`threshold`/`left`/`right` columns, version 2 packed splits
 //! only, version 3 packed splits and leaf nodes into 8 bytes each with a
 //! 24-bit absolute child index and every leaf value in the `leaf` column;
-//! version 4 splits a node into a 32-bit value and a 16-bit link (feature
-//! and the child's distance from the node) and keeps a single-output
+//! version 4 has 6-byte nodes, a 32-bit value and a 16-bit link (feature
+//! and the child's distance from the node), and keeps a single-output
 //! forest's leaf values in its leaf nodes (see [`table`](super::table)).
 //!
 //! ```text
@@ -20,8 +20,9 @@
 //!   c0          f32 × n_outputs
 //!   node_offset u32 × (n_trees + 1)
 //!   leaf_offset u32 × (n_trees + 1)      (all 0 for one output)
-//!   node_value  u32 × n_nodes            (threshold bits; leaf value bits or leaf row)
-//!   node_link   u16 × n_nodes            (feature bits 0-2, child distance bits 3-15)
+//!   node        (value u32, link u16) × n_nodes, 6 bytes each
+//!               value: threshold bits; leaf value bits (1 output) or leaf row
+//!               link:  feature bits 0-2, child distance bits 3-15
 //!   leaf        f32 × n_leaves × n_outputs
 //!   weight      f32 × n_trees × n_outputs
 //! ```

@@ -4,7 +4,7 @@
 
 use super::column::{Le, LittleEndian};
 use super::format::{crc32, HEADER_LEN, KIND_MULTI, KIND_PER_AXIS, MAGIC, VERSION};
-use super::table::{Forest, Parts, TableError, MAX_OUTPUTS};
+use super::table::{Forest, Node, Parts, TableError, MAX_OUTPUTS};
 
 fn u32_at(b: &[u8], at: usize) -> Option<u32> {
     let s = b.get(at..at.checked_add(4)?)?;
@@ -105,8 +105,7 @@ impl<'a> Reader<'a> {
         let t1 = n_trees.checked_add(1).ok_or(TableError::NoTrees)?;
         let node_offset = Le::new(self.take("node_offset", t1, 4)?);
         let leaf_offset = Le::new(self.take("leaf_offset", t1, 4)?);
-        let node_value = Le::new(self.take("node_value", n_nodes, 4)?);
-        let node_link = Le::new(self.take("node_link", n_nodes, 2)?);
+        let node = Le::new(self.take("node", n_nodes, Node::BYTES)?);
         let n_leaf_values = n_leaves
             .checked_mul(n_outputs)
             .ok_or(TableError::Truncated {
@@ -126,8 +125,7 @@ impl<'a> Reader<'a> {
             n_outputs,
             node_offset,
             leaf_offset,
-            node_value,
-            node_link,
+            node,
             leaf,
             weight,
             c0,

@@ -11,11 +11,10 @@
 //!   Algorithm 4.1 on a dataset the trees were not trained on
 //!   (`fit_wrf` in `tools/forest/forestlib.py`).
 //!
-//! Tables: 6 bytes per node in two parallel columns, a 32-bit value
-//! (threshold; a leaf node's value or row) and a 16-bit link (feature and
-//! the distance to the left child, the right child next to it; leaf nodes
-//! point at themselves) — two independent loads, one compare and two adds
-//! per step.
+//! Tables: one 6-byte node, a 32-bit value (threshold; a leaf node's value
+//! or row) and a 16-bit link (feature and the distance to the left child,
+//! the right child next to it; leaf nodes point at themselves) — one
+//! record, one compare and two adds per step.
 //!
 //! Two shapes: [`Shape::PerAxis`] (the paper's three single-output models,
 //! one per axis) and [`Shape::Multi`] (one multi-output forest: one traversal,
@@ -42,7 +41,7 @@ pub mod table;
 
 pub use column::{Column, Le, LittleEndian, Native, Repr};
 pub use table::{
-    Forest, Parts, TableError, FEATURES, LEAF, LEAF_FEATURE, LINK_OFFSET_SHIFT, MAX_DEPTH,
+    Forest, Node, Parts, TableError, FEATURES, LEAF, LEAF_FEATURE, LINK_OFFSET_SHIFT, MAX_DEPTH,
     MAX_LINK_OFFSET, MAX_OUTPUTS, MAX_TREE_NODES,
 };
 

@@ -8,20 +8,20 @@
 //! |---|---|---|
 //! | `node_offset` | T + 1 | tree t's nodes are `node_offset[t] .. node_offset[t+1]`, its root first |
 //! | `leaf_offset` | T + 1 | tree t's leaf rows are `leaf_offset[t] .. leaf_offset[t+1]` of `leaf` (all 0 when `O` = 1) |
-//! | `node_value` | N | 32 bits per node (below) |
-//! | `node_link` | N | 16 bits per node (below) |
+//! | `node` | N | one 6-byte [`Node`] (below) |
 //! | `leaf` | L · O | leaf values, output-minor; empty when `O` = 1 (the values are in the nodes) |
 //! | `weight` | T · O | WRF weights `w_j` per output, tree-minor (eq. 7) |
 //! | `c0` | O | WRF offset `C_0` per output (eq. 7) |
 //!
-//! A node is 6 bytes in two parallel columns, so a step is two independent
-//! loads at the same index:
+//! A node is 6 bytes, a 32-bit value and a 16-bit link (unaligned, packed:
+//! a 64-byte cache line holds 10⅔ nodes), so a step is one bounds check
+//! and one 6-byte record:
 //!
-//! | column, bits | split node | leaf node |
+//! | field, bits | split node | leaf node |
 //! |---|---|---|
-//! | `node_value` 0–31 | threshold, `f32` bits: `x <= threshold` goes left (design §8) | `O` = 1: the leaf value, `f32` bits; `O` > 1: its row in `leaf` (forest-wide) |
-//! | `node_link` 0–2 | feature `f < 6` (F_x, F_y, F_z, T_x, T_y, T_z) | [`LEAF_FEATURE`] = 6 |
-//! | `node_link` 3–15 | `d ≥ 1`: the left child is this node + `d`, the right child + `d + 1` | `d = 0`: the node itself |
+//! | value 0–31 | threshold, `f32` bits: `x <= threshold` goes left (design §8) | `O` = 1: the leaf value, `f32` bits; `O` > 1: its row in `leaf` (forest-wide) |
+//! | link 0–2 | feature `f < 6` (F_x, F_y, F_z, T_x, T_y, T_z) | [`LEAF_FEATURE`] = 6 |
+//! | link 3–15 | `d ≥ 1`: the left child is this node + `d`, the right child + `d + 1` | `d = 0`: the node itself |
 //!
 //! Siblings are adjacent (one cache line, almost always) and a child's
 //! distance `d` from its parent is at most [`MAX_LINK_OFFSET`] = 8191: the
@@ -55,11 +55,11 @@ pub const MAX_OUTPUTS: usize = 3;
 pub const LEAF: u32 = 0x8000_0000;
 /// Maximum nodes (and leaf rows) per forest.
 pub const MAX_TREE_NODES: usize = 0x00FF_FFFF;
-/// Feature field (`node_link` bits 0–2) of a leaf node.
+/// Feature field (link bits 0–2) of a leaf node.
 pub const LEAF_FEATURE: u16 = 6;
-/// Shift of the child distance `d` in `node_link`.
+/// Shift of the child distance `d` in a node's link.
 pub const LINK_OFFSET_SHIFT: u32 = 3;
-/// Largest child distance `d` a `node_link` holds (13 bits).
+/// Largest child distance `d` a node's link holds (13 bits).
 pub const MAX_LINK_OFFSET: usize = (u16::MAX >> LINK_OFFSET_SHIFT) as usize;
 /// Maximum root-to-leaf depth accepted (number of splits on a path).
 pub const MAX_DEPTH: usize = 48;
@@ -73,8 +73,7 @@ pub struct Parts<'a, R: Repr<'a>> {
     pub n_outputs: usize,
     pub node_offset: R::U32,
     pub leaf_offset: R::U32,
-    pub node_value: R::U32,
-    pub node_link: R::U16,
+    pub node: R::Node,
     pub leaf: R::F32,
     pub weight: R::F32,
     pub c0: R::F32,
@@ -370,6 +369,65 @@ fn check_offsets<C: Column<u32>>(
     Ok(())
 }
 
+/// One node: a 32-bit value (threshold bits; a leaf node's value bits or
+/// row) and a 16-bit link (feature bits 0–2, child distance `d` bits 3–15),
+/// 6 bytes, packed (the table file stores the same 6 bytes little-endian).
+#[repr(C, packed)]
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct Node {
+    value: u32,
+    link: u16,
+}
+
+impl Node {
+    /// Bytes per node.
+    pub const BYTES: usize = 6;
+    /// A leaf node holding `+0.0` (row 0): where a missing index leads.
+    pub const LEAF: Node = Node::new(0, LEAF_FEATURE);
+
+    /// A node from its value and link.
+    pub const fn new(value: u32, link: u16) -> Self {
+        Node { value, link }
+    }
+    /// A split: threshold, feature, distance `d` to the left child.
+    pub const fn split(threshold: f32, feature: u16, d: u16) -> Self {
+        Node::new(threshold.to_bits(), feature | d << LINK_OFFSET_SHIFT)
+    }
+    /// A leaf node holding `value` (an `f32`'s bits or a leaf row).
+    pub const fn leaf(value: u32) -> Self {
+        Node::new(value, LEAF_FEATURE)
+    }
+    /// The 32-bit value.
+    #[inline(always)]
+    pub const fn value(self) -> u32 {
+        self.value
+    }
+    /// The 16-bit link.
+    #[inline(always)]
+    pub const fn link(self) -> u16 {
+        self.link
+    }
+    /// From the 6 little-endian bytes of a table file.
+    #[inline(always)]
+    pub const fn from_le_bytes(b: [u8; 6]) -> Self {
+        Node::new(
+            u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            u16::from_le_bytes([b[4], b[5]]),
+        )
+    }
+}
+
+impl fmt::Debug for Node {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (value, link) = (self.value(), self.link());
+        f.debug_struct("Node")
+            .field("value", &format_args!("{value:#010x}"))
+            .field("feature", &feature(link))
+            .field("d", &distance(link))
+            .finish()
+    }
+}
+
 /// The feature (bits 0–2) of a node link.
 #[inline(always)]
 fn feature(link: u16) -> u16 {
@@ -394,8 +452,7 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         if n_trees == 0 {
             return Err(TableError::NoTrees);
         }
-        let n_nodes = p.node_value.len();
-        check_len("node_link", p.node_link.len(), n_nodes)?;
+        let n_nodes = p.node.len();
         check_len("leaf_offset", p.leaf_offset.len(), n_trees + 1)?;
         if o == 1 {
             // One output: the values are in the leaf nodes.
@@ -459,8 +516,8 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
         let mut leaves = 0;
         for n in 0..nn {
             let g = nb + n;
-            let value = p.node_value.at(g).unwrap_or(u32::MAX);
-            let link = p.node_link.at(g).unwrap_or(u16::MAX);
+            let node = p.node.at(g).unwrap_or(Node::new(u32::MAX, u16::MAX));
+            let (value, link) = (node.value(), node.link());
             let f = feature(link);
             if f > LEAF_FEATURE {
                 return Err(TableError::BadFeature {
@@ -533,7 +590,7 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
             if visits > nn {
                 return Err(TableError::NotATree { tree: t });
             }
-            let link = p.node_link.at(g).unwrap_or(LEAF_FEATURE);
+            let link = p.node.at(g).unwrap_or(Node::LEAF).link();
             if feature(link) == LEAF_FEATURE {
                 depth = depth.max(d);
                 continue;
@@ -555,7 +612,7 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
     }
     /// Number of nodes (splits and leaf nodes).
     pub fn n_nodes(&self) -> usize {
-        self.p.node_value.len()
+        self.p.node.len()
     }
     /// Number of leaf nodes.
     pub fn n_leaves(&self) -> usize {
@@ -596,11 +653,14 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
 
     /// One step from node `g`: `g + d` (left) or `g + d + 1` (right); a
     /// leaf node's `d` is 0 and its padded input `−∞` always goes left.
-    /// Two independent loads (value, link), one compare, two adds.
+    /// One 6-byte record, one compare, two adds.
     #[inline(always)]
     fn step(&self, x8: &[f32; 8], g: u32) -> u32 {
-        let thr = f32::from_bits(self.p.node_value.at(g as usize).unwrap_or(0));
-        let link = self.p.node_link.at(g as usize).unwrap_or(LEAF_FEATURE);
+        // (After the check every index is in range; one that was not would stay put.)
+        let Some(n) = self.p.node.at(g as usize) else {
+            return g;
+        };
+        let (thr, link) = (f32::from_bits(n.value()), n.link());
         let v = x8
             .get(usize::from(feature(link)))
             .copied()
@@ -609,9 +669,10 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
             .wrapping_add(u32::from(v <= thr) ^ 1)
     }
 
-    /// Visit every tree's leaf node, in tree order: `f(tree, node)`.
+    /// Visit every tree's leaf, in tree order: `f(tree, value)` with the
+    /// leaf node's value (see [`Forest::leaf_value`]).
     #[inline(always)]
-    pub(super) fn for_each_leaf(&self, x: &[f32; FEATURES], mut f: impl FnMut(usize, usize)) {
+    pub(super) fn for_each_leaf(&self, x: &[f32; FEATURES], mut f: impl FnMut(usize, u32)) {
         let x8 = pad(x);
         let mut t0 = 0;
         while t0 < self.n_trees {
@@ -626,17 +687,16 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
                 }
             }
             for (k, gs) in g.iter().enumerate().take(lanes) {
-                f(t0 + k, *gs as usize);
+                f(t0 + k, self.p.node.at(*gs as usize).unwrap_or(Node::LEAF).value());
             }
             t0 += LANES;
         }
     }
 
-    /// Leaf value `out` of leaf node `g`: the node's own value (one output)
-    /// or its row of `leaf`.
+    /// Leaf value `out` of a leaf node whose value is `v`: `v` itself (one
+    /// output) or row `v` of `leaf`.
     #[inline(always)]
-    pub(super) fn leaf_value(&self, g: usize, out: usize) -> f32 {
-        let v = self.p.node_value.at(g).unwrap_or(0);
+    pub(super) fn leaf_value(&self, v: u32, out: usize) -> f32 {
         if self.p.n_outputs == 1 {
             f32::from_bits(v)
         } else {
