@@ -1,8 +1,10 @@
 //! `tandem jitter` end to end: the real binary, the real clock and
 //! scheduler, the real cyclictest when installed. The assertions are on
 //! structure and internal consistency (percentiles ordered, every cycle in
-//! both histograms, cycles + skipped periods = periods, the run lasting at
-//! least its periods), never on how fast this machine is.
+//! both histograms, cycles + skipped periods = periods in every block, the
+//! blocks' figures adding up to the pooled ones, the loop and cyclictest
+//! measured in alternation, the run lasting at least its periods), never on
+//! how fast this machine is.
 
 use serde_json::Value;
 use std::path::PathBuf;
@@ -158,13 +160,66 @@ fn check_tandem(v: &Value, stdout: &str, periods: u64) {
     );
 }
 
+fn f(v: &Value, path: &str) -> f64 {
+    v.pointer(path)
+        .and_then(Value::as_f64)
+        .unwrap_or_else(|| panic!("{path} missing or not a number in {v}"))
+}
+
+/// The blocks: `blocks` of them, numbered, alternating which runs first,
+/// each with its own consistent loop figures, adding up to the pooled ones.
+fn check_blocks(v: &Value, blocks: u64, per_block: u64) -> &Vec<Value> {
+    assert_eq!(u(v, "/blocks"), blocks);
+    assert_eq!(u(v, "/periods_per_block"), per_block);
+    assert_eq!(u(v, "/tandem/periods"), blocks * per_block);
+    let list = v["block_figures"].as_array().unwrap();
+    assert_eq!(list.len() as u64, blocks, "{v}");
+    let mut cycles = 0;
+    let mut skipped = 0;
+    let mut samples = 0;
+    for (i, b) in list.iter().enumerate() {
+        let n = i as u64 + 1;
+        assert_eq!(u(b, "/block"), n);
+        assert_eq!(
+            b["first"],
+            if n % 2 == 1 { "tandem" } else { "cyclictest" },
+            "{b}"
+        );
+        let c = u(b, "/tandem/cycles");
+        assert_eq!(c + u(b, "/tandem/skipped_periods"), per_block, "{b}");
+        assert_eq!(check_percentiles(b, "/tandem/wakeup_latency"), c);
+        assert_eq!(check_percentiles(b, "/tandem/tick_execution"), c);
+        assert!(f(b, "/tandem/start_s") <= f(b, "/tandem/end_s"), "{b}");
+        cycles += c;
+        skipped += u(b, "/tandem/skipped_periods");
+        samples += u(b, "/tandem/wakeup_latency/samples");
+        // Blocks follow one another.
+        if i > 0 {
+            let prev = &list[i - 1];
+            let prev_end = f(prev, "/tandem/end_s").max(
+                prev["cyclictest"]
+                    .pointer("/end_s")
+                    .and_then(Value::as_f64)
+                    .unwrap_or(0.0),
+            );
+            assert!(prev_end <= f(b, "/tandem/start_s"), "{prev}\n{b}");
+        }
+    }
+    assert_eq!(cycles, u(v, "/tandem/cycles"));
+    assert_eq!(skipped, u(v, "/tandem/skipped_periods"));
+    assert_eq!(samples, u(v, "/tandem/wakeup_latency/samples"));
+    list
+}
+
 #[test]
 fn jitter_without_cyclictest() {
     let json = tmp_json("no-ct.json");
     let (out, elapsed) = run(&[
         "jitter",
-        "--seconds",
-        "1",
+        "--blocks",
+        "2",
+        "--block-seconds",
+        "0.5",
         "--no-cyclictest",
         "--json",
         json.0.to_str().unwrap(),
@@ -175,16 +230,21 @@ fn jitter_without_cyclictest() {
         "{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    // Absolute deadlines t0 + k·1 ms, k = 1..=1000: the loop cannot end
-    // before its last deadline.
+    // Absolute deadlines t0 + k·1 ms, k = 1..=500 in each of 2 blocks: the
+    // loop cannot end before its last deadline.
     assert!(
         elapsed >= Duration::from_secs(1),
         "finished in {elapsed:?}: the loop did not sleep"
     );
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&json.0).unwrap()).unwrap();
     check_tandem(&v, &stdout, 1000);
+    for b in check_blocks(&v, 2, 500) {
+        assert!(b["cyclictest"].is_null() && b["ratio"].is_null(), "{b}");
+    }
     assert!(v["cyclictest"].is_null());
     assert!(v["ratio"].is_null());
+    assert!(v["ratio_spread"].is_null());
+    assert!(!stdout.contains("ratio per block"), "{stdout}");
     assert!(v["cyclictest_error"]
         .as_str()
         .unwrap()
@@ -212,8 +272,10 @@ fn jitter_with_cyclictest() {
     let json = tmp_json("ct.json");
     let (out, _) = run(&[
         "jitter",
-        "--seconds",
-        "0.5",
+        "--blocks",
+        "3",
+        "--block-seconds",
+        "0.2",
         "--period-us",
         "500",
         "--json",
@@ -226,36 +288,82 @@ fn jitter_with_cyclictest() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&json.0).unwrap()).unwrap();
-    check_tandem(&v, &stdout, 1000);
+    check_tandem(&v, &stdout, 1200);
+    let blocks = check_blocks(&v, 3, 400);
     if v["tandem"]["policy"] == "SCHED_FIFO" {
-        // With the privileges tandem had, cyclictest must have run too.
+        // With the privileges tandem had, cyclictest must have run too, in
+        // every block.
         let c = &v["cyclictest"];
         assert!(
             c.is_object(),
             "cyclictest did not run: {}",
             v["cyclictest_error"]
         );
-        assert_eq!(c["command"], "cyclictest -m -p 80 -i 500 -l 1000 -q -N -v");
-        assert_eq!(u(&v, "/cyclictest/cycles_reported"), 1000);
+        assert_eq!(c["command"], "cyclictest -m -p 80 -i 500 -l 400 -q -N -v");
+        assert_eq!(u(&v, "/cyclictest/cycles_reported"), 1200);
         let n = check_percentiles(&v, "/cyclictest/wakeup_latency");
         // -v can drop the last few samples at exit, never add any.
-        assert!((1..=1000).contains(&n), "{n}");
-        for (r, p) in [
+        assert!((1..=1200).contains(&n), "{n}");
+        let pct = [
             ("p50", "p50_ns"),
             ("p99", "p99_ns"),
             ("p99_9", "p99_9_ns"),
             ("max", "max_ns"),
-        ] {
+        ];
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0);
+        for (r, p) in pct {
             let t = u(&v, &format!("/tandem/wakeup_latency/{p}")) as f64;
             let cy = u(&v, &format!("/cyclictest/wakeup_latency/{p}")) as f64;
-            let ratio = v["ratio"][r].as_f64().unwrap();
-            assert!(
-                (ratio - t / cy).abs() <= 1e-9 * ratio.abs().max(1.0),
-                "{r}: {ratio} vs {t}/{cy}"
-            );
+            let ratio = f(&v, &format!("/ratio/{r}"));
+            assert!(close(ratio, t / cy), "{r}: {ratio} vs {t}/{cy}");
+        }
+        // Alternation: in each block one measurement ends before the other
+        // starts, in the order the block names.
+        let mut sum_ct = 0;
+        for b in blocks {
+            let (ts, te) = (f(b, "/tandem/start_s"), f(b, "/tandem/end_s"));
+            let (cs, ce) = (f(b, "/cyclictest/start_s"), f(b, "/cyclictest/end_s"));
+            assert!(cs <= ce, "{b}");
+            if b["first"] == "tandem" {
+                assert!(te <= cs, "loop first: {b}");
+            } else {
+                assert!(ce <= ts, "cyclictest first: {b}");
+            }
+            let m = check_percentiles(b, "/cyclictest/wakeup_latency");
+            assert!((1..=400).contains(&m), "{b}");
+            assert_eq!(u(b, "/cyclictest/cycles_reported"), 400);
+            sum_ct += m;
+            for (r, p) in pct {
+                let t = u(b, &format!("/tandem/wakeup_latency/{p}")) as f64;
+                let cy = u(b, &format!("/cyclictest/wakeup_latency/{p}")) as f64;
+                assert!(close(f(b, &format!("/ratio/{r}")), t / cy), "{b}");
+            }
+        }
+        assert_eq!(sum_ct, n, "the pooled cyclictest histogram is the blocks'");
+        // The spread: median and range of the blocks' ratios.
+        assert_eq!(u(&v, "/ratio_spread/blocks"), 3);
+        for (r, _) in pct {
+            let mut x: Vec<f64> = blocks
+                .iter()
+                .map(|b| f(b, &format!("/ratio/{r}")))
+                .collect();
+            x.sort_by(f64::total_cmp);
+            assert_eq!(f(&v, &format!("/ratio_spread/{r}/min")), x[0]);
+            assert_eq!(f(&v, &format!("/ratio_spread/{r}/median")), x[1]);
+            assert_eq!(f(&v, &format!("/ratio_spread/{r}/max")), x[2]);
         }
         assert!(stdout.contains("ratio tandem/cyclictest"), "{stdout}");
-        assert!(stdout.contains("  cyclictest  "), "{stdout}");
+        assert!(stdout.contains("  cyclictest, all blocks  "), "{stdout}");
+        for line in [
+            "ratio per block",
+            "  block 1 (tandem first)",
+            "  block 2 (cyclictest first)",
+            "  block 3 (tandem first)",
+            "  median of 3 blocks",
+            "  min–max",
+        ] {
+            assert!(stdout.contains(line), "missing {line:?} in\n{stdout}");
+        }
     } else {
         // Without privileges cyclictest refuses to run; that is reported.
         assert!(v["cyclictest"].is_null());
@@ -285,7 +393,14 @@ fn jitter_without_privileges_runs_and_says_so() {
             "--inh-caps=-all",
             BIN,
         ])
-        .args(["jitter", "--seconds", "0.2", "--no-cyclictest"])
+        .args([
+            "jitter",
+            "--blocks",
+            "1",
+            "--block-seconds",
+            "0.2",
+            "--no-cyclictest",
+        ])
         .current_dir("/")
         .output()
         .unwrap();
@@ -311,8 +426,13 @@ fn jitter_without_privileges_runs_and_says_so() {
 #[test]
 fn jitter_rejects_bad_arguments() {
     for (args, needle) in [
-        (&["jitter", "--seconds", "0"][..], "--seconds"),
-        (&["jitter", "--seconds", "nan"][..], "--seconds"),
+        (&["jitter", "--block-seconds", "0"][..], "--block-seconds"),
+        (&["jitter", "--block-seconds", "nan"][..], "--block-seconds"),
+        (
+            &["jitter", "--blocks", "100000", "--block-seconds", "1"][..],
+            "--block-seconds",
+        ),
+        (&["jitter", "--blocks", "0"][..], "--blocks"),
         (&["jitter", "--priority", "100"][..], "--priority"),
         (&["jitter", "--period-us", "5"][..], "--period-us"),
     ] {

@@ -134,7 +134,10 @@ fn node_is_six_bytes() {
     assert_eq!(Node::BYTES, 6);
     let n = Node::split(0.5, 3, 17);
     assert_eq!((n.value(), n.link()), (0.5f32.to_bits(), 3 | 17 << 3));
-    assert_eq!(Node::from_le_bytes([1, 2, 3, 4, 5, 6]), Node::new(0x0403_0201, 0x0605));
+    assert_eq!(
+        Node::from_le_bytes([1, 2, 3, 4, 5, 6]),
+        Node::new(0x0403_0201, 0x0605)
+    );
     assert_eq!(Node::leaf(9).link(), LEAF_FEATURE);
 }
 

@@ -199,7 +199,7 @@ fn combine_into<'a, R: Repr<'a>, const O: usize>(
         Combine::Mean => {
             f.for_each_leaf(x, |_, g| {
                 for (o, a) in acc.iter_mut().enumerate() {
-                    *a += f64::from(f.leaf_value(g, o));
+                    *a += f64::from(f.leaf_value::<O>(g, o));
                 }
             });
             let t = f.n_trees() as f64;
@@ -210,7 +210,7 @@ fn combine_into<'a, R: Repr<'a>, const O: usize>(
         Combine::Weighted => {
             f.for_each_leaf(x, |tree, g| {
                 for (o, a) in acc.iter_mut().enumerate() {
-                    *a += f64::from(f.weight_at(tree, o)) * f64::from(f.leaf_value(g, o));
+                    *a += f64::from(f.weight_at::<O>(tree, o)) * f64::from(f.leaf_value::<O>(g, o));
                 }
             });
             for (o, (d, a)) in out.iter_mut().zip(acc.iter()).enumerate() {

@@ -687,32 +687,31 @@ impl<'a, R: Repr<'a>> Forest<'a, R> {
                 }
             }
             for (k, gs) in g.iter().enumerate().take(lanes) {
-                f(t0 + k, self.p.node.at(*gs as usize).unwrap_or(Node::LEAF).value());
+                f(
+                    t0 + k,
+                    self.p.node.at(*gs as usize).unwrap_or(Node::LEAF).value(),
+                );
             }
             t0 += LANES;
         }
     }
 
     /// Leaf value `out` of a leaf node whose value is `v`: `v` itself (one
-    /// output) or row `v` of `leaf`.
+    /// output) or row `v` of `leaf`. `O` is the forest's number of outputs
+    /// (the [`Model`](super::Model) constructors check it; with another `O`
+    /// the values are wrong, never out of bounds).
     #[inline(always)]
-    pub(super) fn leaf_value(&self, v: u32, out: usize) -> f32 {
-        if self.p.n_outputs == 1 {
+    pub(super) fn leaf_value<const O: usize>(&self, v: u32, out: usize) -> f32 {
+        if O == 1 {
             f32::from_bits(v)
         } else {
-            self.p
-                .leaf
-                .at(v as usize * self.p.n_outputs + out)
-                .unwrap_or(0.0)
+            self.p.leaf.at(v as usize * O + out).unwrap_or(0.0)
         }
     }
-    /// Weight column entry, `tree · O + out`.
+    /// Weight column entry, `tree · O + out` (`O` as for `leaf_value`).
     #[inline(always)]
-    pub(super) fn weight_at(&self, tree: usize, out: usize) -> f32 {
-        self.p
-            .weight
-            .at(tree * self.p.n_outputs + out)
-            .unwrap_or(0.0)
+    pub(super) fn weight_at<const O: usize>(&self, tree: usize, out: usize) -> f32 {
+        self.p.weight.at(tree * O + out).unwrap_or(0.0)
     }
 }
 

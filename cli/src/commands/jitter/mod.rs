@@ -12,14 +12,21 @@
 //!   before the kernel can start (the jitter of the loop's start time);
 //! - the **execution time** `E = t_end − t_wake` of one `Kernel::tick`.
 //!
-//! Then, unless `--no-cyclictest`, [`cyclictest`] runs with the same
-//! priority, period, number of periods and affinity; its latency is the
-//! same `L` for an empty loop, i.e. the machine's floor. The ratio
-//! `L_tandem / L_cyclictest` at each percentile is therefore tandem's own
-//! overhead on wake-up (≈ 1 means the loop wakes as well as the machine
-//! allows). The two run one after the other (the same CPU at the same
-//! priority would disturb each other), so a machine whose load changes
-//! between them shows it in the ratio.
+//! Unless `--no-cyclictest`, [`cyclictest`] measures the same `L` for an
+//! empty loop with the same priority, period and affinity: the machine's
+//! floor. The ratio `L_tandem / L_cyclictest` at each percentile is
+//! therefore tandem's own overhead on wake-up (≈ 1 means the loop wakes as
+//! well as the machine allows). The two cannot run at the same time (the
+//! same CPU at the same priority would disturb each other), and on a shared
+//! machine two windows of the same loop differ by more than the loop does,
+//! so the run is cut into `--blocks` blocks of `--block-seconds`: in each
+//! block the loop runs its share and cyclictest its own, one right after
+//! the other, the loop first in odd-numbered blocks (1, 3, …) and
+//! cyclictest first in even-numbered ones, so a steady drift in the
+//! machine's load falls on both alike. The report gives the percentiles
+//! and ratio pooled over all blocks, and the ratio of every block with its
+//! median and min–max across blocks: the spread says how much of a ratio
+//! is the window rather than the loop.
 //!
 //! Without real-time privileges every refused setting is printed with its
 //! reason, the run goes on, and the report says the figures are not
@@ -37,9 +44,16 @@ use std::path::PathBuf;
 /// Options of `tandem jitter`.
 #[derive(Debug, Clone, Args)]
 pub struct JitterArgs {
-    /// Duration of each measurement (tandem, then cyclictest), s.
-    #[arg(long, default_value_t = 10.0)]
-    pub seconds: f64,
+    /// Number of blocks; each block runs the kernel loop for
+    /// --block-seconds, then cyclictest for as long (cyclictest first in
+    /// every second block).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub blocks: u32,
+    /// Duration of each measurement in a block (the loop's, then
+    /// cyclictest's), s. The loop and cyclictest each run
+    /// --blocks × --block-seconds in total.
+    #[arg(long, default_value_t = 1.0)]
+    pub block_seconds: f64,
     /// Loop period, µs.
     #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(20..=1_000_000))]
     pub period_us: u64,
@@ -49,10 +63,10 @@ pub struct JitterArgs {
     /// Pin the measuring thread (and cyclictest) to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
-    /// Do not run cyclictest.
+    /// Do not run cyclictest (the loop still runs in blocks).
     #[arg(long)]
     pub no_cyclictest: bool,
-    /// Write the figures as JSON to this file.
+    /// Write the figures as JSON to this file (pooled and per block).
     #[arg(long)]
     pub json: Option<PathBuf>,
 }
@@ -124,7 +138,65 @@ impl Ratio {
     }
 }
 
-/// The tandem loop's figures.
+/// Median and range of one percentile's ratio across blocks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    /// Median of the per-block ratios (mean of the middle two for an even count).
+    pub median: f64,
+    /// Smallest per-block ratio.
+    pub min: f64,
+    /// Largest per-block ratio.
+    pub max: f64,
+}
+
+impl Spread {
+    /// Of a non-empty list; `None` when empty.
+    pub fn of(values: &[f64]) -> Option<Self> {
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = match n {
+            0 => return None,
+            _ if n % 2 == 1 => v[n / 2],
+            _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+        };
+        Some(Self {
+            median,
+            min: v[0],
+            max: v[n - 1],
+        })
+    }
+}
+
+/// Spread of the per-block ratios at each percentile.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RatioSpread {
+    /// Number of blocks with both measurements.
+    pub blocks: usize,
+    /// At p50.
+    pub p50: Spread,
+    /// At p99.
+    pub p99: Spread,
+    /// At p99.9.
+    pub p99_9: Spread,
+    /// At the maximum.
+    pub max: Spread,
+}
+
+impl RatioSpread {
+    fn of(ratios: &[Ratio]) -> Option<Self> {
+        let col = |f: fn(&Ratio) -> f64| Spread::of(&ratios.iter().map(f).collect::<Vec<_>>());
+        Some(Self {
+            blocks: ratios.len(),
+            p50: col(|r| r.p50)?,
+            p99: col(|r| r.p99)?,
+            p99_9: col(|r| r.p99_9)?,
+            max: col(|r| r.max)?,
+        })
+    }
+}
+
+/// The tandem loop's figures, pooled over all blocks.
 #[derive(Debug, Clone, Serialize)]
 pub struct TandemFigures {
     /// Scheduling policy the thread ran with.
@@ -135,7 +207,7 @@ pub struct TandemFigures {
     pub tick_execution: Percentiles,
     /// Cycles run.
     pub cycles: u64,
-    /// Periods in the run.
+    /// Periods in the run (all blocks).
     pub periods: u64,
     /// Cycles that ended after the next deadline.
     pub late_cycles: u64,
@@ -147,22 +219,77 @@ pub struct TandemFigures {
     pub final_state: String,
 }
 
-/// cyclictest's figures.
+/// cyclictest's figures, pooled over all blocks.
 #[derive(Debug, Clone, Serialize)]
 pub struct CyclictestFigures {
-    /// The command line.
+    /// The command line of one block.
     pub command: String,
-    /// Wake-up latency (max from the summary line when larger).
+    /// Wake-up latency (max from the summary lines when larger).
     pub wakeup_latency: Percentiles,
-    /// Cycles in cyclictest's summary line.
+    /// Sum of the cycles in cyclictest's summary lines (None if one was missing).
     pub cycles_reported: Option<u64>,
+}
+
+/// The loop's share of one block.
+#[derive(Debug, Clone, Serialize)]
+pub struct BlockTandem {
+    /// Start and end, s after the run's start (`CLOCK_MONOTONIC`).
+    pub start_s: f64,
+    /// See `start_s`.
+    pub end_s: f64,
+    /// Wake-up latency.
+    pub wakeup_latency: Percentiles,
+    /// Tick execution time.
+    pub tick_execution: Percentiles,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles that ended after the next deadline.
+    pub late_cycles: u64,
+    /// Deadlines skipped after late cycles.
+    pub skipped_periods: u64,
+    /// Measured ticks after which the kernel was not Active.
+    pub ticks_not_active: u64,
+}
+
+/// cyclictest's share of one block.
+#[derive(Debug, Clone, Serialize)]
+pub struct BlockCyclictest {
+    /// Start and end of the cyclictest process, s after the run's start.
+    pub start_s: f64,
+    /// See `start_s`.
+    pub end_s: f64,
+    /// Wake-up latency (max from its summary line when larger).
+    pub wakeup_latency: Percentiles,
+    /// Cycles in its summary line.
+    pub cycles_reported: Option<u64>,
+}
+
+/// One block: the loop and cyclictest, one right after the other.
+#[derive(Debug, Clone, Serialize)]
+pub struct Block {
+    /// 1-based block number.
+    pub block: u32,
+    /// Which ran first: `"tandem"` (odd blocks) or `"cyclictest"` (even blocks).
+    pub first: &'static str,
+    /// The loop.
+    pub tandem: BlockTandem,
+    /// cyclictest, when it ran in this block.
+    pub cyclictest: Option<BlockCyclictest>,
+    /// Wake-up latency ratio tandem / cyclictest in this block.
+    pub ratio: Option<Ratio>,
 }
 
 /// Everything `tandem jitter` measured (the `--json` document).
 #[derive(Debug, Clone, Serialize)]
 pub struct JitterReport {
-    /// Seconds per measurement.
+    /// Number of blocks.
+    pub blocks: u32,
+    /// Seconds of each measurement in a block.
+    pub block_seconds: f64,
+    /// Seconds per measurement in total (blocks × block seconds).
     pub seconds: f64,
+    /// Periods per block.
+    pub periods_per_block: u64,
     /// Period, µs.
     pub period_us: u64,
     /// Requested priority.
@@ -181,21 +308,25 @@ pub struct JitterReport {
     pub load_before: Option<[f64; 3]>,
     /// Load averages after the run.
     pub load_after: Option<[f64; 3]>,
-    /// Machine busy/steal share during the tandem loop.
+    /// Machine busy/steal share during the tandem loop's blocks.
     pub cpu_during_tandem: Option<CpuShare>,
-    /// Machine busy/steal share during cyclictest.
+    /// Machine busy/steal share during cyclictest's blocks.
     pub cpu_during_cyclictest: Option<CpuShare>,
-    /// The tandem loop.
+    /// The tandem loop, all blocks.
     pub tandem: TandemFigures,
-    /// cyclictest, when it ran.
+    /// cyclictest, all blocks, when it ran in every block.
     pub cyclictest: Option<CyclictestFigures>,
     /// Why cyclictest did not run or failed.
     pub cyclictest_error: Option<String>,
-    /// Wake-up latency ratio tandem / cyclictest.
+    /// Wake-up latency ratio tandem / cyclictest, pooled over all blocks.
     pub ratio: Option<Ratio>,
+    /// Median and min–max of the per-block ratios.
+    pub ratio_spread: Option<RatioSpread>,
+    /// Every block, in the order run.
+    pub block_figures: Vec<Block>,
 }
 
-/// How busy the machine was during one measurement, from the aggregate
+/// How busy the machine was during some measurements, from the aggregate
 /// `cpu` line of `/proc/stat` (all CPUs, all processes).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CpuShare {
@@ -218,14 +349,42 @@ fn cpu_times() -> Option<(u64, u64, u64)> {
     Some((total, v.get(3)? + v.get(4)?, *v.get(7)?))
 }
 
-fn cpu_share(before: Option<(u64, u64, u64)>) -> Option<CpuShare> {
-    let (t0, i0, s0) = before?;
-    let (t1, i1, s1) = cpu_times()?;
-    let dt = t1.checked_sub(t0).filter(|d| *d > 0)? as f64;
-    Some(CpuShare {
-        busy: 1.0 - i1.saturating_sub(i0) as f64 / dt,
-        steal: s1.saturating_sub(s0) as f64 / dt,
-    })
+/// `/proc/stat` jiffies summed over the intervals of one kind of measurement.
+#[derive(Debug, Default, Clone, Copy)]
+struct CpuAcc {
+    total: u64,
+    idle: u64,
+    steal: u64,
+    /// False once an interval could not be read.
+    ok: bool,
+    any: bool,
+}
+
+impl CpuAcc {
+    fn add(&mut self, before: Option<(u64, u64, u64)>) {
+        let first = !self.any;
+        self.any = true;
+        match (before, cpu_times()) {
+            (Some((t0, i0, s0)), Some((t1, i1, s1))) => {
+                self.ok = self.ok || first;
+                self.total += t1.saturating_sub(t0);
+                self.idle += i1.saturating_sub(i0);
+                self.steal += s1.saturating_sub(s0);
+            }
+            _ => self.ok = false,
+        }
+    }
+
+    fn share(&self) -> Option<CpuShare> {
+        if !(self.any && self.ok) || self.total == 0 {
+            return None;
+        }
+        let dt = self.total as f64;
+        Some(CpuShare {
+            busy: 1.0 - self.idle as f64 / dt,
+            steal: self.steal as f64 / dt,
+        })
+    }
 }
 
 fn load_average() -> Option<[f64; 3]> {
@@ -252,72 +411,171 @@ pub fn periods(seconds: f64, period_us: u64) -> u64 {
     ((seconds * 1e6 / period_us as f64).round() as u64).max(1)
 }
 
+/// Which measurement runs first in 1-based block `b`.
+pub fn tandem_first(b: u32) -> bool {
+    b % 2 == 1
+}
+
+/// cyclictest's runs, pooled.
+struct CyclictestPool {
+    wakeup: Histogram<u64>,
+    max: u64,
+    cycles: Option<u64>,
+    command: String,
+}
+
 /// Run the measurement; the report is also returned for the caller.
 pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
-    if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 86_400.0) {
+    let total = args.block_seconds * f64::from(args.blocks);
+    if !(args.block_seconds.is_finite() && args.block_seconds > 0.0 && total <= 86_400.0) {
         anyhow::bail!(
-            "--seconds: must be a finite number in (0, 86400], got {}",
-            args.seconds
+            "--block-seconds: must be a finite number > 0 with --blocks × --block-seconds ≤ 86400, got {} × {}",
+            args.blocks,
+            args.block_seconds
         );
     }
     let cfg = cycle::LoopConfig {
-        periods: periods(args.seconds, args.period_us),
+        periods: periods(args.block_seconds, args.period_us),
         period_ns: args.period_us * 1000,
         priority: args.priority,
         cpu: args.cpu,
     };
     let load_before = load_average();
     eprintln!(
-        "tandem jitter: kernel loop, {} periods of {} µs …",
-        cfg.periods, args.period_us
+        "tandem jitter: {} blocks of {} periods of {} µs, the kernel loop{} …",
+        args.blocks,
+        cfg.periods,
+        args.period_us,
+        if args.no_cyclictest {
+            ""
+        } else {
+            " and cyclictest alternating"
+        }
     );
-    let t = cpu_times();
-    let lr = cycle::run(cfg)?;
-    let cpu_during_tandem = cpu_share(t);
-    let mut cpu_during_cyclictest = None;
+    let epoch = tandem_hostio::rt::now_ns();
+    let since = |ns: u64| ns.saturating_sub(epoch) as f64 * 1e-9;
+    let mut cpu_t = CpuAcc::default();
+    let mut cpu_c = CpuAcc::default();
+    let mut cyclictest_error = args
+        .no_cyclictest
+        .then(|| "not run (--no-cyclictest)".to_string());
+    let mut pool: Option<CyclictestPool> = None;
+    let mut blocks = Vec::with_capacity(args.blocks as usize);
+    let lp = cycle::Loop::start(cfg)?;
+
+    let mut run_cyclictest = |b: u32| -> Option<BlockCyclictest> {
+        if cyclictest_error.is_some() {
+            return None;
+        }
+        let t = cpu_times();
+        let start = tandem_hostio::rt::now_ns();
+        let result = cyclictest::run(&cfg);
+        let end = tandem_hostio::rt::now_ns();
+        cpu_c.add(t);
+        let c = match result {
+            Ok(c) => c,
+            Err(e) => {
+                cyclictest_error = Some(format!("block {b}: {e}"));
+                pool = None;
+                return None;
+            }
+        };
+        let p = pool.get_or_insert_with(|| CyclictestPool {
+            wakeup: Histogram::new_from(&c.wakeup),
+            max: 0,
+            cycles: Some(0),
+            command: c.command.clone(),
+        });
+        if p.wakeup.add(&c.wakeup).is_err() {
+            cyclictest_error = Some(format!("block {b}: cyclictest histogram could not be pooled"));
+            pool = None;
+            return None;
+        }
+        p.max = p.max.max(c.max_reported_ns.unwrap_or(0));
+        p.cycles = p.cycles.zip(c.cycles_reported).map(|(a, b)| a + b);
+        Some(BlockCyclictest {
+            start_s: since(start),
+            end_s: since(end),
+            wakeup_latency: Percentiles::of(&c.wakeup, c.max_reported_ns),
+            cycles_reported: c.cycles_reported,
+        })
+    };
+
+    let mut failed = false;
+    for b in 1..=args.blocks {
+        let first = tandem_first(b);
+        let mut ct = None;
+        if !first {
+            ct = run_cyclictest(b);
+        }
+        let t = cpu_times();
+        let Ok(lb) = lp.block() else {
+            failed = true;
+            break;
+        };
+        cpu_t.add(t);
+        if first {
+            ct = run_cyclictest(b);
+        }
+        let ratio = ct
+            .as_ref()
+            .map(|c| Ratio::of(&lb.wakeup, &c.wakeup_latency));
+        blocks.push(Block {
+            block: b,
+            first: if first { "tandem" } else { "cyclictest" },
+            tandem: BlockTandem {
+                start_s: since(lb.start_ns),
+                end_s: since(lb.end_ns),
+                wakeup_latency: lb.wakeup,
+                tick_execution: lb.exec,
+                cycles: lb.cycles,
+                late_cycles: lb.late_cycles,
+                skipped_periods: lb.skipped_periods,
+                ticks_not_active: lb.ticks_not_active,
+            },
+            cyclictest: ct,
+            ratio,
+        });
+    }
+    let lr = lp.finish()?;
+    if failed {
+        anyhow::bail!("the measuring thread stopped before the last block");
+    }
     let realtime = lr
         .settings
         .iter()
         .filter(|s| s.essential)
         .all(|s| s.applied);
+    let sum = |f: fn(&Block) -> u64| blocks.iter().map(f).sum::<u64>();
     let tandem = TandemFigures {
         policy: lr.policy.to_string(),
         wakeup_latency: Percentiles::of(&lr.wakeup, None),
         tick_execution: Percentiles::of(&lr.exec, None),
-        cycles: lr.cycles,
-        periods: cfg.periods,
-        late_cycles: lr.late_cycles,
-        skipped_periods: lr.skipped_periods,
-        ticks_not_active: lr.ticks_not_active,
+        cycles: sum(|b| b.tandem.cycles),
+        periods: cfg.periods * u64::from(args.blocks),
+        late_cycles: sum(|b| b.tandem.late_cycles),
+        skipped_periods: sum(|b| b.tandem.skipped_periods),
+        ticks_not_active: sum(|b| b.tandem.ticks_not_active),
         final_state: format!("{:?}", lr.final_state),
     };
-    let (cyclictest, cyclictest_error) = if args.no_cyclictest {
-        (None, Some("not run (--no-cyclictest)".to_string()))
-    } else {
-        eprintln!(
-            "tandem jitter: cyclictest, {} periods of {} µs …",
-            cfg.periods, args.period_us
-        );
-        let t = cpu_times();
-        let result = cyclictest::run(&cfg);
-        cpu_during_cyclictest = cpu_share(t);
-        match result {
-            Ok(c) => (
-                Some(CyclictestFigures {
-                    wakeup_latency: Percentiles::of(&c.wakeup, c.max_reported_ns),
-                    command: c.command,
-                    cycles_reported: c.cycles_reported,
-                }),
-                None,
-            ),
-            Err(e) => (None, Some(e)),
-        }
-    };
+    let cyclictest = pool.map(|p| CyclictestFigures {
+        wakeup_latency: Percentiles::of(&p.wakeup, Some(p.max)),
+        command: p.command,
+        cycles_reported: p.cycles,
+    });
     let ratio = cyclictest
         .as_ref()
         .map(|c| Ratio::of(&tandem.wakeup_latency, &c.wakeup_latency));
+    let ratio_spread = if cyclictest.is_some() {
+        RatioSpread::of(&blocks.iter().filter_map(|b| b.ratio).collect::<Vec<_>>())
+    } else {
+        None
+    };
     Ok(JitterReport {
-        seconds: args.seconds,
+        blocks: args.blocks,
+        block_seconds: args.block_seconds,
+        seconds: total,
+        periods_per_block: cfg.periods,
         period_us: args.period_us,
         priority: args.priority,
         cpu: args.cpu,
@@ -329,12 +587,14 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
         settings: lr.settings,
         load_before,
         load_after: load_average(),
-        cpu_during_tandem,
-        cpu_during_cyclictest,
+        cpu_during_tandem: cpu_t.share(),
+        cpu_during_cyclictest: cpu_c.share(),
         tandem,
         cyclictest,
         cyclictest_error,
         ratio,
+        ratio_spread,
+        block_figures: blocks,
     })
 }
 
@@ -351,10 +611,15 @@ fn load(l: Option<[f64; 3]>) -> String {
 pub fn render(r: &JitterReport) -> String {
     let mut s = String::new();
     let cpu = r.cpu.map(|c| c.to_string()).unwrap_or_else(|| "any".into());
+    let what = if r.cyclictest_error.as_deref() == Some("not run (--no-cyclictest)") {
+        "the kernel loop only"
+    } else {
+        "the kernel loop and cyclictest alternating"
+    };
     let _ = writeln!(
         s,
-        "tandem jitter: {} s per measurement, period {} µs ({} periods), priority {}, CPU {}",
-        r.seconds, r.period_us, r.tandem.periods, r.priority, cpu
+        "tandem jitter: {} blocks × {} s ({} s per measurement), {what}; period {} µs ({} periods per block), priority {}, CPU {}",
+        r.blocks, r.block_seconds, r.seconds, r.period_us, r.periods_per_block, r.priority, cpu
     );
     let _ = writeln!(s, "machine: {} CPUs, Linux {}", r.cpus, r.linux);
     let _ = writeln!(
@@ -425,19 +690,23 @@ pub fn render(r: &JitterReport) -> String {
             p.samples
         );
     };
-    row(&mut s, "  tandem", &r.tandem.wakeup_latency);
+    let f2 = |x: f64| format!("{x:.2}");
+    let ratio_row = |s: &mut String, name: &str, q: &Ratio| {
+        let _ = writeln!(
+            s,
+            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            name,
+            f2(q.p50),
+            f2(q.p99),
+            f2(q.p99_9),
+            f2(q.max)
+        );
+    };
+    row(&mut s, "  tandem, all blocks", &r.tandem.wakeup_latency);
     match (&r.cyclictest, &r.ratio) {
         (Some(c), Some(q)) => {
-            row(&mut s, "  cyclictest", &c.wakeup_latency);
-            let _ = writeln!(
-                s,
-                "{:<28}{:>10}{:>10}{:>10}{:>10}",
-                "  ratio tandem/cyclictest",
-                format!("{:.2}", q.p50),
-                format!("{:.2}", q.p99),
-                format!("{:.2}", q.p99_9),
-                format!("{:.2}", q.max)
-            );
+            row(&mut s, "  cyclictest, all blocks", &c.wakeup_latency);
+            ratio_row(&mut s, "  ratio tandem/cyclictest", q);
         }
         _ => {
             let _ = writeln!(
@@ -447,13 +716,45 @@ pub fn render(r: &JitterReport) -> String {
             );
         }
     }
+    if let Some(sp) = &r.ratio_spread {
+        let _ = writeln!(s);
+        let _ = writeln!(
+            s,
+            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            "ratio per block", "p50", "p99", "p99.9", "max"
+        );
+        for b in &r.block_figures {
+            if let Some(q) = &b.ratio {
+                ratio_row(&mut s, &format!("  block {} ({} first)", b.block, b.first), q);
+            }
+        }
+        let _ = writeln!(
+            s,
+            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            format!("  median of {} blocks", sp.blocks),
+            f2(sp.p50.median),
+            f2(sp.p99.median),
+            f2(sp.p99_9.median),
+            f2(sp.max.median)
+        );
+        let range = |x: &Spread| format!("{:.2}–{:.2}", x.min, x.max);
+        let _ = writeln!(
+            s,
+            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            "  min–max",
+            range(&sp.p50),
+            range(&sp.p99),
+            range(&sp.p99_9),
+            range(&sp.max)
+        );
+    }
     let _ = writeln!(s);
     let _ = writeln!(
         s,
         "{:<28}{:>10}{:>10}{:>10}{:>10}{:>10}",
         "tick execution time, µs", "p50", "p99", "p99.9", "max", "samples"
     );
-    row(&mut s, "  tandem", &r.tandem.tick_execution);
+    row(&mut s, "  tandem, all blocks", &r.tandem.tick_execution);
     let _ = writeln!(s);
     let _ = writeln!(
         s,
@@ -461,7 +762,7 @@ pub fn render(r: &JitterReport) -> String {
         r.tandem.cycles, r.tandem.periods, r.tandem.late_cycles, r.tandem.skipped_periods
     );
     if let Some(c) = &r.cyclictest {
-        let _ = writeln!(s, "cyclictest: {}", c.command);
+        let _ = writeln!(s, "cyclictest (each block): {}", c.command);
     }
     let _ = writeln!(
         s,
@@ -480,8 +781,10 @@ pub fn run(args: &JitterArgs) -> anyhow::Result<()> {
     print!("{}", render(&report));
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n")
-            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        crate::atomic::write_atomic(path, |f| {
+            use std::io::Write as _;
+            Ok(writeln!(f, "{text}")?)
+        })?;
         println!("figures written to {}", path.display());
     }
     Ok(())
@@ -513,6 +816,23 @@ mod tests {
         assert!(close(p.p99_9_ns, 999_000), "{p:?}");
         assert!(close(p.max_ns, 1_000_000), "{p:?}");
         assert_eq!(Percentiles::of(&h, Some(5_000_000)).max_ns, 5_000_000);
+    }
+
+    #[test]
+    fn spread_is_median_and_range() {
+        assert_eq!(Spread::of(&[]), None);
+        let s = Spread::of(&[3.0, 1.0, 2.0]).unwrap();
+        assert_eq!((s.median, s.min, s.max), (2.0, 1.0, 3.0));
+        let s = Spread::of(&[4.0, 1.0, 2.0, 8.0]).unwrap();
+        assert_eq!((s.median, s.min, s.max), (3.0, 1.0, 8.0));
+        let s = Spread::of(&[1.0, f64::INFINITY]).unwrap();
+        assert_eq!((s.min, s.max), (1.0, f64::INFINITY));
+    }
+
+    #[test]
+    fn order_alternates() {
+        let firsts: Vec<bool> = (1..=4).map(tandem_first).collect();
+        assert_eq!(firsts, [true, false, true, false]);
     }
 
     #[test]
