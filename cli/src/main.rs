@@ -22,7 +22,7 @@ enum Command {
     /// Replay recorded data through one kernel module, offline.
     #[command(subcommand)]
     Replay(c::replay::ReplayCommand),
-    /// Measure the kernel loop's timing jitter (SCHED_FIFO, clock_nanosleep) against cyclictest.
+    /// Measure the kernel loop's timing jitter (SCHED_FIFO, clock_nanosleep) against cyclictest, in alternating blocks.
     Jitter(c::jitter::JitterArgs),
     /// Simulated camera and tracker: publishes vision summaries (30 Hz default).
     Vision(c::vision::VisionArgs),

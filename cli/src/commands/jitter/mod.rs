@@ -44,13 +44,13 @@ use std::path::PathBuf;
 /// Options of `tandem jitter`.
 #[derive(Debug, Clone, Args)]
 pub struct JitterArgs {
-    /// Number of blocks; each block runs the kernel loop for
-    /// --block-seconds, then cyclictest for as long (cyclictest first in
-    /// every second block).
+    /// Number of blocks. Each block runs the kernel loop for --block-seconds
+    /// and cyclictest for as many periods, one after the other: the loop
+    /// first in odd blocks (1, 3, …), cyclictest first in even ones.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub blocks: u32,
-    /// Duration of each measurement in a block (the loop's, then
-    /// cyclictest's), s. The loop and cyclictest each run
+    /// Duration of each of the two measurements in a block, s (rounded to
+    /// whole periods). The loop and cyclictest each run
     /// --blocks × --block-seconds in total.
     #[arg(long, default_value_t = 1.0)]
     pub block_seconds: f64,
@@ -487,7 +487,9 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
             command: c.command.clone(),
         });
         if p.wakeup.add(&c.wakeup).is_err() {
-            cyclictest_error = Some(format!("block {b}: cyclictest histogram could not be pooled"));
+            cyclictest_error = Some(format!(
+                "block {b}: cyclictest histogram could not be pooled"
+            ));
             pool = None;
             return None;
         }
@@ -691,10 +693,12 @@ pub fn render(r: &JitterReport) -> String {
         );
     };
     let f2 = |x: f64| format!("{x:.2}");
-    let ratio_row = |s: &mut String, name: &str, q: &Ratio| {
+    // Pooled rows in the 10-wide columns of the table above them; the
+    // per-block table is 13 wide for its `min–max` ranges.
+    let ratio_row = |s: &mut String, name: &str, q: &Ratio, w: usize| {
         let _ = writeln!(
             s,
-            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            "{:<28}{:>w$}{:>w$}{:>w$}{:>w$}",
             name,
             f2(q.p50),
             f2(q.p99),
@@ -706,7 +710,7 @@ pub fn render(r: &JitterReport) -> String {
     match (&r.cyclictest, &r.ratio) {
         (Some(c), Some(q)) => {
             row(&mut s, "  cyclictest, all blocks", &c.wakeup_latency);
-            ratio_row(&mut s, "  ratio tandem/cyclictest", q);
+            ratio_row(&mut s, "  ratio tandem/cyclictest", q, 10);
         }
         _ => {
             let _ = writeln!(
@@ -720,17 +724,18 @@ pub fn render(r: &JitterReport) -> String {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            "{:<28}{:>13}{:>13}{:>13}{:>13}",
             "ratio per block", "p50", "p99", "p99.9", "max"
         );
         for b in &r.block_figures {
             if let Some(q) = &b.ratio {
-                ratio_row(&mut s, &format!("  block {} ({} first)", b.block, b.first), q);
+                let name = format!("  block {} ({} first)", b.block, b.first);
+                ratio_row(&mut s, &name, q, 13);
             }
         }
         let _ = writeln!(
             s,
-            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            "{:<28}{:>13}{:>13}{:>13}{:>13}",
             format!("  median of {} blocks", sp.blocks),
             f2(sp.p50.median),
             f2(sp.p99.median),
@@ -740,7 +745,7 @@ pub fn render(r: &JitterReport) -> String {
         let range = |x: &Spread| format!("{:.2}–{:.2}", x.min, x.max);
         let _ = writeln!(
             s,
-            "{:<28}{:>10}{:>10}{:>10}{:>10}",
+            "{:<28}{:>13}{:>13}{:>13}{:>13}",
             "  min–max",
             range(&sp.p50),
             range(&sp.p99),
