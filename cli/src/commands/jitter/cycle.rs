@@ -105,11 +105,11 @@ impl Loop {
         Ok(Self { run, done, handle })
     }
 
-    /// Run one block of `P` periods and wait for its figures. On `Err` the
-    /// thread has stopped: [`Loop::finish`] says why.
-    pub fn block(&self) -> Result<BlockResult, ()> {
-        self.run.send(()).map_err(|_| ())?;
-        self.done.recv().map_err(|_| ())
+    /// Run one block of `P` periods and wait for its figures. `None`: the
+    /// thread has stopped, [`Loop::finish`] says why.
+    pub fn block(&self) -> Option<BlockResult> {
+        self.run.send(()).ok()?;
+        self.done.recv().ok()
     }
 
     /// Stop the thread and return the pooled figures.

@@ -511,7 +511,7 @@ pub fn measure(args: &JitterArgs) -> anyhow::Result<JitterReport> {
             ct = run_cyclictest(b);
         }
         let t = cpu_times();
-        let Ok(lb) = lp.block() else {
+        let Some(lb) = lp.block() else {
             failed = true;
             break;
         };
