@@ -4,7 +4,7 @@
 
 use super::column::{Le, LittleEndian};
 use super::format::{crc32, HEADER_LEN, KIND_MULTI, KIND_PER_AXIS, MAGIC, VERSION};
-use super::table::{Forest, Parts, TableError, MAX_OUTPUTS};
+use super::table::{Forest, Node, Parts, TableError, MAX_OUTPUTS};
 
 fn u32_at(b: &[u8], at: usize) -> Option<u32> {
     let s = b.get(at..at.checked_add(4)?)?;
@@ -31,6 +31,9 @@ pub(super) fn header(bytes: &[u8]) -> Result<(u8, &[u8]), TableError> {
     let kind = bytes.get(6).copied().unwrap_or(0);
     if kind != KIND_PER_AXIS && kind != KIND_MULTI {
         return Err(TableError::BadKind { found: kind });
+    }
+    if let Some(found) = bytes.get(7).copied().filter(|b| *b != 0) {
+        return Err(TableError::ReservedHeader { found });
     }
     let declared = u32_at(bytes, 8).ok_or(TableError::BadLength {
         declared: 0,
@@ -102,7 +105,7 @@ impl<'a> Reader<'a> {
         let t1 = n_trees.checked_add(1).ok_or(TableError::NoTrees)?;
         let node_offset = Le::new(self.take("node_offset", t1, 4)?);
         let leaf_offset = Le::new(self.take("leaf_offset", t1, 4)?);
-        let node = Le::new(self.take("node", n_nodes, 8)?);
+        let node = Le::new(self.take("node", n_nodes, Node::BYTES)?);
         let n_leaf_values = n_leaves
             .checked_mul(n_outputs)
             .ok_or(TableError::Truncated {
