@@ -786,10 +786,7 @@ pub fn run(args: &JitterArgs) -> anyhow::Result<()> {
     print!("{}", render(&report));
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report)?;
-        crate::atomic::write_atomic(path, |f| {
-            use std::io::Write as _;
-            Ok(writeln!(f, "{text}")?)
-        })?;
+        crate::io::write_atomic(path, format!("{text}\n").as_bytes())?;
         println!("figures written to {}", path.display());
     }
     Ok(())
