@@ -32,6 +32,9 @@ pub const MAX_RECORDED_JOINTS: usize = 16;
 pub const MAX_EVENT_BYTES: usize = 2048;
 
 /// The result of one HAL call.
+// One event is decoded at a time, on the stack; there is no heap to box
+// the large variants into (no_std, no alloc).
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Event {
     /// `Clock::now`.

@@ -52,6 +52,7 @@ pub fn unit(metric: &str) -> &'static str {
         "active_fraction" | "gate_open_fraction" => "fraction",
         "trust_max" | "handover_tau" => "1",
         "gate_openings" => "count",
+        "late_ticks" | "missed_ticks" => "ticks",
         "handover_level" | "handover_decision" => "code",
         "handover_state" => "state",
         _ => "",

@@ -65,11 +65,14 @@ pub fn record(s: &Scenario, ticks: u64) -> anyhow::Result<(Vec<u8>, Vec<u8>)> {
     rec.ok_or_else(|| anyhow::anyhow!("no recording"))
 }
 
+/// A session file and its telemetry stream ([`record`]).
+type Recording = (Vec<u8>, Vec<u8>);
+
 fn run_inner(
     s: &Scenario,
     mut progress: impl FnMut(f64),
     record: Option<u64>,
-) -> anyhow::Result<(Outcome, Option<(Vec<u8>, Vec<u8>)>)> {
+) -> anyhow::Result<(Outcome, Option<Recording>)> {
     let cfg = kernel_config(s)?;
     let mut sim = Simulation::new(
         cfg,
