@@ -75,7 +75,9 @@ def test_nan_input_row_is_rejected(tandem, tmp_path):
         capture_output=True,
         text=True,
     )
-    assert r.returncode != 0 and "row 2" in r.stderr and "feature 1" in r.stderr, r.stderr
+    # exit 2 (bad input), naming the 1-based line and the column, no output left
+    assert r.returncode == 2 and "line 3" in r.stderr and "column `fy`" in r.stderr, r.stderr
+    assert not (tmp_path / "o.csv").exists()
 
 
 def test_per_axis_file_keeps_leaf_values_in_the_nodes(tandem, tmp_path):
