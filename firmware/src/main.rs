@@ -60,7 +60,7 @@ struct Stats {
     fast: (u64, u64, u64), // (count, sum, max) of 1 kHz-only ticks
     slow: (u64, u64, u64), // … of ticks that ran the 200 Hz stage
     logged: u64,           // ticks that logged (excluded: semihosting time)
-    wrapped: u64,          // ticks longer than one period
+    wrapped: u64,          // ticks during which SysTick reloaded (measured across one reload)
 }
 
 struct Run {
@@ -252,7 +252,7 @@ fn finish(st: &mut State, telemetry: &[u8]) {
         let _ = writeln!(
             out,
             "budget board=\"{}\" ticks={} fast_ticks={} fast_mean_insn={} fast_max_insn={} \
-             slow_ticks={} slow_mean_insn={} slow_max_insn={} logged_ticks={} over_period={} \
+             slow_ticks={} slow_mean_insn={} slow_max_insn={} logged_ticks={} systick_wraps={} \
              tick_stack_bytes={} stack_bytes={} kernel_bytes={} telemetry_bytes={} \
              calibration_insn={}",
             BOARD.0,

@@ -11,7 +11,7 @@
 //! ```text
 //! a_p² = a₀²/2 + J|v_r| − σ a₀|a₀|/2,   a_p ← min(a_p, A)
 //! t₁ = |σ′a_p − a₀| / J   (σ′ = −σ, the braking direction)
-//! t₂ = (|v₀ + Δv₁ + Δv₃|) / A   (only when clamped)
+//! t₂ = (|v₁| − A²/(2J)) / A   (only when clamped; v₁ after phase 1)
 //! t₃ = a_p / J
 //! ```
 //!
