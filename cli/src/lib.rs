@@ -9,6 +9,8 @@
 //!   errors, input errors and the exit codes;
 //! - [`report`]: CSV, SVG plots and the HTML summary of a run;
 //! - [`exit`]: the exit codes;
+//! - [`counters`]: the telemetry's counters, named, for every place that
+//!   prints them;
 //! - [`benchhal`]: the deterministic kernel set-up that `tandem jitter` and
 //!   the benchmarks tick.
 //!
@@ -18,6 +20,7 @@
 
 pub mod benchhal;
 pub mod commands;
+pub mod counters;
 pub mod exit;
 pub mod io;
 pub mod report;

@@ -96,6 +96,7 @@ fn handover_cues_cross_the_host_link_and_grade_as_table_iii() {
     let mut rejected = Vec::new();
     let t0 = StdInstant::now();
     while got.len() < ROWS.len() && t0.elapsed() < Duration::from_secs(15) {
+        link.begin_tick();
         loop {
             match link.poll() {
                 Ok(Some(HostMessage::Handover(c))) => got.push(c),

@@ -74,6 +74,28 @@ fn stop_and_go_runs_as_four_processes_and_meets_its_criteria() {
     // The trust gate can only open if the camera's summaries crossed two
     // processes (plant → truth → vision → kernel).
     assert!(r.records.iter().any(|x| x.telemetry.gate_open != 0));
+    // The records carry the host link's counters: the vision channel's
+    // accepted count only grows, and the last one matches the end line's.
+    let vision = |x: &tandem_hal::msg::Telemetry| x.link[3].accepted;
+    assert!(r
+        .records
+        .windows(2)
+        .all(|w| vision(&w[1].telemetry) >= vision(&w[0].telemetry)));
+    let last = r.records.last().map(|x| vision(&x.telemetry)).unwrap_or(0);
+    assert!(last > 20, "vision accepted {last}");
+    match &r.end {
+        Some(tandem_cli::session::record::KernelLine::End { counters, .. }) => {
+            let at_end = counters["telemetry"]["link.vision.accepted"]
+                .as_u64()
+                .unwrap();
+            assert!(at_end >= u64::from(last), "{at_end} < {last}");
+            assert_eq!(
+                counters["telemetry"]["link.vision.accepted"],
+                counters["host link"]["vision"]["accepted"]
+            );
+        }
+        other => panic!("no end line: {other:?}"),
+    }
     let o = finish(s, r.records, r.transitions, r.failure);
     for v in &o.verdicts {
         assert!(v.pass, "{} = {} fails", v.criterion.metric, v.value);

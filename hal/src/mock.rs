@@ -416,14 +416,15 @@ impl JointBus for IdealJoints {
 // ---- host link ------------------------------------------------------------------
 
 /// Messages a [`NullHost`] can hold for [`poll`](HostLink::poll).
-pub const HOST_QUEUE: usize = 16;
+pub const HOST_QUEUE: usize = 32;
 
 /// A host link with nothing to say unless messages are queued; it keeps the
 /// latest telemetry.
 #[derive(Debug, Clone, Default)]
 pub struct NullHost {
-    queue: heapless::Deque<HostMessage, HOST_QUEUE>,
+    queue: heapless::Deque<Result<HostMessage, ErrorKind>, HOST_QUEUE>,
     latest: Option<Telemetry>,
+    begun: u64,
     published: u64,
     sequence: u32,
     poll_fail: Option<ErrorKind>,
@@ -436,6 +437,7 @@ impl NullHost {
         NullHost {
             queue: heapless::Deque::new(),
             latest: None,
+            begun: 0,
             published: 0,
             sequence: 0,
             poll_fail: None,
@@ -445,7 +447,18 @@ impl NullHost {
 
     /// Queue `msg` for a later poll; false (and dropped) if the queue is full.
     pub fn push(&mut self, msg: HostMessage) -> bool {
-        self.queue.push_back(msg).is_ok()
+        self.queue.push_back(Ok(msg)).is_ok()
+    }
+
+    /// Queue a message that fails when polled with `kind` (what a real link
+    /// reports for a rejected message); false if the queue is full.
+    pub fn push_error(&mut self, kind: ErrorKind) -> bool {
+        self.queue.push_back(Err(kind)).is_ok()
+    }
+
+    /// [`HostLink::begin_tick`] calls so far.
+    pub const fn ticks_begun(&self) -> u64 {
+        self.begun
     }
 
     /// Queue an operator command (numbered in order); false if the queue is full.
@@ -487,11 +500,14 @@ impl NullHost {
 
 impl HostLink for NullHost {
     type Error = LinkFault;
+    fn begin_tick(&mut self) {
+        self.begun = self.begun.saturating_add(1);
+    }
     fn poll(&mut self) -> Result<Option<HostMessage>, LinkFault> {
         if let Some(kind) = self.poll_fail {
             return Err(LinkFault(kind));
         }
-        Ok(self.queue.pop_front())
+        self.queue.pop_front().transpose().map_err(LinkFault)
     }
 
     fn publish(&mut self, telemetry: &Telemetry) -> Result<(), LinkFault> {

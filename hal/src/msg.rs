@@ -17,7 +17,33 @@ pub const MAX_TARGETS: usize = 8;
 /// Joints carried in telemetry.
 pub const MAX_TELEMETRY_JOINTS: usize = 8;
 /// Version of the telemetry layout; bumped on every change.
-pub const TELEMETRY_VERSION: u16 = 2;
+pub const TELEMETRY_VERSION: u16 = 3;
+/// Inbound host-link channels counted in [`Telemetry::link`], in this
+/// order: operator, planner, hand-over cues, vision.
+pub const HOST_CHANNELS: usize = 4;
+/// Host-link rejection reasons counted in [`Telemetry::link_rejects`] (the
+/// Linux host link's `RejectReason` order; it checks the count at compile
+/// time).
+pub const LINK_REJECT_REASONS: usize = 11;
+/// Kernel vision rejection reasons counted in [`Telemetry::vision_rejects`]
+/// (the kernel's `VisionReject` codes; it checks the count at compile time).
+pub const VISION_REJECT_REASONS: usize = 14;
+
+/// Counters of one inbound host-link channel, as telemetry carries them.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(C)]
+pub struct ChannelCounters {
+    /// Messages delivered to the kernel.
+    pub accepted: u32,
+    /// Messages rejected (every reason).
+    pub rejected: u32,
+    /// Messages lost according to the publisher's sequence numbers.
+    pub lost: u32,
+    /// Messages rejected because they arrived older than the allowed age
+    /// (also counted in `rejected`).
+    pub late: u32,
+}
 
 /// Interaction mode of the shared-force blending (design §5, seed 003).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -400,6 +426,24 @@ pub struct Telemetry {
     /// Hand-over trust τ = z·B(s') of the latest cues (seed 001 eq. 5; 0
     /// when not computed or before any cues).
     pub handover_tau: f64,
+    /// Vision summaries the kernel's trust stage rejected, per reason code
+    /// (the kernel's `VisionReject`, [`VISION_REJECT_REASONS`] of them).
+    pub vision_rejects: [u32; VISION_REJECT_REASONS],
+    /// Stale periods of the trust gate: how often no valid vision arrived
+    /// within the staleness timeout (each period counts once, however long).
+    pub gate_stale_periods: u32,
+    /// Host-link errors other than rejected messages (a failed receive);
+    /// `host_rejects` counts both.
+    pub host_errors: u32,
+    /// Host-link counters per inbound channel (operator, planner, hand-over
+    /// cues, vision). The kernel leaves them zero; the Linux host link fills
+    /// them in as it publishes the sample.
+    pub link: [ChannelCounters; HOST_CHANNELS],
+    /// Host-link rejections per reason over every channel (the Linux host
+    /// link's `RejectReason` order; filled in by it like [`Telemetry::link`]).
+    pub link_rejects: [u32; LINK_REJECT_REASONS],
+    /// Explicit padding to a multiple of 8 bytes (always 0).
+    pub reserved: u32,
 }
 
 /// The simulated plant's ground truth, published by the plant simulation for

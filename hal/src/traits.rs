@@ -36,10 +36,22 @@ pub trait JointBus {
 }
 
 /// The link to the host processes (vision, planner, operator, telemetry).
+///
+/// Per tick the kernel calls [`HostLink::begin_tick`] once, then
+/// [`HostLink::poll`] until `Ok(None)` or its own message budget is spent;
+/// an `Err` (a rejected message, a failed receive) does not end the tick's
+/// reading. A link with several inbound channels should serve them fairly
+/// (the Linux host link gives each a budget per tick and rotates the order),
+/// so that one flooded channel cannot delay another.
 pub trait HostLink {
     /// Error type.
     type Error: Error;
-    /// The next pending message, or `Ok(None)`. Never blocks.
+    /// A new tick's reading begins: a link that shares a per-tick budget
+    /// among its channels resets it here. The default does nothing.
+    fn begin_tick(&mut self) {}
+    /// The next pending message, or `Ok(None)` when none is pending (or
+    /// every channel with messages has spent this tick's budget). Never
+    /// blocks.
     fn poll(&mut self) -> Result<Option<HostMessage>, Self::Error>;
     /// Publish telemetry. Never blocks: if the transport is full the sample
     /// is dropped (and the implementation may count it).

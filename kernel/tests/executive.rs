@@ -658,7 +658,11 @@ fn host_link_errors_and_bad_messages_are_counted_not_faults() {
     let (mut k, mut h) = active();
     h.host.fail_poll(Some(ErrorKind::Disconnected));
     ticks(&mut k, &mut h, 3);
-    assert_eq!(k.counters().host_rejects, 3);
+    // A failing poll does not end the tick's reading (another channel may
+    // still deliver), so a link that fails every poll spends the budget.
+    let max = tandem_kernel::executive::MAX_HOST_MESSAGES_PER_TICK as u32;
+    assert_eq!(k.counters().host_rejects, 3 * max);
+    assert_eq!(k.counters().host_errors, 3 * max);
     h.host.fail_poll(None);
     h.host.fail_publish(Some(ErrorKind::Overflow));
     let published = h.host.published();
@@ -689,25 +693,53 @@ fn host_link_errors_and_bad_messages_are_counted_not_faults() {
         ..VisionSummary::default()
     })));
     tick(&mut k, &mut h);
-    assert_eq!(k.counters().host_rejects, 6);
-    assert_eq!(k.telemetry().host_rejects, 6);
+    assert_eq!(k.counters().host_rejects, 3 * max + 3);
+    assert_eq!(k.telemetry().host_rejects, 3 * max + 3);
+    assert_eq!(
+        k.counters().host_errors,
+        3 * max,
+        "the refusals are not link errors"
+    );
     assert_eq!(k.state(), KernelState::Active);
     assert_eq!(k.mode(), Mode::Passive);
     assert!(k.last_vision().is_none());
 }
 
 #[test]
-fn at_most_eight_host_messages_per_tick() {
+fn at_most_max_host_messages_per_tick() {
     let (mut k, mut h) = active();
-    for _ in 0..12 {
+    let max = tandem_kernel::executive::MAX_HOST_MESSAGES_PER_TICK;
+    for _ in 0..max + 4 {
         assert!(h.host.operator(OperatorCode::SetMode, Mode::Guided));
     }
+    let begun = h.host.ticks_begun();
     tick(&mut k, &mut h);
-    assert_eq!(
-        h.host.pending(),
-        12 - tandem_kernel::executive::MAX_HOST_MESSAGES_PER_TICK
-    );
+    assert_eq!(h.host.ticks_begun(), begun + 1, "one begin_tick per tick");
+    assert_eq!(h.host.pending(), 4);
     assert_eq!(k.mode(), Mode::Guided);
+}
+
+#[test]
+fn a_rejected_message_does_not_end_the_ticks_reading() {
+    // Before: the first rejected message ended the tick's reading, so a
+    // flood of bad messages kept every valid one behind it waiting.
+    let (mut k, mut h) = active();
+    for _ in 0..5 {
+        assert!(h.host.push_error(ErrorKind::Malformed));
+    }
+    assert!(h.host.push_error(ErrorKind::Disconnected));
+    assert!(h.host.operator(OperatorCode::SetMode, Mode::Proactive));
+    tick(&mut k, &mut h);
+    assert_eq!(h.host.pending(), 0);
+    assert_eq!(
+        k.mode(),
+        Mode::Proactive,
+        "the valid message behind the rejects"
+    );
+    assert_eq!(k.counters().host_rejects, 6);
+    assert_eq!(k.counters().host_errors, 1);
+    assert_eq!(k.telemetry().host_rejects, 6);
+    assert_eq!(k.telemetry().host_errors, 1);
 }
 
 #[test]

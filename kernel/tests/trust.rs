@@ -249,15 +249,30 @@ fn stale_vision_closes_the_gate_within_the_timeout() {
         "{age:?}"
     );
     assert!(!s.gate().is_open());
-    // Only once.
-    assert!(s
-        .poll(Instant::from_nanos(at.as_nanos() + 5_000_000))
-        .is_none());
+    // Only once, and one stale period however long it lasts.
+    assert_eq!(s.stale_periods(), 1);
+    for k in 1..100u64 {
+        assert!(s
+            .poll(Instant::from_nanos(at.as_nanos() + k * 5_000_000))
+            .is_none());
+    }
+    assert_eq!(s.stale_periods(), 1);
+    let mut t = tandem_hal::msg::Telemetry::default();
+    s.write_telemetry(&mut t);
+    assert_eq!(t.gate_stale_periods, 1);
     // The gain ramps to zero and the robot holds.
     for _ in 0..1000 {
         s.step();
     }
     assert!(s.gate().holding());
+    // A valid frame ends the period; the next silence is a second one.
+    let m = frame(30, 0.0);
+    let _ = s.on_vision(&m, arrival(&m));
+    let later = (1..200u64)
+        .map(|k| Instant::from_nanos(m.stamp.as_nanos() + k * 5_000_000))
+        .find(|now| s.poll(*now).is_some());
+    assert!(later.is_some(), "stale again");
+    assert_eq!(s.stale_periods(), 2);
 }
 
 #[test]
@@ -422,6 +437,13 @@ fn every_kind_of_bad_input_is_rejected_counted_and_nulls_trust() {
         assert_eq!(r.gate.reason, GateReason::Rejected);
         assert_eq!(s.validator().rejects().get(*reason), 1, "case {i}");
         assert_eq!(s.telemetry().rejects, 1);
+        // Telemetry carries the count under the reason's code, and only there.
+        let mut t = tandem_hal::msg::Telemetry::default();
+        s.write_telemetry(&mut t);
+        for (code, n) in t.vision_rejects.iter().enumerate() {
+            let want = u32::from(code == reason.code() as usize);
+            assert_eq!(*n, want, "case {i}, code {code}");
+        }
     }
 }
 

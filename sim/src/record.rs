@@ -106,6 +106,10 @@ impl<J: JointBus> JointBus for Recorded<'_, '_, J> {
 
 impl<H: HostLink> HostLink for Recorded<'_, '_, H> {
     type Error = H::Error;
+    fn begin_tick(&mut self) {
+        // Not an event: it returns nothing, so a replay has nothing to check.
+        self.inner.begin_tick();
+    }
     fn poll(&mut self) -> Result<Option<HostMessage>, H::Error> {
         let r = self.inner.poll();
         self.recorder

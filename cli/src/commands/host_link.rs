@@ -1,5 +1,8 @@
 //! `tandem host-link`: the kernel side of the host link without a kernel —
-//! polls at 1 kHz, publishes minimal telemetry and prints the counters.
+//! polls at 1 kHz (the link's fair round robin, one budget per channel and
+//! tick), publishes minimal telemetry and prints the counters once per
+//! second: the totals line, then a `counters` line with every channel's
+//! accepted/rejected/lost/late counts and the non-zero rejections per reason.
 
 use crate::commands::IpcArgs;
 use anyhow::Result;
@@ -30,6 +33,7 @@ pub fn run_host_link_loop(ipc: &IpcConfig, duration: Option<f64>) -> Result<()> 
         if duration.is_some_and(|d| now.saturating_since(start).as_secs_f64() >= d) {
             break;
         }
+        link.begin_tick();
         loop {
             match link.poll() {
                 Ok(Some(HostMessage::Plan(p))) if p.mode != 255 => mode = p.mode,
@@ -73,6 +77,9 @@ pub fn run_host_link_loop(ipc: &IpcConfig, duration: Option<f64>) -> Result<()> 
                 s.telemetry_sent,
                 s.telemetry_dropped
             );
+            let mut counted = t;
+            link.fill_counters(&mut counted);
+            println!("counters tick={tick} {}", crate::counters::line(&counted));
         }
     }
     Ok(())

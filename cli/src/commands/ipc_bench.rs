@@ -232,6 +232,7 @@ fn run_latency(
         }
         match transport {
             Transport::Iox => loop {
+                link.begin_tick();
                 match link.poll() {
                     Ok(Some(HostMessage::Vision(v))) => {
                         record(&v, &mut hist);

@@ -213,10 +213,13 @@ pub fn run(args: &KernelArgs) -> Result<()> {
         }
         if disable_left.is_none() {
             if tick.is_multiple_of(every) {
+                // As published: with the host link's counters filled in.
+                let mut telemetry = *kernel.telemetry();
+                hal.host.fill_counters(&mut telemetry);
                 out.send(Out::Tick {
                     mono_ns: start,
                     sync,
-                    telemetry: *kernel.telemetry(),
+                    telemetry,
                 });
             }
             if tick % 1000 == 999 {
@@ -263,11 +266,16 @@ pub fn run(args: &KernelArgs) -> Result<()> {
                     .fault()
                     .map_or("none".into(), |f| f.to_string())
                     .into();
+                // The telemetry's counters as named counts (the link's
+                // filled in, as in every published sample).
+                let mut named = *t;
+                hal.host.fill_counters(&mut named);
                 serde_json::json!({
                     "kernel": c,
                     "joint bus": bus,
                     "F/T sensor": hal.sensor.counters(),
                     "host link": hal.host.stats(),
+                    "telemetry": crate::counters::json(&named),
                 })
             },
             stopped_by: stopped_by.map(crate::session::lifetime::signal_name),

@@ -46,6 +46,7 @@ pub fn run_sim_link(ipc: &IpcConfig, seconds: f64, seed: u64) -> Result<()> {
     let mut truth_seq = 0u32;
     for tick in 0..ticks {
         next = next.saturating_add(Duration::from_millis(1));
+        link.begin_tick();
         for _ in 0..32 {
             match link.poll() {
                 Ok(Some(m)) => sim.send(restamp(m, t0)),

@@ -12,6 +12,7 @@ pub fn run_telemetry_viewer(
     count: Option<u64>,
     timeout: f64,
     every: u64,
+    counters: bool,
 ) -> Result<()> {
     let endpoint = Endpoint::open(ipc, "tandem-telemetry-viewer")?;
     let rx = endpoint.receiver::<Telemetry>(Channel::Telemetry)?;
@@ -40,6 +41,9 @@ pub fn run_telemetry_viewer(
                     t.trust,
                     t.gate_open
                 );
+                if counters {
+                    println!("counters tick={} {}", t.tick, crate::counters::line(&t));
+                }
             }
             got += 1;
             last = monotonic_now();
@@ -69,9 +73,21 @@ pub struct TelemetryArgs {
     /// Print every n-th sample.
     #[arg(long, default_value_t = 1)]
     pub every: u64,
+    /// After each printed sample, a `counters tick=N name=value …` line: the
+    /// kernel's error counts, the gate's stale periods, per host-link channel
+    /// accepted/rejected/lost/late, and the non-zero rejections per reason
+    /// (host link and kernel vision validation).
+    #[arg(long)]
+    pub counters: bool,
 }
 
 /// Run `tandem telemetry`.
 pub fn run(args: TelemetryArgs) -> Result<()> {
-    run_telemetry_viewer(&args.ipc.config()?, args.count, args.timeout, args.every)
+    run_telemetry_viewer(
+        &args.ipc.config()?,
+        args.count,
+        args.timeout,
+        args.every,
+        args.counters,
+    )
 }

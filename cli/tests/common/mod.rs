@@ -132,6 +132,7 @@ impl Consumer {
 
     /// One 1 kHz tick: drain the link (bounded), publish telemetry.
     pub fn tick(&mut self) {
+        self.link.begin_tick();
         for _ in 0..64 {
             match self.link.poll() {
                 Ok(Some(HostMessage::Vision(v))) => self.vision.push((StdInstant::now(), v)),

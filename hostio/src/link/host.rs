@@ -1,15 +1,31 @@
 //! The Linux HAL's host link over iceoryx2 ([`IoxHostLink`]).
 //!
-//! Each [`HostLink::poll`] call makes at most one `receive()` per channel
-//! (operator first, then planner, then hand-over cues, then vision) and returns the first message
-//! found; the kernel calls it until `Ok(None)` once per tick. Nothing here
-//! waits: iceoryx2's publish-subscribe has no wake-up of its own (design §10),
-//! and the subscriber is only ever polled.
+//! **Fair polling.** The four inbound channels (operator, planner, hand-over
+//! cues, vision) are served round robin: each [`HostLink::poll`] call starts
+//! at the channel after the one served last, makes at most one `receive()`
+//! per channel until one yields a message or a rejection, and returns it.
+//! [`HostLink::begin_tick`] (the kernel calls it once per tick) gives every
+//! channel a fresh budget of [`HostLinkConfig::channel_budget`] messages
+//! (accepted or rejected) and moves the first channel of the tick on by one,
+//! so the order rotates every tick. A channel that spent its budget is
+//! skipped until the next tick; `Ok(None)` means every channel is empty or
+//! spent. With the kernel's budget of polls per tick at least channels ×
+//! budget, a flood on one channel costs every other channel nothing: each
+//! one's pending message is read in the same tick (design §10). Callers that
+//! never call `begin_tick` get the budget once, then only `Ok(None)`.
+//!
+//! Nothing here waits: iceoryx2's publish-subscribe has no wake-up of its own
+//! (design §10), and the subscriber is only ever polled.
 //!
 //! A message that fails validation ([`super::validate`]) is dropped, counted
 //! in [`LinkStats`], and reported as `Err(LinkError::Rejected)` (kind
 //! `Malformed`) so that the kernel can count host rejects too; the next
-//! `poll` continues with the next message.
+//! `poll` continues with the next channel.
+//!
+//! **Counters in telemetry.** [`HostLink::publish`] copies the kernel's sample
+//! and fills in the link's own counters (`Telemetry::link` per channel:
+//! accepted, rejected, lost, late; `Telemetry::link_rejects` per reason)
+//! before it sends it, so every telemetry reader sees them.
 //!
 //! Telemetry is published with `DiscardData` on a safe-overflow service: when
 //! no sample memory is free the sample is dropped and counted, never waited for.
@@ -20,7 +36,8 @@ use super::endpoint::{CleanupReport, Endpoint, Received, Receiver, Sender, Sent}
 use super::error::LinkError;
 use super::validate::{self, GapPolicy, Limits, Ordering, RejectReason};
 use tandem_hal::msg::{
-    HandoverCues, HostMessage, OperatorCommand, PlannerMessage, Telemetry, VisionSummary,
+    ChannelCounters, HandoverCues, HostMessage, OperatorCommand, PlannerMessage, Telemetry,
+    VisionSummary, HOST_CHANNELS, LINK_REJECT_REASONS,
 };
 use tandem_hal::{HostLink, Instant};
 
@@ -88,23 +105,33 @@ pub struct HostLinkConfig {
     pub limits: Limits,
     /// Publish every n-th telemetry sample (1: every tick).
     pub telemetry_decimation: u32,
+    /// Messages (accepted or rejected) each inbound channel may deliver per
+    /// tick (at least 1). The default, [`DEFAULT_CHANNEL_BUDGET`], times the
+    /// four channels is the kernel's polls per tick.
+    pub channel_budget: u32,
 }
+
+/// Default of [`HostLinkConfig::channel_budget`].
+pub const DEFAULT_CHANNEL_BUDGET: u32 = 4;
 
 impl Default for HostLinkConfig {
     fn default() -> Self {
         HostLinkConfig {
             limits: Limits::default(),
             telemetry_decimation: 1,
+            channel_budget: DEFAULT_CHANNEL_BUDGET,
         }
     }
 }
 
-const INBOUND: [Channel; 4] = [
+/// The inbound channels, in [`Telemetry::link`] order.
+pub const INBOUND: [Channel; HOST_CHANNELS] = [
     Channel::Operator,
     Channel::Planner,
     Channel::Handover,
     Channel::Vision,
 ];
+const _: () = assert!(RejectReason::COUNT == LINK_REJECT_REASONS);
 
 /// The kernel's host link over iceoryx2 shared memory.
 pub struct IoxHostLink {
@@ -118,7 +145,12 @@ pub struct IoxHostLink {
     config: HostLinkConfig,
     stats: LinkStats,
     publish_calls: u64,
-    start: usize,
+    /// The channel (index into [`INBOUND`]) the next poll tries first.
+    cursor: usize,
+    /// The channel the current tick started with (rotates every tick).
+    first: usize,
+    /// Messages each channel delivered this tick.
+    used: [u32; INBOUND.len()],
 }
 
 impl core::fmt::Debug for IoxHostLink {
@@ -155,11 +187,14 @@ impl IoxHostLink {
             order: [Ordering::default(); INBOUND.len()],
             config: HostLinkConfig {
                 telemetry_decimation: config.telemetry_decimation.max(1),
+                channel_budget: config.channel_budget.max(1),
                 ..config
             },
             stats,
             publish_calls: 0,
-            start: 0,
+            cursor: 0,
+            first: 0,
+            used: [0; INBOUND.len()],
         })
     }
 
@@ -185,6 +220,35 @@ impl IoxHostLink {
             Channel::Operator => self.operator.service().publishers(),
             Channel::Handover => self.handover.service().publishers(),
             _ => 0,
+        }
+    }
+
+    /// Write the link's counters into a telemetry sample
+    /// ([`Telemetry::link`], [`Telemetry::link_rejects`]), saturating at
+    /// `u32::MAX`.
+    pub fn fill_counters(&self, t: &mut Telemetry) {
+        let s = self.stats();
+        let sat = |v: u64| u32::try_from(v).unwrap_or(u32::MAX);
+        for (dst, c) in t.link.iter_mut().zip(INBOUND) {
+            let cs = match c {
+                Channel::Vision => &s.vision,
+                Channel::Planner => &s.planner,
+                Channel::Handover => &s.handover,
+                _ => &s.operator,
+            };
+            *dst = ChannelCounters {
+                accepted: sat(cs.accepted),
+                rejected: sat(cs.rejected_total()),
+                lost: sat(cs.lost),
+                late: sat(cs.rejected_for(RejectReason::StampTooOld)),
+            };
+        }
+        for (i, dst) in t.link_rejects.iter_mut().enumerate() {
+            let n: u64 = [&s.operator, &s.planner, &s.handover, &s.vision]
+                .iter()
+                .map(|c| c.rejected.get(i).copied().unwrap_or(0))
+                .sum();
+            *dst = sat(n);
         }
     }
 
@@ -319,25 +383,34 @@ impl Incoming {
 impl HostLink for IoxHostLink {
     type Error = LinkError;
 
+    fn begin_tick(&mut self) {
+        self.used = [0; INBOUND.len()];
+        self.first = (self.first + 1) % INBOUND.len();
+        self.cursor = self.first;
+    }
+
     fn poll(&mut self) -> Result<Option<HostMessage>, LinkError> {
-        let first = self.start;
-        self.start = 0;
+        let budget = self.config.channel_budget;
         for k in 0..INBOUND.len() {
-            let slot = (first + k) % INBOUND.len();
-            let Some(channel) = INBOUND.get(slot).copied() else {
+            let slot = (self.cursor + k) % INBOUND.len();
+            let (Some(channel), Some(used)) = (INBOUND.get(slot).copied(), self.used.get(slot))
+            else {
                 continue;
             };
-            match self.poll_channel(slot, channel) {
-                Ok(None) => continue,
-                Ok(Some(m)) => return Ok(Some(m)),
-                Err(e @ LinkError::Receive { .. }) => {
-                    // Start after the failing channel next time, so a broken
-                    // channel cannot starve the others.
-                    self.start = (slot + 1) % INBOUND.len();
-                    return Err(e);
-                }
-                Err(e) => return Err(e),
+            if *used >= budget {
+                continue;
             }
+            let r = self.poll_channel(slot, channel);
+            if matches!(r, Ok(None)) {
+                continue;
+            }
+            // A message, a rejection or a failed receive: it costs the
+            // channel one of its budget, and the next poll starts after it.
+            if let Some(u) = self.used.get_mut(slot) {
+                *u += 1;
+            }
+            self.cursor = (slot + 1) % INBOUND.len();
+            return r;
         }
         Ok(None)
     }
@@ -347,7 +420,9 @@ impl HostLink for IoxHostLink {
         if !(self.publish_calls - 1).is_multiple_of(u64::from(self.config.telemetry_decimation)) {
             return Ok(());
         }
-        match self.telemetry.send(telemetry)? {
+        let mut sample = *telemetry;
+        self.fill_counters(&mut sample);
+        match self.telemetry.send(&sample)? {
             Sent::Delivered(_) => self.stats.telemetry_sent += 1,
             Sent::Dropped => self.stats.telemetry_dropped += 1,
         }

@@ -34,6 +34,8 @@ pub use clock::{monotonic_now, MonotonicClock};
 pub use config::{Channel, IpcConfig, Qos};
 pub use endpoint::{Endpoint, Receiver, Sender, Sent};
 pub use error::LinkError;
-pub use host::{ChannelStats, HostLinkConfig, IoxHostLink, LinkStats};
+pub use host::{
+    ChannelStats, HostLinkConfig, IoxHostLink, LinkStats, DEFAULT_CHANNEL_BUDGET, INBOUND,
+};
 pub use validate::{GapPolicy, Limits, RejectReason};
 pub use wire::{Wire, WireHeader, WireMessage};

@@ -72,8 +72,10 @@ use tandem_hal::msg::{
 };
 use tandem_hal::{Hal, Instant, JointFeedback};
 
-/// Host messages handled per tick at most (the rest wait for the next tick).
-pub const MAX_HOST_MESSAGES_PER_TICK: usize = 8;
+/// Host-link polls per tick at most (what is still pending waits for the
+/// next tick): four inbound channels times the Linux host link's default
+/// budget of four messages per channel and tick.
+pub const MAX_HOST_MESSAGES_PER_TICK: usize = 16;
 
 /// Vision summaries queued for the next 200 Hz stage at most (older ones
 /// beyond this are dropped and show up as a sequence gap, i.e. a null).
@@ -262,8 +264,10 @@ pub struct Counters {
     pub missed_ticks: u32,
     /// Force/torque samples rejected.
     pub sensor_rejects: u32,
-    /// Host messages rejected.
+    /// Host-link polls that failed: rejected messages and failed receives.
     pub host_rejects: u32,
+    /// Of those, the failed receives (errors other than `Malformed`).
+    pub host_errors: u32,
     /// Joint-bus errors.
     pub bus_errors: u32,
     /// Joint feedback deadlines missed (summed over joints).

@@ -74,6 +74,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         t.missed_ticks = self.counters.missed_ticks;
         t.sensor_rejects = self.counters.sensor_rejects;
         t.host_rejects = self.counters.host_rejects;
+        t.host_errors = self.counters.host_errors;
         t.bus_errors = self.counters.bus_errors;
         self.trust.write_telemetry(t);
         if !self.cfg.trust_gating {

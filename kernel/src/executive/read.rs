@@ -104,15 +104,22 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         Sensed { force, f_h }
     }
 
-    /// Handle up to [`MAX_HOST_MESSAGES_PER_TICK`] host messages.
+    /// Start the link's tick ([`HostLink::begin_tick`]) and handle up to
+    /// [`MAX_HOST_MESSAGES_PER_TICK`] polls. A poll that fails (a rejected
+    /// message, a failed receive) is counted and the reading goes on: one
+    /// bad publisher must not keep the other channels' messages waiting
+    /// (design §10). Only `Ok(None)` or the budget ends the reading.
     pub(super) fn read_host<L: HostLink>(&mut self, host: &mut L) {
+        host.begin_tick();
         for _ in 0..MAX_HOST_MESSAGES_PER_TICK {
             match host.poll() {
                 Ok(Some(msg)) => self.handle_message(&msg),
                 Ok(None) => break,
-                Err(_) => {
+                Err(e) => {
                     self.counters.host_rejects = self.counters.host_rejects.saturating_add(1);
-                    break;
+                    if e.kind() != ErrorKind::Malformed {
+                        self.counters.host_errors = self.counters.host_errors.saturating_add(1);
+                    }
                 }
             }
         }

@@ -119,6 +119,8 @@ pub struct TrustStage {
     last_valid: Option<Instant>,
     /// A stale null has been applied since `last_valid`.
     stale: bool,
+    /// Stale periods so far (entries into `stale`).
+    stale_periods: u32,
     /// Flow of the latest accepted moving frame (cleared on null).
     flow: Option<[f64; 2]>,
     last_report: Option<TrustReport>,
@@ -135,6 +137,7 @@ impl TrustStage {
             assist: Assist::new(config.assist),
             last_valid: None,
             stale: false,
+            stale_periods: 0,
             flow: None,
             last_report: None,
         })
@@ -176,6 +179,7 @@ impl TrustStage {
         };
         if overdue && !self.stale {
             self.stale = true;
+            self.stale_periods = self.stale_periods.saturating_add(1);
             Some(self.apply(Observation::Null(NullCause::Stale), None))
         } else {
             None
@@ -241,6 +245,13 @@ impl TrustStage {
         &self.validator
     }
 
+    /// Stale periods so far: how often no valid frame arrived within the
+    /// staleness timeout (each period counts once; kept across
+    /// [`TrustStage::reset`], like the reject counts).
+    pub fn stale_periods(&self) -> u32 {
+        self.stale_periods
+    }
+
     /// The model.
     pub fn model(&self) -> &TrustModel {
         &self.model
@@ -272,5 +283,7 @@ impl TrustStage {
         t.trust_wd = s.w_d;
         t.gate_open = s.gate_open as u8;
         t.follow_gain = s.follow_gain;
+        t.gate_stale_periods = self.stale_periods;
+        t.vision_rejects = self.validator.rejects().counts();
     }
 }

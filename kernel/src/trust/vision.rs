@@ -73,6 +73,8 @@ pub enum VisionReject {
 
 /// Number of [`VisionReject`] variants (size of the counters).
 pub const VISION_REJECT_KINDS: usize = 14;
+// Telemetry carries the counters in this order and size.
+const _: () = assert!(VISION_REJECT_KINDS == tandem_hal::msg::VISION_REJECT_REASONS);
 
 impl VisionReject {
     /// Every reason, in code order.
@@ -202,6 +204,11 @@ impl RejectCounts {
             .get(reason.code() as usize)
             .copied()
             .unwrap_or(0)
+    }
+
+    /// Every reason's count, indexed by [`VisionReject::code`].
+    pub fn counts(&self) -> [u32; VISION_REJECT_KINDS] {
+        self.counts
     }
 
     /// All rejections.
