@@ -41,6 +41,7 @@ fn vision_summaries_reach_the_host_link_and_telemetry_leaves_it() {
             "300",
             "--timeout",
             "10",
+            "--counters",
         ],
         &[],
     );
@@ -97,9 +98,10 @@ fn vision_summaries_reach_the_host_link_and_telemetry_leaves_it() {
     });
     let status = status.expect("viewer finished within 10 s");
     assert!(status.success(), "viewer: {:?}", viewer.stderr_lines());
-    let ticks: Vec<u64> = viewer
-        .stdout_lines()
+    let lines = viewer.stdout_lines();
+    let ticks: Vec<u64> = lines
         .iter()
+        .filter(|l| l.starts_with("telemetry "))
         .filter_map(|l| {
             l.split_whitespace()
                 .find_map(|w| w.strip_prefix("tick="))
@@ -113,4 +115,23 @@ fn vision_summaries_reach_the_host_link_and_telemetry_leaves_it() {
     );
     let s = kernel.link.stats();
     assert!(s.telemetry_sent >= 300 && s.telemetry_dropped == 0, "{s:?}");
+    // `--counters`: a counters line after each sample, with the link's
+    // counts filled in by the publishing link; vision's only grow.
+    let accepted: Vec<u64> = lines
+        .iter()
+        .filter(|l| l.starts_with("counters "))
+        .filter_map(|l| {
+            l.split_whitespace()
+                .find_map(|w| w.strip_prefix("link.vision.accepted="))
+                .and_then(|t| t.parse().ok())
+        })
+        .collect();
+    assert_eq!(accepted.len(), 300, "{:?}", lines.last());
+    assert!(accepted.windows(2).all(|w| w[1] >= w[0]));
+    let last = *accepted.last().unwrap();
+    assert!(last > 0 && last <= s.vision.accepted, "{last} vs {s:?}");
+    assert!(
+        lines.iter().all(|l| !l.contains("link.reject.")),
+        "no rejections"
+    );
 }

@@ -60,6 +60,62 @@ fn scripted_faults_are_rejected_with_their_reasons() {
     assert!(kernel.errors.is_empty(), "{:?}", kernel.errors);
 }
 
+#[test]
+fn host_link_prints_the_counters_per_channel_and_reason() {
+    let inst = instance("hlc");
+    let mut link = tandem(&["host-link", "--instance", &inst, "--duration", "30"], &[]);
+    // Up: its first once-a-second line.
+    let t0 = std::time::Instant::now();
+    let mut seen = Vec::new();
+    while seen.is_empty() && t0.elapsed() < Duration::from_secs(20) {
+        seen.extend(link.stdout_lines());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!seen.is_empty(), "host-link printed nothing");
+    let mut inject = tandem(&["inject-faults", "--instance", &inst], &[]);
+    let status = inject.wait_exit(Duration::from_secs(20));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{:?}",
+        inject.stderr_lines()
+    );
+    // Stopped by SIGTERM: it prints its final counts.
+    std::thread::sleep(Duration::from_millis(1500));
+    unsafe { libc::kill(link.child.id() as i32, libc::SIGTERM) };
+    let status = link.wait_exit(Duration::from_secs(20));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{:?}",
+        link.stderr_lines()
+    );
+    seen.extend(link.stdout_lines());
+    let last = seen
+        .iter()
+        .rev()
+        .find(|l| l.starts_with("counters "))
+        .expect("a counters line");
+    // The same script as above, by name (ipc_malformed's first test lists it).
+    for want in [
+        "link.vision.accepted=5",
+        "link.vision.rejected=9",
+        "link.vision.lost=2",
+        "link.reject.non-finite=1",
+        "link.reject.out-of-range=2",
+        "link.reject.duplicate=1",
+        "link.reject.stamp-not-increasing=1",
+        "link.reject.type-mismatch=1",
+        "link.reject.sequence-gap=1",
+        "link.reject.padding=1",
+        "link.reject.stamp-in-future=1",
+        "link.operator.rejected=0",
+    ] {
+        assert!(
+            last.split_whitespace().any(|w| w == want),
+            "{want} in {last}"
+        );
+    }
+}
+
 fn foreign_node(ipc: &IpcConfig) -> Node<ipc::Service> {
     NodeBuilder::new()
         .config(ipc.iceoryx())

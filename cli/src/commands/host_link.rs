@@ -1,7 +1,7 @@
 //! `tandem host-link`: the kernel side of the host link without a kernel —
 //! polls at 1 kHz (the link's fair round robin, one budget per channel and
 //! tick), publishes minimal telemetry and prints the counters once per
-//! second: the totals line, then a `counters` line with every channel's
+//! second and when it stops: the totals line, then a `counters` line with every channel's
 //! accepted/rejected/lost/late counts and the non-zero rejections per reason.
 
 use crate::commands::IpcArgs;
@@ -12,7 +12,8 @@ use tandem_hostio::link::{monotonic_now, HostLinkConfig, IoxHostLink, IpcConfig}
 
 /// A stand-alone kernel-side loop: open the host link, poll it every 1 ms,
 /// publish a minimal telemetry sample per tick, print the counters once per
-/// second, for `duration` seconds (or until a signal).
+/// second and once more when it stops, after `duration` seconds or at a
+/// signal (SIGINT, SIGTERM).
 pub fn run_host_link_loop(ipc: &IpcConfig, duration: Option<f64>) -> Result<()> {
     let mut link = IoxHostLink::open(ipc, HostLinkConfig::default())?;
     let start = monotonic_now();
@@ -20,6 +21,7 @@ pub fn run_host_link_loop(ipc: &IpcConfig, duration: Option<f64>) -> Result<()> 
     let mut mode = 0u8;
     let mut last_print = start;
     let mut rejects = 0u32;
+    let mut last = Telemetry::default();
     loop {
         if link
             .endpoint()
@@ -57,32 +59,43 @@ pub fn run_host_link_loop(ipc: &IpcConfig, duration: Option<f64>) -> Result<()> 
             ..Telemetry::default()
         };
         link.publish(&t)?;
+        last = t;
         tick += 1;
         if now.saturating_since(last_print).as_secs_f64() >= 1.0 {
             last_print = now;
-            let s = link.stats();
-            let age = |c: Option<Instant>| {
-                c.map(|a| format!("{:.0}", now.saturating_since(a).as_secs_f64() * 1e3))
-                    .unwrap_or_else(|| "-".into())
-            };
-            println!(
-                "host-link tick={tick} vision={}/{} (age {} ms) planner={}/{} operator={}/{} telemetry sent={} dropped={}",
-                s.vision.accepted,
-                s.vision.rejected_total(),
-                age(s.vision.last_accepted),
-                s.planner.accepted,
-                s.planner.rejected_total(),
-                s.operator.accepted,
-                s.operator.rejected_total(),
-                s.telemetry_sent,
-                s.telemetry_dropped
-            );
-            let mut counted = t;
-            link.fill_counters(&mut counted);
-            println!("counters tick={tick} {}", crate::counters::line(&counted));
+            print_counters(&link, now, tick, &t);
         }
     }
+    // The final counts, whatever ended the loop (the duration or a signal).
+    print_counters(&link, monotonic_now(), tick, &last);
     Ok(())
+}
+
+/// The totals line and the `counters` line of [`crate::counters::line`]
+/// (the link's counts filled into `t`).
+fn print_counters(link: &IoxHostLink, now: Instant, tick: u64, t: &Telemetry) {
+    let s = link.stats();
+    let age = |c: Option<Instant>| {
+        c.map(|a| format!("{:.0}", now.saturating_since(a).as_secs_f64() * 1e3))
+            .unwrap_or_else(|| "-".into())
+    };
+    println!(
+        "host-link tick={tick} vision={}/{} (age {} ms) planner={}/{} operator={}/{} handover={}/{} telemetry sent={} dropped={}",
+        s.vision.accepted,
+        s.vision.rejected_total(),
+        age(s.vision.last_accepted),
+        s.planner.accepted,
+        s.planner.rejected_total(),
+        s.operator.accepted,
+        s.operator.rejected_total(),
+        s.handover.accepted,
+        s.handover.rejected_total(),
+        s.telemetry_sent,
+        s.telemetry_dropped
+    );
+    let mut counted = *t;
+    link.fill_counters(&mut counted);
+    println!("counters tick={tick} {}", crate::counters::line(&counted));
 }
 
 /// `tandem host-link` arguments.
