@@ -308,3 +308,36 @@ fn a_bus_in_use_by_another_session_is_refused_with_its_owners_pid() {
     std::fs::remove_dir_all(&dir_a).ok();
     std::fs::remove_dir_all(&dir_b).ok();
 }
+
+#[test]
+fn a_standalone_plant_stopped_by_sigterm_prints_its_counters() {
+    let bus = format!("shm:plantterm{}", std::process::id());
+    let mut plant = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["plant", "--bus", &bus, "--rt-priority", "0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Its first line (the bus) comes after its stop handlers are in place.
+    let mut reader = std::io::BufReader::new(plant.stdout.take().unwrap());
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut reader, &mut first).unwrap();
+    assert!(first.starts_with("tandem plant: bus"), "{first}");
+    unsafe { libc::kill(plant.id() as i32, libc::SIGTERM) };
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut reader, &mut rest).unwrap();
+    let out = plant.wait_with_output().unwrap();
+    let stdout = rest;
+    assert!(
+        out.status.success(),
+        "{:?}: {stdout} {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.starts_with("tandem plant: PlantStats {")),
+        "{stdout}"
+    );
+}

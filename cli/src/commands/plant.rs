@@ -105,7 +105,8 @@ pub struct PlantArgs {
     /// Leave out the F/T sensor node.
     #[arg(long)]
     pub no_ft: bool,
-    /// Stop after this many seconds (default: run until killed).
+    /// Stop after this many seconds (default: until SIGTERM, SIGINT or
+    /// SIGHUP). Either way the plant prints its counters as it stops.
     #[arg(long)]
     pub duration: Option<f64>,
     /// Heartbeat period, ms.
@@ -135,6 +136,15 @@ pub struct PlantArgs {
 
 /// Run `tandem plant`.
 pub fn run(args: PlantArgs) -> anyhow::Result<()> {
+    let session = args.session.load()?;
+    // Standalone, SIGTERM, SIGINT and SIGHUP end the loop as `--duration`
+    // does, so the counters are printed either way; the handlers are in
+    // place before the first line. (A session's plant installs them after
+    // its iceoryx2 node, whose handler ours chains to.)
+    let stop = match session {
+        None => Some(crate::session::stop_flag()?),
+        Some(_) => None,
+    };
     let choice = BusChoice::resolve(&args.bus);
     println!("tandem plant: bus {choice}");
     if args.rt_priority > 0 {
@@ -158,8 +168,8 @@ pub fn run(args: PlantArgs) -> anyhow::Result<()> {
         dt: args.dt,
         ..Default::default()
     };
-    let stats = match args.session.load()? {
-        None => plant::run(&choice, &opts)?,
+    let stats = match session {
+        None => plant::run(&choice, &plant::PlantOptions { stop, ..opts })?,
         Some(s) => run_session(&choice, opts, &s, &args.ipc, args.record.as_deref())?,
     };
     println!("tandem plant: {stats:?}");

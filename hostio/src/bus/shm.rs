@@ -18,6 +18,11 @@
 //!
 //! The all-zero file is a valid empty bus, so creation needs no
 //! initialisation step that another process could observe half-done.
+//!
+//! The header counts the ports attached; the last port to detach (its
+//! `Drop`) removes the file, so stand-alone processes on `shm:NAME` leave
+//! nothing in `/dev/shm`. A process that dies without detaching leaves the
+//! count up: `tandem run` removes its session's bus itself when it ends.
 
 use super::{BusPort, PortError};
 use embedded_can::{ExtendedId, Frame, Id, StandardId};
@@ -41,7 +46,8 @@ struct Header {
     notify: AtomicU32,
     waiters: AtomicU32,
     next_port: AtomicU32,
-    _pad: u32,
+    /// Ports attached now; the last one to detach removes the file.
+    attached: AtomicU32,
 }
 
 #[repr(C)]
@@ -132,6 +138,7 @@ impl ShmPort {
                 path.display()
             ),
         }
+        h.attached.fetch_add(1, Ordering::AcqRel);
         let id = h.next_port.fetch_add(1, Ordering::AcqRel).wrapping_add(1) & 0x00FF_FFFF;
         let head = h.head.load(Ordering::Acquire);
         port.port_id = id.max(1);
@@ -141,6 +148,11 @@ impl ShmPort {
 
     fn header(&self) -> &Header {
         header_of(&self.map)
+    }
+
+    /// Ports attached to this bus now (this one included).
+    pub fn attached(&self) -> u32 {
+        self.header().attached.load(Ordering::Acquire)
     }
 
     fn slot(&self, seq: u64) -> &Slot {
@@ -216,6 +228,14 @@ impl ShmPort {
             .head
             .load(Ordering::Acquire)
             .saturating_sub(self.cursor)
+    }
+}
+
+impl Drop for ShmPort {
+    fn drop(&mut self) {
+        if self.header().attached.fetch_sub(1, Ordering::AcqRel) == 1 {
+            let _ = std::fs::remove_file(path_for(&self.name));
+        }
     }
 }
 
@@ -362,6 +382,24 @@ mod tests {
         assert_eq!(n, 50);
         assert_eq!(c.lost(), 0);
         let _ = std::fs::remove_file(path_for(&name));
+    }
+
+    #[test]
+    fn the_last_port_to_detach_removes_the_file() {
+        let name = unique("last");
+        let a = ShmPort::open(&name).unwrap();
+        let b = ShmPort::open(&name).unwrap();
+        assert_eq!(a.attached(), 2);
+        drop(a);
+        assert!(path_for(&name).exists(), "b is still attached");
+        assert_eq!(b.attached(), 1);
+        drop(b);
+        assert!(!path_for(&name).exists());
+        // A new attachment starts a new, empty bus.
+        let c = ShmPort::open(&name).unwrap();
+        assert_eq!(c.attached(), 1);
+        drop(c);
+        assert!(!path_for(&name).exists());
     }
 
     #[test]
