@@ -29,6 +29,7 @@
 //! | [`executive`] | the tick, the state machine, timing | design §2 |
 //! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, design §8 |
 //! | [`regulator`] | PI on the predicted velocity, gross/fine gains | seed 004 Table 1, design §8 |
+//! | [`intention`] | LSTM intention classes from guidance, the sequence rule | seed 003, design §11 |
 //!
 //! All arithmetic of the control chain is `f64`.
 #![no_std]
@@ -60,6 +61,7 @@ pub mod config;
 pub mod executive;
 pub mod force;
 pub mod forest;
+pub mod intention;
 pub mod kinematics;
 pub mod num;
 pub mod ramp;

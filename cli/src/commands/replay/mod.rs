@@ -7,6 +7,7 @@ use clap::Subcommand;
 
 pub mod forest;
 pub mod handover;
+pub mod intention;
 pub mod session;
 pub mod trust;
 
@@ -27,6 +28,10 @@ pub enum ReplayCommand {
     /// Run a forest table file (RF/WRF) over a wrench CSV, write velocities.
     Forest(forest::ForestArgs),
 
+    /// Intention (seed 003): interaction snapshots in, LSTM class
+    /// probabilities, the sequence rule's class and s_h out.
+    Intention(intention::IntentionArgs),
+
     /// Replay a recorded kernel session (`tandem record`); write or compare its telemetry.
     Session(session::SessionArgs),
 }
@@ -40,6 +45,8 @@ pub fn run(cmd: ReplayCommand) -> anyhow::Result<()> {
         ReplayCommand::Trajectory(args) => trajectory::run(&args),
 
         ReplayCommand::Forest(a) => forest::run(a),
+
+        ReplayCommand::Intention(a) => intention::run(&a),
 
         ReplayCommand::Session(a) => session::run(&a),
     }
