@@ -505,6 +505,7 @@ mod tests {
 
     /// The same step written out with explicit indices, as an independent
     /// reading of the equations in the module documentation (hidden size 4).
+    #[allow(clippy::needless_range_loop)] // indices on purpose: the equations as written
     fn reference(t: &[u8], hs: &mut [f64; 4], cs: &mut [f64; 4], x: [f64; 3]) -> [f64; 4] {
         const H: usize = 4;
         let f = |k: usize| {
