@@ -108,7 +108,7 @@ mod tests {
         assert_eq!(get("gate.stale-periods"), Some(3));
         let mut names: Vec<&str> = c.iter().map(|x| x.name.as_str()).collect();
         let n = names.len();
-        assert_eq!(n, 8 + 4 * 4 + RejectReason::COUNT + VisionReject::ALL.len());
+        assert_eq!(n, 8 + 5 * 4 + RejectReason::COUNT + VisionReject::ALL.len());
         names.sort_unstable();
         names.dedup();
         assert_eq!(names.len(), n, "unique names");

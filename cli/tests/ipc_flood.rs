@@ -3,7 +3,7 @@
 //! real kernel (`Kernel::tick` over the iceoryx2 host link, mock clock,
 //! sensor and joints) accepts every valid message of the quiet channel in
 //! the tick it was published, while the flooded channel delivers at most its
-//! per-tick budget. The criterion is the kernel's own ticks, not wall time:
+//! per-tick budget (20 ordered pairs of the five channels). The criterion is the kernel's own ticks, not wall time:
 //! each message is published before the tick that must read it.
 //!
 //! The flood rates: 3 malformed messages per 1 ms tick (the 3 kHz case the
@@ -12,8 +12,8 @@
 
 use tandem_hal::mock::{ConstantSensor, IdealJoints, StepClock};
 use tandem_hal::msg::{
-    HandoverCues, Mode, OperatorCode, OperatorCommand, PlannerMessage, Telemetry, VisionSummary,
-    HOST_CHANNELS,
+    Behaviour, BehaviourSet, HandoverCues, Mode, OperatorCode, OperatorCommand, PlannerMessage,
+    Telemetry, VisionSummary, HOST_CHANNELS,
 };
 use tandem_hal::{Duration, Parts};
 use tandem_hostio::link::{
@@ -29,6 +29,7 @@ const CHANNELS: [Channel; HOST_CHANNELS] = [
     Channel::Planner,
     Channel::Handover,
     Channel::Vision,
+    Channel::Behaviours,
 ];
 
 /// Where `Telemetry::link` and `LinkStats` count `channel`.
@@ -42,6 +43,7 @@ enum Pub {
     Planner(Sender<PlannerMessage>),
     Handover(Sender<HandoverCues>),
     Vision(Sender<VisionSummary>),
+    Behaviours(Sender<BehaviourSet>),
 }
 
 impl Pub {
@@ -50,6 +52,7 @@ impl Pub {
             Channel::Operator => Pub::Operator(ep.sender(channel).unwrap()),
             Channel::Planner => Pub::Planner(ep.sender(channel).unwrap()),
             Channel::Handover => Pub::Handover(ep.sender(channel).unwrap()),
+            Channel::Behaviours => Pub::Behaviours(ep.sender(channel).unwrap()),
             _ => Pub::Vision(ep.sender(channel).unwrap()),
         }
     }
@@ -95,6 +98,25 @@ impl Pub {
                 mean_direction: 2.0f64.atan2(-100.0),
                 coherence: 0.95,
             }),
+            Pub::Behaviours(s) => {
+                let mut set = BehaviourSet {
+                    stamp,
+                    sequence: seq,
+                    count: 1,
+                    mode: 255,
+                    human_weight: if valid { 0.4 } else { f64::NAN },
+                    ..BehaviourSet::default()
+                };
+                set.behaviours[0] = Behaviour {
+                    target: [0.2, 0.1, 0.05, 0.0],
+                    task_influence: 0.1,
+                    id: 1,
+                    enabled: 1,
+                    contends: 1,
+                    reserved: [0; 2],
+                };
+                s.send(&set)
+            }
         };
         sent.unwrap();
     }
@@ -149,7 +171,7 @@ fn run_pair(flooded: Channel, quiet: Channel, per_tick: u32) {
         let rejected_before = hal.host.stats().rejected_total();
         kernel.tick(&mut hal);
         let s = hal.host.stats();
-        let counters = [s.operator, s.planner, s.handover, s.vision];
+        let counters = [s.operator, s.planner, s.handover, s.vision, s.behaviours];
         assert_eq!(
             counters[q].accepted,
             u64::from(valid_seq),
@@ -189,7 +211,7 @@ fn run_pair(flooded: Channel, quiet: Channel, per_tick: u32) {
         assert_eq!(by_reason, s.rejected_total());
     }
     let s = hal.host.stats();
-    let counters = [s.operator, s.planner, s.handover, s.vision];
+    let counters = [s.operator, s.planner, s.handover, s.vision, s.behaviours];
     assert!(counters[f].rejected_total() > 0, "the flood arrived");
     assert_eq!(counters[f].accepted, 0);
     assert_eq!(u64::from(valid_seq), counters[q].accepted);

@@ -19,8 +19,8 @@ pub const MAX_TELEMETRY_JOINTS: usize = 8;
 /// Version of the telemetry layout; bumped on every change.
 pub const TELEMETRY_VERSION: u16 = 3;
 /// Inbound host-link channels counted in [`Telemetry::link`], in this
-/// order: operator, planner, hand-over cues, vision.
-pub const HOST_CHANNELS: usize = 4;
+/// order: operator, planner, hand-over cues, vision, behaviours.
+pub const HOST_CHANNELS: usize = 5;
 /// Host-link rejection reasons counted in [`Telemetry::link_rejects`] (the
 /// Linux host link's `RejectReason` order; it checks the count at compile
 /// time).
@@ -285,6 +285,58 @@ pub struct PlanTarget {
     pub reserved: [u8; 3],
 }
 
+/// Capacity of a [`BehaviourSet`]: the candidates in contention at once.
+pub const MAX_BEHAVIOURS: usize = 8;
+/// Version of the [`BehaviourSet`] layout; bumped on every change.
+pub const BEHAVIOURS_VERSION: u16 = 1;
+
+/// One enabled concrete behaviour of the working memory, with the target it
+/// moves the arm to (seed 003, Executive System).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Behaviour {
+    /// Target pose as a task vector `[x, y, z, yaw]`.
+    pub target: [f64; AXES],
+    /// Task-based influence t_i = Σ_{j≠i} w_{i,j} c_j (seed 003 eq. 1),
+    /// what the working memory's other nodes contribute.
+    pub task_influence: f64,
+    /// The working-memory node's identifier (kept across sets: a behaviour
+    /// with the same id and target keeps its intention state).
+    pub id: u32,
+    /// 1 when its preconditions hold, 0 when not (it cannot win).
+    pub enabled: u8,
+    /// 1 when it contends for the arm (eq. 2); 0 for behaviours that do
+    /// not need it (they are reported, never selected).
+    pub contends: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 2],
+}
+
+/// The working memory's enabled behaviours, for the kernel's contention
+/// (seed 003 eq. 1–5). Replaces the previous set.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct BehaviourSet {
+    /// When the working memory sent it.
+    pub stamp: Instant,
+    /// Sequence number (monotonic per publisher).
+    pub sequence: u32,
+    /// Valid entries in `behaviours` (0: contention off, the planner's
+    /// target list, if any, applies again).
+    pub count: u8,
+    /// [`Mode`] code, or 255 to keep the current mode.
+    pub mode: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 2],
+    /// m_h ∈ [0, 1], the balance between human guidance and accessibility
+    /// (eq. 3; m_a = 1 − m_h).
+    pub human_weight: f64,
+    /// The behaviours.
+    pub behaviours: [Behaviour; MAX_BEHAVIOURS],
+}
+
 /// A planner result: optionally a new mode, a constraint set and a target list.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
@@ -321,6 +373,8 @@ pub enum HostMessage {
     Operator(OperatorCommand),
     /// Hand-over cues (seed 001).
     Handover(HandoverCues),
+    /// The working memory's behaviours in contention (seed 003).
+    Behaviours(BehaviourSet),
 }
 
 /// Safety-layer flags (in the spirit of libfranka's reflex flags). A flag is
@@ -436,14 +490,28 @@ pub struct Telemetry {
     /// `host_rejects` counts both.
     pub host_errors: u32,
     /// Host-link counters per inbound channel (operator, planner, hand-over
-    /// cues, vision). The kernel leaves them zero; the Linux host link fills
+    /// cues, vision, behaviours). The kernel leaves them zero; the Linux host link fills
     /// them in as it publishes the sample.
     pub link: [ChannelCounters; HOST_CHANNELS],
     /// Host-link rejections per reason over every channel (the Linux host
     /// link's `RejectReason` order; filled in by it like [`Telemetry::link`]).
     pub link_rejects: [u32; LINK_REJECT_REASONS],
-    /// Explicit padding to a multiple of 8 bytes (always 0).
+    /// Explicit padding (always 0).
     pub reserved: u32,
+    /// Activation μ_i of each behaviour in contention (seed 003 eq. 1), in
+    /// the order of the behaviour set; 0 beyond its count.
+    pub activations: [f64; MAX_BEHAVIOURS],
+    /// Human score s_h(i) of each behaviour (the LSTM's, design §11).
+    pub human_scores: [f64; MAX_BEHAVIOURS],
+    /// Accessibility a_i of each behaviour (eq. 4).
+    pub accessibility: [f64; MAX_BEHAVIOURS],
+    /// Intention class of each behaviour: 0 none yet, 1 + the class index
+    /// (1 Concorde, 2 Deviation Concorde, 3 Opposite, 4 Deviation Opposite).
+    pub intention: [u8; MAX_BEHAVIOURS],
+    /// The winning behaviour's id, `u32::MAX` for none (eq. 2).
+    pub winner_id: u32,
+    /// Explicit padding (always 0).
+    pub reserved2: u32,
 }
 
 /// The simulated plant's ground truth, published by the plant simulation for

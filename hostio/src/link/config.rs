@@ -57,17 +57,21 @@ pub enum Channel {
     /// Hand-over cue source (pose cues and grip force of the partner, seed
     /// 001) → kernel: [`tandem_hal::msg::HandoverCues`].
     Handover,
+    /// Working memory (`tandem task`, seed 003) → kernel: the enabled
+    /// behaviours in contention, [`tandem_hal::msg::BehaviourSet`].
+    Behaviours,
 }
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Channel; 6] = [
+    pub const ALL: [Channel; 7] = [
         Channel::Vision,
         Channel::Planner,
         Channel::Operator,
         Channel::Telemetry,
         Channel::Truth,
         Channel::Handover,
+        Channel::Behaviours,
     ];
 
     /// The last element of the service name.
@@ -79,6 +83,7 @@ impl Channel {
             Channel::Telemetry => "telemetry",
             Channel::Truth => "truth",
             Channel::Handover => "handover",
+            Channel::Behaviours => "behaviours",
         }
     }
 
@@ -93,7 +98,8 @@ impl Channel {
     /// - Vision, hand-over cues and operator have no history: a stale frame or a stale
     ///   command must not reach a kernel that starts later. The planner keeps
     ///   one sample of history so that a kernel (or host link) that starts or
-    ///   restarts after the planner receives the plan in force.
+    ///   restarts after the planner receives the plan in force; so does the
+    ///   behaviour set (the working memory's set in force).
     /// - Buffers: the kernel drains every subscriber once per 1 ms tick, so a
     ///   few samples are plenty for 30 Hz vision and sporadic plans; telemetry
     ///   subscribers (loggers, plots) may be slower and get a deeper buffer.
@@ -137,6 +143,13 @@ impl Channel {
             Channel::Handover => Qos {
                 buffer: 4,
                 history: 0,
+                max_publishers: 2,
+                max_subscribers: 4,
+                max_nodes: 8,
+            },
+            Channel::Behaviours => Qos {
+                buffer: 4,
+                history: 1,
                 max_publishers: 2,
                 max_subscribers: 4,
                 max_nodes: 8,

@@ -1,7 +1,7 @@
 //! The Linux HAL's host link over iceoryx2 ([`IoxHostLink`]).
 //!
-//! **Fair polling.** The four inbound channels (operator, planner, hand-over
-//! cues, vision) are served round robin: each [`HostLink::poll`] call starts
+//! **Fair polling.** The five inbound channels (operator, planner, hand-over
+//! cues, vision, behaviours) are served round robin: each [`HostLink::poll`] call starts
 //! at the channel after the one served last, makes at most one `receive()`
 //! per channel until one yields a message or a rejection, and returns it.
 //! [`HostLink::begin_tick`] (the kernel calls it once per tick) gives every
@@ -36,8 +36,8 @@ use super::endpoint::{CleanupReport, Endpoint, Received, Receiver, Sender, Sent}
 use super::error::LinkError;
 use super::validate::{self, GapPolicy, Limits, Ordering, RejectReason};
 use tandem_hal::msg::{
-    ChannelCounters, HandoverCues, HostMessage, OperatorCommand, PlannerMessage, Telemetry,
-    VisionSummary, HOST_CHANNELS, LINK_REJECT_REASONS,
+    BehaviourSet, ChannelCounters, HandoverCues, HostMessage, OperatorCommand, PlannerMessage,
+    Telemetry, VisionSummary, HOST_CHANNELS, LINK_REJECT_REASONS,
 };
 use tandem_hal::{HostLink, Instant};
 
@@ -80,6 +80,8 @@ pub struct LinkStats {
     pub operator: ChannelStats,
     /// Hand-over cue channel.
     pub handover: ChannelStats,
+    /// Behaviour-set channel (the working memory).
+    pub behaviours: ChannelStats,
     /// Telemetry samples published.
     pub telemetry_sent: u64,
     /// Telemetry samples dropped (no free sample memory).
@@ -95,6 +97,7 @@ impl LinkStats {
             + self.planner.rejected_total()
             + self.operator.rejected_total()
             + self.handover.rejected_total()
+            + self.behaviours.rejected_total()
     }
 }
 
@@ -107,7 +110,7 @@ pub struct HostLinkConfig {
     pub telemetry_decimation: u32,
     /// Messages (accepted or rejected) each inbound channel may deliver per
     /// tick (at least 1). The default, [`DEFAULT_CHANNEL_BUDGET`], times the
-    /// four channels is the kernel's polls per tick.
+    /// five channels is the kernel's polls per tick.
     pub channel_budget: u32,
 }
 
@@ -130,6 +133,7 @@ pub const INBOUND: [Channel; HOST_CHANNELS] = [
     Channel::Planner,
     Channel::Handover,
     Channel::Vision,
+    Channel::Behaviours,
 ];
 const _: () = assert!(RejectReason::COUNT == LINK_REJECT_REASONS);
 
@@ -140,6 +144,7 @@ pub struct IoxHostLink {
     planner: Receiver<PlannerMessage>,
     operator: Receiver<OperatorCommand>,
     handover: Receiver<HandoverCues>,
+    behaviours: Receiver<BehaviourSet>,
     telemetry: Sender<Telemetry>,
     order: [Ordering; INBOUND.len()],
     config: HostLinkConfig,
@@ -172,6 +177,7 @@ impl IoxHostLink {
         let planner = endpoint.receiver::<PlannerMessage>(Channel::Planner)?;
         let operator = endpoint.receiver::<OperatorCommand>(Channel::Operator)?;
         let handover = endpoint.receiver::<HandoverCues>(Channel::Handover)?;
+        let behaviours = endpoint.receiver::<BehaviourSet>(Channel::Behaviours)?;
         let telemetry = endpoint.sender::<Telemetry>(Channel::Telemetry)?;
         let stats = LinkStats {
             cleanup: endpoint.cleanup(),
@@ -183,6 +189,7 @@ impl IoxHostLink {
             planner,
             operator,
             handover,
+            behaviours,
             telemetry,
             order: [Ordering::default(); INBOUND.len()],
             config: HostLinkConfig {
@@ -219,6 +226,7 @@ impl IoxHostLink {
             Channel::Planner => self.planner.service().publishers(),
             Channel::Operator => self.operator.service().publishers(),
             Channel::Handover => self.handover.service().publishers(),
+            Channel::Behaviours => self.behaviours.service().publishers(),
             _ => 0,
         }
     }
@@ -234,6 +242,7 @@ impl IoxHostLink {
                 Channel::Vision => &s.vision,
                 Channel::Planner => &s.planner,
                 Channel::Handover => &s.handover,
+                Channel::Behaviours => &s.behaviours,
                 _ => &s.operator,
             };
             *dst = ChannelCounters {
@@ -244,10 +253,16 @@ impl IoxHostLink {
             };
         }
         for (i, dst) in t.link_rejects.iter_mut().enumerate() {
-            let n: u64 = [&s.operator, &s.planner, &s.handover, &s.vision]
-                .iter()
-                .map(|c| c.rejected.get(i).copied().unwrap_or(0))
-                .sum();
+            let n: u64 = [
+                &s.operator,
+                &s.planner,
+                &s.handover,
+                &s.vision,
+                &s.behaviours,
+            ]
+            .iter()
+            .map(|c| c.rejected.get(i).copied().unwrap_or(0))
+            .sum();
             *dst = sat(n);
         }
     }
@@ -262,6 +277,7 @@ impl IoxHostLink {
             Channel::Vision => &mut s.vision,
             Channel::Planner => &mut s.planner,
             Channel::Handover => &mut s.handover,
+            Channel::Behaviours => &mut s.behaviours,
             _ => &mut s.operator,
         }
     }
@@ -287,6 +303,10 @@ impl IoxHostLink {
             Channel::Vision => self.vision.receive().map(|r| r.map(Incoming::Vision)),
             Channel::Planner => self.planner.receive().map(|r| r.map(Incoming::Plan)),
             Channel::Handover => self.handover.receive().map(|r| r.map(Incoming::Handover)),
+            Channel::Behaviours => self
+                .behaviours
+                .receive()
+                .map(|r| r.map(Incoming::Behaviours)),
             _ => self.operator.receive().map(|r| r.map(Incoming::Operator)),
         };
         let incoming = match received {
@@ -326,6 +346,7 @@ enum Incoming {
     Plan(Received<PlannerMessage>),
     Operator(Received<OperatorCommand>),
     Handover(Received<HandoverCues>),
+    Behaviours(Received<BehaviourSet>),
 }
 
 impl Incoming {
@@ -375,6 +396,23 @@ impl Incoming {
                 validate::check_handover(&r.payload)?;
                 order.accept_stamp(r.payload.stamp);
                 Ok(HostMessage::Handover(r.payload))
+            }
+            Incoming::Behaviours(r) => {
+                validate::check_header::<BehaviourSet>(&r.header)?;
+                order.check_sequence(r.publisher, r.payload.sequence, gaps)?;
+                // Like a plan: the set in force may be old when the kernel
+                // starts (one-sample history); its stamp only has to increase.
+                order.check_stamp(
+                    r.payload.stamp,
+                    now,
+                    &Limits {
+                        max_age: tandem_hal::Duration(u64::MAX),
+                        ..*limits
+                    },
+                )?;
+                validate::check_behaviours(&r.payload)?;
+                order.accept_stamp(r.payload.stamp);
+                Ok(HostMessage::Behaviours(r.payload))
             }
         }
     }

@@ -18,8 +18,8 @@
 use super::wire::{WireHeader, WireMessage};
 use core::f64::consts::PI;
 use tandem_hal::msg::{
-    constraint_kind, HandoverCues, Mode, OperatorCode, OperatorCommand, PlannerMessage,
-    VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
+    constraint_kind, BehaviourSet, HandoverCues, Mode, OperatorCode, OperatorCommand,
+    PlannerMessage, VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
 };
 use tandem_hal::{Duration, Instant};
 
@@ -338,6 +338,28 @@ pub fn check_operator(c: &OperatorCommand) -> Result<(), RejectReason> {
             Err(RejectReason::BadCode)
         }
         Some(_) => Ok(()),
+    }
+}
+
+/// Check a behaviour set (seed 003): count, m_h in [0, 1], finite targets
+/// and task influences, 0/1 flags, unique ids, the mode code, zero padding.
+pub fn check_behaviours(b: &BehaviourSet) -> Result<(), RejectReason> {
+    if b.reserved != [0; 2]
+        || b.behaviours
+            .iter()
+            .take(usize::from(b.count))
+            .any(|x| x.reserved != [0; 2])
+    {
+        return Err(RejectReason::Padding);
+    }
+    if b.mode != 255 && Mode::from_code(b.mode).is_none() {
+        return Err(RejectReason::BadCode);
+    }
+    match tandem_kernel::task::check_set(b) {
+        Ok(()) => Ok(()),
+        Err(tandem_kernel::task::SetError::NonFinite(_)) => Err(RejectReason::NonFinite),
+        Err(tandem_kernel::task::SetError::Flag(_)) => Err(RejectReason::BadCode),
+        Err(_) => Err(RejectReason::OutOfRange),
     }
 }
 

@@ -10,7 +10,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use tandem_hal::msg::{
-    HandoverCues, OperatorCommand, PlannerMessage, PlantTruth, Telemetry, VisionSummary,
+    BehaviourSet, HandoverCues, OperatorCommand, PlannerMessage, PlantTruth, Telemetry,
+    VisionSummary,
 };
 
 /// Magic number of [`WireHeader::magic`]: `"TNDM"` little-endian.
@@ -95,6 +96,12 @@ impl WireMessage for PlantTruth {
     const LAYOUT: u16 = 2;
 }
 
+impl WireMessage for BehaviourSet {
+    const TYPE_NAME: &'static str = "tandem::BehaviourSet";
+    const KIND: u16 = 7;
+    const LAYOUT: u16 = tandem_hal::msg::BEHAVIOURS_VERSION;
+}
+
 impl WireMessage for HandoverCues {
     const TYPE_NAME: &'static str = "tandem::HandoverCues";
     const KIND: u16 = 6;
@@ -133,6 +140,9 @@ mod tests {
         // stamp u64, sequence u32, four u8 cues, force f64: no padding.
         assert_eq!(core::mem::size_of::<HandoverCues>(), 24);
         assert_eq!(core::mem::align_of::<HandoverCues>(), 8);
+        // stamp, sequence u32 + 4 bytes, m_h, 8 × (target 32 + t_i 8 + id 4 + 4).
+        assert_eq!(core::mem::size_of::<tandem_hal::msg::Behaviour>(), 48);
+        assert_eq!(core::mem::size_of::<BehaviourSet>(), 24 + 8 * 48);
     }
 
     #[test]

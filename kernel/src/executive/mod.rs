@@ -63,6 +63,7 @@ use crate::trust::{
     HandoverAssessment, HandoverConfig, HandoverEpisode, HandoverTrust, TrustConfig, TrustStage,
 };
 
+use crate::task::{TaskConfig, TaskStage};
 use crate::trajectory::{TrajectoryConfig, TrajectorySource};
 use crate::{TaskVector, AXES, TICK_PERIOD_S};
 use heapless::Vec;
@@ -73,9 +74,9 @@ use tandem_hal::msg::{
 use tandem_hal::{Hal, Instant, JointFeedback};
 
 /// Host-link polls per tick at most (what is still pending waits for the
-/// next tick): four inbound channels times the Linux host link's default
+/// next tick): five inbound channels times the Linux host link's default
 /// budget of four messages per channel and tick.
-pub const MAX_HOST_MESSAGES_PER_TICK: usize = 16;
+pub const MAX_HOST_MESSAGES_PER_TICK: usize = 20;
 
 /// Vision summaries queued for the next 200 Hz stage at most (older ones
 /// beyond this are dropped and show up as a sequence gap, i.e. a null).
@@ -182,6 +183,10 @@ pub struct KernelConfig {
     /// The minimum-jerk trajectory generator (the setpoint source).
     pub trajectory: TrajectoryConfig,
 
+    /// Task-level target selection among the working memory's behaviours
+    /// (seed 003 eq. 1–5, design §11).
+    pub task: TaskConfig,
+
     /// The follower law. The kernel follows with the admittance until a
     /// learned model is installed with [`Kernel::set_forest_follower`]; the
     /// host installs the forest this names ([`FollowerKind::combine`]).
@@ -245,6 +250,7 @@ impl Default for KernelConfig {
             handover: HandoverConfig::default(),
 
             trajectory: TrajectoryConfig::default(),
+            task: TaskConfig::default(),
             follower: FollowerKind::Admittance,
         }
     }
@@ -316,6 +322,9 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     hold: TrajectorySource,
     targets: Vec<PlanTarget, MAX_TARGETS>,
     target_index: Option<usize>,
+    task: TaskStage,
+    /// The human force f_h of the tick being updated (for the task stage).
+    f_h: TaskVector,
     last_vision: Option<VisionSummary>,
     last_plan_sequence: Option<u32>,
     feedback: [JointFeedback; J],
@@ -400,6 +409,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             hold: TrajectorySource::new(&cfg.trajectory)?,
             targets: Vec::new(),
             target_index: None,
+            task: TaskStage::new(cfg.task)?,
+            f_h: [0.0; AXES],
             last_vision: None,
             last_plan_sequence: None,
             feedback: [JointFeedback::default(); J],
@@ -429,6 +440,19 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             command_tick: None,
             setpoint: None,
         })
+    }
+
+    /// Give every behaviour in contention an intention network (seed 003;
+    /// a checked table, e.g. [`crate::intention::DEFAULT_TABLE`]). Without
+    /// one, s_h is 0 and accessibility and the task alone decide.
+    pub fn set_intention_network(&mut self, network: crate::intention::Network<'static>) {
+        self.task.set_network(network);
+    }
+
+    /// The task stage: the behaviours in contention, their activations and
+    /// the winner.
+    pub fn task(&self) -> &TaskStage {
+        &self.task
     }
 
     /// The current state.

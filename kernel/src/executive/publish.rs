@@ -77,6 +77,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         t.host_errors = self.counters.host_errors;
         t.bus_errors = self.counters.bus_errors;
         self.trust.write_telemetry(t);
+        self.task.write_telemetry(t);
         if !self.cfg.trust_gating {
             t.follow_gain = 1.0;
         } else {

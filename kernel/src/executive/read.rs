@@ -8,7 +8,8 @@ use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::{TaskVector, AXES, TICK_PERIOD_NS};
 use tandem_hal::msg::{
-    HostMessage, Mode, OperatorCode, PlannerMessage, MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
+    BehaviourSet, HostMessage, Mode, OperatorCode, PlanTarget, PlannerMessage,
+    MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
 };
 use tandem_hal::{
     Clock, DriveState, Error as _, ErrorKind, ForceTorqueSensor, HostLink, Instant, JointBus,
@@ -163,12 +164,54 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                     return false;
                 }
             }
+            // A planner's constraint set takes over from the contention.
+            self.task.clear();
             self.target_index = None;
         }
         if let Some(m) = mode {
             self.set_mode(m);
         }
         self.last_plan_sequence = Some(plan.sequence);
+        true
+    }
+
+    /// A behaviour set of the working memory (seed 003): the candidates of
+    /// the contention, their targets the target list. Refused whole when a
+    /// value is out of range or the mode code is unknown.
+    pub(super) fn handle_behaviours(&mut self, set: &BehaviourSet) -> bool {
+        let mode = match set.mode {
+            255 => None,
+            c => match Mode::from_code(c) {
+                Some(m) => Some(m),
+                None => return false,
+            },
+        };
+        let from = self.commanded_setpoint();
+        let duration = self.move_duration(&from);
+        if let Err(e) = self.task.set(set, &from, duration) {
+            log::warn!("tandem: behaviour set rejected: {e}");
+            return false;
+        }
+        self.targets.clear();
+        for b in set.behaviours.iter().take(usize::from(set.count)) {
+            let _ = self.targets.push(PlanTarget {
+                position: b.target,
+                relevance: b.task_influence,
+                id: b.id,
+                enabled: b.enabled,
+                reserved: [0; 3],
+            });
+        }
+        // The winner keeps the arm if it is still in the set (at its new
+        // index); else the next stage's contention chooses. An empty set
+        // ends contention and the move.
+        self.target_index = self.task.winner();
+        if set.count == 0 {
+            self.hold.clear();
+        }
+        if let Some(m) = mode {
+            self.set_mode(m);
+        }
         true
     }
 
@@ -211,6 +254,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 self.handover_last = Some(a);
                 a.rejected.is_none()
             }
+            HostMessage::Behaviours(set) => self.handle_behaviours(set),
         };
         if !ok {
             self.counters.host_rejects = self.counters.host_rejects.saturating_add(1);

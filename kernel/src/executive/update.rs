@@ -95,6 +95,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         f_h: &TaskVector,
     ) -> Update {
         let f_h = *f_h;
+        self.f_h = f_h;
         let slow = tick.is_multiple_of(u64::from(SLOW_DIVIDER));
         if slow {
             self.slow_stage();
@@ -196,6 +197,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         {
             return false;
         }
+        // A planner's target list takes over from the contention.
+        self.task.clear();
         self.targets.clear();
         for t in targets {
             if self.targets.push(*t).is_err() {
@@ -327,12 +330,67 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
     }
 
-    /// The 200 Hz stage: trust, then target progress (trajectory hook in here).
+    /// The duration of a candidate's planned move from `from` (design §11):
+    /// the trajectory's approach time, stretched so that a rest-to-rest
+    /// minimum-jerk move keeps the velocity and acceleration limits on
+    /// every axis (peaks 1.875 D/T and 5.7735 D/T²).
+    pub(super) fn move_duration(&self, from: &Setpoint) -> impl Fn(&TaskVector) -> f64 {
+        let (p0, t0) = (from.position, self.cfg.trajectory.approach_time);
+        let (vmax, amax) = (
+            self.cfg.safety.max_velocity,
+            self.cfg.safety.max_acceleration,
+        );
+        move |target: &TaskVector| {
+            let mut t = t0;
+            for k in 0..AXES {
+                let (Some(a), Some(b), Some(v), Some(acc)) =
+                    (target.get(k), p0.get(k), vmax.get(k), amax.get(k))
+                else {
+                    continue;
+                };
+                let d = libm::fabs(a - b);
+                if *v > 0.0 {
+                    t = t.max(1.875 * d / v);
+                }
+                if *acc > 0.0 {
+                    t = t.max(libm::sqrt(5.773_502_691_896_258 * d / acc));
+                }
+            }
+            t
+        }
+    }
+
+    /// Make behaviour `w` (an index of the set) the active target: its move
+    /// starts from the commanded state, or x_d holds there while guided mode
+    /// waits for guidance.
+    fn select_target(&mut self, w: Option<usize>) {
+        self.target_index = w;
+        let Some(p) = w.and_then(|i| self.targets.get(i)).map(|t| t.position) else {
+            return;
+        };
+        let from = self.commanded_setpoint();
+        let at = self.command_age();
+        if self.guided_waiting() {
+            self.hold.clear();
+            self.hold.set_target(from.position, &from, at);
+        } else {
+            self.hold.set_target(p, &from, at);
+        }
+    }
+
+    /// The 200 Hz stage: trust, then (with a behaviour set) the contention,
+    /// the trajectory step, target progress.
     pub(super) fn slow_stage(&mut self) {
         self.stage_tick = Some(self.counters.ticks.wrapping_sub(1));
         self.trust_stage();
         if self.state != KernelState::Active {
             return;
+        }
+        if self.task.active() {
+            let w = self.task.step(&self.x_meas, &self.f_h);
+            if w != self.target_index {
+                self.select_target(w);
+            }
         }
         if let Some(r) = self.hold.step() {
             if let crate::trajectory::PlanEvent::Rejected(e) = r.plan {
@@ -358,7 +416,20 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             && self.blender.autonomy_gain() > 0.5
         {
             self.blender.target_reached();
-            if let Some(i) = self.target_index {
+            if self.task.active() {
+                // A new phase of the task: the reached behaviour is out until
+                // the working memory enables it again, every candidate's path
+                // starts here, and the next stage's contention chooses.
+                if let Some(i) = self.target_index.take() {
+                    self.task.mark_done(i);
+                }
+                let from = self.commanded_setpoint();
+                let duration = self.move_duration(&from);
+                self.task.replan(&from, duration);
+                self.hold.clear();
+                self.hold
+                    .set_target(from.position, &from, self.command_age());
+            } else if let Some(i) = self.target_index {
                 self.select_next_target(Some(i));
             }
         }

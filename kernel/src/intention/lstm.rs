@@ -48,7 +48,7 @@ pub const INPUTS: usize = 3;
 /// Output classes (see [`Class`]).
 pub const CLASSES: usize = 4;
 /// Largest hidden layer a table may have (Table 1 of seed 003 goes to 24).
-pub const MAX_HIDDEN: usize = 32;
+pub const MAX_HIDDEN: usize = 24;
 /// Magic bytes of a table file.
 pub const MAGIC: [u8; 4] = *b"TDLS";
 /// The format version this kernel reads.
