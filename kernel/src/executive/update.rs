@@ -332,37 +332,34 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
     /// The duration of a candidate's planned move from `from` (design §11):
     /// the trajectory's approach time, stretched so that a rest-to-rest
-    /// minimum-jerk move keeps the velocity and acceleration limits on
-    /// every axis (peaks 1.875 D/T and 5.7735 D/T²).
+    /// minimum-jerk move keeps the trajectory's velocity, acceleration and
+    /// jerk limits on every axis (peaks 1.875 D/T, 5.7735 D/T², 60 D/T³).
     pub(super) fn move_duration(&self, from: &Setpoint) -> impl Fn(&TaskVector) -> f64 {
         let (p0, t0) = (from.position, self.cfg.trajectory.approach_time);
-        let (vmax, amax) = (
-            self.cfg.safety.max_velocity,
-            self.cfg.safety.max_acceleration,
-        );
+        let limits = self.cfg.trajectory.limits;
         move |target: &TaskVector| {
             let mut t = t0;
-            for k in 0..AXES {
-                let (Some(a), Some(b), Some(v), Some(acc)) =
-                    (target.get(k), p0.get(k), vmax.get(k), amax.get(k))
-                else {
-                    continue;
-                };
+            for ((a, b), l) in target.iter().zip(p0.iter()).zip(limits.iter()) {
                 let d = libm::fabs(a - b);
-                if *v > 0.0 {
-                    t = t.max(1.875 * d / v);
+                if l.velocity > 0.0 {
+                    t = t.max(1.875 * d / l.velocity);
                 }
-                if *acc > 0.0 {
-                    t = t.max(libm::sqrt(5.773_502_691_896_258 * d / acc));
+                if l.acceleration > 0.0 {
+                    t = t.max(libm::sqrt(5.773_502_691_896_258 * d / l.acceleration));
+                }
+                if l.jerk > 0.0 {
+                    t = t.max(libm::cbrt(60.0 * d / l.jerk));
                 }
             }
             t
         }
     }
 
-    /// Make behaviour `w` (an index of the set) the active target: its move
-    /// starts from the commanded state, or x_d holds there while guided mode
-    /// waits for guidance.
+    /// Make behaviour `w` (an index of the set) the winner's target. A
+    /// running trajectory takes the new target at its next step from its
+    /// own state, so x_d, ẋ_d and ẍ_d stay continuous; an idle one starts
+    /// from the commanded state. While guided mode waits for guidance the
+    /// trajectory comes to rest where x_d is instead.
     fn select_target(&mut self, w: Option<usize>) {
         self.target_index = w;
         let Some(p) = w.and_then(|i| self.targets.get(i)).map(|t| t.position) else {
@@ -370,12 +367,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         };
         let from = self.commanded_setpoint();
         let at = self.command_age();
-        if self.guided_waiting() {
-            self.hold.clear();
-            self.hold.set_target(from.position, &from, at);
+        let goal = if self.guided_waiting() {
+            self.setpoint.map_or(from.position, |s| s.position)
         } else {
-            self.hold.set_target(p, &from, at);
-        }
+            p
+        };
+        self.hold.set_target(goal, &from, at);
     }
 
     /// The 200 Hz stage: trust, then (with a behaviour set) the contention,
