@@ -2,6 +2,12 @@
 //! eligible behaviour of highest activation, and a switch of winner never
 //! makes the setpoint (x_d, ẋ_d, ẍ_d) jump — checked on the task stage alone
 //! and on the whole kernel over random behaviour sets and partner pushes.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
 
 use proptest::prelude::*;
 use tandem_hal::mock::{ConstantSensor, MockHal};
