@@ -224,8 +224,7 @@ proptest! {
                 if let (Some(a), Some(b)) = (last, sp) {
                     // 1 ms apart: no step beyond what the limits allow in 1 ms
                     // (plus rounding).
-                    for d in 0..4 {
-                        let l = limits[d];
+                    for (d, l) in limits.iter().enumerate() {
                         let dt = 1e-3;
                         prop_assert!((b.position[d] - a.position[d]).abs() <= l.velocity * dt * 1.01 + 1e-9,
                             "x_d jumps on axis {d}: {a:?} -> {b:?}");
@@ -317,7 +316,7 @@ fn a_bad_set_is_refused_whole_and_counted() {
     let mut bad = set(&[e.clone(), e.clone()], 1, 0.4);
     bad.behaviours[1].id = bad.behaviours[0].id;
     assert!(h.host.push(HostMessage::Behaviours(bad)));
-    let mut nan = set(&[e.clone()], 2, 0.4);
+    let mut nan = set(std::slice::from_ref(&e), 2, 0.4);
     nan.behaviours[0].target[1] = f64::NAN;
     assert!(h.host.push(HostMessage::Behaviours(nan)));
     assert!(h
