@@ -319,9 +319,11 @@ fn a_bad_set_is_refused_whole_and_counted() {
     let mut nan = set(std::slice::from_ref(&e), 2, 0.4);
     nan.behaviours[0].target[1] = f64::NAN;
     assert!(h.host.push(HostMessage::Behaviours(nan)));
-    assert!(h
-        .host
-        .push(HostMessage::Behaviours(set(&[e.clone()], 3, 1.5))));
+    assert!(h.host.push(HostMessage::Behaviours(set(
+        std::slice::from_ref(&e),
+        3,
+        1.5
+    ))));
     let mut mode = set(&[e], 4, 0.4);
     mode.mode = 9;
     assert!(h.host.push(HostMessage::Behaviours(mode)));
