@@ -15,7 +15,9 @@
 //! - [`scenario`]: the scenario file format, its metrics and criteria, and
 //!   the in-process runner;
 //! - [`record`]: recording a session's HAL calls for the bit-identical
-//!   replay on the host and on a microcontroller.
+//!   replay on the host and on a microcontroller;
+//! - [`task`]: seed 003's working memory (schemas, conditions, the
+//!   behaviour sets for the kernel's contention).
 #![warn(missing_docs)]
 
 pub mod camera;
@@ -25,3 +27,4 @@ pub mod inproc;
 pub mod plant;
 pub mod record;
 pub mod scenario;
+pub mod task;
