@@ -399,7 +399,7 @@ impl WorkingMemory {
             // conditions in the same update.
             let facts = self.facts(ee, speed);
             for i in 0..self.nodes.len() {
-                let parent_enabled = self.nodes[i].parent.map_or(true, |p| self.nodes[p].enabled);
+                let parent_enabled = self.nodes[i].parent.is_none_or(|p| self.nodes[p].enabled);
                 let parent_act = self.nodes[i]
                     .parent
                     .map_or(1.0, |p| self.nodes[p].activation);
