@@ -129,6 +129,7 @@ fn a_passing_and_a_failing_run() {
                 processes: &processes,
                 counters: html::counter_rows(&counters),
                 plots: &written,
+                memory: None,
             },
             html::ScenarioReport {
                 scenario: &fs,
@@ -139,6 +140,7 @@ fn a_passing_and_a_failing_run() {
                 processes: &[],
                 counters: Vec::new(),
                 plots: &fwritten,
+                memory: None,
             },
         ],
     );

@@ -332,6 +332,12 @@ pub fn run_scenarios_until(
                     _ => Vec::new(),
                 },
                 plots: &d.plots,
+                memory: d
+                    .scenario
+                    .task
+                    .as_ref()
+                    .and_then(|t| t.metrics(&o.records).ok())
+                    .map(|(_, wm)| wm.to_html()),
             },
             Err(e) => report::html::ScenarioReport {
                 scenario: &d.scenario,
@@ -342,6 +348,7 @@ pub fn run_scenarios_until(
                 processes: &[],
                 counters: Vec::new(),
                 plots: &[],
+                memory: None,
             },
         })
         .collect();

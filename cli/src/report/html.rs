@@ -27,6 +27,9 @@ pub struct ScenarioReport<'a> {
     pub counters: Vec<(String, String, String)>,
     /// The plots written under `NAME/` (file stems), in order.
     pub plots: &'a [String],
+    /// The working memory at the end of a `[task]` run, as HTML
+    /// (`tandem_sim::task::WorkingMemory::to_html`).
+    pub memory: Option<String>,
 }
 
 /// Escape text for HTML.
@@ -161,6 +164,7 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
          pre{{white-space:pre-wrap;overflow-wrap:anywhere;background:#f6f6f6;padding:0.6em;border:1px solid #ddd}}\
          .counters{{display:flex;flex-wrap:wrap;gap:0 1.5em;align-items:flex-start}}\
          pre.fail{{font-weight:normal;color:#600;background:#fff3f3;border-color:#e0b0b0}}\
+         .wm-on>b{{color:#070}}.wm-off>b{{color:#b00}}.wm-done>b{{color:#888}}.wm-pre-ok{{color:#070}}.wm-pre-no{{color:#b00}}\
          </style></head><body><h1>{}</h1>",
         esc(title),
         esc(title)
@@ -294,6 +298,13 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
                 );
             }
             h.push_str("</table></div>");
+        }
+        if let Some(m) = &r.memory {
+            h.push_str(
+                "<h3>Working memory at the end</h3><p><small>green: enabled · grey: done · \
+                 red: disabled; a precondition in green holds, in red it does not (seed 003 Fig. 8)</small></p>",
+            );
+            h.push_str(m);
         }
         if !r.plots.is_empty() {
             h.push_str("<h3>Plots</h3>");

@@ -398,7 +398,72 @@ pub fn all(
         handover(&svg("handover"), records)?;
         written.push("handover".into());
     }
+
+    if let Some(task) = &scenario.task {
+        if records.iter().any(|r| r.telemetry.winner_id != u32::MAX) {
+            contention(dir, task, records)?;
+            written.push("activations".into());
+            written.push("intention".into());
+        }
+    }
     Ok(written)
+}
+
+/// Seed 003 Fig. 4: every behaviour's activation μ_i and human score s_h(i)
+/// over time, named by its working-memory node (written for `[task]` runs
+/// in which a behaviour won).
+pub fn contention(
+    dir: &Path,
+    task: &tandem_sim::scenario::task::TaskSection,
+    records: &[Record],
+) -> anyhow::Result<()> {
+    const PALETTE: [RGBColor; 8] = [
+        RGBColor(200, 30, 30),
+        RGBColor(30, 30, 200),
+        RGBColor(30, 150, 30),
+        RGBColor(200, 120, 0),
+        RGBColor(150, 0, 150),
+        RGBColor(0, 150, 150),
+        RGBColor(100, 100, 100),
+        RGBColor(120, 60, 0),
+    ];
+    let wm = task.memory()?;
+    let set = wm.behaviour_set();
+    let names: Vec<String> = set
+        .behaviours
+        .iter()
+        .take(usize::from(set.count))
+        .map(|b| {
+            wm.nodes()
+                .get(b.id as usize)
+                .map_or_else(|| format!("#{}", b.id), |n| n.name.clone())
+        })
+        .collect();
+    let series = |f: &dyn Fn(&tandem_hal::msg::Telemetry, usize) -> f64| -> Vec<Series<'_>> {
+        names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| {
+                (
+                    n.as_str(),
+                    PALETTE[k % PALETTE.len()],
+                    records.iter().map(|r| (r.t, f(&r.telemetry, k))).collect(),
+                )
+            })
+            .collect()
+    };
+    lines(
+        &dir.join("activations.svg"),
+        "behaviour activations μ_i = t_i + m_h h_i + m_a a_i (the winner has the highest)",
+        "μ",
+        &series(&|t, k| t.activations.get(k).copied().unwrap_or(f64::NAN)),
+    )?;
+    lines(
+        &dir.join("intention.svg"),
+        "human score s_h(i) of each behaviour (LSTM, sequence rule)",
+        "s_h",
+        &series(&|t, k| t.human_scores.get(k).copied().unwrap_or(f64::NAN)),
+    )
 }
 
 /// The hand-over trust over time (seed 001): τ, the level, the decision and

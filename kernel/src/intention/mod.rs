@@ -10,6 +10,11 @@ pub mod lstm;
 pub mod sequence;
 
 pub use lstm::{Class, Network, Snapshot, State, TableError, CLASSES, INPUTS, MAX_HIDDEN};
+
+/// The shipped intention network (TDLS v1, trained by `tools/intention` on
+/// the simulated partner's guidance; docs/intention.md), in flash. Check it
+/// with [`Network::from_bytes`] before use.
+pub const DEFAULT_TABLE: &[u8] = include_bytes!("../../data/intention-default.tdls");
 pub use sequence::{SequenceRule, SequenceState};
 
 /// s_h(i) ∈ [0, 1]: how likely the partner drives the robot to candidate
@@ -34,6 +39,12 @@ pub fn human_score(y: &[f64; CLASSES], class: Option<Class>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_shipped_network_passes_its_checks() {
+        let n = Network::from_bytes(DEFAULT_TABLE).unwrap();
+        assert!(n.hidden() >= 1);
+    }
 
     #[test]
     fn the_score_counts_only_an_assigned_class_that_keeps_the_target() {

@@ -10,6 +10,7 @@ pub mod handover;
 pub mod metrics;
 pub mod ranges;
 pub mod run;
+pub mod task;
 
 use crate::plant::human::HumanParams;
 use crate::plant::PlantParams;
@@ -213,6 +214,11 @@ pub struct Variant {
     pub mode: Option<Mode>,
     /// Follower override.
     pub follower: Option<FollowerKind>,
+    /// Balance override of the `[task]` section (m_h of seed 003 eq. 3).
+    pub balance: Option<tandem_kernel::task::Balance>,
+    /// Criteria of this variant only (added to the scenario's).
+    #[serde(default)]
+    pub criteria: Vec<Criterion>,
 }
 
 /// A criterion across variants: the metric must increase in the given order.
@@ -262,6 +268,9 @@ pub struct Scenario {
     pub vision: Option<crate::camera::VisionConfig>,
     /// Hand-over cues of the partner over time (absent: none; seed 001).
     pub handover: Option<handover::HandoverSection>,
+    /// The working memory driving the kernel's contention (absent: none;
+    /// seed 003).
+    pub task: Option<task::TaskSection>,
     /// Timed events.
     #[serde(default)]
     pub events: Vec<Event>,
@@ -298,6 +307,11 @@ impl Scenario {
                 if let Some(f) = v.follower {
                     s.kernel.follower = f;
                 }
+                if let (Some(b), Some(t)) = (v.balance, s.task.as_mut()) {
+                    t.balance = b;
+                    t.human_weight = None;
+                }
+                s.criteria.extend(v.criteria.iter().cloned());
                 s.variants.clear();
                 s.orderings.clear();
                 (Some(v.name.clone()), s)
@@ -323,6 +337,13 @@ impl Scenario {
     /// every number within its plausible range ([`ranges`]); the kernel's
     /// own checks and the rest of [`Scenario::validate`].
     pub fn from_toml(text: &str, origin: &str) -> anyhow::Result<Self> {
+        let s = Self::parse(text, origin)?;
+        s.validate().map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+        Ok(s)
+    }
+
+    /// Syntax, keys, types and ranges (no [`Scenario::validate`]).
+    fn parse(text: &str, origin: &str) -> anyhow::Result<Self> {
         let table: toml::Table =
             toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
         if table.contains_key("step") && !table.contains_key("duration") {
@@ -332,15 +353,21 @@ impl Scenario {
         }
         let s: Scenario = toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
         ranges::check(&table).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
-        s.validate().map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
         Ok(s)
     }
 
-    /// Load a scenario file.
+    /// Load a scenario file (a `[task]` section's relative paths are
+    /// relative to its folder).
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        Self::from_toml(&text, &path.display().to_string())
+        let origin = path.display().to_string();
+        let mut s = Self::parse(&text, &origin)?;
+        if let Some(t) = s.task.as_mut() {
+            t.base = task::base_of(path);
+        }
+        s.validate().map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+        Ok(s)
     }
 
     /// True when `name` is a metric of this scenario: one of
@@ -348,6 +375,7 @@ impl Scenario {
     pub fn knows_metric(&self, name: &str) -> bool {
         metrics::METRICS.iter().any(|(m, _)| *m == name)
             || self.handover.as_ref().is_some_and(|h| h.knows_metric(name))
+            || (self.task.is_some() && task::TASK_METRICS.iter().any(|(m, _)| *m == name))
     }
 
     /// Check every parameter; the error names the key.
@@ -376,6 +404,9 @@ impl Scenario {
         }
         if let Some(h) = &self.handover {
             h.validate(self.duration)?;
+        }
+        if let Some(t) = &self.task {
+            t.validate()?;
         }
         for (i, e) in self.events.iter().enumerate() {
             if !(e.at.is_finite() && e.at >= 0.0 && e.at <= self.duration) {
@@ -411,6 +442,20 @@ impl Scenario {
                     .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
             {
                 anyhow::bail!("variants[{i}].name: must be non-empty, letters, digits, '-' or '_'");
+            }
+            if v.balance.is_some() && self.task.is_none() {
+                anyhow::bail!("variants[{i}].balance: the scenario has no [task] section");
+            }
+            for (j, c) in v.criteria.iter().enumerate() {
+                if !self.knows_metric(&c.metric) {
+                    anyhow::bail!(
+                        "variants[{i}].criteria[{j}].metric: unknown metric `{}`",
+                        c.metric
+                    );
+                }
+                if c.min.is_none() && c.max.is_none() {
+                    anyhow::bail!("variants[{i}].criteria[{j}]: needs `min` or `max`");
+                }
             }
         }
         for (i, o) in self.orderings.iter().enumerate() {

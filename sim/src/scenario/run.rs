@@ -86,6 +86,15 @@ fn run_inner(
         sim.vision = Some(crate::inproc::VisionSim::new(v, s.seed)?);
     }
     let mut cues = s.handover.as_ref().map(super::handover::CueSource::new);
+    let mut memory = match &s.task {
+        Some(t) => {
+            if let Some(n) = t.network()? {
+                sim.kernel.set_intention_network(n);
+            }
+            Some(t.memory()?)
+        }
+        None => None,
+    };
     let mut events: Vec<_> = s.events.iter().collect();
     events.sort_by(|a, b| a.at.total_cmp(&b.at));
     let mut next = 0;
@@ -120,6 +129,16 @@ fn run_inner(
         }
         if let Some(c) = cues.as_mut().and_then(|c| c.poll(sim.plant.time_ns())) {
             sim.send(HostMessage::Handover(c));
+        }
+        if let Some(wm) = memory.as_mut() {
+            // Every 5 ms of kernel time, from the kernel's telemetry.
+            if k % 5 == 0 {
+                let tel = *sim.kernel.telemetry();
+                wm.update(t, &tel.x_meas, super::task::speed(&tel.v_cmd));
+                if let Some(set) = wm.changed_set(tandem_hal::Instant(sim.plant.time_ns())) {
+                    sim.send(HostMessage::Behaviours(set));
+                }
+            }
         }
         let r = sim.step();
         if r.state != last {
@@ -173,6 +192,12 @@ pub fn finish(
     let mut metrics = metrics::compute(&records, dt, goal);
     if let Some(h) = &s.handover {
         metrics.extend(h.metrics(&records, s.duration));
+    }
+    if let Some(t) = &s.task {
+        // The section was checked when the scenario loaded.
+        if let Ok((m, _)) = t.metrics(&records) {
+            metrics.extend(m);
+        }
     }
     let verdicts = metrics::judge(s, &metrics);
     Outcome {
