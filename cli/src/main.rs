@@ -53,6 +53,8 @@ enum Command {
     Demos(c::demos::DemosArgs),
     /// Record a scenario's kernel session in process (every HAL call) and its telemetry.
     Record(c::record::RecordArgs),
+    /// Plan the contact changes and rotations (A*) that turn an object to a goal angle; print the plan.
+    ContactPlan(c::contact_plan::ContactPlanArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -76,6 +78,7 @@ fn main() -> std::process::ExitCode {
         Command::BusLoad(args) => c::bus_load::run(args),
         Command::Demos(args) => c::demos::run(args),
         Command::Record(args) => c::record::run(&args),
+        Command::ContactPlan(args) => c::contact_plan::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 //! ([`IpcArgs`]) are here.
 
 pub mod bus_load;
+pub mod contact_plan;
 pub mod demos;
 pub mod host_link;
 pub mod inject_faults;
