@@ -194,6 +194,10 @@ pub fn action_constraints(
     }
 }
 
+/// Further partial knots on B's normal line between B + c·n_B and B, as
+/// fractions of c: they keep the last stretch of the approach on the line.
+pub const CLOSING_KNOTS: [f64; 1] = [0.5];
+
 /// Hull offsets tried for a contact change: 2c, 3c, … (c = approach).
 pub const OFFSET_TRIES: usize = 3;
 
@@ -212,16 +216,28 @@ fn change_constraints(
     // subdivided evenly (a long segment between two partial knots lets the
     // minimum-jerk curve swing wide), then the two approach knots.
     let (route, approach) = path.split_at(path.len() - 2);
-    let mut knots = subdivide(route, ACTION_CONSTRAINTS - 1 - approach.len() + 1);
-    knots.push(approach[0]);
+    let (near, b) = (approach[0], approach[1]);
+    let closing: Vec<Vec2> = CLOSING_KNOTS
+        .iter()
+        .map(|f| geometry::add(b, geometry::scale(geometry::sub(near, b), *f)))
+        .collect();
+    let mut knots = subdivide(route, ACTION_CONSTRAINTS - 2 - closing.len());
+    knots.push(near);
+    knots.extend_from_slice(&closing);
     let mut full = vec![from];
     full.extend_from_slice(&knots);
-    full.push(approach[1]);
-    let total = crate::path::length(&full);
+    full.push(b);
+    // Time along the path: proportional to the arc length (a slower
+    // lift-off or approach makes the hand overshoot where the speed changes).
+    let weighted: Vec<f64> = full
+        .windows(2)
+        .map(|w| geometry::norm(geometry::sub(w[1], w[0])))
+        .collect();
+    let total: f64 = weighted.iter().sum();
     let mut cs = Vec::with_capacity(knots.len() + 1);
     let mut s = 0.0;
     for (k, p) in knots.iter().enumerate() {
-        s += geometry::norm(geometry::sub(*p, full[k]));
+        s += weighted[k];
         let mut con = Constraint::<TASK_DOFS>::free(duration * s / total);
         con.dofs[i] = DofConstraint::Partial { position: p[0] };
         con.dofs[i + 1] = DofConstraint::Partial { position: p[1] };
@@ -237,22 +253,26 @@ fn change_constraints(
     })
 }
 
+/// Longest piece (m) of a contact change's route between two partial knots
+/// when the capacity allows: shorter pieces pin the polyline's corners
+/// and raise the jerk, longer ones let the curve swing wide.
+pub const KNOT_SPACING: f64 = 0.1;
+
 /// At most `max` points along the polyline `route` (its vertices kept),
-/// its segments cut into equal pieces as short as that allows.
+/// each segment cut into equal pieces of at most [`KNOT_SPACING`], or as
+/// short as `max` allows.
 fn subdivide(route: &[Vec2], max: usize) -> Vec<Vec2> {
     let lens: Vec<f64> = route
         .windows(2)
         .map(|w| geometry::norm(geometry::sub(w[1], w[0])))
         .collect();
-    let total: f64 = lens.iter().sum();
-    let mut pieces = max.saturating_sub(1).max(lens.len());
+    let mut h = KNOT_SPACING;
     loop {
-        let h = total / pieces as f64;
         let counts: Vec<usize> = lens
             .iter()
-            .map(|l| ((l / h).ceil() as usize).max(1))
+            .map(|l| ((l / h - 1e-9).ceil() as usize).max(1))
             .collect();
-        if counts.iter().sum::<usize>() + 1 <= max || pieces <= lens.len() {
+        if counts.iter().sum::<usize>() < max || counts.iter().all(|&c| c == 1) {
             let mut out = vec![route[0]];
             for (w, n) in route.windows(2).zip(counts) {
                 for j in 1..=n {
@@ -264,7 +284,7 @@ fn subdivide(route: &[Vec2], max: usize) -> Vec<Vec2> {
             }
             return out;
         }
-        pieces -= 1;
+        h *= 1.25;
     }
 }
 
@@ -329,7 +349,7 @@ pub fn sample_action(
         PlanEvent::Applied | PlanEvent::Stretched { .. } | PlanEvent::None => {}
         PlanEvent::Rejected(e) => return Err(ConstraintError::Plan(e)),
     }
-    let ticks = (ac.duration * 1000.0).round() as usize;
+    let ticks = (ac.duration * 1000.0).ceil() as usize;
     let mut out = Vec::with_capacity(ticks + 1);
     for k in 0..=ticks {
         if k > 0 && k % 5 == 0 {
