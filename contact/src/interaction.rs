@@ -269,9 +269,10 @@ impl IntentionEstimator {
         Cue::Unclear
     }
 
-    /// One sample: filter, cue, intention (a new intention needs its cue to
-    /// hold `dwell`; an intention to rotate stays until the opposite one is
-    /// shown or the object reaches the next abstract state).
+    /// One sample: filter, cue, intention. A new intention needs its cue to
+    /// hold `dwell`; an intention to rotate stays until the partner's torque
+    /// the other way holds `dwell` (a change of mind) or the object reaches
+    /// the next abstract state.
     pub fn update(&mut self, sample: WrenchSample, moving: Option<Hand>) -> Intention {
         let c = self.config;
         let alpha = c.dt / (c.filter_time_constant + c.dt);
@@ -304,6 +305,11 @@ impl IntentionEstimator {
         match (self.intention, shown) {
             // a rotation intention is kept through unclear and holding phases
             (Intention::Rotate(_), Intention::None | Intention::Ready) => {}
+            // once a rotation is intended, a hand unloading is the cue for
+            // the robot's regrasp, not a change of mind: only the partner's
+            // torque the other way changes it
+            (Intention::Rotate(d), Intention::Rotate(e))
+                if d != e && !matches!(cue, Cue::Torque(_)) => {}
             (_, s) if held => self.intention = s,
             _ => {}
         }
