@@ -160,11 +160,10 @@ fn plan_actions_become_constraints() {
             let last = cs.last().unwrap();
             assert!((last.time - ac.duration).abs() < 1e-12);
             let end = task_pose(&p, t, 0.9);
-            for d in 0..TASK_DOFS {
-                let DofConstraint::Full(st) = last.dofs[d] else {
+            for (d, (dof, want)) in last.dofs.iter().zip(end).enumerate() {
+                let DofConstraint::Full(st) = *dof else {
                     panic!("last constraint not full")
                 };
-                let want = end[d];
                 // the orientation may be unwrapped by 2π
                 let diff = (st.position - want) / std::f64::consts::TAU;
                 assert!(

@@ -4,13 +4,17 @@
 //!
 //! ```text
 //! tandem-hal ← tandem-canopen
-//!      ↑  ↖────── tandem-kernel
+//!      ↑  ↖────── tandem-kernel ← tandem-contact (host-side planning layers)
 //!      └──────────── tandem-sim (no clap, iceoryx2, socketcan anywhere below it)
 //!                         ↑
 //!                   tandem-hostio
 //!                         ↑
 //!                    tandem-cli   (nothing depends on it)
 //! ```
+//!
+//! `tandem-contact` (seed 002's planner and interaction layer) sits beside
+//! the kernel: it depends on the kernel and the HAL only; the simulation,
+//! the host IO and the CLI may depend on it.
 
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
@@ -21,9 +25,10 @@ pub const ALLOWED: &[(&str, &[&str])] = &[
     ("tandem-hal", &[]),
     ("tandem-canopen", &["tandem-hal"]),
     ("tandem-kernel", &["tandem-hal"]),
+    ("tandem-contact", &["tandem-hal", "tandem-kernel"]),
     (
         "tandem-sim",
-        &["tandem-hal", "tandem-canopen", "tandem-kernel"],
+        &["tandem-hal", "tandem-canopen", "tandem-kernel", "tandem-contact"],
     ),
     (
         "tandem-hostio",
@@ -31,12 +36,14 @@ pub const ALLOWED: &[(&str, &[&str])] = &[
             "tandem-hal",
             "tandem-canopen",
             "tandem-kernel",
+            "tandem-contact",
             "tandem-sim",
         ],
     ),
 ];
 
-/// Crates that must not be anywhere below the simulation crate.
+/// Crates that must not be anywhere below the simulation crate (and so
+/// below `tandem-contact`, which the simulation may use).
 pub const NOT_IN_SIM: &[&str] = &["clap", "iceoryx2", "socketcan"];
 
 /// The crate nothing may depend on.
@@ -115,12 +122,14 @@ pub fn violations(g: &Graph) -> Vec<String> {
             }
         }
     }
-    let sim_below = below(g, "tandem-sim");
-    for bad in NOT_IN_SIM {
-        if sim_below.contains(*bad) {
-            out.push(format!(
-                "tandem-sim pulls in {bad} (it must stay free of process and bus code)"
-            ));
+    for krate in ["tandem-sim", "tandem-contact"] {
+        let under = below(g, krate);
+        for bad in NOT_IN_SIM {
+            if under.contains(*bad) {
+                out.push(format!(
+                    "{krate} pulls in {bad} (it must stay free of process and bus code)"
+                ));
+            }
         }
     }
     for (krate, (_, all)) in g {
@@ -150,7 +159,7 @@ pub fn layers() -> Result<()> {
     if !v.is_empty() {
         bail!("the crate layering does not hold:\n  {}", v.join("\n  "));
     }
-    eprintln!("xtask: layering holds: hal ← canopen, kernel ← sim ← hostio ← cli; sim free of {NOT_IN_SIM:?}; nothing depends on {TOP}");
+    eprintln!("xtask: layering holds: hal ← canopen, kernel ← contact, kernel ← sim ← hostio ← cli; sim and contact free of {NOT_IN_SIM:?}; nothing depends on {TOP}");
     Ok(())
 }
 
@@ -181,6 +190,10 @@ mod tests {
             ("tandem-kernel", "tandem-hal", false),
             ("tandem-sim", "tandem-kernel", false),
             ("tandem-sim", "rand", false),
+            ("tandem-contact", "tandem-kernel", false),
+            ("tandem-contact", "pathfinding", false),
+            ("tandem-sim", "tandem-contact", false),
+            ("tandem-cli", "tandem-contact", false),
             ("tandem-hostio", "tandem-sim", false),
             ("tandem-hostio", "iceoryx2", false),
             ("tandem-cli", "tandem-hostio", false),
@@ -199,6 +212,8 @@ mod tests {
             ("tandem-sim", "helper", false),
             ("helper", "clap", false),
             ("tandem-system-tests", "tandem-cli", true),
+            ("tandem-contact", "tandem-sim", false),
+            ("tandem-contact", "iceoryx2", false),
         ]);
         let v = violations(&bad).join("\n");
         assert!(v.contains("tandem-kernel depends on tandem-canopen"), "{v}");
@@ -208,5 +223,7 @@ mod tests {
             v.contains("tandem-system-tests depends on tandem-cli"),
             "{v}"
         );
+        assert!(v.contains("tandem-contact depends on tandem-sim"), "{v}");
+        assert!(v.contains("tandem-contact pulls in iceoryx2"), "{v}");
     }
 }
