@@ -28,7 +28,12 @@ pub const ALLOWED: &[(&str, &[&str])] = &[
     ("tandem-contact", &["tandem-hal", "tandem-kernel"]),
     (
         "tandem-sim",
-        &["tandem-hal", "tandem-canopen", "tandem-kernel", "tandem-contact"],
+        &[
+            "tandem-hal",
+            "tandem-canopen",
+            "tandem-kernel",
+            "tandem-contact",
+        ],
     ),
     (
         "tandem-hostio",
