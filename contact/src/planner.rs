@@ -316,11 +316,16 @@ impl fmt::Display for PlanError {
                 limit_deg,
             } => write!(
                 f,
-                "goal {angle_deg}° is beyond the angle limit ±{limit_deg}° (or not a multiple of the angle step)"
+                "goal {angle_deg}° is beyond the angle limit ±{limit_deg}°"
             ),
             PlanError::NoValidGoalState { angles_deg, broken } => write!(
                 f,
-                "goal unreachable: at {angles_deg:?}° no pair of contact points satisfies the rules: {}",
+                "goal unreachable: at {} no pair of contact points satisfies the rules: {}",
+                angles_deg
+                    .iter()
+                    .map(|a| format!("{a}°"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 counts(broken)
             ),
             PlanError::Unreachable {

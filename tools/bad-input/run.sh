@@ -39,6 +39,17 @@ s '[kernel.admittance]\nmass = [1e9, 1.0, 1.0]\n' adm-range.toml
 s '[vision]\nrate_hz = 1e5\n' vision.toml
 s '[human]\nmas = 1\n' unknown.toml
 printf 'name = "x"\nduration = 1e9\n' > duration.toml
+O="$S/objects/box.toml"
+o() { printf 'mass = 2.0\nfriction = 0.5\ncom = [0.0, 0.0]\noutline = [[-0.3, -0.2], [0.3, -0.2], [0.3, 0.2], [-0.3, 0.2]]\n[[contacts]]\npoint = [-0.1, -0.2]\n[[contacts]]\npoint = [0.1, -0.2]\n%b' "$1" > "$2"; }
+o '' obj-good.toml
+sed 's/mass = 2.0/mass = -2.0/' obj-good.toml > obj-mass.toml
+sed 's/point = \[0.1, -0.2\]/point = [0.1, 0.0]/' obj-good.toml > obj-off.toml
+sed 's/point = \[0.1, -0.2\]/point = [0.3, -0.2]/' obj-good.toml > obj-vertex.toml
+sed 's/\[0.3, 0.2\], \[-0.3, 0.2\]/[-0.3, 0.2], [0.3, 0.2]/' obj-good.toml > obj-cross.toml
+o '[[contacts]]\npoint = [0.0, 0.2]\nnormal = [0.0, -1.0]\n' obj-normal.toml
+o 'colour = "red"\n' obj-unknown.toml
+printf 'torque_limt = 3.0\n' > planner-unknown.toml
+printf 'angle_step_deg = 7.0\n' > planner-step.toml
 
 row() {
   local shown="$1"; shift
@@ -102,3 +113,19 @@ row "run --report /proc/x" run "$S/handover.toml" --report /proc/x
 row "run --report FILE/r" run "$S/handover.toml" --report file/r
 row "run --max-seconds 0" run "$S/handover.toml" --max-seconds 0 --report rep
 row "kernel --session mass.toml" kernel --session mass.toml
+# tandem contact-plan
+row "contact-plan --object missing.toml" contact-plan --object missing.toml --goal 90
+row "contact-plan --object (mass = -2)" contact-plan --object obj-mass.toml --goal 90
+row "contact-plan --object (a contact 0.2 m off the outline)" contact-plan --object obj-off.toml --goal 90
+row "contact-plan --object (a contact on a vertex, no normal)" contact-plan --object obj-vertex.toml --goal 90
+row "contact-plan --object (crossing edges)" contact-plan --object obj-cross.toml --goal 90
+row "contact-plan --object (a normal into the object)" contact-plan --object obj-normal.toml --goal 90
+row "contact-plan --object (unknown key colour)" contact-plan --object obj-unknown.toml --goal 90
+row "contact-plan --goal 45 (30° steps)" contact-plan --object "$O" --goal 45
+row "contact-plan --goal 720" contact-plan --object "$O" --goal 720
+row "contact-plan --torque-limit 1" contact-plan --object "$O" --goal 180 --torque-limit 1
+row "contact-plan --start-right 40 --start-left 0" contact-plan --object "$O" --goal 90 --start-right 40 --start-left 0
+row "contact-plan --start-right 0 --start-left 4" contact-plan --object "$O" --goal 90 --start-right 0 --start-left 4
+row "contact-plan --config (unknown key torque_limt)" contact-plan --object "$O" --goal 90 --config planner-unknown.toml
+row "contact-plan --config (angle_step_deg = 7)" contact-plan --object "$O" --goal 90 --config planner-step.toml
+row "contact-plan --object (2 contacts at 0.2 m: no plan)" contact-plan --object obj-good.toml --goal 90

@@ -56,6 +56,19 @@ fn load_config(args: &ContactPlanArgs) -> anyhow::Result<PlannerConfig> {
     if let Some(t) = args.torque_limit {
         cfg.torque_limit = t;
     }
+    cfg.validate().map_err(|e| {
+        // name where the bad value came from: the flag or the file
+        let from = if e.starts_with("angle_step_deg") && args.step.is_some() {
+            "--step".to_string()
+        } else if e.starts_with("torque_limit") && args.torque_limit.is_some() {
+            "--torque-limit".to_string()
+        } else if let Some(p) = &args.config {
+            p.display().to_string()
+        } else {
+            "planner parameters".to_string()
+        };
+        input_error(format!("{from}: {e}"))
+    })?;
     Ok(cfg)
 }
 
