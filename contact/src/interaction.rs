@@ -397,6 +397,7 @@ pub struct Interaction {
     estimator: IntentionEstimator,
     replanner: Replanner,
     running: Option<Action>,
+    failed: Option<Goal>,
 }
 
 impl Interaction {
@@ -416,6 +417,7 @@ impl Interaction {
             estimator,
             replanner: Replanner::new(planner, start),
             running: None,
+            failed: None,
         })
     }
 
@@ -436,7 +438,9 @@ impl Interaction {
 
     /// One sample. While an action runs no new action starts; a change of
     /// the goal set re-plans from the state the running action will reach
-    /// (it completes first).
+    /// (it completes first). A goal the planner cannot reach is returned as
+    /// the error once; the robot then defers (no plan, `Idle`) until the
+    /// goal set changes.
     pub fn update(&mut self, sample: WrenchSample) -> Result<Update, PlanError> {
         let moving = match self.running {
             Some(Action::ChangeContact { hand, .. }) => Some(hand),
@@ -447,8 +451,22 @@ impl Interaction {
             .estimator
             .goal(intention, self.replanner.planner().config().angle_step_deg);
         let mut replanned = false;
-        if self.running.is_none() && goal.is_some() && goal.as_ref() != self.replanner.goal() {
-            replanned = self.replanner.set_goal(goal)?;
+        if self.running.is_none()
+            && goal.is_some()
+            && goal.as_ref() != self.replanner.goal()
+            && goal != self.failed
+        {
+            match self.replanner.set_goal(goal.clone()) {
+                Ok(r) => {
+                    replanned = r;
+                    self.failed = None;
+                }
+                Err(e) => {
+                    // reported once; the robot defers until the goal changes
+                    self.failed = goal;
+                    return Err(e);
+                }
+            }
         }
         let decision = if self.running.is_some() {
             Decision::Idle

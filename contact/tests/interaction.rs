@@ -262,6 +262,32 @@ fn a_change_of_mind_replans_to_the_new_goal() {
     assert_eq!(l.estimator().abstract_state(), -1);
 }
 
+/// An intention whose goal the planner cannot reach (a torque limit the
+/// box's grasps cannot meet beyond ±30°): the error comes once, then the
+/// robot defers.
+#[test]
+fn an_unreachable_goal_is_reported_once_and_the_robot_defers() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/objects/box.toml");
+    let cfg = PlannerConfig {
+        torque_limit: 1.0,
+        ..PlannerConfig::default()
+    };
+    let planner = Planner::new(Object::from_file(&p).unwrap(), cfg).unwrap();
+    let start = planner.default_start().unwrap();
+    let mut l = Interaction::new(planner, start, CueConfig::default()).unwrap();
+    feed(&mut l, holding(), 60);
+    let mut errors = Vec::new();
+    for _ in 0..200 {
+        match l.update(unloaded(Hand::Right)) {
+            Ok(u) => assert_eq!(u.decision, Decision::Idle),
+            Err(e) => errors.push(e.to_string()),
+        }
+    }
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(errors[0].starts_with("goal unreachable"), "{}", errors[0]);
+    assert!(l.replanner().goal().is_none());
+}
+
 #[test]
 fn bad_parameters_name_the_key() {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/objects/box.toml");
