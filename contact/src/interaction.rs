@@ -243,14 +243,27 @@ impl IntentionEstimator {
         self.intention
     }
 
-    /// The cue of a filtered wrench; `moving`: the hand the robot is
-    /// repositioning (its unloading is the robot's own doing).
-    pub fn cue(&self, w: &WrenchSample, moving: Option<Hand>) -> Cue {
+    /// The cue of a filtered wrench; `running`: the robot's action in
+    /// progress, whose own cues do not count (the moving hand's unloading
+    /// during a regrasp, the partner's load in the direction of a rotation).
+    pub fn cue(&self, w: &WrenchSample, running: Option<Action>) -> Cue {
         let c = &self.config;
-        if w.torque >= c.torque_threshold {
+        let moving = match running {
+            Some(Action::ChangeContact { hand, .. }) => Some(hand),
+            _ => None,
+        };
+        let rotating = match running {
+            Some(Action::Rotate { from, to }) => Some(if to > from {
+                Direction::Ccw
+            } else {
+                Direction::Cw
+            }),
+            _ => None,
+        };
+        if w.torque >= c.torque_threshold && rotating != Some(Direction::Ccw) {
             return Cue::Torque(Direction::Ccw);
         }
-        if w.torque <= -c.torque_threshold {
+        if w.torque <= -c.torque_threshold && rotating != Some(Direction::Cw) {
             return Cue::Torque(Direction::Cw);
         }
         let loaded = |f: f64| f >= c.load_threshold;
@@ -273,7 +286,7 @@ impl IntentionEstimator {
     /// hold `dwell`; an intention to rotate stays until the partner's torque
     /// the other way holds `dwell` (a change of mind) or the object reaches
     /// the next abstract state.
-    pub fn update(&mut self, sample: WrenchSample, moving: Option<Hand>) -> Intention {
+    pub fn update(&mut self, sample: WrenchSample, running: Option<Action>) -> Intention {
         let c = self.config;
         let alpha = c.dt / (c.filter_time_constant + c.dt);
         let f = match self.filtered {
@@ -285,7 +298,7 @@ impl IntentionEstimator {
             },
         };
         self.filtered = Some(f);
-        let cue = self.cue(&f, moving);
+        let cue = self.cue(&f, running);
         let out = self.graph.transitions(self.abstract_state);
         let shown = match cue {
             Cue::Holding => Intention::Ready,
@@ -442,11 +455,7 @@ impl Interaction {
     /// the error once; the robot then defers (no plan, `Idle`) until the
     /// goal set changes.
     pub fn update(&mut self, sample: WrenchSample) -> Result<Update, PlanError> {
-        let moving = match self.running {
-            Some(Action::ChangeContact { hand, .. }) => Some(hand),
-            _ => None,
-        };
-        let intention = self.estimator.update(sample, moving);
+        let intention = self.estimator.update(sample, self.running);
         let goal = self
             .estimator
             .goal(intention, self.replanner.planner().config().angle_step_deg);

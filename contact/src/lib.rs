@@ -8,7 +8,9 @@
 //!   minimum-jerk generator in an object-centred task space (seed 002 §V);
 //! - [`interaction`]: intention from filtered, thresholded force cues over a
 //!   graph of abstract object states, and execution synchronisation
-//!   (seed 002 §III).
+//!   (seed 002 §III);
+//! - [`turn`]: the layers together against a reactive partner model, a
+//!   simulated joint turn (seed 002 Fig. 6–7).
 //!
 //! The crate allocates (it is host side); it depends on `tandem-kernel` only
 //! for the trajectory types and the generator, run here with the task
@@ -20,6 +22,7 @@ pub mod interaction;
 pub mod object;
 pub mod path;
 pub mod planner;
+pub mod turn;
 
 pub use object::{Contact, Object, ObjectError};
 pub use planner::{
