@@ -26,6 +26,12 @@ use std::path::Path;
 
 /// How far (m) a contact point may lie from the outline.
 pub const ON_OUTLINE_TOLERANCE: f64 = 1e-3;
+/// The heaviest object a file may describe (kg).
+pub const MAX_MASS: f64 = 1000.0;
+/// The largest friction coefficient a file may give.
+pub const MAX_FRICTION: f64 = 10.0;
+/// The largest |coordinate| (m) of the outline, the COM and the contacts.
+pub const MAX_COORDINATE: f64 = 100.0;
 
 /// A contact point: where a hand may hold the object.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,6 +81,20 @@ impl fmt::Display for ObjectError {
 
 impl std::error::Error for ObjectError {}
 
+/// A number for a message: plain, or in exponent form when huge or tiny.
+fn num(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// A point for a message.
+fn pt(v: &Vec2) -> String {
+    format!("[{}, {}]", num(v[0]), num(v[1]))
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ObjectFile {
@@ -117,20 +137,27 @@ impl Object {
             key: key.to_string(),
             problem,
         };
-        if !(raw.mass.is_finite() && raw.mass > 0.0) {
+        if !(raw.mass > 0.0 && raw.mass <= MAX_MASS) {
             return Err(err(
                 "mass",
-                format!("{} must be finite and > 0 kg", raw.mass),
+                format!("{} must be in (0, {MAX_MASS}] kg", num(raw.mass)),
             ));
         }
-        if !(raw.friction.is_finite() && raw.friction >= 0.0) {
+        if !(raw.friction >= 0.0 && raw.friction <= MAX_FRICTION) {
             return Err(err(
                 "friction",
-                format!("{} must be finite and ≥ 0", raw.friction),
+                format!("{} must be in [0, {MAX_FRICTION}]", num(raw.friction)),
             ));
         }
-        if !raw.com.iter().all(|v| v.is_finite()) {
-            return Err(err("com", "must be finite".into()));
+        let plausible = |v: &Vec2| v.iter().all(|x| x.is_finite() && x.abs() <= MAX_COORDINATE);
+        if !plausible(&raw.com) {
+            return Err(err(
+                "com",
+                format!(
+                    "{}: each coordinate must be finite and within ±{MAX_COORDINATE} m",
+                    pt(&raw.com)
+                ),
+            ));
         }
         if raw.outline.len() < 3 {
             return Err(err(
@@ -139,8 +166,14 @@ impl Object {
             ));
         }
         for (i, v) in raw.outline.iter().enumerate() {
-            if !v.iter().all(|x| x.is_finite()) {
-                return Err(err(&format!("outline[{i}]"), "must be finite".into()));
+            if !plausible(v) {
+                return Err(err(
+                    &format!("outline[{i}]"),
+                    format!(
+                        "{}: each coordinate must be finite and within ±{MAX_COORDINATE} m",
+                        pt(v)
+                    ),
+                ));
             }
         }
         let mut outline: Vec<Vec2> = raw
@@ -194,8 +227,14 @@ impl Object {
         let mut contacts = Vec::with_capacity(raw.contacts.len());
         for (i, c) in raw.contacts.iter().enumerate() {
             let key = format!("contacts[{i}]");
-            if !c.point.iter().all(|x| x.is_finite()) {
-                return Err(err(&format!("{key}.point"), "must be finite".into()));
+            if !plausible(&c.point) {
+                return Err(err(
+                    &format!("{key}.point"),
+                    format!(
+                        "{}: each coordinate must be finite and within ±{MAX_COORDINATE} m",
+                        pt(&c.point)
+                    ),
+                ));
             }
             let p = geometry::sub(c.point, raw.com);
             let (d, edge) = geometry::edges(&outline)
@@ -343,7 +382,20 @@ normal = [1.0, -1.0]
     #[test]
     fn every_problem_names_file_key_and_problem() {
         let e = error(&BOX.replace("mass = 2.0", "mass = -1.0"));
-        assert!(e.starts_with("obj.toml: mass: -1 must be"), "{e}");
+        assert!(
+            e.starts_with("obj.toml: mass: -1 must be in (0, 1000] kg"),
+            "{e}"
+        );
+        let e = error(&BOX.replace("mass = 2.0", "mass = 1e300"));
+        assert!(
+            e.starts_with("obj.toml: mass: 1e300 must be in (0, 1000] kg"),
+            "{e}"
+        );
+        let e = error(&BOX.replace("com = [0.0, 0.1]", "com = [0.0, 1e9]"));
+        assert!(
+            e.contains("obj.toml: com: [0, 1e9]: each coordinate must be finite and within ±100 m"),
+            "{e}"
+        );
         let e = error(&BOX.replace("friction = 0.5", "friction = nan"));
         assert!(e.contains("obj.toml: friction:"), "{e}");
         let e = error(&BOX.replace("point = [-0.1, -0.1]", "point = [-0.1, 0.0]"));

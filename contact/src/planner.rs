@@ -246,7 +246,8 @@ pub struct ContactPlan {
 /// Why no plan.
 #[derive(Debug, Clone, PartialEq)]
 pub enum PlanError {
-    /// The configuration is invalid (the message names the key).
+    /// The configuration (or a hand-built object) is invalid; the message
+    /// names the key.
     Config(String),
     /// The start state names a contact the object does not have.
     UnknownContact {
@@ -392,6 +393,17 @@ impl Planner {
     /// A planner for `object` with `config` (checked).
     pub fn new(object: Object, config: PlannerConfig) -> Result<Planner, PlanError> {
         config.validate().map_err(PlanError::Config)?;
+        // an object built by hand rather than loaded: the loader's invariants
+        if object.outline.len() < 3
+            || object.contacts.len() < 2
+            || !(object.mass.is_finite() && object.mass > 0.0)
+            || !(object.friction.is_finite() && object.friction >= 0.0)
+        {
+            return Err(PlanError::Config(format!(
+                "object {}: needs ≥ 3 outline vertices, ≥ 2 contacts, a finite mass > 0 and friction ≥ 0 (load it with Object::from_file)",
+                object.name
+            )));
+        }
         let step = config.angle_step_deg.to_radians();
         let limit_steps = (config.angle_limit_deg / config.angle_step_deg + 1e-9).floor() as i32;
         let world = (-limit_steps..=limit_steps)
