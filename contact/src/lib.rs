@@ -16,6 +16,8 @@
 //! for the trajectory types and the generator, run here with the task
 //! space's 8 DoFs.
 
+#![warn(missing_docs)]
+
 pub mod constraints;
 pub mod geometry;
 pub mod interaction;
