@@ -20,7 +20,9 @@ pub struct WrenchSample {
     pub right_normal: f64,
     /// Normal force on the left hand (N).
     pub left_normal: f64,
-    /// The partner's torque about the rotation axis (N·m, + counter-clockwise).
+    /// The partner's torque about the rotation axis beyond what holds the
+    /// object still (N·m, + counter-clockwise; the robot knows the static
+    /// part from its grasp and subtracts it).
     pub torque: f64,
 }
 
