@@ -29,8 +29,8 @@
 //! | [`executive`] | the tick, the state machine, timing | design §2 |
 //! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, design §8 |
 //! | [`regulator`] | PI on the predicted velocity, gross/fine gains | seed 004 Table 1, design §8 |
-//! | [`intention`] | LSTM intention classes from guidance, the sequence rule | seed 003, design §11 |
-//! | [`task`] | behaviours in contention: paths, activations, the winner | seed 003 eq. 1–5, design §11 |
+//! | [`intention`] | LSTM intention classes from guidance, the sequence rule | seed 003, design §12 |
+//! | [`task`] | behaviours in contention: paths, activations, the winner | seed 003 eq. 1–5, design §12 |
 //!
 //! All arithmetic of the control chain is `f64`.
 #![no_std]

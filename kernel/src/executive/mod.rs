@@ -184,7 +184,7 @@ pub struct KernelConfig {
     pub trajectory: TrajectoryConfig,
 
     /// Task-level target selection among the working memory's behaviours
-    /// (seed 003 eq. 1–5, design §11).
+    /// (seed 003 eq. 1–5, design §12).
     pub task: TaskConfig,
 
     /// The follower law. The kernel follows with the admittance until a

@@ -330,7 +330,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
     }
 
-    /// The duration of a candidate's planned move from `from` (design §11):
+    /// The duration of a candidate's planned move from `from` (design §12):
     /// the trajectory's approach time, stretched so that a rest-to-rest
     /// minimum-jerk move keeps the trajectory's velocity, acceleration and
     /// jerk limits on every axis (peaks 1.875 D/T, 5.7735 D/T², 60 D/T³).

@@ -15,7 +15,7 @@
 //!
 //! σ is the logistic function. This is Keras 3's `LSTM` (activation tanh,
 //! recurrent activation sigmoid) followed by a `Dense` softmax layer, the
-//! network the paper trained (design §11).
+//! network the paper trained (design §12).
 //!
 //! The table file ("TDLS", version 1, little-endian):
 //!

@@ -1,5 +1,5 @@
 //! Operator intention from physical guidance (seed 003, § "Operator
-//! intention estimation"; design §11): an LSTM classifies the partner's
+//! intention estimation"; design §12): an LSTM classifies the partner's
 //! guidance against one candidate trajectory ([`lstm`]), and the sequence
 //! rule turns its per-step probabilities into a class that one noisy step
 //! cannot flip ([`sequence`]). The score s_h(i) of candidate i, which the

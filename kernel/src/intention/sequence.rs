@@ -5,7 +5,7 @@
 //! Symbols: y_{t,c} the network's probability of class c at step t, λ the
 //! confidence threshold, Δ the window. The paper assigns class c when there
 //! is a t₀ with y_{t,c} > λ for every t ∈ [t₀, t₀ + Δ] — that is Δ + 1
-//! consecutive steps, taken literally here. Online (design §11) the
+//! consecutive steps, taken literally here. Online (design §12) the
 //! assignment holds while the class stays above λ and lapses on the first
 //! step it does not; another class takes over once it has its own window.
 //! The paper's values: λ = 0.5, Δ = 40 at 100 Hz.

@@ -1,5 +1,5 @@
 //! Attention-based contention among the working memory's behaviours
-//! (seed 003 eq. 1–5, design §11).
+//! (seed 003 eq. 1–5, design §12).
 //!
 //! Symbols: behaviour i has a task-based influence t_i (what the working
 //! memory's other nodes contribute, eq. 1's terms w_{i,j} c_j for j ≠ i), an

@@ -1,4 +1,4 @@
-//! Task-level target selection (seed 003, Executive System; design §11):
+//! Task-level target selection (seed 003, Executive System; design §12):
 //! the working memory's enabled behaviours compete for the arm, each with a
 //! target, a planned trajectory to it and an intention network reading the
 //! partner's guidance against that trajectory.

@@ -1,6 +1,6 @@
 //! A candidate's trajectory in space: the minimum-jerk plan from the
 //! commanded state to the candidate's target, sampled once when the
-//! candidate is planned (design §11).
+//! candidate is planned (design §12).
 //!
 //! The plan is the generator's own piece for a target (a full constraint at
 //! rest, [`Quintic::hermite`] per axis, the same duration on every axis),

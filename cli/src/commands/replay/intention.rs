@@ -1,5 +1,5 @@
 //! `tandem replay intention`: run an LSTM intention table (seed 003,
-//! design §11) over interaction snapshots, exactly as the kernel does.
+//! design §12) over interaction snapshots, exactly as the kernel does.
 //!
 //! Input: a CSV with a header naming (at least) `sequence, d_p, d_h, force`
 //! (`#` lines are comments): `sequence` a label, d_p the angle between the
