@@ -392,6 +392,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if let Some(r) = self.hold.step() {
             if let crate::trajectory::PlanEvent::Rejected(e) = r.plan {
                 log::warn!("tandem: trajectory plan not applied: {e}");
+                if self.task.active() {
+                    // The winner's move was refused (the running plan goes
+                    // on): it is not the target, and the next stage offers
+                    // it again.
+                    self.target_index = None;
+                }
             }
         }
         // The goal is the active target (x_d may be holding where the robot
