@@ -114,6 +114,17 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     {
         kernel.set_forest_follower(Some(f));
     }
+    // A [task] scenario: the intention network every candidate runs (the
+    // working memory itself runs in `tandem planner --session`).
+    if let Some(n) = scenario
+        .task
+        .as_ref()
+        .map(|t| t.network())
+        .transpose()?
+        .flatten()
+    {
+        kernel.set_intention_network(n);
+    }
 
     let choice = BusChoice::resolve(&args.bus);
     println!("tandem kernel: scenario {} on bus {choice}", scenario.name);

@@ -8,6 +8,11 @@
 //! of where the in-process runner puts it, however late each process
 //! started. Events are checked before anything is sent (the same checks as
 //! the in-process runner), so a bad scenario fails at load.
+//!
+//! A `[task]` scenario's working memory (seed 003) runs here too: every
+//! 5 ms of kernel time it is updated from the telemetry's measured pose and
+//! commanded speed, and a behaviour set that changed goes to the kernel on
+//! the `behaviours` channel — what the in-process runner does.
 
 use anyhow::Result;
 use std::sync::atomic::Ordering;
@@ -64,6 +69,14 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
     let mut plans = endpoint.sender::<PlannerMessage>(Channel::Planner)?;
     let mut ops = endpoint.sender::<OperatorCommand>(Channel::Operator)?;
     let telemetry = endpoint.receiver::<Telemetry>(Channel::Telemetry)?;
+    let mut memory = match &s.task {
+        Some(t) => Some((
+            t.memory()?,
+            endpoint.sender::<tandem_hal::msg::BehaviourSet>(Channel::Behaviours)?,
+        )),
+        None => None,
+    };
+    let mut last_memory_tick: Option<u64> = None;
     let mut cues = match &s.handover {
         Some(h) => Some((
             tandem_sim::scenario::handover::CueSource::new(h),
@@ -90,8 +103,22 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
         }
         while let Some(r) = telemetry.receive()? {
             if tandem_hostio::link::validate::check_header::<Telemetry>(&r.header).is_ok() {
-                let t = r.payload.tick as f64 * tandem_kernel::TICK_PERIOD_S;
+                let tel = r.payload;
+                let t = tel.tick as f64 * tandem_kernel::TICK_PERIOD_S;
                 kernel_t = Some(kernel_t.map_or(t, |k: f64| k.max(t)));
+                if let Some((wm, tx)) = memory.as_mut() {
+                    if last_memory_tick.is_none_or(|l| tel.tick >= l + 5) {
+                        last_memory_tick = Some(tel.tick);
+                        wm.update(
+                            t,
+                            &tel.x_meas,
+                            tandem_sim::scenario::task::speed(&tel.v_cmd),
+                        );
+                        if let Some(set) = wm.changed_set(tandem_hostio::link::monotonic_now()) {
+                            tx.send(&set)?;
+                        }
+                    }
+                }
             }
         }
         let Some(t) = kernel_t else { continue };
@@ -116,7 +143,7 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
             println!("tandem planner: t={t:.3} sent the event due at {at:.3}");
             next += 1;
         }
-        if next == msgs.len() && (cues.is_none() || t >= s.duration) {
+        if next == msgs.len() && ((cues.is_none() && memory.is_none()) || t >= s.duration) {
             let d = *done_at.get_or_insert_with(std::time::Instant::now);
             if linger.is_some_and(|l| d.elapsed().as_secs_f64() >= l) {
                 break;
