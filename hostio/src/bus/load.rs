@@ -412,6 +412,31 @@ mod tests {
             &std::fs::read_to_string(format!("{root}classic-1mbit.toml")).unwrap(),
         )
         .unwrap();
-        assert_eq!(c.budget().unwrap().verdict(), Verdict::Refuse);
+        let cb = c.budget().unwrap();
+        assert_eq!(cb.verdict(), Verdict::Refuse);
+        // Every frame on the wire: SYNC with its counter byte 65 + 9 × 135 +
+        // 5 heartbeats × 65 / 100 cycles = 1283.25 bits = 128.3 %.
+        assert!((cb.time_per_cycle - 1283.25e-6).abs() < 1e-12, "{}", cb.report(&c));
+        assert!((b.time_per_cycle - 666.65e-6).abs() < 1e-12, "{}", b.report(&d));
+        // Every shipped configuration counts the SYNC counter byte and the
+        // heartbeats of the 4 joints and the F/T node.
+        for entry in std::fs::read_dir(root).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+                continue;
+            }
+            let cfg = LoadConfig::from_toml(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            let budget = cfg.budget().unwrap();
+            let row = |prefix: &str| {
+                budget
+                    .frames
+                    .iter()
+                    .find(|f| f.name.starts_with(prefix))
+                    .unwrap_or_else(|| panic!("{}: no {prefix} frame", path.display()))
+            };
+            assert_eq!(row("SYNC").nominal_bits, 65, "{}", path.display());
+            let hb = row("heartbeat");
+            assert!((hb.time_per_cycle - 5.0 * 65e-6 / 100.0).abs() < 1e-12, "{}", path.display());
+        }
     }
 }
