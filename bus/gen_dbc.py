@@ -63,7 +63,25 @@ for j in range(1, JOINTS + 1):
     msg(0x700 + j, f"HEARTBEAT_J{j}", 1, drive, [("NmtState", 0, 8, False, 1, 0, 127, "", "Master")],
         comment=f"Heartbeat of node {j}")
     vals.append((0x700 + j, "NmtState", [(0, "BootUp"), (4, "Stopped"), (5, "Operational"), (0x7F, "PreOperational")]))
-    vals.append((0x080 + j, "ErrorCode", [(0, "NoError"), (0x1000, "Generic"), (0x2310, "OverCurrent"), (0x8130, "Heartbeat"), (0x8210, "PdoLength"), (0x8611, "FollowingError"), (0x8612, "PositionLimit")]))
+    vals.append((0x080 + j, "ErrorCode", [(0, "NoError"), (0x1000, "Generic"), (0x2310, "OverCurrent"), (0x8130, "Heartbeat"), (0x8210, "PdoLength"), (0x8611, "FollowingError"), (0x8612, "PositionLimit"), (0x8100, "Communication"), (0x8300, "TorqueLimit"), (0x8400, "VelocityLimit")]))
+
+
+def sdo(node, sender, label):
+    """The default SDO of a node: request 0x600 + node, response 0x580 + node."""
+    for cob, name, tx in ((0x600 + node, f"SDO_RX_{label}", "Master"), (0x580 + node, f"SDO_TX_{label}", sender)):
+        recv = sender if tx == "Master" else "Master"
+        msg(cob, name, 8, tx, [
+            ("CommandSpecifier", 0, 8, False, 1, 0, 255, "", recv),
+            ("Index", 8, 16, False, 1, 0, 65535, "", recv),
+            ("SubIndex", 24, 8, False, 1, 0, 255, "", recv),
+            ("Data", 32, 32, False, 1, 0, 4294967295, "", recv),
+        ], comment=f"Default SDO of node {node} ({'client to server' if tx == 'Master' else 'server to client'}); "
+           "the multiplexer and data of an initiate or abort frame (segments carry 7 data bytes from byte 1)")
+
+
+for j in range(1, JOINTS + 1):
+    sdo(j, f"Drive{j}", f"J{j}")
+sdo(FT_NODE, "FTSensor", "FT")
 msg(0x180 + FT_NODE, "TPDO1_FT", 20, "FTSensor", [
     ("ForceX", 0, 24, True, 1e-3, i24[0] * 1e-3, i24[1] * 1e-3, "N", "Master"),
     ("ForceY", 24, 24, True, 1e-3, i24[0] * 1e-3, i24[1] * 1e-3, "N", "Master"),
@@ -81,6 +99,9 @@ msg(0x080 + FT_NODE, "EMCY_FT", 8, "FTSensor", [
 ], comment="Emergency of the F/T node")
 msg(0x700 + FT_NODE, "HEARTBEAT_FT", 1, "FTSensor", [("NmtState", 0, 8, False, 1, 0, 127, "", "Master")],
     comment="Heartbeat of the F/T node")
+msg(0x700 + 0x7F, "HEARTBEAT_MASTER", 1, "Master", [("NmtState", 0, 8, False, 1, 0, 127, "", "Vector__XXX")],
+    comment="Heartbeat of a master with node id 0x7F (the drives' heartbeat consumer, object 0x1016)")
+vals.append((0x700 + 0x7F, "NmtState", [(0, "BootUp"), (4, "Stopped"), (5, "Operational"), (0x7F, "PreOperational")]))
 vals.append((0x700 + FT_NODE, "NmtState", [(0, "BootUp"), (4, "Stopped"), (5, "Operational"), (0x7F, "PreOperational")]))
 
 for cob, c in comments:

@@ -3,7 +3,8 @@
 //! Statusword bits (CiA 402 object 0x6041): 0 ready to switch on, 1 switched
 //! on, 2 operation enabled, 3 fault, 4 voltage enabled, 5 quick stop (active
 //! low), 6 switch on disabled, 7 warning, 9 remote, 10 target reached,
-//! 13 following error (cyclic synchronous position mode), 14–15
+//! 12 drive follows the command value and 13 following error (cyclic
+//! synchronous position mode), 14–15
 //! manufacturer-specific — tandem's drives echo there the two low bits of
 //! the CiA 301 SYNC counter of the SYNC a TPDO answers ([`SW_SYNC_ECHO`]),
 //! so the master can tell a late answer to an earlier SYNC from an on-time
@@ -23,6 +24,10 @@ pub const SW_WARNING: u16 = 1 << 7;
 pub const SW_REMOTE: u16 = 1 << 9;
 /// Statusword bit 10: target reached.
 pub const SW_TARGET_REACHED: u16 = 1 << 10;
+/// Statusword bit 12 (cyclic synchronous position mode): the drive follows
+/// the command value (target position, offsets) — set while operation is
+/// enabled in CSP.
+pub const SW_FOLLOWS_COMMAND: u16 = 1 << 12;
 /// Statusword bit 13: following error (CSP mode).
 pub const SW_FOLLOWING_ERROR: u16 = 1 << 13;
 
@@ -115,6 +120,30 @@ pub const fn request_from_controlword(cw: u16, previous: u16) -> DriveRequest {
     if cw & CW_FAULT_RESET != 0 && previous & CW_FAULT_RESET == 0 {
         DriveRequest::FaultReset
     } else if cw & CW_ENABLE_VOLTAGE == 0 {
+        DriveRequest::Disable
+    } else if cw & CW_QUICK_STOP == 0 {
+        DriveRequest::QuickStop
+    } else if cw & CW_SWITCH_ON == 0 {
+        DriveRequest::Shutdown
+    } else if cw & CW_ENABLE_OPERATION == 0 {
+        DriveRequest::SwitchOn
+    } else {
+        DriveRequest::EnableOperation
+    }
+}
+
+/// A fault reset: the rising edge of controlword bit 7 (`previous` is the
+/// previous cycle's controlword). It acts only in fault.
+pub const fn fault_reset_edge(cw: u16, previous: u16) -> bool {
+    cw & CW_FAULT_RESET != 0 && previous & CW_FAULT_RESET == 0
+}
+
+/// The device-control command of controlword bits 0–3 (CiA 402 table 28),
+/// bit 7 aside: what a drive that is not in fault obeys. Controlword 0x80
+/// is therefore "disable voltage" outside fault, not a no-op — bit 7 never
+/// hides the command of bits 0–3 (see [`fault_reset_edge`] for fault).
+pub const fn command_from_controlword(cw: u16) -> DriveRequest {
+    if cw & CW_ENABLE_VOLTAGE == 0 {
         DriveRequest::Disable
     } else if cw & CW_QUICK_STOP == 0 {
         DriveRequest::QuickStop
@@ -237,5 +266,15 @@ mod tests {
         }
         // Holding bit 7 high is not a second reset.
         assert_eq!(request_from_controlword(0x80, 0x80), DriveRequest::Disable);
+        // Outside fault, bit 7 never hides bits 0–3: 0x80 is disable voltage,
+        // 0x8F enable operation.
+        assert!(fault_reset_edge(0x80, 0x0F));
+        assert!(!fault_reset_edge(0x80, 0x80));
+        assert_eq!(command_from_controlword(0x80), DriveRequest::Disable);
+        assert_eq!(
+            command_from_controlword(0x8F),
+            DriveRequest::EnableOperation
+        );
+        assert_eq!(command_from_controlword(0x82), DriveRequest::QuickStop);
     }
 }

@@ -7,8 +7,11 @@
 //! Joint `j` (0-based, `j < MAX_JOINTS`) is node `j + 1`; the F/T sensor is
 //! node [`FT_NODE_ID`]. COB-IDs: NMT `0x000`, SYNC `0x080`, EMCY
 //! `0x080 + node`, TPDO1 `0x180 + node`, RPDO1 `0x200 + node`, heartbeat
-//! `0x700 + node`. Any other identifier (TPDO2–4, RPDO2–4, SDO, other nodes,
-//! extended identifiers) is an [`DecodeError::UnknownCobId`].
+//! `0x700 + node`; the default SDO of any node id 1…127 (request `0x600 +
+//! node`, response `0x580 + node`, classic, 8 bytes: [`sdo`]) and the
+//! heartbeat of any other node id (a master's: [`Message::OtherHeartbeat`]).
+//! Any other identifier (TPDO2–4, RPDO2–4, other nodes' PDOs, extended
+//! identifiers) is an [`DecodeError::UnknownCobId`].
 //!
 //! ## Fixed PDO mapping (little-endian, scaled integers)
 //!
@@ -52,6 +55,7 @@
 
 pub mod cia402;
 pub mod frame;
+pub mod sdo;
 
 pub use frame::BusFrame;
 
@@ -217,6 +221,14 @@ pub mod emcy_code {
     pub const PDO_LENGTH: u16 = 0x8210;
     /// Generic error.
     pub const GENERIC: u16 = 0x1000;
+    /// Velocity offset beyond the drive's maximum velocity (velocity speed
+    /// controller, CiA 402).
+    pub const VELOCITY_LIMIT: u16 = 0x8400;
+    /// Torque offset beyond the drive's maximum torque (torque control, CiA 402).
+    pub const TORQUE_LIMIT: u16 = 0x8300;
+    /// Communication: the connection to the master was aborted (NMT stop or
+    /// pre-operational while operation enabled, abort connection option 1).
+    pub const COMMUNICATION: u16 = 0x8100;
 
     /// A short name for a code (`"unknown"` for codes not listed here).
     pub const fn name(code: u16) -> &'static str {
@@ -228,6 +240,9 @@ pub mod emcy_code {
             HEARTBEAT => "heartbeat",
             PDO_LENGTH => "pdo-length",
             GENERIC => "generic",
+            VELOCITY_LIMIT => "velocity-limit",
+            TORQUE_LIMIT => "torque-limit",
+            COMMUNICATION => "communication",
             _ => "unknown",
         }
     }
@@ -320,6 +335,30 @@ pub enum Message {
     },
     /// A wrench sample of the F/T node.
     Wrench(WrenchTpdo),
+    /// Heartbeat of a node outside the mapping (node id 1…127 other than
+    /// the joints and the F/T node: e.g. a master's heartbeat).
+    OtherHeartbeat {
+        /// The sender's node id.
+        id: u8,
+        /// Its NMT state.
+        state: NmtState,
+    },
+    /// An SDO request to node `node` (1…127, COB-ID `0x600 + node`); decode
+    /// the 8 bytes with [`sdo::Request::decode`].
+    SdoRequest {
+        /// Addressed node id.
+        node: u8,
+        /// The frame's 8 bytes.
+        data: [u8; 8],
+    },
+    /// An SDO response of node `node` (COB-ID `0x580 + node`); decode the
+    /// 8 bytes with [`sdo::Response::decode`].
+    SdoResponse {
+        /// Answering node id.
+        node: u8,
+        /// The frame's 8 bytes.
+        data: [u8; 8],
+    },
 }
 
 /// Why a frame was rejected.
@@ -483,6 +522,15 @@ fn quantise(
     Ok(q as i64)
 }
 
+/// A CANopen node id (1…127).
+fn any_node(id: u8) -> Result<u8, EncodeError> {
+    if (1..=127).contains(&id) {
+        Ok(id)
+    } else {
+        Err(EncodeError::BadNode)
+    }
+}
+
 fn put(buf: &mut [u8; 64], at: usize, bytes: &[u8]) {
     if let Some(dst) = buf.get_mut(at..at + bytes.len()) {
         dst.copy_from_slice(bytes);
@@ -552,6 +600,9 @@ impl Message {
             Message::Rpdo { joint, .. } => COB_RPDO1 + joint_node(joint)?,
             Message::Tpdo { joint, .. } => COB_TPDO1 + joint_node(joint)?,
             Message::Wrench(_) => COB_TPDO1 + u16::from(FT_NODE_ID),
+            Message::OtherHeartbeat { id, .. } => COB_HEARTBEAT + u16::from(any_node(id)?),
+            Message::SdoRequest { node, .. } => sdo::COB_SDO_RX + u16::from(any_node(node)?),
+            Message::SdoResponse { node, .. } => sdo::COB_SDO_TX + u16::from(any_node(node)?),
         })
     }
 
@@ -576,9 +627,13 @@ impl Message {
                 put(&mut d, 3, &emcy.manufacturer);
                 (EMCY_LEN, false)
             }
-            Message::Heartbeat { state, .. } => {
+            Message::Heartbeat { state, .. } | Message::OtherHeartbeat { state, .. } => {
                 d[0] = state as u8;
                 (1, false)
+            }
+            Message::SdoRequest { data, .. } | Message::SdoResponse { data, .. } => {
+                put(&mut d, 0, &data);
+                (sdo::SDO_LEN, false)
             }
             Message::Rpdo { pdo, .. } => {
                 put(&mut d, 0, &pdo.controlword.to_le_bytes());
@@ -732,6 +787,30 @@ pub fn decode_parts(id: Id, remote: bool, fd: bool, data: &[u8]) -> Result<Messa
     if cob == COB_SYNC {
         classic(&[0, 1])?;
         return Ok(Message::Sync(data.first().copied()));
+    }
+    // The default SDO and the heartbeat of any node id 1…127.
+    if node_id != 0 && matches!(function, sdo::COB_SDO_RX | sdo::COB_SDO_TX) {
+        classic(&[sdo::SDO_LEN])?;
+        let mut bytes = [0u8; 8];
+        if let Some(s) = data.get(..8) {
+            bytes.copy_from_slice(s);
+        }
+        return Ok(if function == sdo::COB_SDO_RX {
+            Message::SdoRequest {
+                node: node_id,
+                data: bytes,
+            }
+        } else {
+            Message::SdoResponse {
+                node: node_id,
+                data: bytes,
+            }
+        });
+    }
+    if node_id != 0 && function == COB_HEARTBEAT && Node::from_id(node_id).is_none() {
+        classic(&[1])?;
+        let state = NmtState::from_code(get_u8(data, 0)).ok_or(out_of_range("nmt_state"))?;
+        return Ok(Message::OtherHeartbeat { id: node_id, state });
     }
     let node = Node::from_id(node_id).ok_or(DecodeError::UnknownCobId(cob))?;
     match (function, node) {

@@ -108,10 +108,66 @@ fn statusword_decodes_to_drive_state() {
 }
 
 #[test]
+fn sdo_frames_and_other_heartbeats() {
+    let req = [0x40, 0x41, 0x60, 0x00, 0, 0, 0, 0];
+    let f = BusFrame::standard(0x601, &req).unwrap();
+    assert_eq!(decode(&f), Ok(Message::SdoRequest { node: 1, data: req }));
+    assert_eq!(
+        round_trip(Message::SdoRequest { node: 1, data: req }),
+        Message::SdoRequest { node: 1, data: req }
+    );
+    let f = BusFrame::standard(0x5FF, &req).unwrap();
+    assert_eq!(
+        decode(&f),
+        Ok(Message::SdoResponse {
+            node: 0x7F,
+            data: req
+        })
+    );
+    // SDO frames are classic and 8 bytes.
+    let f = BusFrame::standard(0x601, &[0x40, 0x41, 0x60]).unwrap();
+    assert_eq!(
+        decode(&f),
+        Err(DecodeError::WrongLength {
+            cob_id: 0x601,
+            expected: 8,
+            got: 3
+        })
+    );
+    let f = BusFrame::standard(0x601, &[0u8; 12]).unwrap();
+    assert_eq!(decode(&f), Err(DecodeError::FdWhereClassic(0x601)));
+    // A master's heartbeat (node 0x7F), and one with an unknown state.
+    let f = BusFrame::standard(0x77F, &[0x05]).unwrap();
+    assert_eq!(
+        decode(&f),
+        Ok(Message::OtherHeartbeat {
+            id: 0x7F,
+            state: NmtState::Operational
+        })
+    );
+    let f = BusFrame::standard(0x77F, &[0x06]).unwrap();
+    assert_eq!(
+        decode(&f),
+        Err(DecodeError::OutOfRange {
+            cob_id: 0x77F,
+            signal: "nmt_state"
+        })
+    );
+    assert!(Message::SdoRequest { node: 0, data: req }.encode().is_err());
+    assert!(Message::OtherHeartbeat {
+        id: 128,
+        state: NmtState::Stopped
+    }
+    .encode()
+    .is_err());
+}
+
+#[test]
 fn bad_frames_are_typed_errors() {
     let pdo12 = [0u8; 12];
-    // Unknown COB-IDs: TPDO2 of node 1, SDO, node 9 (not mapped), RPDO1 of the F/T node.
-    for id in [0x281, 0x601, 0x189, 0x210, 0x7FF] {
+    // Unknown COB-IDs: TPDO2 of node 1, node 9 (not mapped), RPDO1 of the F/T node,
+    // the SDO of node id 0.
+    for id in [0x281, 0x189, 0x210, 0x600, 0x580, 0x7FF] {
         let f = BusFrame::standard(id, &[0; 8]).unwrap();
         assert_eq!(decode(&f), Err(DecodeError::UnknownCobId(id)), "{id:#x}");
     }

@@ -23,6 +23,22 @@ fn samples() -> Vec<Message> {
         },
         Message::Sync(Some(1)),
         Message::Sync(Some(240)),
+        Message::SdoRequest {
+            node: 1,
+            data: [0x40, 0x41, 0x60, 0x00, 0, 0, 0, 0],
+        },
+        Message::SdoResponse {
+            node: 4,
+            data: [0x4B, 0x41, 0x60, 0x00, 0x37, 0x16, 0, 0],
+        },
+        Message::SdoResponse {
+            node: FT_NODE_ID,
+            data: [0x80, 0x00, 0x30, 0x00, 0x00, 0x00, 0x02, 0x06],
+        },
+        Message::OtherHeartbeat {
+            id: 0x7F,
+            state: NmtState::Operational,
+        },
         Message::Heartbeat {
             node: Node::ForceTorque,
             state: NmtState::Operational,

@@ -515,6 +515,38 @@ pub fn signals_of(m: &tandem_canopen::Message) -> (String, Vec<(&'static str, f6
             format!("HEARTBEAT_{}", node_name(node)),
             vec![("NmtState", state as u8 as f64)],
         ),
+        // The DBC has the heartbeat of the master (node 0x7F) only.
+        Message::OtherHeartbeat { id, state } => (
+            if id == 0x7F {
+                "HEARTBEAT_MASTER".into()
+            } else {
+                format!("HEARTBEAT_{id:#04x}")
+            },
+            vec![("NmtState", state as u8 as f64)],
+        ),
+        Message::SdoRequest { node, data } | Message::SdoResponse { node, data } => {
+            let label = match Node::from_id(node) {
+                Some(n) => node_name(n),
+                None => format!("{node:#04x}"),
+            };
+            let dir = if matches!(*m, Message::SdoRequest { .. }) {
+                "RX"
+            } else {
+                "TX"
+            };
+            (
+                format!("SDO_{dir}_{label}"),
+                vec![
+                    ("CommandSpecifier", data[0] as f64),
+                    ("Index", u16::from_le_bytes([data[1], data[2]]) as f64),
+                    ("SubIndex", data[3] as f64),
+                    (
+                        "Data",
+                        u32::from_le_bytes([data[4], data[5], data[6], data[7]]) as f64,
+                    ),
+                ],
+            )
+        }
         Message::Rpdo { joint, pdo } => (
             format!("RPDO1_J{}", joint + 1),
             vec![

@@ -416,8 +416,16 @@ mod tests {
         assert_eq!(cb.verdict(), Verdict::Refuse);
         // Every frame on the wire: SYNC with its counter byte 65 + 9 × 135 +
         // 5 heartbeats × 65 / 100 cycles = 1283.25 bits = 128.3 %.
-        assert!((cb.time_per_cycle - 1283.25e-6).abs() < 1e-12, "{}", cb.report(&c));
-        assert!((b.time_per_cycle - 666.65e-6).abs() < 1e-12, "{}", b.report(&d));
+        assert!(
+            (cb.time_per_cycle - 1283.25e-6).abs() < 1e-12,
+            "{}",
+            cb.report(&c)
+        );
+        assert!(
+            (b.time_per_cycle - 666.65e-6).abs() < 1e-12,
+            "{}",
+            b.report(&d)
+        );
         // Every shipped configuration counts the SYNC counter byte and the
         // heartbeats of the 4 joints and the F/T node.
         for entry in std::fs::read_dir(root).unwrap() {
@@ -436,7 +444,11 @@ mod tests {
             };
             assert_eq!(row("SYNC").nominal_bits, 65, "{}", path.display());
             let hb = row("heartbeat");
-            assert!((hb.time_per_cycle - 5.0 * 65e-6 / 100.0).abs() < 1e-12, "{}", path.display());
+            assert!(
+                (hb.time_per_cycle - 5.0 * 65e-6 / 100.0).abs() < 1e-12,
+                "{}",
+                path.display()
+            );
         }
     }
 }
