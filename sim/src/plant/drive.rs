@@ -16,12 +16,27 @@
 //! `a = ω²(p* − p) + 2ζω(v* − v)`, clamped to `±a_max`; `v` clamped to
 //! `±v_max`; semi-implicit Euler `v += a dt; p += v dt`. Effort =
 //! `m a + b v + f_ext` (moving mass m, viscous friction b, external load
-//! f_ext from the plant). Checks: a set-point outside `[p_min, p_max]` →
-//! fault 0x8612 (position limit); `|p* − p| > e_max` → fault 0x8611
-//! (following error); `|effort| > f_max` → fault 0x2310 (over-current).
+//! f_ext from the plant). Checks, before any motion of the cycle: a
+//! set-point outside `[p_min, p_max]` → fault 0x8612 (position limit); a
+//! velocity offset beyond `±v_max` → fault 0x8400 (velocity limit); a torque
+//! offset beyond `±f_max` → fault 0x8300 (torque limit); `|p* − p| > e_max`
+//! → fault 0x8611 (following error); `|effort| > f_max` → fault 0x2310
+//! (over-current). The position never leaves `[p_min, p_max]`, whatever
+//! the set-points: a step that would cross a limit stops the drive at it
+//! (and, operation enabled, faults with 0x8612), in the quick-stop and
+//! fault-reaction ramps too.
+//!
+//! Controlword bit 7 acts only in fault (its rising edge is the fault
+//! reset); in every other state the command of bits 0–3 is obeyed, so
+//! 0x80 from operation enabled is disable voltage at once
+//! ([`cia402::command_from_controlword`]).
+//!
+//! CiA 402 "abort connection" ([`Drive::abort_connection`], object 0x6007)
+//! and the application reset ([`Drive::power_on_reset`]) are the NMT
+//! effects the CANopen node emulation applies.
 
 use tandem_canopen::cia402::{
-    self, SW_FOLLOWING_ERROR, SW_REMOTE, SW_TARGET_REACHED, SW_VOLTAGE_ENABLED,
+    self, SW_FOLLOWING_ERROR, SW_FOLLOWS_COMMAND, SW_REMOTE, SW_TARGET_REACHED, SW_VOLTAGE_ENABLED,
 };
 use tandem_canopen::{emcy_code, Emergency, JointRpdo, JointTpdo};
 use tandem_hal::{DriveRequest, DriveState};
@@ -82,6 +97,7 @@ pub struct Drive {
     effort: f64,
     target: f64,
     velocity_offset: f64,
+    torque_offset: f64,
     controlword: u16,
     previous_controlword: u16,
     following_error: bool,
@@ -101,6 +117,7 @@ impl Drive {
             effort: 0.0,
             target: position,
             velocity_offset: 0.0,
+            torque_offset: 0.0,
             controlword: 0,
             previous_controlword: 0,
             following_error: false,
@@ -130,13 +147,101 @@ impl Drive {
         self.last_fault
     }
 
-    /// Take a new set-point (RPDO1); applied at the next SYNC.
+    /// The latest controlword (object 0x6040).
+    pub fn controlword(&self) -> u16 {
+        self.controlword
+    }
+    /// The latest target position (object 0x607A).
+    pub fn target(&self) -> f64 {
+        self.target
+    }
+    /// The latest velocity offset (object 0x60B1).
+    pub fn velocity_offset(&self) -> f64 {
+        self.velocity_offset
+    }
+    /// The latest torque offset (object 0x60B2).
+    pub fn torque_offset(&self) -> f64 {
+        self.torque_offset
+    }
+    /// The latest effort (object 0x6077).
+    pub fn effort(&self) -> f64 {
+        self.effort
+    }
+
+    /// Take a new set-point (RPDO1); applied, and range-checked, at the next SYNC.
     pub fn on_rpdo(&mut self, pdo: &JointRpdo) {
         self.controlword = pdo.controlword;
-        if pdo.target_position.is_finite() && pdo.velocity_offset.is_finite() {
+        if pdo.target_position.is_finite()
+            && pdo.velocity_offset.is_finite()
+            && pdo.torque_offset.is_finite()
+        {
             self.target = pdo.target_position;
             self.velocity_offset = pdo.velocity_offset;
+            self.torque_offset = pdo.torque_offset;
         }
+    }
+
+    /// A controlword written on its own (SDO to 0x6040); acts at the next SYNC.
+    pub fn set_controlword(&mut self, cw: u16) {
+        self.controlword = cw;
+    }
+    /// A target position written on its own (SDO to 0x607A).
+    pub fn set_target(&mut self, target: f64) {
+        if target.is_finite() {
+            self.target = target;
+        }
+    }
+    /// A velocity offset written on its own (SDO to 0x60B1).
+    pub fn set_velocity_offset(&mut self, v: f64) {
+        if v.is_finite() {
+            self.velocity_offset = v;
+        }
+    }
+    /// A torque offset written on its own (SDO to 0x60B2).
+    pub fn set_torque_offset(&mut self, t: f64) {
+        if t.is_finite() {
+            self.torque_offset = t;
+        }
+    }
+
+    /// CiA 402 abort connection (object 0x6007), applied when the master's
+    /// connection is lost (NMT stop or pre-operational, or the master's
+    /// heartbeat lost) while operation is enabled: option 0 no action;
+    /// 1 fault (EMCY `code`, returned); 2 disable voltage (switch on
+    /// disabled at once, brake); 3 quick stop (the quick-stop ramp, then
+    /// switch on disabled). Any other option acts as 1. Either way the
+    /// set-point is the actual position from now on, and the drive needs
+    /// the enable sequence again (options 1–3).
+    pub fn abort_connection(&mut self, option: i16, code: u16) -> Option<Emergency> {
+        if self.state != DriveState::OperationEnabled || option == 0 {
+            return None;
+        }
+        self.target = self.position;
+        self.velocity_offset = 0.0;
+        self.torque_offset = 0.0;
+        // The stored controlword is the master's; it stays, but it cannot
+        // re-enable the drive without shutdown → switch on → enable.
+        match option {
+            2 => {
+                self.state = DriveState::SwitchOnDisabled;
+                self.velocity = 0.0;
+                self.acceleration = 0.0;
+                None
+            }
+            3 => {
+                self.state = DriveState::QuickStopActive;
+                None
+            }
+            _ => Some(self.enter_fault(code)),
+        }
+    }
+
+    /// CiA 301 application reset (NMT reset node): the drive's power-on
+    /// state — not ready to switch on (switch on disabled at the next
+    /// SYNC), at rest where it stands, set-points and controlword cleared,
+    /// no fault, parameters `params` (the dictionary's defaults).
+    pub fn power_on_reset(&mut self, params: DriveParams) {
+        *self = Drive::new(params, self.position);
     }
 
     /// Raise a fault (e.g. injected by a test, or from the plant).
@@ -172,12 +277,33 @@ impl Drive {
         self.velocity == 0.0
     }
 
+    /// Keep the position inside the software limits: a step that crossed
+    /// one ends at it, at rest (true: it did).
+    fn hold_limits(&mut self, dt: f64) -> bool {
+        let [lo, hi] = self.params.position_limits;
+        if self.position >= lo && self.position <= hi {
+            return false;
+        }
+        self.position = self.position.clamp(lo, hi);
+        self.acceleration = -self.velocity / dt;
+        self.velocity = 0.0;
+        true
+    }
+
     /// One SYNC period: run the state machine on the latest controlword,
     /// integrate the dynamics with external load `external_force`, and
     /// return the TPDO and, on a new fault, the EMCY to send.
     pub fn on_sync(&mut self, dt: f64, external_force: f64) -> (JointTpdo, Option<Emergency>) {
         let mut emcy = None;
-        let request = cia402::request_from_controlword(self.controlword, self.previous_controlword);
+        // Bit 7's rising edge resets a fault; in any other state the command
+        // of bits 0–3 holds, whatever bit 7 says.
+        let request = if matches!(self.state, DriveState::Fault)
+            && cia402::fault_reset_edge(self.controlword, self.previous_controlword)
+        {
+            DriveRequest::FaultReset
+        } else {
+            cia402::command_from_controlword(self.controlword)
+        };
         self.previous_controlword = self.controlword;
         use DriveState as S;
         if let Some(code) = self.pending_fault.take() {
@@ -227,6 +353,10 @@ impl Drive {
                 let err = self.target - self.position;
                 if self.target < lo || self.target > hi {
                     emcy = Some(self.enter_fault(emcy_code::POSITION_LIMIT));
+                } else if self.velocity_offset.abs() > p.max_velocity {
+                    emcy = Some(self.enter_fault(emcy_code::VELOCITY_LIMIT));
+                } else if self.torque_offset.abs() > p.max_effort {
+                    emcy = Some(self.enter_fault(emcy_code::TORQUE_LIMIT));
                 } else if err.abs() > p.following_error_limit {
                     self.following_error = true;
                     emcy = Some(self.enter_fault(emcy_code::FOLLOWING_ERROR));
@@ -237,15 +367,20 @@ impl Drive {
                     self.velocity = (self.velocity + a * dt).clamp(-p.max_velocity, p.max_velocity);
                     self.acceleration = a;
                     self.position += self.velocity * dt;
+                    if self.hold_limits(dt) {
+                        emcy = Some(self.enter_fault(emcy_code::POSITION_LIMIT));
+                    }
                 }
             }
             S::QuickStopActive => {
-                if self.decelerate(self.params.quick_stop_deceleration, dt) {
+                let stopped = self.decelerate(self.params.quick_stop_deceleration, dt);
+                if stopped | self.hold_limits(dt) {
                     self.state = S::SwitchOnDisabled;
                 }
             }
             S::FaultReactionActive => {
-                if self.decelerate(self.params.quick_stop_deceleration, dt) {
+                let stopped = self.decelerate(self.params.quick_stop_deceleration, dt);
+                if stopped | self.hold_limits(dt) {
                     self.state = S::Fault;
                 }
             }
@@ -265,7 +400,8 @@ impl Drive {
     }
 
     /// The TPDO1 this drive sends for its current state: statusword
-    /// (state, voltage enabled, remote, target reached, following error),
+    /// (state, voltage enabled, remote, target reached, bit 12 "follows
+    /// the command value" while operation enabled, following error),
     /// actual position, velocity and effort.
     pub fn tpdo(&self) -> JointTpdo {
         use DriveState as S;
@@ -281,6 +417,11 @@ impl Drive {
         }
         if self.following_error {
             sw |= SW_FOLLOWING_ERROR;
+        }
+        // Cyclic synchronous position mode: operation enabled follows the
+        // command value (target position and offsets).
+        if self.state == S::OperationEnabled {
+            sw |= SW_FOLLOWS_COMMAND;
         }
         JointTpdo {
             statusword: sw,
@@ -411,5 +552,144 @@ mod tests {
         let mut d = enabled();
         let (_, e) = d.on_sync(1e-3, 5000.0);
         assert_eq!(e.map(|e| e.code), Some(emcy_code::OVER_CURRENT));
+    }
+
+    fn rpdo(d: &mut Drive, cw: u16, target: f64, v: f64, t: f64) -> (JointTpdo, Option<Emergency>) {
+        d.on_rpdo(&JointRpdo {
+            controlword: cw,
+            target_position: target,
+            velocity_offset: v,
+            torque_offset: t,
+        });
+        d.on_sync(1e-3, 0.0)
+    }
+
+    #[test]
+    fn an_offset_beyond_its_limit_faults_before_any_motion() {
+        // The issue's case: velocity offset 0x80000000 counts = −2147.483648 m/s.
+        let mut d = enabled();
+        let p0 = d.position();
+        let (t, e) = rpdo(&mut d, 0x0F, p0, f64::from(i32::MIN) * 1e-6, 0.0);
+        assert_eq!(e.map(|e| e.code), Some(emcy_code::VELOCITY_LIMIT));
+        assert_eq!(t.position, p0);
+        assert_eq!(d.state(), DriveState::FaultReactionActive);
+        let mut d = enabled();
+        let (t, e) = rpdo(&mut d, 0x0F, p0, 0.0, -3276.8);
+        assert_eq!(e.map(|e| e.code), Some(emcy_code::TORQUE_LIMIT));
+        assert_eq!(t.position, p0);
+        // At the limit itself: accepted.
+        let mut d = enabled();
+        let (_, e) = rpdo(&mut d, 0x0F, p0, 0.0, 2000.0);
+        assert_eq!(e, None);
+        assert_eq!(d.state(), DriveState::OperationEnabled);
+    }
+
+    #[test]
+    fn no_set_point_moves_the_drive_beyond_its_limits() {
+        for (target, v) in [(0.2f64, 2.0), (0.2, -2.0), (-0.2, -2.0), (0.2, 0.0)] {
+            let params = DriveParams {
+                position_limits: [-0.2, 0.2],
+                ..DriveParams::default()
+            };
+            let mut d = Drive::new(params, 0.0);
+            for cw in [0x00, 0x06, 0x07, 0x0F] {
+                rpdo(&mut d, cw, 0.0, 0.0, 0.0);
+            }
+            assert_eq!(d.state(), DriveState::OperationEnabled);
+            // A target walking to the limit with the largest offset allowed,
+            // then a quick stop and a fault reaction at full speed.
+            let mut p = 0.0f64;
+            for k in 0..3000 {
+                p = (p + 0.002 * target.signum()).clamp(-0.2, 0.2);
+                let cw = if k > 2500 { 0x02 } else { 0x0F };
+                let _ = rpdo(&mut d, cw, if target == 0.2 { p } else { -p.abs() }, v, 0.0);
+                assert!(d.position().abs() <= 0.2, "{} at {k}", d.position());
+            }
+        }
+    }
+
+    #[test]
+    fn bit_12_is_set_while_following_the_command_in_csp() {
+        let mut d = Drive::new(DriveParams::default(), 0.0);
+        for cw in [0x00, 0x06, 0x07] {
+            let (t, _) = rpdo(&mut d, cw, 0.0, 0.0, 0.0);
+            assert_eq!(t.statusword & SW_FOLLOWS_COMMAND, 0, "{cw:#x}");
+        }
+        let (t, _) = rpdo(&mut d, 0x0F, 0.0, 0.0, 0.0);
+        assert_ne!(t.statusword & SW_FOLLOWS_COMMAND, 0);
+        assert_eq!(t.statusword & 0x106F, 0x1027);
+        let (t, _) = rpdo(&mut d, 0x02, 0.0, 0.0, 0.0);
+        assert_eq!(t.statusword & SW_FOLLOWS_COMMAND, 0);
+    }
+
+    #[test]
+    fn controlword_0x80_disables_voltage_at_once() {
+        let mut d = enabled();
+        let (t, _) = rpdo(&mut d, 0x80, 0.1, 0.0, 0.0);
+        assert_eq!(d.state(), DriveState::SwitchOnDisabled);
+        assert_eq!(
+            cia402::state_from_statusword(t.statusword),
+            Some(DriveState::SwitchOnDisabled)
+        );
+        // 0x8F (bit 7 with enable operation) outside fault is enable operation.
+        let mut d = enabled();
+        rpdo(&mut d, 0x8F, 0.1, 0.0, 0.0);
+        assert_eq!(d.state(), DriveState::OperationEnabled);
+        // In fault, the rising edge of bit 7 resets, whatever bits 0–3 say.
+        d.inject_fault(emcy_code::GENERIC);
+        for _ in 0..3 {
+            rpdo(&mut d, 0x0F, 0.1, 0.0, 0.0);
+        }
+        assert_eq!(d.state(), DriveState::Fault);
+        rpdo(&mut d, 0x8F, 0.1, 0.0, 0.0);
+        assert_eq!(d.state(), DriveState::SwitchOnDisabled);
+    }
+
+    #[test]
+    fn abort_connection_options_and_no_resume_without_the_enable_sequence() {
+        for (option, after) in [
+            (0, DriveState::OperationEnabled),
+            (1, DriveState::Fault),
+            (2, DriveState::SwitchOnDisabled),
+            (3, DriveState::SwitchOnDisabled),
+        ] {
+            let mut d = enabled();
+            let e = d.abort_connection(option, emcy_code::COMMUNICATION);
+            assert_eq!(
+                e.map(|e| e.code),
+                (option == 1).then_some(emcy_code::COMMUNICATION)
+            );
+            // The master comes back and sends "enable operation" again.
+            for _ in 0..300 {
+                rpdo(&mut d, 0x0F, 0.1, 0.0, 0.0);
+            }
+            assert_eq!(d.state(), after, "option {option}");
+        }
+        // Not enabled: nothing to abort.
+        let mut d = Drive::new(DriveParams::default(), 0.0);
+        assert_eq!(d.abort_connection(1, emcy_code::HEARTBEAT), None);
+    }
+
+    #[test]
+    fn power_on_reset_clears_state_set_points_and_parameters() {
+        let mut d = enabled();
+        d.params.max_velocity = 0.5;
+        rpdo(&mut d, 0x0F, 0.11, 0.3, 10.0);
+        let p = d.position();
+        d.power_on_reset(DriveParams::default());
+        assert_eq!(d.state(), DriveState::NotReadyToSwitchOn);
+        assert_eq!(
+            (
+                d.target(),
+                d.velocity_offset(),
+                d.torque_offset(),
+                d.controlword()
+            ),
+            (p, 0.0, 0.0, 0)
+        );
+        assert_eq!(d.params, DriveParams::default());
+        assert_eq!(d.position(), p);
+        d.on_sync(1e-3, 0.0);
+        assert_eq!(d.state(), DriveState::SwitchOnDisabled);
     }
 }
