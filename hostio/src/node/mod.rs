@@ -3,7 +3,9 @@
 //! and the F/T sensor — each with NMT state, heartbeat and EMCY producers.
 //!
 //! - [`plant`]: the `tandem plant` loop that answers the kernel's SYNCs;
-//! - [`ft_node`]: the F/T sensor's TPDO encoding.
+//! - [`ft_node`]: the F/T sensor's TPDO encoding;
+//! - [`od`]: the object dictionaries behind each node's default SDO server.
 
 pub mod ft_node;
+pub mod od;
 pub mod plant;

@@ -20,8 +20,10 @@
 use super::ft_node::FtNode;
 use crate::bus::{BusChoice, BusPort};
 use std::time::{Duration, Instant};
+use super::od::{Comm, Device, DriveObjects, Objects};
 use tandem_canopen::{
-    cia402, decode_parts, emcy_code, Message, NmtCommand, NmtState, Node, MAX_JOINTS,
+    cia402, decode_parts, emcy_code, sdo, Emergency, Message, NmtCommand, NmtState, Node,
+    WrenchTpdo, MAX_JOINTS,
 };
 use tandem_sim::plant::human::Human;
 use tandem_sim::plant::Plant;
@@ -177,6 +179,50 @@ struct NodeState {
     node: Node,
     nmt: NmtState,
     muted: bool,
+    comm: Comm,
+    app: DriveObjects,
+    sdo: sdo::Server,
+    next_heartbeat: Instant,
+    /// When the consumer heartbeat's producer (0x1016) was last heard.
+    consumer_seen: Option<Instant>,
+}
+
+/// SDO server timeout of a segmented transfer the client leaves.
+pub const SDO_TIMEOUT: Duration = Duration::from_secs(1);
+
+impl NodeState {
+    fn new(node: Node, heartbeat_ms: u16, now: Instant) -> Self {
+        NodeState {
+            node,
+            nmt: NmtState::PreOperational,
+            muted: false,
+            comm: Comm::defaults(device(node), node.id(), heartbeat_ms),
+            app: DriveObjects::default(),
+            sdo: sdo::Server::new(SDO_TIMEOUT.as_micros() as u64),
+            next_heartbeat: now,
+            consumer_seen: None,
+        }
+    }
+
+    /// NMT reset communication: the communication objects to their
+    /// power-on values, no transfer in progress, consumer not armed.
+    fn reset_communication(&mut self, heartbeat_ms: u16, now: Instant) {
+        self.comm = Comm::defaults(device(self.node), self.node.id(), heartbeat_ms);
+        self.sdo.reset();
+        self.consumer_seen = None;
+        self.next_heartbeat = now;
+    }
+}
+
+fn device(node: Node) -> Device {
+    match node {
+        Node::Joint(_) => Device::Drive,
+        Node::ForceTorque => Device::ForceTorque,
+    }
+}
+
+fn heartbeat_ms(d: Duration) -> u16 {
+    d.as_millis().min(u128::from(u16::MAX)) as u16
 }
 
 /// Run the plant on `bus` until `duration` passes (or forever).
@@ -216,16 +262,15 @@ pub fn run_observed(
             *d = tandem_sim::plant::drive::Drive::new(physics.drive, p);
         }
     }
+    let hb_ms = heartbeat_ms(opts.heartbeat_period);
+    let start = Instant::now();
     let mut nodes: Vec<NodeState> = (0..opts.joints)
         .map(|j| Node::Joint(j as u8))
         .chain(opts.ft.then_some(Node::ForceTorque))
-        .map(|node| NodeState {
-            node,
-            nmt: NmtState::PreOperational,
-            muted: false,
-        })
+        .map(|node| NodeState::new(node, hb_ms, start))
         .collect();
     let mut ft = FtNode::new();
+    let mut last_wrench: Option<WrenchTpdo> = None;
     let mut stats = PlantStats::default();
     let send = |port: &mut Box<dyn BusPort>, m: Message, stats: &mut PlantStats| match m
         .to_frame::<tandem_canopen::BusFrame>()
@@ -245,8 +290,6 @@ pub fn run_observed(
             &mut stats,
         );
     }
-    let start = Instant::now();
-    let mut next_heartbeat = start;
     loop {
         port.wait(Duration::from_millis(2))?;
         while let Some(frame) = port.try_recv().unwrap_or(None) {
@@ -265,6 +308,7 @@ pub fn run_observed(
             };
             match msg {
                 Message::Nmt { command, node } => {
+                    let now = Instant::now();
                     for n in nodes
                         .iter_mut()
                         .filter(|n| node == 0 || n.node.id() == node)
@@ -272,15 +316,40 @@ pub fn run_observed(
                         let new = match command {
                             NmtCommand::Start => NmtState::Operational,
                             NmtCommand::Stop => NmtState::Stopped,
-                            NmtCommand::EnterPreOperational => NmtState::PreOperational,
-                            NmtCommand::ResetNode | NmtCommand::ResetCommunication => {
-                                NmtState::PreOperational
-                            }
+                            NmtCommand::EnterPreOperational
+                            | NmtCommand::ResetNode
+                            | NmtCommand::ResetCommunication => NmtState::PreOperational,
                         };
+                        let drive = match n.node {
+                            Node::Joint(j) => plant.drive_mut(usize::from(j)),
+                            Node::ForceTorque => None,
+                        };
+                        // Leaving operational (stop, pre-operational, reset
+                        // communication) aborts the master's connection:
+                        // CiA 402 object 0x6007.
+                        let mut emcy = None;
+                        if new != NmtState::Operational && command != NmtCommand::ResetNode {
+                            if let Some(d) = drive {
+                                emcy =
+                                    d.abort_connection(n.app.abort_option, emcy_code::COMMUNICATION);
+                            }
+                        } else if command == NmtCommand::ResetNode {
+                            // Application reset: the drive's power-on state
+                            // and the dictionary's defaults.
+                            if let Some(d) = drive {
+                                d.power_on_reset(physics.drive);
+                            }
+                            if n.node == Node::ForceTorque {
+                                ft = FtNode::new();
+                                last_wrench = None;
+                            }
+                            n.app = DriveObjects::default();
+                        }
                         if matches!(
                             command,
                             NmtCommand::ResetNode | NmtCommand::ResetCommunication
                         ) {
+                            n.reset_communication(hb_ms, now);
                             send(
                                 &mut port,
                                 Message::Heartbeat {
@@ -301,11 +370,60 @@ pub fn run_observed(
                                 &mut stats,
                             );
                         }
+                        // No EMCY in stopped (CiA 301).
+                        if let (Some(e), false) = (emcy, n.nmt == NmtState::Stopped) {
+                            send(&mut port, Message::Emcy { node: n.node, emcy: e }, &mut stats);
+                        }
+                    }
+                }
+                Message::Heartbeat { node, .. } => {
+                    consumer_heard(&mut nodes, node.id());
+                }
+                Message::OtherHeartbeat { id, .. } => {
+                    consumer_heard(&mut nodes, id);
+                }
+                Message::SdoRequest { node, data } => {
+                    let Some(n) = nodes.iter_mut().find(|n| n.node.id() == node) else {
+                        continue;
+                    };
+                    // No SDO in stopped (CiA 301).
+                    if n.nmt == NmtState::Stopped {
+                        continue;
+                    }
+                    let now_us = start.elapsed().as_micros() as u64;
+                    let heartbeat_before = n.comm.heartbeat_ms;
+                    let (drive, app) = match n.node {
+                        Node::Joint(j) => (plant.drive_mut(usize::from(j)), Some(&mut n.app)),
+                        Node::ForceTorque => (None, None),
+                    };
+                    let mut objects = Objects {
+                        device: device(n.node),
+                        comm: &mut n.comm,
+                        nmt: n.nmt,
+                        drive,
+                        app,
+                        wrench: last_wrench,
+                    };
+                    let answer = n.sdo.handle(&data, &mut objects, now_us);
+                    if n.comm.heartbeat_ms != heartbeat_before {
+                        n.next_heartbeat = Instant::now();
+                    }
+                    if let Some(r) = answer {
+                        send(
+                            &mut port,
+                            Message::SdoResponse {
+                                node,
+                                data: r.encode(),
+                            },
+                            &mut stats,
+                        );
                     }
                 }
                 Message::Rpdo { joint, pdo } => {
                     let j = usize::from(joint);
-                    let operational = nodes.get(j).is_some_and(|n| n.nmt == NmtState::Operational);
+                    let operational = nodes
+                        .get(j)
+                        .is_some_and(|n| n.nmt == NmtState::Operational && n.comm.rpdo1_active());
                     if let (Some(d), true) = (plant.drive_mut(j), operational) {
                         d.on_rpdo(&pdo);
                     }
@@ -334,9 +452,9 @@ pub fn run_observed(
                     let t = plant.time();
                     let pose = plant.pose();
                     let vel = plant.velocity();
-                    let answers = plant.sync(opts.dt, |j| {
-                        nodes.get(j).is_some_and(|n| n.nmt == NmtState::Operational)
-                    });
+                    // Every drive steps (it is a machine, whatever its NMT
+                    // state); only operational nodes send PDOs.
+                    let answers = plant.sync(opts.dt, |_| true);
                     let (ip, iv) = plant.human().intended(t);
                     let (sp, sv) = plant.human().shake(t);
                     observer(&SyncState {
@@ -356,12 +474,15 @@ pub fn run_observed(
                         let (Some(n), Some((mut tpdo, emcy))) = (nodes.get(j), answer) else {
                             continue;
                         };
+                        let tpdo_due =
+                            n.nmt == NmtState::Operational && n.comm.tpdo1_due(stats.syncs);
                         // Which SYNC this answers (statusword bits 14–15), so the
                         // master can tell a late answer from an on-time one.
                         tpdo.statusword =
                             cia402::with_sync_echo(tpdo.statusword, counter.unwrap_or(0));
-                        // EMCY first: a drive reports the fault as it happens, before its next TPDO.
-                        if let Some(e) = emcy {
+                        // EMCY first: a drive reports the fault as it happens,
+                        // before its next TPDO (not in stopped, CiA 301).
+                        if let (Some(e), false) = (emcy, n.nmt == NmtState::Stopped) {
                             send(
                                 &mut port,
                                 Message::Emcy {
@@ -371,7 +492,7 @@ pub fn run_observed(
                                 &mut stats,
                             );
                         }
-                        if !n.muted {
+                        if !n.muted && tpdo_due {
                             send(
                                 &mut port,
                                 Message::Tpdo {
@@ -383,9 +504,12 @@ pub fn run_observed(
                         }
                     }
                     if let Some(n) = nodes.iter().find(|n| n.node == Node::ForceTorque) {
-                        if n.nmt == NmtState::Operational && !n.muted {
+                        if n.nmt == NmtState::Operational && n.comm.tpdo1_due(stats.syncs) {
                             let w = ft.encode(&plant.sample());
-                            send(&mut port, Message::Wrench(w), &mut stats);
+                            last_wrench = Some(w);
+                            if !n.muted {
+                                send(&mut port, Message::Wrench(w), &mut stats);
+                            }
                         }
                     }
                 }
@@ -393,8 +517,10 @@ pub fn run_observed(
             }
         }
         let now = Instant::now();
-        if now >= next_heartbeat {
-            for n in &nodes {
+        let now_us = start.elapsed().as_micros() as u64;
+        for n in &mut nodes {
+            // Producer heartbeat (0x1017; 0 = off).
+            if n.comm.heartbeat_ms > 0 && now >= n.next_heartbeat {
                 send(
                     &mut port,
                     Message::Heartbeat {
@@ -403,10 +529,43 @@ pub fn run_observed(
                     },
                     &mut stats,
                 );
+                let period = Duration::from_millis(u64::from(n.comm.heartbeat_ms));
+                n.next_heartbeat += period;
+                if n.next_heartbeat < now {
+                    n.next_heartbeat = now + period;
+                }
             }
-            next_heartbeat += opts.heartbeat_period;
-            if next_heartbeat < now {
-                next_heartbeat = now + opts.heartbeat_period;
+            // A segmented SDO transfer the client left.
+            if let Some(r) = n.sdo.poll(now_us) {
+                send(
+                    &mut port,
+                    Message::SdoResponse {
+                        node: n.node.id(),
+                        data: r.encode(),
+                    },
+                    &mut stats,
+                );
+            }
+            // Consumer heartbeat (0x1016): the producer went silent.
+            if let (Some((_, timeout)), Some(seen)) = (n.comm.consumer(), n.consumer_seen) {
+                if now.duration_since(seen) > timeout {
+                    n.consumer_seen = None;
+                    let drive = match n.node {
+                        Node::Joint(j) => plant.drive_mut(usize::from(j)),
+                        Node::ForceTorque => None,
+                    };
+                    let emcy = drive
+                        .and_then(|d| d.abort_connection(n.app.abort_option, emcy_code::HEARTBEAT))
+                        .unwrap_or(Emergency {
+                            code: emcy_code::HEARTBEAT,
+                            // Error register bit 4: communication error.
+                            register: 0x11,
+                            manufacturer: [0; 5],
+                        });
+                    if n.nmt != NmtState::Stopped {
+                        send(&mut port, Message::Emcy { node: n.node, emcy }, &mut stats);
+                    }
+                }
             }
         }
         if opts.duration.is_some_and(|d| start.elapsed() >= d)
@@ -419,4 +578,15 @@ pub fn run_observed(
         }
     }
     Ok(stats)
+}
+
+/// A heartbeat from node `id`: every node whose consumer heartbeat
+/// (0x1016) watches `id` is (re-)armed.
+fn consumer_heard(nodes: &mut [NodeState], id: u8) {
+    let now = Instant::now();
+    for n in nodes {
+        if n.comm.consumer().is_some_and(|(p, _)| p == id) {
+            n.consumer_seen = Some(now);
+        }
+    }
 }
