@@ -9,3 +9,6 @@
 pub mod ft_node;
 pub mod od;
 pub mod plant;
+
+#[cfg(test)]
+mod tests;

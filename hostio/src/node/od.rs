@@ -226,7 +226,13 @@ const SW_VERSION: &str = env!("CARGO_PKG_VERSION");
 
 fn entry(device: Device, index: u16, sub: u8) -> Result<Info, AbortCode> {
     use Access::*;
-    let only0 = |i: Info| if sub == 0 { Ok(i) } else { Err(AbortCode::NO_SUBINDEX) };
+    let only0 = |i: Info| {
+        if sub == 0 {
+            Ok(i)
+        } else {
+            Err(AbortCode::NO_SUBINDEX)
+        }
+    };
     match (device, index) {
         (_, 0x1000) => only0(info(4, Ro, Map::No)),
         (_, 0x1001) => only0(info(1, Ro, Map::No)),
@@ -408,13 +414,11 @@ impl Objects<'_> {
         let drive = self.drive.as_deref();
         let d = || drive.ok_or(AbortCode::NO_OBJECT);
         Ok(match index {
-            0x1000 => put(
-                &match self.device {
-                    Device::Drive => DRIVE_DEVICE_TYPE,
-                    Device::ForceTorque => FT_DEVICE_TYPE,
-                }
-                .to_le_bytes(),
-            ),
+            0x1000 => put(&match self.device {
+                Device::Drive => DRIVE_DEVICE_TYPE,
+                Device::ForceTorque => FT_DEVICE_TYPE,
+            }
+            .to_le_bytes()),
             0x1001 => {
                 let err = match (self.device, drive) {
                     (Device::Drive, Some(d)) => d.last_fault() != 0,
@@ -430,19 +434,17 @@ impl Objects<'_> {
             0x1016 if sub == 0 => put(&[1]),
             0x1016 => put(&self.comm.consumer.to_le_bytes()),
             0x1017 => put(&self.comm.heartbeat_ms.to_le_bytes()),
-            0x1018 => put(
-                &match sub {
-                    0 => return Ok(put(&[4])),
-                    1 => VENDOR_ID,
-                    2 => match self.device {
-                        Device::Drive => DRIVE_PRODUCT_CODE,
-                        Device::ForceTorque => FT_PRODUCT_CODE,
-                    },
-                    3 => REVISION,
-                    _ => u32::from(self.comm.node_id),
-                }
-                .to_le_bytes(),
-            ),
+            0x1018 => put(&match sub {
+                0 => return Ok(put(&[4])),
+                1 => VENDOR_ID,
+                2 => match self.device {
+                    Device::Drive => DRIVE_PRODUCT_CODE,
+                    Device::ForceTorque => FT_PRODUCT_CODE,
+                },
+                3 => REVISION,
+                _ => u32::from(self.comm.node_id),
+            }
+            .to_le_bytes()),
             0x1400..=0x1403 | 0x1800..=0x1803 => {
                 let p = self.pdo(index).ok_or(AbortCode::NO_OBJECT)?;
                 match sub {
@@ -457,22 +459,19 @@ impl Objects<'_> {
                 let p = self.pdo(index).ok_or(AbortCode::NO_OBJECT)?;
                 match sub {
                     0 => put(&[p.count]),
-                    s => put(
-                        &p.entries
-                            .get(usize::from(s) - 1)
-                            .copied()
-                            .unwrap_or(0)
-                            .to_le_bytes(),
-                    ),
+                    s => put(&p
+                        .entries
+                        .get(usize::from(s) - 1)
+                        .copied()
+                        .unwrap_or(0)
+                        .to_le_bytes()),
                 }
             }
-            0x6007 => put(
-                &self
-                    .app
-                    .as_deref()
-                    .map_or(1, |a| a.abort_option)
-                    .to_le_bytes(),
-            ),
+            0x6007 => put(&self
+                .app
+                .as_deref()
+                .map_or(1, |a| a.abort_option)
+                .to_le_bytes()),
             0x603F => put(&d()?.last_fault().to_le_bytes()),
             0x6040 => put(&d()?.controlword().to_le_bytes()),
             0x6041 => put(&d()?.tpdo().statusword.to_le_bytes()),
@@ -497,9 +496,7 @@ impl Objects<'_> {
                 }
             }
             0x607F | 0x6080 => put(&(um(d()?.params.max_velocity).max(0) as u32).to_le_bytes()),
-            0x6085 => put(
-                &(um(d()?.params.quick_stop_deceleration).max(0) as u32).to_le_bytes(),
-            ),
+            0x6085 => put(&(um(d()?.params.quick_stop_deceleration).max(0) as u32).to_le_bytes()),
             0x60B1 => put(&sat_i32(um(d()?.velocity_offset())).to_le_bytes()),
             0x60B2 => put(
                 &((d()?.torque_offset() / tandem_canopen::TORQUE_OFFSET_SCALE)

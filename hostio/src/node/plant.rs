@@ -18,9 +18,9 @@
 //! TPDOs, or kill the process at a given SYNC count.
 
 use super::ft_node::FtNode;
+use super::od::{Comm, Device, DriveObjects, Objects};
 use crate::bus::{BusChoice, BusPort};
 use std::time::{Duration, Instant};
-use super::od::{Comm, Device, DriveObjects, Objects};
 use tandem_canopen::{
     cia402, decode_parts, emcy_code, sdo, Emergency, Message, NmtCommand, NmtState, Node,
     WrenchTpdo, MAX_JOINTS,
@@ -330,8 +330,8 @@ pub fn run_observed(
                         let mut emcy = None;
                         if new != NmtState::Operational && command != NmtCommand::ResetNode {
                             if let Some(d) = drive {
-                                emcy =
-                                    d.abort_connection(n.app.abort_option, emcy_code::COMMUNICATION);
+                                emcy = d
+                                    .abort_connection(n.app.abort_option, emcy_code::COMMUNICATION);
                             }
                         } else if command == NmtCommand::ResetNode {
                             // Application reset: the drive's power-on state
@@ -372,7 +372,14 @@ pub fn run_observed(
                         }
                         // No EMCY in stopped (CiA 301).
                         if let (Some(e), false) = (emcy, n.nmt == NmtState::Stopped) {
-                            send(&mut port, Message::Emcy { node: n.node, emcy: e }, &mut stats);
+                            send(
+                                &mut port,
+                                Message::Emcy {
+                                    node: n.node,
+                                    emcy: e,
+                                },
+                                &mut stats,
+                            );
                         }
                     }
                 }
