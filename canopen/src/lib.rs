@@ -80,6 +80,29 @@ pub const COB_RPDO1: u16 = 0x200;
 /// Function code of the heartbeat (+ node id).
 pub const COB_HEARTBEAT: u16 = 0x700;
 
+/// The joint RPDO1 mapping as CiA 301 object 0x1600 holds it (index << 16
+/// | sub << 8 | bits): controlword 0x6040, target position 0x607A,
+/// velocity offset 0x60B1, torque offset 0x60B2.
+pub const RPDO1_MAPPING: [u32; 4] = [0x6040_0010, 0x607A_0020, 0x60B1_0020, 0x60B2_0010];
+/// The joint TPDO1 mapping (object 0x1A00): statusword 0x6041, position
+/// actual 0x6064, velocity actual 0x606C (24 bits), torque actual 0x6077
+/// (24 bits).
+pub const TPDO1_MAPPING: [u32; 4] = [0x6041_0010, 0x6064_0020, 0x606C_0018, 0x6077_0018];
+/// The F/T node's TPDO1 mapping (object 0x1A00): 0x2200 sub 1–6 (F_x…τ_z,
+/// 24 bits each), status 0x2201, counter 0x2202.
+pub const WRENCH_MAPPING: [u32; 8] = [
+    0x2200_0118,
+    0x2200_0218,
+    0x2200_0318,
+    0x2200_0418,
+    0x2200_0518,
+    0x2200_0618,
+    0x2201_0008,
+    0x2202_0008,
+];
+/// 0x1000 of a CiA 402 drive: profile 402 (0x192) in the low 16 bits.
+pub const DEVICE_PROFILE_402: u32 = 0x0192;
+
 /// Payload bytes of a joint RPDO1.
 pub const RPDO_LEN: usize = 12;
 /// Payload bytes of a joint TPDO1.

@@ -2,9 +2,17 @@
 //! [`tandem_hal::JointBus`] over any [`BusPort`].
 //!
 //! - Start-up ([`CanJointBus::start`], before the control loop): wait for
-//!   every joint's heartbeat, NMT start, then the CiA 402 enable sequence
-//!   (fault reset → shutdown → switch on → enable operation, one step per
-//!   1 ms SYNC cycle, set-point = the actual position so nothing jumps).
+//!   every joint's heartbeat; commission each drive over its default SDO
+//!   ([`JointBusConfig::commission`]: 0x1000 must be a CiA 402 device,
+//!   0x1018 identity read and logged, the RPDO1/TPDO1 mapping 0x1600/0x1A00
+//!   and COB-IDs 0x1400/0x1800 must be the codec's,
+//!   [`tandem_canopen::RPDO1_MAPPING`] / [`tandem_canopen::TPDO1_MAPPING`];
+//!   then 0x6060 = 8 (cyclic synchronous position) and 0x1017 = the producer
+//!   heartbeat time are written; any difference is a
+//!   [`JointBusError::Commissioning`] naming the node and the object); NMT
+//!   start; then the CiA 402 enable sequence (fault reset → shutdown →
+//!   switch on → enable operation, one step per 1 ms SYNC cycle, set-point =
+//!   the actual position so nothing jumps).
 //! - Every cycle, [`JointBus::write`](tandem_hal::JointBus::write): one RPDO1 per joint, then SYNC.
 //!   [`JointBus::read`](tandem_hal::JointBus::read) (next cycle): drain the bus; each joint's TPDO1 must
 //!   have arrived since the last SYNC — a joint that misses this deadline K
@@ -29,6 +37,7 @@
 use super::{monotonic_ns, BusPort, PortError};
 use std::time::Duration;
 use tandem_canopen::cia402::{self, controlword_for, next_enable_step};
+use tandem_canopen::sdo::{AbortCode, Request, Response};
 use tandem_canopen::{
     decode_parts, BusFrame, DecodeError, JointRpdo, Message, NmtCommand, NmtState, Node,
 };
@@ -52,6 +61,15 @@ pub struct JointBusConfig {
     /// for drives that do not: SYNC goes out without a counter and any TPDO
     /// after a SYNC is taken as its answer.
     pub sync_counter: bool,
+    /// Commission every drive over SDO in [`CanJointBus::start`] (device
+    /// type, identity, PDO mapping, mode of operation, producer heartbeat).
+    /// Turn off for drives without an SDO server.
+    pub commission: bool,
+    /// The producer heartbeat time commissioning writes to 0x1017 (whole
+    /// ms; must be shorter than `heartbeat_timeout`).
+    pub producer_heartbeat: Duration,
+    /// How long commissioning waits for each SDO answer.
+    pub sdo_timeout: Duration,
 }
 
 impl Default for JointBusConfig {
@@ -63,6 +81,9 @@ impl Default for JointBusConfig {
             error_frame_threshold: 16,
             start_timeout: Duration::from_secs(5),
             sync_counter: true,
+            commission: true,
+            producer_heartbeat: Duration::from_millis(100),
+            sdo_timeout: Duration::from_secs(1),
         }
     }
 }
@@ -183,6 +204,49 @@ pub enum JointBusError {
     TxFull,
     /// The transport failed.
     Port(String),
+    /// Commissioning over SDO: the device at `node` differs from what the
+    /// bus expects at object `index`:`sub`, or does not answer.
+    Commissioning {
+        /// Node id.
+        node: u8,
+        /// Object index.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+        /// What is wrong.
+        problem: CommissionProblem,
+    },
+}
+
+/// What commissioning found wrong with one object of a device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommissionProblem {
+    /// No SDO answer within the timeout.
+    NoAnswer,
+    /// The device aborted the transfer.
+    Abort(AbortCode),
+    /// The value differs from the expected one.
+    Differs {
+        /// What the bus expects.
+        expected: u32,
+        /// What the device has.
+        got: u32,
+    },
+    /// An answer that is not the expedited one expected.
+    BadResponse,
+}
+
+impl std::fmt::Display for CommissionProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CommissionProblem::NoAnswer => f.write_str("no SDO answer"),
+            CommissionProblem::Abort(c) => write!(f, "{c}"),
+            CommissionProblem::Differs { expected, got } => {
+                write!(f, "expected {expected:#010x}, the device has {got:#010x}")
+            }
+            CommissionProblem::BadResponse => f.write_str("unexpected SDO answer"),
+        }
+    }
 }
 
 impl std::fmt::Display for JointBusError {
@@ -197,6 +261,16 @@ impl std::fmt::Display for JointBusError {
             }
             JointBusError::TxFull => f.write_str("transmit queue full"),
             JointBusError::Port(e) => write!(f, "bus transport: {e}"),
+            JointBusError::Commissioning {
+                node,
+                index,
+                sub,
+                problem,
+            } => write!(
+                f,
+                "commissioning node {node} (joint {}), object {index:#06x}:{sub:02x}: {problem}",
+                node.saturating_sub(1)
+            ),
         }
     }
 }
@@ -211,6 +285,11 @@ impl tandem_hal::Error for JointBusError {
             JointBusError::JointCount { .. } => ErrorKind::Unsupported,
             JointBusError::TxFull => ErrorKind::Overflow,
             JointBusError::Port(_) => ErrorKind::Other,
+            JointBusError::Commissioning {
+                problem: CommissionProblem::NoAnswer,
+                ..
+            } => ErrorKind::Timeout,
+            JointBusError::Commissioning { .. } => ErrorKind::Unsupported,
         }
     }
 }
@@ -301,6 +380,8 @@ pub struct CanJointBus<P: BusPort> {
     fault: Option<BusFault>,
     sync_at: Option<u64>,
     started_at: u64,
+    /// The latest SDO response (node, bytes), for the commissioning client.
+    sdo_reply: Option<(u8, [u8; 8])>,
 }
 
 impl<P: BusPort> CanJointBus<P> {
@@ -311,6 +392,15 @@ impl<P: BusPort> CanJointBus<P> {
             "joints must be 1…8"
         );
         anyhow::ensure!(cfg.deadline_misses >= 1, "deadline_misses must be ≥ 1");
+        anyhow::ensure!(
+            !cfg.commission
+                || (cfg.producer_heartbeat < cfg.heartbeat_timeout
+                    && cfg.producer_heartbeat.as_millis() >= 1
+                    && cfg.producer_heartbeat.as_millis() <= u128::from(u16::MAX)),
+            "producer_heartbeat ({:?}) must be 1…65535 ms and shorter than heartbeat_timeout ({:?})",
+            cfg.producer_heartbeat,
+            cfg.heartbeat_timeout
+        );
         Ok(CanJointBus {
             port,
             joints: vec![JointSlot::default(); cfg.joints],
@@ -319,6 +409,7 @@ impl<P: BusPort> CanJointBus<P> {
             fault: None,
             sync_at: None,
             started_at: monotonic_ns(),
+            sdo_reply: None,
         })
     }
 
@@ -509,6 +600,7 @@ impl<P: BusPort> CanJointBus<P> {
                         });
                     }
                 }
+                Ok(Message::SdoResponse { node, data }) => self.sdo_reply = Some((node, data)),
                 // Other nodes' traffic (F/T node, another master): not ours.
                 Ok(_) => {}
             }
@@ -574,11 +666,17 @@ impl<P: BusPort> CanJointBus<P> {
             }
             let _ = self.port.wait(Duration::from_millis(5));
         }
+        // 2. Commissioning over SDO (the nodes are pre-operational).
+        if self.cfg.commission {
+            for j in 0..self.cfg.joints {
+                self.commission(j as u8 + 1)?;
+            }
+        }
         self.send(Message::Nmt {
             command: NmtCommand::Start,
             node: 0,
         })?;
-        // 2. Enable sequence, one step per cycle.
+        // 3. Enable sequence, one step per cycle.
         let mut previous_cw = vec![0u16; self.cfg.joints];
         loop {
             std::thread::sleep(Duration::from_millis(1));
@@ -652,6 +750,177 @@ impl<P: BusPort> CanJointBus<P> {
             }
             let _ = self.port.wait((end - now).min(Duration::from_micros(200)));
         }
+    }
+
+    /// One SDO request to `node` and its answer.
+    fn sdo(
+        &mut self,
+        node: u8,
+        request: Request,
+        index: u16,
+        sub: u8,
+    ) -> Result<Response, JointBusError> {
+        self.sdo_reply = None;
+        self.send(Message::SdoRequest {
+            node,
+            data: request.encode(),
+        })?;
+        let end = std::time::Instant::now() + self.cfg.sdo_timeout;
+        loop {
+            self.drain(false)?;
+            if let Some((n, data)) = self.sdo_reply.take() {
+                if n == node {
+                    return Response::decode(&data).map_err(|_| JointBusError::Commissioning {
+                        node,
+                        index,
+                        sub,
+                        problem: CommissionProblem::BadResponse,
+                    });
+                }
+            }
+            let now = std::time::Instant::now();
+            if now >= end {
+                return Err(JointBusError::Commissioning {
+                    node,
+                    index,
+                    sub,
+                    problem: CommissionProblem::NoAnswer,
+                });
+            }
+            let _ = self.port.wait((end - now).min(Duration::from_millis(1)));
+        }
+    }
+
+    /// An expedited SDO upload of a value of up to 4 bytes.
+    pub fn sdo_upload(&mut self, node: u8, index: u16, sub: u8) -> Result<u32, JointBusError> {
+        let err = |problem| JointBusError::Commissioning {
+            node,
+            index,
+            sub,
+            problem,
+        };
+        match self.sdo(node, Request::InitiateUpload { index, sub }, index, sub)? {
+            Response::UploadExpedited {
+                index: i,
+                sub: s,
+                data,
+                len,
+            } if i == index && s == sub => {
+                let mut b = [0u8; 4];
+                for (d, v) in b.iter_mut().zip(data.iter().take(usize::from(len))) {
+                    *d = *v;
+                }
+                Ok(u32::from_le_bytes(b))
+            }
+            Response::Abort { code, .. } => Err(err(CommissionProblem::Abort(code))),
+            Response::UploadSegmented { .. } => {
+                // Longer than this client reads: abort the transfer.
+                let _ = self.send(Message::SdoRequest {
+                    node,
+                    data: Request::Abort {
+                        index,
+                        sub,
+                        code: AbortCode::GENERAL,
+                    }
+                    .encode(),
+                });
+                Err(err(CommissionProblem::BadResponse))
+            }
+            _ => Err(err(CommissionProblem::BadResponse)),
+        }
+    }
+
+    /// An expedited SDO download of `value` (1…4 bytes).
+    pub fn sdo_download(
+        &mut self,
+        node: u8,
+        index: u16,
+        sub: u8,
+        value: &[u8],
+    ) -> Result<(), JointBusError> {
+        match self.sdo(
+            node,
+            Request::expedited_download(index, sub, value),
+            index,
+            sub,
+        )? {
+            Response::DownloadInitiated { index: i, sub: s } if i == index && s == sub => Ok(()),
+            Response::Abort { code, .. } => Err(JointBusError::Commissioning {
+                node,
+                index,
+                sub,
+                problem: CommissionProblem::Abort(code),
+            }),
+            _ => Err(JointBusError::Commissioning {
+                node,
+                index,
+                sub,
+                problem: CommissionProblem::BadResponse,
+            }),
+        }
+    }
+
+    /// Commission one drive (see the module docs).
+    fn commission(&mut self, node: u8) -> Result<(), JointBusError> {
+        let differs = |index, sub, expected, got| JointBusError::Commissioning {
+            node,
+            index,
+            sub,
+            problem: CommissionProblem::Differs { expected, got },
+        };
+        let device_type = self.sdo_upload(node, 0x1000, 0)?;
+        if device_type & 0xFFFF != tandem_canopen::DEVICE_PROFILE_402 {
+            return Err(differs(
+                0x1000,
+                0,
+                tandem_canopen::DEVICE_PROFILE_402,
+                device_type & 0xFFFF,
+            ));
+        }
+        let vendor = self.sdo_upload(node, 0x1018, 1)?;
+        let product = self.sdo_upload(node, 0x1018, 2)?;
+        log::info!("joint bus: node {node}: CiA 402 device type {device_type:#010x}, vendor {vendor:#010x}, product {product:#010x}");
+        let id = u32::from(node);
+        let pdos: [(u16, u16, &[u32], u32); 2] = [
+            (
+                0x1400,
+                0x1600,
+                &tandem_canopen::RPDO1_MAPPING,
+                u32::from(tandem_canopen::COB_RPDO1) + id,
+            ),
+            (
+                0x1800,
+                0x1A00,
+                &tandem_canopen::TPDO1_MAPPING,
+                u32::from(tandem_canopen::COB_TPDO1) + id,
+            ),
+        ];
+        for (comm, map, expected, cob) in pdos {
+            // Valid (bit 31 clear), 11-bit, the default CAN-ID.
+            let got = self.sdo_upload(node, comm, 1)?;
+            if got & 0xBFFF_FFFF != cob {
+                return Err(differs(comm, 1, cob, got));
+            }
+            let n = self.sdo_upload(node, map, 0)?;
+            if n != expected.len() as u32 {
+                return Err(differs(map, 0, expected.len() as u32, n));
+            }
+            for (k, e) in expected.iter().enumerate() {
+                let sub = k as u8 + 1;
+                let got = self.sdo_upload(node, map, sub)?;
+                if got != *e {
+                    return Err(differs(map, sub, *e, got));
+                }
+            }
+        }
+        // Cyclic synchronous position mode; the producer heartbeat time.
+        self.sdo_download(node, 0x6060, 0, &[8])?;
+        let ms = self
+            .cfg
+            .producer_heartbeat
+            .as_millis()
+            .min(u128::from(u16::MAX)) as u16;
+        self.sdo_download(node, 0x1017, 0, &ms.to_le_bytes())
     }
 
     fn pending_mask(&self, f: impl Fn(&JointSlot) -> bool) -> u32 {

@@ -62,21 +62,12 @@ pub const PDO_INVALID: u32 = 1 << 31;
 /// Bit 30 of a PDO COB-ID: no RTR allowed.
 pub const PDO_NO_RTR: u32 = 1 << 30;
 
-/// The drive's RPDO1 mapping: controlword, target position, velocity offset, torque offset.
-pub const DRIVE_RPDO1: [u32; 4] = [0x6040_0010, 0x607A_0020, 0x60B1_0020, 0x60B2_0010];
-/// The drive's TPDO1 mapping: statusword, position, velocity (24 bits), effort (24 bits).
-pub const DRIVE_TPDO1: [u32; 4] = [0x6041_0010, 0x6064_0020, 0x606C_0018, 0x6077_0018];
-/// The F/T node's TPDO1 mapping: F_x…τ_z (24 bits each), status, counter.
-pub const FT_TPDO1: [u32; 8] = [
-    0x2200_0118,
-    0x2200_0218,
-    0x2200_0318,
-    0x2200_0418,
-    0x2200_0518,
-    0x2200_0618,
-    0x2201_0008,
-    0x2202_0008,
-];
+/// The drive's RPDO1 mapping (the codec's).
+pub const DRIVE_RPDO1: [u32; 4] = tandem_canopen::RPDO1_MAPPING;
+/// The drive's TPDO1 mapping (the codec's).
+pub const DRIVE_TPDO1: [u32; 4] = tandem_canopen::TPDO1_MAPPING;
+/// The F/T node's TPDO1 mapping (the codec's).
+pub const FT_TPDO1: [u32; 8] = tandem_canopen::WRENCH_MAPPING;
 
 /// Which device a dictionary belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

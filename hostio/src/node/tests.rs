@@ -66,6 +66,11 @@ impl Rig {
         rig
     }
 
+    /// Forget every frame received so far (another master's traffic).
+    fn flush(&mut self) {
+        while let Some(_f) = self.port.try_recv().unwrap_or(None) {}
+    }
+
     fn send(&mut self, m: Message) {
         let f: BusFrame = m.to_frame().unwrap();
         self.port.send(&f).unwrap();
@@ -652,4 +657,45 @@ fn losing_the_masters_heartbeat_aborts_the_connection() {
     r.sync(0, true);
     r.sync(0, true);
     assert_eq!(r.state(1), DriveState::Fault);
+}
+
+#[test]
+fn the_kernel_side_commissions_over_sdo_and_names_what_differs() {
+    use crate::bus::joint_bus::{CanJointBus, CommissionProblem, JointBusConfig, JointBusError};
+    let mut r = Rig::new("commission");
+    let cfg = JointBusConfig {
+        joints: 2,
+        producer_heartbeat: Duration::from_millis(50),
+        ..JointBusConfig::default()
+    };
+    // As shipped: commissioning passes, 0x1017 is written, the drives enable.
+    let mut bus = CanJointBus::new(ShmPort::open(&r.name).unwrap(), cfg).unwrap();
+    bus.start().unwrap();
+    r.flush();
+    assert_eq!(r.u32_of(1, 0x1017, 0), 50);
+    assert_eq!(r.u32_of(2, 0x1017, 0), 50);
+    assert_eq!(r.state(2), DriveState::OperationEnabled);
+    // A device that differs: node 2's TPDO1 made invalid (pre-operational).
+    r.nmt(NmtCommand::EnterPreOperational, 0);
+    r.download(2, 0x1800, 1, &0x8000_0182u32.to_le_bytes())
+        .unwrap();
+    let mut bus = CanJointBus::new(ShmPort::open(&r.name).unwrap(), cfg).unwrap();
+    let e = bus.start().unwrap_err();
+    match e {
+        JointBusError::Commissioning {
+            node: 2,
+            index: 0x1800,
+            sub: 1,
+            problem:
+                CommissionProblem::Differs {
+                    expected: 0x182,
+                    got: 0x8000_0182,
+                },
+        } => {}
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        e.to_string(),
+        "commissioning node 2 (joint 1), object 0x1800:01: expected 0x00000182, the device has 0x80000182"
+    );
 }
