@@ -636,7 +636,8 @@ fn ipc_python_test() -> Result<()> {
 }
 
 /// Python packages the bus tests use (cantools for the DBC, python-can for
-/// the SocketCAN interoperability check; canopen for users' own checks).
+/// the SocketCAN interoperability check; canopen for the third-party master
+/// of the `vcan_canopen` test).
 const PY_PACKAGES: [&str; 4] = [
     "cantools==45.1.0",
     "python-can==4.6.1",
