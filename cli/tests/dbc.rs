@@ -7,6 +7,7 @@ mod bus_common;
 use bus_common::*;
 use rand::{Rng, SeedableRng};
 use tandem_canopen::cia402::statusword_for_state;
+use tandem_canopen::sdo::SDO_LEN;
 use tandem_canopen::*;
 use tandem_hal::{DriveState, Wrench};
 
@@ -137,8 +138,13 @@ fn dbc_lists_every_frame_of_the_mapping_with_its_format() {
         (0x190, WRENCH_LEN, true),
         (0x090, EMCY_LEN, false),
         (0x710, 1, false),
+        // The master's heartbeat (node 0x7F) and the F/T node's default SDO.
+        (0x77F, 1, false),
+        (0x600 + 0x10, SDO_LEN, false),
+        (0x580 + 0x10, SDO_LEN, false),
     ];
     for n in 1..=MAX_JOINTS as u64 {
+        expected.extend([(0x600 + n, SDO_LEN, false), (0x580 + n, SDO_LEN, false)]);
         expected.extend([
             (0x200 + n, RPDO_LEN, true),
             (0x180 + n, TPDO_LEN, true),
