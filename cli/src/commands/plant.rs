@@ -108,7 +108,9 @@ pub struct PlantArgs {
     /// Stop after this many seconds (default: run until killed).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Heartbeat period, ms.
+    /// Producer heartbeat time, ms: every node's power-on value of object
+    /// 0x1017 (0 = no heartbeat, at most 65535); a master may change it
+    /// over SDO, NMT reset communication restores it.
     #[arg(long, default_value_t = 100)]
     pub heartbeat_ms: u64,
     /// Scripted events: `fault:J:SYNC[:CODE]`, `mute:J:SYNC`, `exit:SYNC`.

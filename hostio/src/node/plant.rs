@@ -1,21 +1,41 @@
 //! `tandem plant --bus IFACE`: the simulated robot on the far side of the
 //! joint bus, as its own process — one CiA 402 [`Drive`](tandem_sim::plant::drive::Drive) per joint and the
-//! [`FtNode`], each a CANopen node with NMT state, heartbeat producer and
-//! EMCY producer.
+//! [`FtNode`], each a CANopen node with NMT state, an object dictionary
+//! behind its default SDO server ([`super::od`]), heartbeat producer and
+//! consumer, and EMCY producer.
 //!
-//! Per SYNC: every drive applies the newest RPDO, steps its dynamics by
-//! `dt` and answers with its TPDO1 (only in NMT operational, as CANopen
-//! requires), echoing the SYNC counter's two low bits in statusword bits
-//! 14–15; a new fault sends an EMCY; the F/T node sends its wrench.
+//! Per SYNC: every drive steps its dynamics by `dt` (in any NMT state: a
+//! quick stop ramps down in pre-operational too) after applying the newest
+//! RPDO1 (taken only in NMT operational with RPDO1 valid and mapped), and,
+//! in operational with TPDO1 valid and due (its transmission type: every
+//! n-th SYNC), answers with its TPDO1, echoing the SYNC counter's two low
+//! bits in statusword bits 14–15; a new fault sends an EMCY (not in
+//! stopped); the F/T node sends its wrench.
+//!
+//! NMT (CiA 301 / 402): start → operational; stop → stopped (no PDO, SDO
+//! or EMCY); enter pre-operational → pre-operational (SDO, no PDO). Leaving
+//! operational by stop, pre-operational or reset communication while a
+//! drive is operation enabled is an abort connection: object 0x6007 (0 no
+//! action, 1 fault with EMCY 0x8100, 2 disable voltage, 3 quick stop), so
+//! the next start does not resume operation enabled without the enable
+//! sequence (except with option 0). Reset communication: the communication
+//! objects 0x1000–0x1FFF to their power-on values, boot-up, pre-operational.
+//! Reset node (application reset): the drive's power-on state (not ready
+//! to switch on → switch on disabled at the next SYNC, set-points cleared,
+//! parameters and every object back to the defaults), then as reset
+//! communication. Heartbeat consumer (0x1016): once the watched node's
+//! heartbeat has been heard, silence for longer than the consumer time is
+//! an EMCY 0x8130 and, for a drive, the same abort connection.
 //!
 //! Physics: the simulation's one plant model, [`tandem_sim::plant::Plant`]
 //! (the CiA 402 drives, the object, the partner, the F/T sensor), stepped
 //! once per SYNC with [`Plant::sync`] — the same model and the same step the
 //! in-process runner uses; this module adds only what a bus has: NMT state,
-//! heartbeats, EMCY, PDO framing.
-//! Heartbeats go out every `heartbeat_period` and immediately on an NMT
-//! state change. Test hooks (`--inject`) fault a drive, silence a node's
-//! TPDOs, or kill the process at a given SYNC count.
+//! the dictionaries and SDO, heartbeats, EMCY, PDO framing.
+//! Heartbeats go out every producer heartbeat time (0x1017, default
+//! `heartbeat_period`) and immediately on an NMT state change. Test hooks
+//! (`--inject`) fault a drive, silence a node's TPDOs, or kill the process
+//! at a given SYNC count.
 
 use super::ft_node::FtNode;
 use super::od::{Comm, Device, DriveObjects, Objects};
@@ -242,6 +262,11 @@ pub fn run_observed(
         "--joints must be 1…{MAX_JOINTS}"
     );
     anyhow::ensure!(opts.dt > 0.0 && opts.dt.is_finite(), "--dt must be > 0");
+    anyhow::ensure!(
+        opts.heartbeat_period.as_millis() <= u128::from(u16::MAX),
+        "--heartbeat-ms {} is too long: object 0x1017 holds 0…65535 ms",
+        opts.heartbeat_period.as_millis()
+    );
     let mut port = bus.open()?;
     eprintln!(
         "tandem plant: {} joints{} on {}",
