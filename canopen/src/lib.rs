@@ -1,6 +1,9 @@
 //! The joint-bus frame codec: a fixed-mapping subset of CANopen (CiA 301)
 //! with the CiA 402 drive profile in cyclic synchronous position mode
-//! (design §9), plus the force/torque sensor node.
+//! (design §9), plus the force/torque sensor node, and the default SDO
+//! protocol and server ([`sdo`]). The PDO layouts are the mappings
+//! [`RPDO1_MAPPING`], [`TPDO1_MAPPING`] and [`WRENCH_MAPPING`] as a device's
+//! objects 0x1600 / 0x1A00 state them.
 //!
 //! ## Nodes and COB-IDs
 //!
@@ -24,6 +27,7 @@
 //! | heartbeat | classic | 1 | NMT state (0 boot-up, 4 stopped, 5 operational, 0x7F pre-operational) |
 //! | NMT | classic | 2 | command, node (0 = all) |
 //! | SYNC | classic | 0 or 1 | optional counter |
+//! | SDO request / response | classic | 8 | CiA 301 default SDO ([`sdo`]) |
 //!
 //! The PDOs are CAN FD because the design §9 mapping (statusword, position,
 //! velocity and effort; the six wrench components) needs more than 8 bytes
