@@ -384,6 +384,11 @@ pub fn run_observed(
                                 &mut stats,
                             );
                         }
+                        if new == NmtState::Stopped {
+                            // No SDO in stopped: a transfer in progress ends
+                            // without an answer.
+                            n.sdo.reset();
+                        }
                         if new != n.nmt {
                             n.nmt = new;
                             send(
