@@ -106,6 +106,8 @@ pub const WRENCH_MAPPING: [u32; 8] = [
 ];
 /// 0x1000 of a CiA 402 drive: profile 402 (0x192) in the low 16 bits.
 pub const DEVICE_PROFILE_402: u32 = 0x0192;
+/// 0x1000 of the F/T node: CiA 404 measuring device (0x194) in the low 16 bits.
+pub const DEVICE_PROFILE_404: u32 = 0x0194;
 
 /// Payload bytes of a joint RPDO1.
 pub const RPDO_LEN: usize = 12;

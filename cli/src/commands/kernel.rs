@@ -129,6 +129,8 @@ pub fn run(args: &KernelArgs) -> Result<()> {
         joints: 4,
         deadline_misses: args.deadline_misses.max(stall).max(1),
         start_timeout: Duration::from_secs_f64(args.start_timeout.max(0.1)),
+        // The kernel reads the F/T node too: commission it with the drives.
+        commission_ft: true,
         ..JointBusConfig::default()
     };
     let mut joints = CanJointBus::new(choice.open()?, jcfg)?;

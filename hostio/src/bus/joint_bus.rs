@@ -8,7 +8,8 @@
 //!   and COB-IDs 0x1400/0x1800 must be the codec's,
 //!   [`tandem_canopen::RPDO1_MAPPING`] / [`tandem_canopen::TPDO1_MAPPING`];
 //!   then 0x6060 = 8 (cyclic synchronous position) and 0x1017 = the producer
-//!   heartbeat time are written; any difference is a
+//!   heartbeat time are written; with [`JointBusConfig::commission_ft`] the
+//!   F/T node too (CiA 404, its wrench TPDO1, 0x1017); any difference is a
 //!   [`JointBusError::Commissioning`] naming the node and the object); NMT
 //!   start; then the CiA 402 enable sequence (fault reset → shutdown →
 //!   switch on → enable operation, one step per 1 ms SYNC cycle, set-point =
@@ -70,6 +71,10 @@ pub struct JointBusConfig {
     pub producer_heartbeat: Duration,
     /// How long commissioning waits for each SDO answer.
     pub sdo_timeout: Duration,
+    /// Commissioning also checks the F/T sensor node ([`tandem_canopen::FT_NODE_ID`]):
+    /// 0x1000 a CiA 404 device, the wrench TPDO1 COB-ID and mapping
+    /// [`tandem_canopen::WRENCH_MAPPING`], and writes its 0x1017.
+    pub commission_ft: bool,
 }
 
 impl Default for JointBusConfig {
@@ -84,6 +89,7 @@ impl Default for JointBusConfig {
             commission: true,
             producer_heartbeat: Duration::from_millis(100),
             sdo_timeout: Duration::from_secs(1),
+            commission_ft: false,
         }
     }
 }
@@ -671,6 +677,9 @@ impl<P: BusPort> CanJointBus<P> {
             for j in 0..self.cfg.joints {
                 self.commission(j as u8 + 1)?;
             }
+            if self.cfg.commission_ft {
+                self.commission_ft()?;
+            }
         }
         self.send(Message::Nmt {
             command: NmtCommand::Start,
@@ -915,6 +924,49 @@ impl<P: BusPort> CanJointBus<P> {
         }
         // Cyclic synchronous position mode; the producer heartbeat time.
         self.sdo_download(node, 0x6060, 0, &[8])?;
+        let ms = self
+            .cfg
+            .producer_heartbeat
+            .as_millis()
+            .min(u128::from(u16::MAX)) as u16;
+        self.sdo_download(node, 0x1017, 0, &ms.to_le_bytes())
+    }
+
+    /// Commission the F/T node: CiA 404, the wrench TPDO1, 0x1017.
+    fn commission_ft(&mut self) -> Result<(), JointBusError> {
+        let node = tandem_canopen::FT_NODE_ID;
+        let differs = |index, sub, expected, got| JointBusError::Commissioning {
+            node,
+            index,
+            sub,
+            problem: CommissionProblem::Differs { expected, got },
+        };
+        let device_type = self.sdo_upload(node, 0x1000, 0)?;
+        if device_type & 0xFFFF != tandem_canopen::DEVICE_PROFILE_404 {
+            return Err(differs(
+                0x1000,
+                0,
+                tandem_canopen::DEVICE_PROFILE_404,
+                device_type & 0xFFFF,
+            ));
+        }
+        let cob = u32::from(tandem_canopen::COB_TPDO1) + u32::from(node);
+        let got = self.sdo_upload(node, 0x1800, 1)?;
+        if got & 0xBFFF_FFFF != cob {
+            return Err(differs(0x1800, 1, cob, got));
+        }
+        let expected = tandem_canopen::WRENCH_MAPPING;
+        let n = self.sdo_upload(node, 0x1A00, 0)?;
+        if n != expected.len() as u32 {
+            return Err(differs(0x1A00, 0, expected.len() as u32, n));
+        }
+        for (k, e) in expected.iter().enumerate() {
+            let sub = k as u8 + 1;
+            let got = self.sdo_upload(node, 0x1A00, sub)?;
+            if got != *e {
+                return Err(differs(0x1A00, sub, *e, got));
+            }
+        }
         let ms = self
             .cfg
             .producer_heartbeat

@@ -54,7 +54,7 @@ pub const REVISION: u32 = 0x0001_0000;
 /// 0x1000 of a drive: CiA 402 (0x192), servo drive (additional information 2).
 pub const DRIVE_DEVICE_TYPE: u32 = 0x0002_0192;
 /// 0x1000 of the F/T node: CiA 404 measuring device (0x194).
-pub const FT_DEVICE_TYPE: u32 = 0x0000_0194;
+pub const FT_DEVICE_TYPE: u32 = tandem_canopen::DEVICE_PROFILE_404;
 /// 0x6060: cyclic synchronous position mode, the only mode.
 pub const MODE_CSP: i8 = 8;
 /// Bit 31 of a PDO COB-ID: the PDO does not exist (is not valid).

@@ -666,6 +666,7 @@ fn the_kernel_side_commissions_over_sdo_and_names_what_differs() {
     let cfg = JointBusConfig {
         joints: 2,
         producer_heartbeat: Duration::from_millis(50),
+        commission_ft: true,
         ..JointBusConfig::default()
     };
     // As shipped: commissioning passes, 0x1017 is written, the drives enable.
@@ -674,6 +675,7 @@ fn the_kernel_side_commissions_over_sdo_and_names_what_differs() {
     r.flush();
     assert_eq!(r.u32_of(1, 0x1017, 0), 50);
     assert_eq!(r.u32_of(2, 0x1017, 0), 50);
+    assert_eq!(r.u32_of(0x10, 0x1017, 0), 50);
     assert_eq!(r.state(2), DriveState::OperationEnabled);
     // A device that differs: node 2's TPDO1 made invalid (pre-operational).
     r.nmt(NmtCommand::EnterPreOperational, 0);
