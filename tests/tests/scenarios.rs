@@ -101,6 +101,49 @@ fn co_manipulation_followers_meet_their_criteria() {
 }
 
 #[test]
+fn contention_waypoints_meets_its_criteria_and_wp4_wins_past_wp3() {
+    let s = load("contention-waypoints.toml");
+    let task = s.task.clone().unwrap();
+    let wm = task.memory().unwrap();
+    let id = |name: &str| wm.nodes().iter().position(|n| n.name == name).unwrap() as u32;
+    let (wp3, wp4) = (task.waypoints["WP-3"], id("reach(4)"));
+    let ids: Vec<u32> = (1..=5).map(|k| id(&format!("reach({k})"))).collect();
+    let mut wins = Vec::new();
+    for (variant, v) in s.expand() {
+        let o = run(&v, |_| {}).unwrap();
+        for verdict in &o.verdicts {
+            assert!(verdict.pass, "{}: {:?}", v.name, verdict);
+        }
+        // From the telemetry itself: the winner is always one of the five
+        // behaviours; in target-guided, WP4's first win comes once the end
+        // effector has passed WP3 and left its 5 cm neighbourhood; the more
+        // weight on guidance, the earlier that first win.
+        let mut first = None;
+        for r in &o.records {
+            let w = r.telemetry.winner_id;
+            assert!(w == u32::MAX || ids.contains(&w), "winner {w}");
+            if w == wp4 && first.is_none() {
+                first = Some((r.t, r.telemetry.x_meas));
+            }
+        }
+        let (t, at) = first.unwrap_or_else(|| panic!("{variant:?}: WP4 never won"));
+        if variant.as_deref() == Some("target-guided") {
+            let d = ((at[0] - wp3[0]).powi(2) + (at[1] - wp3[1]).powi(2)).sqrt();
+            assert!(
+                at[0] > wp3[0] && d >= 0.05,
+                "target-guided: WP4 won at {at:?}"
+            );
+        }
+        wins.push(t);
+    }
+    // expand() order: target-guided, balanced, human-guided.
+    assert!(
+        wins[2] <= wins[1] && wins[1] < wins[0],
+        "first wins {wins:?}"
+    );
+}
+
+#[test]
 fn a_scenario_with_an_unknown_key_is_refused_with_the_key() {
     let text = std::fs::read_to_string(
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/stop-and-go.toml"),

@@ -323,6 +323,10 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     targets: Vec<PlanTarget, MAX_TARGETS>,
     target_index: Option<usize>,
     task: TaskStage,
+    /// The candidates' paths were planned outside Active (from a commanded
+    /// state that is not yet the robot's): re-plan them at the first stage
+    /// in Active.
+    task_replan: bool,
     /// The human force f_h of the tick being updated (for the task stage).
     f_h: TaskVector,
     last_vision: Option<VisionSummary>,
@@ -410,6 +414,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             targets: Vec::new(),
             target_index: None,
             task: TaskStage::new(cfg.task)?,
+            task_replan: false,
             f_h: [0.0; AXES],
             last_vision: None,
             last_plan_sequence: None,

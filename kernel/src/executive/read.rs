@@ -8,7 +8,7 @@ use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::{TaskVector, AXES, TICK_PERIOD_NS};
 use tandem_hal::msg::{
-    BehaviourSet, HostMessage, Mode, OperatorCode, PlanTarget, PlannerMessage,
+    BehaviourSet, HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage,
     MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
 };
 use tandem_hal::{
@@ -191,6 +191,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if let Err(e) = self.task.set(set, &from, duration) {
             log::warn!("tandem: behaviour set rejected: {e}");
             return false;
+        }
+        if self.state != KernelState::Active {
+            self.task_replan = true;
         }
         self.targets.clear();
         for b in set.behaviours.iter().take(usize::from(set.count)) {

@@ -384,6 +384,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             return;
         }
         if self.task.active() {
+            if self.task_replan {
+                // Planned before Active: from where the robot is now.
+                self.task_replan = false;
+                let from = self.commanded_setpoint();
+                let duration = self.move_duration(&from);
+                self.task.replan(&from, duration);
+            }
             let w = self.task.step(&self.x_meas, &self.f_h);
             if w != self.target_index {
                 self.select_target(w);
