@@ -130,6 +130,13 @@ pub const COMMANDS: &[Cmd] = &[
         run: |a| no_args(a, forest_python_tests),
     },
     Cmd {
+        name: "test-intention",
+        alias: None,
+        args: "",
+        about: "intention pytest suite (tools/intention/tests) against the release `tandem`",
+        run: |a| no_args(a, intention_python_tests),
+    },
+    Cmd {
         name: "python",
         alias: None,
         args: "",
@@ -140,11 +147,12 @@ pub const COMMANDS: &[Cmd] = &[
         name: "setup-python",
         alias: None,
         args: "",
-        about: ".venv/ with every Python package the tests use (bus + tools/forest)",
+        about: ".venv/ with every Python package the tests use (bus + tools/forest + tools/intention)",
         run: |a| {
             no_args(a, || {
                 setup_python()?;
-                setup_python_forest()
+                setup_python_forest()?;
+                setup_python_intention()
             })
         },
     },
@@ -182,6 +190,13 @@ pub const COMMANDS: &[Cmd] = &[
         args: "",
         about: "the forest benchmark table (tools/forest/bench.py)",
         run: |a| no_args(a, bench_forest),
+    },
+    Cmd {
+        name: "bench-intention",
+        alias: None,
+        args: "",
+        about: "the intention inference benchmark (tools/intention/bench.py)",
+        run: |a| no_args(a, bench_intention),
     },
     Cmd {
         name: "forest-default",
@@ -686,9 +701,21 @@ fn venv_python() -> PathBuf {
 /// Install the pinned tools/forest requirements into `.venv` (once per
 /// requirements file content).
 fn setup_python_forest() -> Result<()> {
-    let req = root().join("tools/forest/requirements.txt");
-    let want = std::fs::read_to_string(&req).context("reading tools/forest/requirements.txt")?;
-    let stamp = root().join(".venv/.tandem-requirements");
+    install_requirements("tools/forest/requirements.txt", ".tandem-requirements")
+}
+
+/// Install the pinned tools/intention requirements (Keras, JAX, ONNX
+/// Runtime) into `.venv` (once per requirements file content).
+fn setup_python_intention() -> Result<()> {
+    install_requirements("tools/intention/requirements.txt", ".tandem-requirements-intention")
+}
+
+/// `pip install -r REQ` into `.venv` (created if missing) unless
+/// `.venv/STAMP` holds the file's current content.
+fn install_requirements(req: &str, stamp: &str) -> Result<()> {
+    let req = root().join(req);
+    let want = std::fs::read_to_string(&req).with_context(|| format!("reading {}", req.display()))?;
+    let stamp = root().join(".venv").join(stamp);
     if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
         && venv_python().exists()
     {
@@ -721,6 +748,23 @@ fn forest_python_tests() -> Result<()> {
     run(Command::new(venv_python())
         .args(["-m", "pytest", "-q", "tools/forest/tests"])
         .env("TANDEM_BIN", &tandem))
+}
+
+/// The intention classifier's tests (pytest: kernel LSTM against Keras in
+/// float64, TDLS v1 format, generator), against the release `tandem`.
+fn intention_python_tests() -> Result<()> {
+    setup_python_intention()?;
+    let tandem = release_tandem()?;
+    run(Command::new(venv_python())
+        .args(["-m", "pytest", "-q", "tools/intention/tests"])
+        .env("TANDEM_BIN", &tandem))
+}
+
+/// The intention inference benchmark (tools/intention/bench.py: ONNX
+/// Runtime and Keras/JAX single steps).
+fn bench_intention() -> Result<()> {
+    setup_python_intention()?;
+    run(Command::new(venv_python()).args(["tools/intention/bench.py"]))
 }
 
 /// The workspace's target folder (`CARGO_TARGET_DIR`, else `target/`).
@@ -853,6 +897,7 @@ fn test() -> Result<()> {
         ("SocketCAN tests on vcan0", vcan::vcan_tests),
         ("Python example against the host link", ipc_python_test),
         ("forest Python tests", forest_python_tests),
+        ("intention classifier Python tests", intention_python_tests),
         (
             "firmware in QEMU: byte-identical replays on Cortex-M7 and M4F, no-panic check",
             firmware_replays,
