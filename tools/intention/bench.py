@@ -217,7 +217,9 @@ def main():
     H = net["U"].shape[0]
     X = guidance.recordings(3, 1)[1][0][:200]
     steps = [(n, ort_step(m)) for n, m in onnx_graphs(net)] + keras_steps(net)
-    print(f"network: {a.weights} (hidden {H}); {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    shown = pathlib.Path(a.weights).resolve()
+    shown = shown.relative_to(ROOT) if shown.is_relative_to(ROOT) else shown
+    print(f"network: {shown} (hidden {H}); {platform.processor() or platform.machine()}, python {platform.python_version()}")
     print(f"onnxruntime {onnxruntime.__version__}, onnx {onnx.__version__}, keras {keras.__version__}, jax {jax.__version__}")
     print(f"median (min) of {a.repeats} runs of {a.iters} calls; ns per step per candidate; max |p - numpy f64 reference| over 200 steps")
     print()
