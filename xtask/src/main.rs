@@ -707,14 +707,18 @@ fn setup_python_forest() -> Result<()> {
 /// Install the pinned tools/intention requirements (Keras, JAX, ONNX
 /// Runtime) into `.venv` (once per requirements file content).
 fn setup_python_intention() -> Result<()> {
-    install_requirements("tools/intention/requirements.txt", ".tandem-requirements-intention")
+    install_requirements(
+        "tools/intention/requirements.txt",
+        ".tandem-requirements-intention",
+    )
 }
 
 /// `pip install -r REQ` into `.venv` (created if missing) unless
 /// `.venv/STAMP` holds the file's current content.
 fn install_requirements(req: &str, stamp: &str) -> Result<()> {
     let req = root().join(req);
-    let want = std::fs::read_to_string(&req).with_context(|| format!("reading {}", req.display()))?;
+    let want =
+        std::fs::read_to_string(&req).with_context(|| format!("reading {}", req.display()))?;
     let stamp = root().join(".venv").join(stamp);
     if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
         && venv_python().exists()
