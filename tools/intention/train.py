@@ -43,12 +43,13 @@ def keras():
 
 
 def sequence_rule(P, lam=LAMBDA, delta=DELTA):
-    """Seed 003's rule on probabilities P (T, 4): the first class whose probability stays
-    above `lam` for `delta` consecutive steps; -1 if none does."""
+    """Seed 003's rule on probabilities P (T, 4): the first class c with y_{t,c} > `lam`
+    for all t in [t0, t0 + `delta`] (delta + 1 consecutive steps, as the kernel's
+    SequenceRule); -1 if none does."""
     run = np.zeros(P.shape[1], dtype=np.int64)
     for t in range(len(P)):
         run = np.where(P[t] > lam, run + 1, 0)
-        hit = np.flatnonzero(run >= delta)
+        hit = np.flatnonzero(run > delta)
         if hit.size:
             return int(hit[0])
     return -1

@@ -66,11 +66,29 @@ def replay(tandem, weights, csv, out):
     )
 
 
+def read_rows(out):
+    """The rows of `tandem replay intention`'s output: (labels, steps (N,), probabilities (N, 4), classes, s_h (N,))."""
+    import csv
+
+    with open(out, newline="") as f:
+        r = csv.reader(f)
+        assert next(r) == ["sequence", "step", "p_c", "p_dc", "p_o", "p_do", "class", "s_h"]
+        rows = list(r)
+    labels = [x[0] for x in rows]
+    steps = np.array([int(x[1]) for x in rows])
+    p = np.array([[float(v) for v in x[2:6]] for x in rows], dtype=np.float64).reshape(-1, 4)
+    classes = [x[6] for x in rows]
+    s_h = np.array([float(x[7]) for x in rows])
+    return labels, steps, p, classes, s_h
+
+
 def read_replay(out, n_seq, n_step):
-    a = np.loadtxt(out, delimiter=",", skiprows=1, dtype=np.float64)
-    assert a.shape == (n_seq * n_step, 6)
-    seq = a[:, 0].astype(np.int64).reshape(n_seq, n_step)
-    step = a[:, 1].astype(np.int64).reshape(n_seq, n_step)
-    assert (seq == np.arange(n_seq)[:, None]).all()
-    assert (step == np.arange(n_step)[None, :]).all()
-    return a[:, 2:].reshape(n_seq, n_step, 4)
+    """Probabilities (n_seq, n_step, 4) and classes (n_seq, n_step) of a replay of `n_seq` sequences 0.. of `n_step` steps."""
+    labels, steps, p, classes, _ = read_rows(out)
+    assert len(labels) == n_seq * n_step
+    assert labels == [str(s) for s in range(n_seq) for _ in range(n_step)]
+    assert (steps.reshape(n_seq, n_step) == np.arange(n_step)[None, :]).all()
+    return p.reshape(n_seq, n_step, 4), np.array(classes, dtype=object).reshape(n_seq, n_step)
+
+
+CLASS_NAMES = ("c", "dc", "o", "do")

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import DEFAULT, keras_forward, read_replay, replay
+from conftest import CLASS_NAMES, DEFAULT, keras_forward, read_replay, read_rows, replay
 
 import tdls
 
@@ -40,13 +40,28 @@ def test_kernel_equals_keras_on_heldout(tandem, heldout, tmp_path):
     out = tmp_path / "out.csv"
     p = replay(tandem, DEFAULT, csv, out)
     assert p.returncode == 0, p.stderr
-    got = read_replay(out, X.shape[0], X.shape[1])
+    got, classes = read_replay(out, X.shape[0], X.shape[1])
     want = keras_forward(net, X)
     assert got.size // 4 >= 10_000
     err = np.max(np.abs(got - want))
     assert err <= TOL, f"max |kernel - keras| = {err:g}"
     # the network is not trivial on these inputs: every class wins somewhere
     assert set(np.unique(got.argmax(axis=2))) == {0, 1, 2, 3}
+    # the kernel's sequence rule (its first assignment, at the same step) is train.sequence_rule on Keras' output
+    import train
+
+    decided = 0
+    for k in range(len(X)):
+        c = train.sequence_rule(want[k])
+        first = next((t for t, v in enumerate(classes[k]) if v), None)
+        if c < 0:
+            assert first is None, k
+        else:
+            decided += 1
+            assert classes[k, first] == CLASS_NAMES[c], k
+            run = want[k, : first + 1, c] > 0.5
+            assert run[-41:].all() and not (first >= 41 and run[-42]), k
+    assert decided > 0.8 * len(X)
 
 
 def test_kernel_equals_keras_on_a_freshly_trained_network(tandem, tmp_path):
@@ -69,12 +84,13 @@ def test_kernel_equals_keras_on_a_freshly_trained_network(tandem, tmp_path):
     out = tmp_path / "out.csv"
     p = replay(tandem, w, csv, out)
     assert p.returncode == 0, p.stderr
-    a = np.loadtxt(out, delimiter=",", skiprows=1, dtype=np.float64)
+    labels, steps, got, _, _ = read_rows(out)
     inp = np.loadtxt(csv, delimiter=",", skiprows=1, dtype=np.float64)
-    assert len(a) == len(inp)
-    assert (a[:, 0] == inp[:, 0]).all()
+    assert len(labels) == len(inp)
+    assert labels == [str(int(v)) for v in inp[:, 0]]
     back = tdls.read(w)
     for sid in np.unique(inp[:, 0]):
         rows = inp[:, 0] == sid
+        assert (steps[rows] == np.arange(rows.sum())).all()
         want = keras_forward(back, inp[rows, 1:][None])[0]
-        assert np.max(np.abs(a[rows, 2:] - want)) <= TOL
+        assert np.max(np.abs(got[rows] - want)) <= TOL

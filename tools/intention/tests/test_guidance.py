@@ -44,14 +44,15 @@ def test_sequence_rule_by_hand():
     P[:, 1] = 0.7  # class 1 above 0.5 from step 0
     P[10:, 2] = 0.6  # class 2 too, but its run starts later
     assert train.sequence_rule(P) == 1
-    P[39, 1] = 0.5  # breaks class 1's run at 39 steps (not > 0.5); class 2 reaches 40 at step 49, class 1 again at 79
+    P[39, 1] = 0.5  # breaks class 1's run at 39 steps (not > 0.5); class 2 has 41 at step 50, class 1 again at 80
     assert train.sequence_rule(P) == 2
     P[:, 2] = 0.1
     assert train.sequence_rule(P) == 1
     P[:, 1] = 0.1
     assert train.sequence_rule(P) == -1
-    assert train.sequence_rule(np.tile([0.9, 0, 0, 0.1], (39, 1))) == -1
-    assert train.sequence_rule(np.tile([0.9, 0, 0, 0.1], (40, 1))) == 0
+    # the window [t0, t0 + 40] is 41 steps
+    assert train.sequence_rule(np.tile([0.9, 0, 0, 0.1], (40, 1))) == -1
+    assert train.sequence_rule(np.tile([0.9, 0, 0, 0.1], (41, 1))) == 0
 
 
 def test_flips_and_macro_f1():
