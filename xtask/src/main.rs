@@ -199,6 +199,13 @@ pub const COMMANDS: &[Cmd] = &[
         run: |a| no_args(a, bench_intention),
     },
     Cmd {
+        name: "intention-sweep",
+        alias: None,
+        args: "",
+        about: "the intention LSTM sweep (tools/intention/train.py); rewrites kernel/data/intention-default.tdls",
+        run: |a| no_args(a, intention_sweep),
+    },
+    Cmd {
         name: "forest-default",
         alias: None,
         args: "",
@@ -769,6 +776,38 @@ fn intention_python_tests() -> Result<()> {
 fn bench_intention() -> Result<()> {
     setup_python_intention()?;
     run(Command::new(venv_python()).args(["tools/intention/bench.py"]))
+}
+
+/// The Table 1-style sweep of tools/intention/train.py (hidden 8 and 16,
+/// train_steps 1 to 120, the FF baseline): the table goes to
+/// `target/intention-sweep.md`, the network with the best validation
+/// accuracy to `kernel/data/intention-default.tdls`.
+fn intention_sweep() -> Result<()> {
+    setup_python_intention()?;
+    let table = target_dir().join("intention-sweep.md");
+    run(Command::new(venv_python())
+        .args([
+            "tools/intention/train.py",
+            "--sweep",
+            "--hidden",
+            "8",
+            "16",
+            "--steps",
+            "1",
+            "5",
+            "10",
+            "20",
+            "40",
+            "120",
+            "--epochs",
+            "40",
+            "--ff-epochs",
+            "40",
+            "--out",
+            "kernel/data/intention-default.tdls",
+        ])
+        .arg("--table")
+        .arg(&table))
 }
 
 /// The workspace's target folder (`CARGO_TARGET_DIR`, else `target/`).
