@@ -253,6 +253,28 @@ def single(a):
         print(f"-> {a.out}")
 
 
+def compare(a):
+    """FF baseline against the LSTM in --compare on the test set and the spiky set, paired per sequence."""
+    fit, val, test, mean, scale = data(a.seed, a.per_class)
+    spx, spy = spiky_test(a.seed, a.per_class)
+    ff, _, ff_ep, _ = train_ff(a.ff_epochs, fit, val, mean, scale)
+    net = tdls.read(a.compare)
+    res = {}
+    for name, fwd in (("FF", lambda X: ff_forward(ff, mean, scale, X)), ("LSTM", lambda X: tdls.forward_batch(net, X))):
+        P, Ps = fwd(test[0]), fwd(spx)
+        m, ms = evaluate(P, test[1]), evaluate(Ps, spy)
+        pred = np.array([sequence_rule(p) for p in P])
+        per = [float(np.mean(pred[test[1] == c] == c)) for c in range(4)]
+        res[name] = flips(Ps)
+        print(
+            f"{name}: test acc {m['acc']:.4f} f1 {m['f1']:.4f} step {m['step_acc']:.4f} undecided {m['undecided']:.3f}"
+            f" per-class acc {' '.join(f'{guidance.CLASSES[c]} {per[c]:.3f}' for c in range(4))};"
+            f" spiky acc {ms['acc']:.4f} f1 {ms['f1']:.4f}; flips mean {res[name].mean():.2f} median {np.median(res[name]):.0f} max {res[name].max()}"
+        )
+    d = res["LSTM"] - res["FF"]
+    print(f"spiky set: {len(spx)} subsequences; LSTM flips fewer in {np.mean(d < 0):.3f}, as many in {np.mean(d == 0):.3f}, more in {np.mean(d > 0):.3f} (FF best epoch {ff_ep})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=3, help="data seed (default 3)")
@@ -262,6 +284,7 @@ def main():
     ap.add_argument("--epochs", type=int, default=30, help="epoch bound per LSTM configuration")
     ap.add_argument("--ff-epochs", type=int, default=30)
     ap.add_argument("--sweep", action="store_true", help="every --hidden x --steps, plus the FF baseline")
+    ap.add_argument("--compare", metavar="TDLS", help="compare this network with the FF baseline (test and spiky sets)")
     ap.add_argument("--out", help="write the chosen network as TDLS v1")
     ap.add_argument("--table", help="write the sweep's markdown table")
     ap.add_argument("-v", "--verbose", action="store_true")
@@ -272,7 +295,7 @@ def main():
     for h in a.hidden:
         if not 1 <= h <= 32:
             ap.error(f"--hidden {h}: must be 1..=32 (TDLS v1)")
-    (sweep if a.sweep else single)(a)
+    (compare if a.compare else sweep if a.sweep else single)(a)
 
 
 if __name__ == "__main__":
