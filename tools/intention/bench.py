@@ -11,7 +11,8 @@ Every graph is first checked against the numpy reference (tdls.forward).
 ONNX Runtime runs two graphs built with onnx.helper from the exported weights:
 the ONNX `LSTM` operator (sequence length 1, gates reordered to i, o, f, c) and
 the same step spelled out as MatMul/Add/Sigmoid/Tanh/Mul/Softmax nodes, both in
-float32 (what one would deploy) on one intra-op thread. Keras/JAX runs the
+float32 (what one would deploy) on one intra-op thread, called with
+`InferenceSession.run`. Keras/JAX runs the
 Keras LSTMCell + Dense step as a Keras functional model called eagerly, and the
 same model's stateless_call under jax.jit (float32).
 """
@@ -135,7 +136,7 @@ def ort_step(model):
     def step(x, h, c):
         return s.run(None, {"x": x, "h": h, "c": c})
 
-    return step
+    return step, s
 
 
 def keras_steps(net):
@@ -216,7 +217,10 @@ def main():
     net = tdls.read(a.weights)
     H = net["U"].shape[0]
     X = guidance.recordings(3, 1)[1][0][:200]
-    steps = [(n, ort_step(m)) for n, m in onnx_graphs(net)] + keras_steps(net)
+    steps = []
+    for n, m in onnx_graphs(net):
+        steps.append((n, ort_step(m)[0]))
+    steps += keras_steps(net)
     shown = pathlib.Path(a.weights).resolve()
     shown = shown.relative_to(ROOT) if shown.is_relative_to(ROOT) else shown
     print(f"network: {shown} (hidden {H}); {platform.processor() or platform.machine()}, python {platform.python_version()}")
