@@ -1,0 +1,216 @@
+#!/usr/bin/env python3
+"""tandem's OpenCV vision node: grey frames → pyramidal Lucas–Kanade flow →
+one VisionSummary per frame (design §7), printed as JSON lines and, with
+--instance, published on the host link's vision channel over iceoryx2.
+
+Frame sources (one of):
+  --render MOTION   frames from the built-in renderer (render.py): steady-right,
+                    steady-left, shaking, still; paced at the camera's clock
+                    unless --fast
+  --video FILE      a video file read with cv2.VideoCapture; the frames are
+                    stamped from the file's positions (CAP_PROP_POS_MSEC) from
+                    the time the file was opened, and paced at that rate
+                    unless --fast
+  --device DEV      a V4L2 camera (index or /dev/videoN); a frame is stamped
+                    at its arrival minus --latency
+
+Each JSON line has: sequence, stamp_ns, tracked, inliers, moving,
+mean_flow_px_s, mean_direction, coherence, velocity_m_s (the mean flow on
+the table plane through the intrinsics: depth / f, image v down = world -y),
+process_ms (frame in → summary out). The first frame gives no summary (no
+flow yet). Exit 0 at the end of the source or after --count frames; 2 on a
+bad argument or a source that cannot be opened.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+import flow  # noqa: E402
+import render  # noqa: E402
+import wire  # noqa: E402
+
+MOTIONS = {
+    "steady-right": lambda: render.steady((0.2, 0.0)),
+    "steady-left": lambda: render.steady((-0.2, 0.0), start=(0.7, 0.0)),
+    "shaking": lambda: render.shaking(),
+    "still": lambda: render.steady((0.0, 0.0)),
+}
+
+
+def positive(name):
+    def f(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: {s!r} is not a number")
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"{name}: {s!r} must be > 0")
+        return v
+
+    return f
+
+
+def parse(argv):
+    ap = argparse.ArgumentParser(prog="node.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--render", choices=sorted(MOTIONS), help="render frames of this motion")
+    src.add_argument("--video", type=pathlib.Path, help="read this video file")
+    src.add_argument("--device", help="V4L2 camera: an index or /dev/videoN")
+    ap.add_argument("--instance", help="publish on tandem/<instance>/vision (default: only print)")
+    ap.add_argument("--wait", type=float, default=0.0, help="seconds to wait for a subscriber before the first frame (default 0)")
+    ap.add_argument("--count", type=int, help="stop after this many frames")
+    ap.add_argument("--rate", type=positive("--rate"), default=30.0, help="renderer frame rate, Hz (default 30)")
+    ap.add_argument("--width", type=int, default=640, help="renderer image width, px (default 640)")
+    ap.add_argument("--height", type=int, default=480, help="renderer image height, px (default 480)")
+    ap.add_argument("--seed", type=int, default=1, help="renderer seed (default 1)")
+    ap.add_argument("--fast", action="store_true", help="do not pace frames at the source's rate")
+    ap.add_argument("--points", type=int, default=200, help="tracked points (default 200)")
+    ap.add_argument("--fx", type=positive("--fx"), default=600.0, help="focal length, px (default 600; fy = fx)")
+    ap.add_argument("--camera-height", type=float, default=2.0, help="camera height above the floor, m (default 2.0)")
+    ap.add_argument("--table-z", type=float, default=0.8, help="height of the tracked plane, m (default 0.8)")
+    ap.add_argument("--latency", type=float, default=0.0, help="--device: exposure-to-arrival latency, s (default 0)")
+    ap.add_argument("--save-frames", type=pathlib.Path, help="write every --save-every-th frame with points and arrows (PNG) here")
+    ap.add_argument("--save-every", type=int, default=15)
+    a = ap.parse_args(argv)
+    if a.count is not None and a.count < 1:
+        ap.error(f"--count: {a.count} must be ≥ 1")
+    if not (16 <= a.width <= 8192 and 16 <= a.height <= 8192):
+        ap.error(f"--width/--height: {a.width}×{a.height} must be within 16..8192")
+    if not 1 <= a.points <= 10000:
+        ap.error(f"--points: {a.points} must be within 1..10000")
+    if not a.camera_height > a.table_z:
+        ap.error(f"--camera-height {a.camera_height} must be above --table-z {a.table_z}")
+    if a.latency < 0:
+        ap.error(f"--latency: {a.latency} must be ≥ 0")
+    if a.save_every < 1:
+        ap.error(f"--save-every: {a.save_every} must be ≥ 1")
+    return a
+
+
+def frames_render(a, t0):
+    cam = render.CameraModel(width=a.width, height=a.height, fx=a.fx, fy=a.fx, cx=a.width / 2, cy=a.height / 2, position=(0.5, 0.0, a.camera_height), table_z=a.table_z)
+    r = render.Renderer(MOTIONS[a.render](), cam, render.RenderConfig(rate_hz=a.rate, object_z=a.table_z), seed=a.seed)
+    clock = flow.ClockMap(r.config.exposure_s / 2 + r.config.readout_s)
+    k = 0
+    while True:
+        f = r.frame(k)
+        arrival = t0 + f.delivered
+        if not a.fast:
+            d = arrival - time.monotonic()
+            if d > 0:
+                time.sleep(d)
+        else:
+            arrival = t0 + f.delivered  # the simulated arrival on the kernel clock
+        yield f.image, clock.capture_time(f.camera_stamp, arrival)
+        k += 1
+
+
+def frames_capture(cap, a, t0, video):
+    first = None
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            return
+        now = time.monotonic()
+        if video:
+            pos = cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+            if first is None:
+                first = pos
+            stamp = t0 + (pos - first)
+            if not a.fast and stamp > now:
+                time.sleep(stamp - now)
+        else:
+            stamp = now - a.latency
+        if img.ndim == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        yield img, stamp
+
+
+def main(argv=None) -> int:
+    a = parse(argv if argv is not None else sys.argv[1:])
+    pub = None
+    if a.instance:
+        pub = wire.Publisher(a.instance)
+        if a.wait > 0 and not pub.wait_for_subscriber(a.wait):
+            print(f"node.py: no subscriber on tandem/{a.instance}/vision within {a.wait} s", file=sys.stderr)
+            return 1
+    t0 = time.monotonic()
+    cap = None
+    if a.render:
+        source = frames_render(a, t0)
+    else:
+        if a.video:
+            if not a.video.is_file():
+                print(f"node.py: --video {a.video}: no such file", file=sys.stderr)
+                return 2
+            cap = cv2.VideoCapture(str(a.video))
+        else:
+            dev = int(a.device) if a.device.isdigit() else a.device
+            cap = cv2.VideoCapture(dev, cv2.CAP_V4L2)
+        if not cap.isOpened():
+            what = f"--video {a.video}" if a.video else f"--device {a.device}"
+            print(f"node.py: {what}: OpenCV cannot open it", file=sys.stderr)
+            return 2
+        source = frames_capture(cap, a, t0, bool(a.video))
+    cam = render.CameraModel(fx=a.fx, fy=a.fx, position=(0.0, 0.0, a.camera_height), table_z=a.table_z)
+    tracker = flow.Tracker(flow.FlowConfig(max_points=a.points))
+    if a.save_frames:
+        a.save_frames.mkdir(parents=True, exist_ok=True)
+    seq = 0
+    n = 0
+    try:
+        for img, stamp in source:
+            t_in = time.perf_counter()
+            step = tracker.update(img, stamp)
+            n += 1
+            if step is not None:
+                s = step.summary
+                msg = wire.message(s, round(stamp * 1e9), seq)
+                if pub is not None:
+                    pub.send(msg)
+                done = time.perf_counter()
+                vel = cam.metric_velocity(np.array(s.mean_flow))
+                print(
+                    json.dumps(
+                        {
+                            "sequence": seq,
+                            "stamp_ns": msg.stamp,
+                            "tracked": s.tracked,
+                            "inliers": s.inliers,
+                            "moving": s.moving,
+                            "mean_flow_px_s": list(s.mean_flow),
+                            "mean_direction": s.mean_direction,
+                            "coherence": s.coherence,
+                            "velocity_m_s": [float(vel[0]), float(vel[1])],
+                            "process_ms": (done - t_in) * 1e3,
+                        }
+                    ),
+                    flush=True,
+                )
+                if a.save_frames and seq % a.save_every == 0:
+                    cv2.imwrite(str(a.save_frames / f"frame_{seq:05d}.png"), flow.draw(img, step))
+                seq += 1
+            if a.count is not None and n >= a.count:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if cap is not None:
+            cap.release()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
