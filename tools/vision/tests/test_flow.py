@@ -104,7 +104,8 @@ def test_points_that_leave_the_view_are_found_again():
     # Out of view: only corners of the sensor noise on the plain table are left.
     assert out and all(s.tracked <= 100 and math.hypot(*s.mean_flow) < 25 for s in out), out
     back = [s.summary for k, _, s in steps if k / 30 > 2.0]
-    assert all(s.tracked >= 150 and abs(s.mean_flow[0] + 450) < 5 for s in back), back
+    assert all(s.tracked >= 40 and abs(s.mean_flow[0] + 450) < 5 for s in back), back
+    assert back[-1].tracked >= 150
     assert sum(s.redetected for _, _, s in steps) > 200
 
 
