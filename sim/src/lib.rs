@@ -18,6 +18,7 @@
 //!   replay on the host and on a microcontroller.
 #![warn(missing_docs)]
 
+pub mod assist_plan;
 pub mod camera;
 pub mod demos;
 pub mod forest_model;

@@ -5,8 +5,8 @@ one VisionSummary per frame (design §7), printed as JSON lines and, with
 
 Frame sources (one of):
   --render MOTION   frames from the built-in renderer (render.py): steady-right,
-                    steady-left, shaking, still; paced at the camera's clock
-                    unless --fast
+                    steady-left, lateral, shaking, still; paced at the camera's clock
+                    unless --fast (--prerender: all frames rendered first)
   --video FILE      a video file read with cv2.VideoCapture; the frames are
                     stamped from the file's positions (CAP_PROP_POS_MSEC) from
                     the time the file was opened, and paced at that rate
@@ -44,6 +44,7 @@ import wire  # noqa: E402
 MOTIONS = {
     "steady-right": lambda: render.steady((0.2, 0.0)),
     "steady-left": lambda: render.steady((-0.2, 0.0), start=(0.7, 0.0)),
+    "lateral": lambda: render.lateral(),
     "shaking": lambda: render.shaking(),
     "still": lambda: render.steady((0.0, 0.0)),
 }
@@ -76,6 +77,7 @@ def parse(argv):
     ap.add_argument("--height", type=int, default=480, help="renderer image height, px (default 480)")
     ap.add_argument("--seed", type=int, default=1, help="renderer seed (default 1)")
     ap.add_argument("--fast", action="store_true", help="do not pace frames at the source's rate")
+    ap.add_argument("--prerender", action="store_true", help="--render: render all --count frames before the clock starts (for latency measurements)")
     ap.add_argument("--points", type=int, default=200, help="tracked points (default 200)")
     ap.add_argument("--fx", type=positive("--fx"), default=600.0, help="focal length, px (default 600; fy = fx)")
     ap.add_argument("--camera-height", type=float, default=2.0, help="camera height above the floor, m (default 2.0)")
@@ -94,25 +96,37 @@ def parse(argv):
         ap.error(f"--camera-height {a.camera_height} must be above --table-z {a.table_z}")
     if a.latency < 0:
         ap.error(f"--latency: {a.latency} must be ≥ 0")
+    if a.prerender and (a.render is None or a.count is None):
+        ap.error("--prerender needs --render and --count")
     if a.save_every < 1:
         ap.error(f"--save-every: {a.save_every} must be ≥ 1")
     return a
 
 
-def frames_render(a, t0):
+def make_renderer(a):
     cam = render.CameraModel(width=a.width, height=a.height, fx=a.fx, fy=a.fx, cx=a.width / 2, cy=a.height / 2, position=(0.5, 0.0, a.camera_height), table_z=a.table_z)
-    r = render.Renderer(MOTIONS[a.render](), cam, render.RenderConfig(rate_hz=a.rate, object_z=a.table_z), seed=a.seed)
+    return render.Renderer(MOTIONS[a.render](), cam, render.RenderConfig(rate_hz=a.rate, object_z=a.table_z), seed=a.seed)
+
+
+def frames_render(a, r, t0):
+    """Rendered frames with their kernel-clock capture stamps. Paced: frame k
+    is handed over at t0 + its delivery time (or when it is ready, if the
+    renderer is slower than the camera); --fast: at once, with the simulated
+    delivery time as its arrival."""
     clock = flow.ClockMap(r.config.exposure_s / 2 + r.config.readout_s)
+    cache = None
+    if a.prerender:
+        cache = [r.frame(k) for k in range(a.count)]
+        t0 = time.monotonic()
     k = 0
-    while True:
-        f = r.frame(k)
+    while cache is None or k < len(cache):
+        f = cache[k] if cache is not None else r.frame(k)
         arrival = t0 + f.delivered
         if not a.fast:
             d = arrival - time.monotonic()
             if d > 0:
                 time.sleep(d)
-        else:
-            arrival = t0 + f.delivered  # the simulated arrival on the kernel clock
+            arrival = max(arrival, time.monotonic())
         yield f.image, clock.capture_time(f.camera_stamp, arrival)
         k += 1
 
@@ -149,7 +163,7 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     cap = None
     if a.render:
-        source = frames_render(a, t0)
+        source = frames_render(a, make_renderer(a), t0)
     else:
         if a.video:
             if not a.video.is_file():

@@ -99,6 +99,16 @@ def steady(velocity=(0.2, 0.0), start=(0.5, 0.0), yaw_rate=0.0) -> Motion:
     return f
 
 
+def lateral(amplitude=0.25, period_s=6.0, start=(0.5, 0.0)) -> Motion:
+    """Object and hands carried left and right together: x = x₀ + A sin(2π t / T)."""
+
+    def f(t: float) -> SceneState:
+        x = start[0] + amplitude * math.sin(2 * math.pi * t / period_s)
+        return SceneState((x, start[1], 0.0), (x, start[1] - 0.2))
+
+    return f
+
+
 def shaking(amplitude=0.004, frequency=6.0, start=(0.5, 0.0)) -> Motion:
     """Object held still, the hands shaking sideways (the false positive)."""
 

@@ -130,6 +130,13 @@ pub const COMMANDS: &[Cmd] = &[
         run: |a| no_args(a, forest_python_tests),
     },
     Cmd {
+        name: "test-vision",
+        alias: None,
+        args: "",
+        about: "vision pytest suite (tools/vision/tests: OpenCV flow against the renderer)",
+        run: |a| no_args(a, vision_python_tests),
+    },
+    Cmd {
         name: "python",
         alias: None,
         args: "",
@@ -140,11 +147,12 @@ pub const COMMANDS: &[Cmd] = &[
         name: "setup-python",
         alias: None,
         args: "",
-        about: ".venv/ with every Python package the tests use (bus + tools/forest)",
+        about: ".venv/ with every Python package the tests use (bus + tools/forest + tools/vision)",
         run: |a| {
             no_args(a, || {
                 setup_python()?;
-                setup_python_forest()
+                setup_python_forest()?;
+                setup_python_vision()
             })
         },
     },
@@ -686,9 +694,24 @@ fn venv_python() -> PathBuf {
 /// Install the pinned tools/forest requirements into `.venv` (once per
 /// requirements file content).
 fn setup_python_forest() -> Result<()> {
-    let req = root().join("tools/forest/requirements.txt");
-    let want = std::fs::read_to_string(&req).context("reading tools/forest/requirements.txt")?;
-    let stamp = root().join(".venv/.tandem-requirements");
+    setup_python_requirements("tools/forest/requirements.txt", ".tandem-requirements")
+}
+
+/// Install the pinned tools/vision requirements (OpenCV) into `.venv` (once
+/// per requirements file content).
+fn setup_python_vision() -> Result<()> {
+    setup_python_requirements(
+        "tools/vision/requirements.txt",
+        ".tandem-vision-requirements",
+    )
+}
+
+/// `pip install -r <requirements>` into `.venv`, skipped when the stamp file
+/// `.venv/<stamp>` holds the requirements file's content already.
+fn setup_python_requirements(requirements: &str, stamp: &str) -> Result<()> {
+    let req = root().join(requirements);
+    let want = std::fs::read_to_string(&req).with_context(|| format!("reading {requirements}"))?;
+    let stamp = root().join(".venv").join(stamp);
     if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
         && venv_python().exists()
     {
@@ -704,6 +727,14 @@ fn setup_python_forest() -> Result<()> {
         .arg(&req))?;
     std::fs::write(&stamp, want)?;
     Ok(())
+}
+
+/// The OpenCV vision node's tests (pytest, tools/vision/tests): flow against
+/// the renderer's ground truth, the summary, the node's sources.
+fn vision_python_tests() -> Result<()> {
+    setup_python()?;
+    setup_python_vision()?;
+    run(Command::new(venv_python()).args(["-m", "pytest", "-q", "tools/vision/tests"]))
 }
 
 /// Build the release `tandem` binary (the Python tools drive it) and return its path.
@@ -853,6 +884,7 @@ fn test() -> Result<()> {
         ("SocketCAN tests on vcan0", vcan::vcan_tests),
         ("Python example against the host link", ipc_python_test),
         ("forest Python tests", forest_python_tests),
+        ("vision Python tests (OpenCV flow)", vision_python_tests),
         (
             "firmware in QEMU: byte-identical replays on Cortex-M7 and M4F, no-panic check",
             firmware_replays,
