@@ -622,6 +622,142 @@ pub fn message(plan: &AssistPlan, stamp: Instant, sequence: u32) -> Result<Plann
     Ok(m)
 }
 
+/// One planning request for [`AsyncPlanner`].
+#[derive(Debug, Clone)]
+pub struct PlanRequest {
+    /// The workspace.
+    pub workspace: Workspace,
+    /// The waypoints (the robot's position first).
+    pub waypoints: Vec<[f64; 2]>,
+    /// z and yaw held during the motion.
+    pub hold: [f64; 2],
+    /// Planner settings.
+    pub config: RrtConfig,
+    /// The generator's limits the trajectory is checked with.
+    pub limits: DofLimits,
+    /// The plan is useful only if it is ready by then (the kernel's clock).
+    pub deadline: Instant,
+}
+
+/// A finished request: the plan or why there is none, and its statistics.
+#[derive(Debug, Clone)]
+pub struct PlanOutcome {
+    /// The plan (and the path's statistics), or the planner's error.
+    pub result: std::result::Result<(AssistPlan, PlanStats), String>,
+    /// When the worker finished (the kernel's clock).
+    pub finished: Instant,
+}
+
+/// Plans on a worker thread so that the caller (the planner process's loop,
+/// never the kernel) does not wait: [`AsyncPlanner::submit`] starts a
+/// request, [`AsyncPlanner::poll`] returns a finished one. A result that
+/// finished after its request's deadline is dropped and counted
+/// ([`AsyncPlanner::late`]); a request submitted while one is running
+/// replaces it (the running one's result is dropped as superseded).
+#[derive(Debug)]
+pub struct AsyncPlanner {
+    tx: std::sync::mpsc::Sender<(u64, PlanOutcome, Instant)>,
+    rx: std::sync::mpsc::Receiver<(u64, PlanOutcome, Instant)>,
+    current: u64,
+    late: u64,
+    superseded: u64,
+    clock: fn() -> Instant,
+}
+
+impl AsyncPlanner {
+    /// A planner whose workers stamp their results with `clock`.
+    pub fn new(clock: fn() -> Instant) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel();
+        AsyncPlanner {
+            tx,
+            rx,
+            current: 0,
+            late: 0,
+            superseded: 0,
+            clock,
+        }
+    }
+
+    /// Start planning `req` on a new worker thread.
+    pub fn submit(&mut self, req: PlanRequest) -> Result<()> {
+        self.current += 1;
+        let id = self.current;
+        let tx = self.tx.clone();
+        let clock = self.clock;
+        std::thread::Builder::new()
+            .name("tandem-assist-plan".into())
+            .spawn(move || {
+                let result = plan_path(&req.workspace, &req.waypoints, &req.config)
+                    .and_then(|p| {
+                        to_plan(&req.workspace, &p.points, req.hold, &req.config, req.limits)
+                            .map(|plan| (plan, p.stats))
+                    })
+                    .map_err(|e| format!("{e:#}"));
+                let outcome = PlanOutcome {
+                    result,
+                    finished: clock(),
+                };
+                // The receiver may be gone (planner shut down): nothing to do.
+                let _ = tx.send((id, outcome, req.deadline));
+            })
+            .context("starting the planning thread")?;
+        Ok(())
+    }
+
+    /// A result of the latest request that finished by its deadline, if
+    /// one has arrived; never waits.
+    pub fn poll(&mut self) -> Option<PlanOutcome> {
+        while let Ok((id, outcome, deadline)) = self.rx.try_recv() {
+            if id != self.current {
+                self.superseded += 1;
+            } else if outcome.finished > deadline {
+                self.late += 1;
+            } else {
+                return Some(outcome);
+            }
+        }
+        None
+    }
+
+    /// Like [`AsyncPlanner::poll`], but waits up to `timeout` for a result
+    /// (for a planner process with nothing else to do).
+    pub fn wait(&mut self, timeout: std::time::Duration) -> Option<PlanOutcome> {
+        let end = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(o) = self.poll() {
+                return Some(o);
+            }
+            let left = end.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return None;
+            }
+            match self.rx.recv_timeout(left) {
+                Ok((id, outcome, deadline)) => {
+                    if id != self.current {
+                        self.superseded += 1;
+                    } else if outcome.finished > deadline {
+                        self.late += 1;
+                        return None;
+                    } else {
+                        return Some(outcome);
+                    }
+                }
+                Err(_) => return None,
+            }
+        }
+    }
+
+    /// Results dropped because they finished after their deadline.
+    pub fn late(&self) -> u64 {
+        self.late
+    }
+
+    /// Results dropped because a newer request replaced theirs.
+    pub fn superseded(&self) -> u64 {
+        self.superseded
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -773,6 +909,44 @@ mod tests {
             }
         }
         assert!(ok * 4 >= total * 3, "{ok} of {total} planned");
+    }
+
+    fn request(deadline: Instant) -> PlanRequest {
+        PlanRequest {
+            workspace: wall(),
+            waypoints: waypoints([0.25, 0.0], &[[0.6, 0.0]]),
+            hold: [0.8, 0.0],
+            config: RrtConfig::default(),
+            limits: LIMITS,
+            deadline,
+        }
+    }
+
+    #[test]
+    fn a_late_plan_is_dropped_and_counted() {
+        // The clock reads 10 s: a deadline at 5 s has always passed, one at
+        // u64::MAX never does (no wall-clock timing in the test).
+        let mut p = AsyncPlanner::new(|| Instant(10_000_000_000));
+        p.submit(request(Instant(5_000_000_000))).unwrap();
+        assert!(p.wait(std::time::Duration::from_secs(60)).is_none());
+        assert_eq!(p.late(), 1);
+        p.submit(request(Instant(u64::MAX))).unwrap();
+        let o = p.wait(std::time::Duration::from_secs(60)).expect("in time");
+        let (plan, stats) = o.result.unwrap();
+        assert!(stats.skipped.is_empty());
+        assert!(plan.trajectory.iter().all(|q| wall().is_free(*q)));
+        assert_eq!(p.late(), 1);
+        // A newer request supersedes a running one.
+        p.submit(request(Instant(u64::MAX))).unwrap();
+        p.submit(request(Instant(u64::MAX))).unwrap();
+        assert!(p.wait(std::time::Duration::from_secs(60)).is_some());
+        let mut tries = 0;
+        while p.superseded() == 0 && tries < 600 {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            assert!(p.poll().is_none());
+            tries += 1;
+        }
+        assert_eq!((p.superseded(), p.late()), (1, 1));
     }
 
     #[test]
