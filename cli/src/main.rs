@@ -28,6 +28,8 @@ enum Command {
     Vision(c::vision::VisionArgs),
     /// Send the constraint sets and mode changes of a scenario file at their times.
     Planner(c::planner::PlannerArgs),
+    /// Plan the robot's assisting motion: waypoints from the partner's displacements, RRT-Connect around a workspace's obstacles, minimum-jerk constraints; optionally send them.
+    AssistPlan(c::assist_plan::AssistPlanArgs),
     /// Publish a moving object's ground truth (stand-in for the plant).
     TruthSim(c::truth_sim::TruthSimArgs),
     /// The kernel and the simulated plant in real time behind the iceoryx2 host link; publishes telemetry and the plant's truth.
@@ -64,6 +66,7 @@ fn main() -> std::process::ExitCode {
         Command::Jitter(args) => c::jitter::run(&args),
         Command::Vision(args) => c::vision::run(args),
         Command::Planner(args) => c::planner::run(args),
+        Command::AssistPlan(args) => c::assist_plan::run(args),
         Command::TruthSim(args) => c::truth_sim::run(args),
         Command::SimLink(args) => c::sim_link::run(args),
         Command::HostLink(args) => c::host_link::run(args),

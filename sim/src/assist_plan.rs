@@ -22,8 +22,10 @@
 //!   outside the workspace, or no connection within `max_tries`) is skipped
 //!   and counted; planning goes on from the last reached point to the next
 //!   waypoint.
-//! * **Shortening**: random shortcuts (two path points joined when the
-//!   straight segment is free), drawn from the same seeded RNG — not the
+//! * **Shortening**, of each segment between two waypoints (so the path
+//!   still passes every reached waypoint): random shortcuts (two path
+//!   points joined when the straight segment is free), then a greedy pass
+//!   from the start, drawn from the same seeded RNG — not the
 //!   crate's `smooth_path`, which draws from the thread's RNG (not
 //!   reproducible) and checks its segments only every `extend_length`.
 //! * **Constraints**: the shortened path's inner points become partial
@@ -294,7 +296,7 @@ pub struct PlanStats {
     pub repairs: usize,
     /// Waypoints skipped (unreachable), by index.
     pub skipped: Vec<usize>,
-    /// Path points before shortening.
+    /// Path points before shortening (start included).
     pub raw_points: usize,
 }
 
@@ -437,21 +439,24 @@ pub fn plan_path(ws: &Workspace, waypoints: &[[f64; 2]], cfg: &RrtConfig) -> Res
         }
         match plan_segment(ws, at, w, cfg, &rng, &mut stats) {
             Some(seg) => {
+                stats.raw_points += seg.len() - 1;
+                // Shortened per segment: the path still passes every
+                // reached waypoint (ΔS_R = ΔS_H, eq. 17).
+                let seg = shorten(
+                    &seg,
+                    ws,
+                    cfg.shortcut_tries,
+                    cfg.check_step,
+                    cfg.margin,
+                    &mut rng.borrow_mut(),
+                );
                 points.extend(seg.into_iter().skip(1));
                 at = w;
             }
             None => stats.skipped.push(j),
         }
     }
-    stats.raw_points = points.len();
-    let points = shorten(
-        &points,
-        ws,
-        cfg.shortcut_tries,
-        cfg.check_step,
-        cfg.margin,
-        &mut rng.borrow_mut(),
-    );
+    stats.raw_points += 1;
     Ok(AssistPath { points, stats })
 }
 
@@ -947,6 +952,77 @@ mod tests {
             tries += 1;
         }
         assert_eq!((p.superseded(), p.late()), (1, 1));
+    }
+
+    /// Benchmark, not a test (`cargo test -p tandem-sim --release --lib
+    /// bench_random_workspaces -- --ignored --nocapture`): success rate and
+    /// planning time over 100 random workspaces (6 boxes and 2 discs each,
+    /// kept off the 5 waypoints on the line y = 0 from x = 0.1 to 1.3).
+    #[test]
+    #[ignore = "benchmark"]
+    fn bench_random_workspaces() {
+        let mut rng = StdRng::seed_from_u64(2026);
+        let (mut ok, mut times, mut vertices) = (0, Vec::new(), Vec::new());
+        let mut failures = Vec::new();
+        let n = 100;
+        for case in 0..n {
+            let mut ws = Workspace {
+                min: [0.0, -0.6],
+                max: [1.4, 0.6],
+                clearance: 0.04,
+                obstacles: vec![],
+            };
+            let wps: Vec<[f64; 2]> = (0..5).map(|i| [0.1 + 0.3 * f64::from(i), 0.0]).collect();
+            while ws.obstacles.len() < 8 {
+                let c = [rng.random_range(0.3..1.1), rng.random_range(-0.45..0.45)];
+                let o = if ws.obstacles.len() < 6 {
+                    let h = [rng.random_range(0.02..0.08), rng.random_range(0.03..0.2)];
+                    Obstacle::Box {
+                        min: [c[0] - h[0], c[1] - h[1]],
+                        max: [c[0] + h[0], c[1] + h[1]],
+                    }
+                } else {
+                    Obstacle::Circle {
+                        centre: c,
+                        radius: rng.random_range(0.03..0.1),
+                    }
+                };
+                // Obstacles keep off the waypoints (clearance + margin + 1 cm).
+                if wps.iter().all(|w| o.distance(*w) > 0.04 + 0.02 + 0.01) {
+                    ws.obstacles.push(o);
+                }
+            }
+            let cfg = RrtConfig {
+                seed: case,
+                ..RrtConfig::default()
+            };
+            let t = std::time::Instant::now();
+            let r = plan_path(&ws, &wps, &cfg)
+                .and_then(|p| to_plan(&ws, &p.points, [0.8, 0.0], &cfg, LIMITS).map(|q| (p, q)));
+            let dt = t.elapsed().as_secs_f64() * 1e3;
+            match r {
+                Ok((p, q)) => {
+                    assert!(q.trajectory.iter().all(|x| ws.is_free(*x)));
+                    if p.stats.skipped.is_empty() {
+                        ok += 1;
+                        times.push(dt);
+                        vertices.push(p.stats.tree_vertices as f64);
+                    } else {
+                        failures.push(format!("case {case}: skipped {:?}", p.stats.skipped));
+                    }
+                }
+                Err(e) => failures.push(format!("case {case}: {e:#}")),
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        vertices.sort_by(f64::total_cmp);
+        let med = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
+        println!(
+            "random workspaces: {ok}/{n} planned (every waypoint reached, trajectory free); planning+check ms median {:.2} max {:.2}; tree vertices median {}; failures: {failures:?}",
+            med(&times),
+            times.last().copied().unwrap_or(f64::NAN),
+            med(&vertices)
+        );
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! (`…Args`, clap) and its `run`. The options every host process shares
 //! ([`IpcArgs`]) are here.
 
+pub mod assist_plan;
 pub mod bus_load;
 pub mod demos;
 pub mod host_link;
