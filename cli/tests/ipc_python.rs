@@ -1,7 +1,9 @@
 //! The Python example (`examples/python/vision_publisher.py`, iceoryx2 from
-//! PyPI) publishes vision summaries that this test's host link receives and
-//! validates. Needs the repo's `.venv` (created by `cargo xtask test`); with
-//! `TANDEM_REQUIRE_PYTHON=1` (set by xtask) a missing venv is a failure.
+//! PyPI) and the OpenCV vision node (`tools/vision/node.py`) publish vision
+//! summaries that this test's host link receives and validates. Needs the
+//! repo's `.venv` (created by `cargo xtask test`, with OpenCV by
+//! `cargo xtask setup-python`); with `TANDEM_REQUIRE_PYTHON=1` (set by
+//! xtask) a missing venv or package is a failure.
 
 mod common;
 use common::*;

@@ -566,7 +566,7 @@ pub fn to_plan(
                 trajectory: traj,
             });
         }
-        if points.len() - 1 >= MAX_PLAN_CONSTRAINTS {
+        if points.len() > MAX_PLAN_CONSTRAINTS {
             bail!("the minimum-jerk trajectory through the path meets an obstacle and the plan is full");
         }
         // Insert midpoints of the longest segments while there is room.
@@ -775,7 +775,7 @@ mod tests {
 
     fn wall() -> Workspace {
         Workspace::from_toml(
-            include_str!("../../scenarios/workspaces/co-carry-obstacle.toml"),
+            include_str!("../../examples/workspaces/co-carry-obstacle.toml"),
             "co-carry-obstacle.toml",
         )
         .unwrap()

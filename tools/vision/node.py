@@ -18,7 +18,9 @@ Each JSON line has: sequence, stamp_ns, tracked, inliers, moving,
 mean_flow_px_s, mean_direction, coherence, velocity_m_s (the mean flow on
 the table plane through the intrinsics: depth / f, image v down = world -y),
 process_ms (frame in → summary out). The first frame gives no summary (no
-flow yet). Exit 0 at the end of the source or after --count frames; 2 on a
+flow yet). --csv FILE also writes them in the input format of
+`tandem replay trust`, which turns them into the trust trace offline
+(arrival_ns is the stamp with --fast, else the time the line was written). Exit 0 at the end of the source or after --count frames; 2 on a
 bad argument or a source that cannot be opened.
 """
 
@@ -83,6 +85,7 @@ def parse(argv):
     ap.add_argument("--camera-height", type=float, default=2.0, help="camera height above the floor, m (default 2.0)")
     ap.add_argument("--table-z", type=float, default=0.8, help="height of the tracked plane, m (default 0.8)")
     ap.add_argument("--latency", type=float, default=0.0, help="--device: exposure-to-arrival latency, s (default 0)")
+    ap.add_argument("--csv", type=pathlib.Path, help="also write the summaries as the vision CSV of `tandem replay trust` (columns stamp_ns, sequence, tracked, inliers, moving, flow_u, flow_v, direction, coherence, arrival_ns)")
     ap.add_argument("--save-frames", type=pathlib.Path, help="write every --save-every-th frame with points and arrows (PNG) here")
     ap.add_argument("--save-every", type=int, default=15)
     a = ap.parse_args(argv)
@@ -182,6 +185,14 @@ def main(argv=None) -> int:
     tracker = flow.Tracker(flow.FlowConfig(max_points=a.points))
     if a.save_frames:
         a.save_frames.mkdir(parents=True, exist_ok=True)
+    csv_file = None
+    if a.csv:
+        try:
+            csv_file = open(a.csv, "w")
+        except OSError as e:
+            print(f"node.py: --csv {a.csv}: {e.strerror}", file=sys.stderr)
+            return 2
+        csv_file.write("stamp_ns,sequence,tracked,inliers,moving,flow_u,flow_v,direction,coherence,arrival_ns\n")
     seq = 0
     n = 0
     try:
@@ -213,6 +224,11 @@ def main(argv=None) -> int:
                     ),
                     flush=True,
                 )
+                if csv_file is not None:
+                    arrival = max(msg.stamp, round(time.monotonic() * 1e9)) if not a.fast else msg.stamp
+                    csv_file.write(
+                        f"{msg.stamp},{seq},{s.tracked},{s.inliers},{int(s.moving)},{s.mean_flow[0]!r},{s.mean_flow[1]!r},{msg.mean_direction!r},{s.coherence!r},{arrival}\n"
+                    )
                 if a.save_frames and seq % a.save_every == 0:
                     cv2.imwrite(str(a.save_frames / f"frame_{seq:05d}.png"), flow.draw(img, step))
                 seq += 1
@@ -223,6 +239,8 @@ def main(argv=None) -> int:
     finally:
         if cap is not None:
             cap.release()
+        if csv_file is not None:
+            csv_file.close()
     return 0
 
 

@@ -730,11 +730,15 @@ fn setup_python_requirements(requirements: &str, stamp: &str) -> Result<()> {
 }
 
 /// The OpenCV vision node's tests (pytest, tools/vision/tests): flow against
-/// the renderer's ground truth, the summary, the node's sources.
+/// the renderer's ground truth, the summary, the node's sources, the trust
+/// of rendered clips through the release `tandem replay trust`.
 fn vision_python_tests() -> Result<()> {
     setup_python()?;
     setup_python_vision()?;
-    run(Command::new(venv_python()).args(["-m", "pytest", "-q", "tools/vision/tests"]))
+    let tandem = release_tandem()?;
+    run(Command::new(venv_python())
+        .args(["-m", "pytest", "-q", "tools/vision/tests"])
+        .env("TANDEM_BIN", &tandem))
 }
 
 /// Build the release `tandem` binary (the Python tools drive it) and return its path.

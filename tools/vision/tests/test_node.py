@@ -64,3 +64,48 @@ def test_bad_arguments_exit_2(tmp_path):
     junk.write_bytes(b"not a video")
     p = node("--video", str(junk))
     assert p.returncode == 2 and "cannot open" in p.stderr, p.stderr
+
+
+def tandem_bin():
+    import os
+
+    root = pathlib.Path(__file__).resolve().parents[3]
+    b = pathlib.Path(os.environ.get("TANDEM_BIN", root / "target" / "debug" / "tandem"))
+    if not b.exists():
+        subprocess.run(["cargo", "build", "-p", "tandem-cli", "--bin", "tandem"], cwd=root, check=True)
+    return b
+
+
+def trust_from_video(tmp_path, motion, frames, name):
+    """Render a clip, run node.py --video --csv on it, replay the trust stage on the CSV."""
+    clip = tmp_path / f"{name}.avi"
+    w = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480), isColor=False)
+    r = render.Renderer(motion, seed=4)
+    for k in range(frames):
+        w.write(r.frame(k).image)
+    w.release()
+    csv = tmp_path / f"{name}.csv"
+    p = node("--video", str(clip), "--fast", "--csv", str(csv))
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / f"{name}-trust.csv"
+    q = subprocess.run([str(tandem_bin()), "replay", "trust", "--input", str(csv), "--output", str(out)], capture_output=True, text=True, timeout=120)
+    assert q.returncode == 0, q.stderr
+    import csv as csvmod
+
+    with open(out) as f:
+        return [row for row in csvmod.DictReader(f) if row["event"] == "vision"]
+
+
+def test_video_to_trust_lateral_motion_opens_the_gate(tmp_path):
+    # Leftward carry: every summary accepted, trust rises, the gate opens.
+    rows = trust_from_video(tmp_path, render.steady((-0.2, 0.0), start=(0.9, 0.0)), 45, "left")
+    assert len(rows) == 44 and all(r["accepted"] == "1" for r in rows)
+    assert any(r["gate_open"] == "1" for r in rows)
+    assert float(rows[-1]["trust"]) > 0.3
+
+
+def test_video_to_trust_shaking_never_opens_the_gate(tmp_path):
+    rows = trust_from_video(tmp_path, render.shaking(), 45, "shake")
+    assert len(rows) == 44
+    assert all(r["gate_open"] == "0" and r["moving"] == "0" for r in rows)
+    assert all(float(r["trust"]) == 0.0 for r in rows)
