@@ -24,7 +24,7 @@ enum Command {
     Replay(c::replay::ReplayCommand),
     /// Measure the kernel loop's timing jitter (SCHED_FIFO, clock_nanosleep) against cyclictest, in alternating blocks.
     Jitter(c::jitter::JitterArgs),
-    /// Simulated camera and tracker: publishes vision summaries (30 Hz default).
+    /// Simulated camera and tracker: publishes vision summaries (30 Hz default); --video FILE: a clip through the OpenCV node and the trust stage.
     Vision(c::vision::VisionArgs),
     /// Send the constraint sets and mode changes of a scenario file at their times.
     Planner(c::planner::PlannerArgs),

@@ -637,6 +637,8 @@ const ICEORYX2_PYPI: &str = "iceoryx2==0.10.0";
 
 /// The Python example against the host link, with the venv required.
 fn ipc_python_test() -> Result<()> {
+    // The OpenCV vision node is one of the publishers it runs.
+    setup_python_vision()?;
     let pkg = package_with("test", "ipc_python")?;
     run(cargo()
         .args(["test", "-p", &pkg.name, "--test", "ipc_python"])

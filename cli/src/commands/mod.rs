@@ -19,6 +19,7 @@ pub mod sim_link;
 pub mod telemetry;
 pub mod truth_sim;
 pub mod vision;
+pub mod vision_video;
 
 use anyhow::Result;
 use clap::Args;

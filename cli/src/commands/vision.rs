@@ -150,6 +150,20 @@ pub struct VisionArgs {
     /// Use the camera (`[vision]`) and seed of a session's scenario (see [`crate::session`]).
     #[command(flatten)]
     pub session: crate::session::SessionArgs,
+    /// Instead of the simulated camera: run this video file through the
+    /// OpenCV vision node (`--node`) and the kernel's trust stage, print one
+    /// line per summary (with --instance, also publish the summaries).
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// --video: the Python interpreter (default `.venv/bin/python`).
+    #[arg(long, requires = "video")]
+    pub python: Option<PathBuf>,
+    /// --video: the vision node script (default `tools/vision/node.py`).
+    #[arg(long, requires = "video")]
+    pub node: Option<PathBuf>,
+    /// --video: process frames as fast as possible instead of at the file's rate.
+    #[arg(long, requires = "video")]
+    pub fast: bool,
 }
 
 /// Run `tandem vision`.
@@ -165,7 +179,20 @@ pub fn run(args: VisionArgs) -> Result<()> {
         seed,
         duration,
         session,
+        video,
+        python,
+        node,
+        fast,
     } = args;
+    if let Some(v) = video {
+        return super::vision_video::run_video(
+            &v,
+            &python.unwrap_or_else(super::vision_video::default_python),
+            &node.unwrap_or_else(super::vision_video::default_node),
+            fast,
+            ipc.instance.as_deref(),
+        );
+    }
     let scenario = session.load()?;
     let mut seed = seed;
     let mut cfg = match (config, &scenario) {

@@ -109,3 +109,27 @@ def test_video_to_trust_shaking_never_opens_the_gate(tmp_path):
     assert len(rows) == 44
     assert all(r["gate_open"] == "0" and r["moving"] == "0" for r in rows)
     assert all(float(r["trust"]) == 0.0 for r in rows)
+
+
+def test_tandem_vision_video_prints_summaries_and_trust(tmp_path):
+    clip = tmp_path / "left.avi"
+    w = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480), isColor=False)
+    r = render.Renderer(render.steady((-0.2, 0.0), start=(0.9, 0.0)), seed=6)
+    for k in range(30):
+        w.write(r.frame(k).image)
+    w.release()
+    p = subprocess.run(
+        [str(tandem_bin()), "vision", "--video", str(clip), "--fast", "--python", sys.executable, "--node", str(NODE)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    lines_ = p.stdout.splitlines()
+    assert lines_[0].split() == ["sequence", "direction_rad", "speed_px_s", "vx_m_s", "vy_m_s", "moving", "trust", "gate"]
+    rows = [line.split() for line in lines_[1:]]
+    assert len(rows) == 29
+    assert all(abs(abs(float(x[1])) - math.pi) < 0.05 and abs(float(x[3]) + 0.2) < 0.01 for x in rows)
+    assert rows[-1][7] == "open" and float(rows[-1][6]) > 0.3
+    p = subprocess.run([str(tandem_bin()), "vision", "--video", str(tmp_path / "none.avi")], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "no such file" in p.stderr
