@@ -39,8 +39,8 @@ class FlowConfig:
     quality: float = 0.01
     min_distance_px: float = 7.0
     block_size: int = 7
-    window: int = 21
-    levels: int = 3
+    window: int = 15
+    levels: int = 2
     iterations: int = 30
     epsilon: float = 0.01
     fb_max_px: float = 0.5
