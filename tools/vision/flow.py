@@ -228,7 +228,8 @@ class ClockMap:
 
 def draw(img: np.ndarray, step: Step, scale: float = 0.2) -> np.ndarray:
     """The frame with the tracked points and their flow arrows (seed 000 Fig. 6):
-    inliers green, outliers red; arrows are the per-frame displacement × 1/scale... drawn ×(1/scale)."""
+    inliers green, outliers red; each arrow is the point's displacement since
+    the previous frame, drawn 1/scale times as long (5× by default)."""
     out = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
     gain = 1.0 / scale
     for (a, b, ok) in zip(step.p0, step.p1, step.inlier):
