@@ -20,6 +20,7 @@
 //!   behaviour sets for the kernel's contention).
 #![warn(missing_docs)]
 
+pub mod assist_plan;
 pub mod camera;
 pub mod demos;
 pub mod forest_model;

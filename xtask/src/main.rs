@@ -137,6 +137,13 @@ pub const COMMANDS: &[Cmd] = &[
         run: |a| no_args(a, intention_python_tests),
     },
     Cmd {
+        name: "test-vision",
+        alias: None,
+        args: "",
+        about: "vision pytest suite (tools/vision/tests: OpenCV flow against the renderer)",
+        run: |a| no_args(a, vision_python_tests),
+    },
+    Cmd {
         name: "python",
         alias: None,
         args: "",
@@ -147,12 +154,13 @@ pub const COMMANDS: &[Cmd] = &[
         name: "setup-python",
         alias: None,
         args: "",
-        about: ".venv/ with every Python package the tests use (bus + tools/forest + tools/intention)",
+        about: ".venv/ with every Python package the tests use (bus + tools/forest + tools/intention + tools/vision)",
         run: |a| {
             no_args(a, || {
                 setup_python()?;
                 setup_python_forest()?;
-                setup_python_intention()
+                setup_python_intention()?;
+                setup_python_vision()
             })
         },
     },
@@ -651,6 +659,8 @@ const ICEORYX2_PYPI: &str = "iceoryx2==0.10.0";
 
 /// The Python example against the host link, with the venv required.
 fn ipc_python_test() -> Result<()> {
+    // The OpenCV vision node is one of the publishers it runs.
+    setup_python_vision()?;
     let pkg = package_with("test", "ipc_python")?;
     run(cargo()
         .args(["test", "-p", &pkg.name, "--test", "ipc_python"])
@@ -721,6 +731,15 @@ fn setup_python_intention() -> Result<()> {
     )
 }
 
+/// Install the pinned tools/vision requirements (OpenCV) into `.venv` (once
+/// per requirements file content).
+fn setup_python_vision() -> Result<()> {
+    install_requirements(
+        "tools/vision/requirements.txt",
+        ".tandem-vision-requirements",
+    )
+}
+
 /// `pip install -r REQ` into `.venv` (created if missing) unless
 /// `.venv/STAMP` holds the file's current content.
 fn install_requirements(req: &str, stamp: &str) -> Result<()> {
@@ -743,6 +762,18 @@ fn install_requirements(req: &str, stamp: &str) -> Result<()> {
         .arg(&req))?;
     std::fs::write(&stamp, want)?;
     Ok(())
+}
+
+/// The OpenCV vision node's tests (pytest, tools/vision/tests): flow against
+/// the renderer's ground truth, the summary, the node's sources, the trust
+/// of rendered clips through the release `tandem replay trust`.
+fn vision_python_tests() -> Result<()> {
+    setup_python()?;
+    setup_python_vision()?;
+    let tandem = release_tandem()?;
+    run(Command::new(venv_python())
+        .args(["-m", "pytest", "-q", "tools/vision/tests"])
+        .env("TANDEM_BIN", &tandem))
 }
 
 /// Build the release `tandem` binary (the Python tools drive it) and return its path.
@@ -942,6 +973,7 @@ fn test() -> Result<()> {
         ("Python example against the host link", ipc_python_test),
         ("forest Python tests", forest_python_tests),
         ("intention classifier Python tests", intention_python_tests),
+        ("vision Python tests (OpenCV flow)", vision_python_tests),
         (
             "firmware in QEMU: byte-identical replays on Cortex-M7 and M4F, no-panic check",
             firmware_replays,

@@ -2,6 +2,7 @@
 //! (`…Args`, clap) and its `run`. The options every host process shares
 //! ([`IpcArgs`]) are here.
 
+pub mod assist_plan;
 pub mod bus_load;
 pub mod contact_plan;
 pub mod demos;
@@ -19,6 +20,7 @@ pub mod sim_link;
 pub mod telemetry;
 pub mod truth_sim;
 pub mod vision;
+pub mod vision_video;
 
 use anyhow::Result;
 use clap::Args;
