@@ -52,7 +52,7 @@ const BOARD: (&str, u32) = ("unspecified board", 25_000_000);
 const RELOAD: u32 = BOARD.1 / 1000 - 1;
 
 /// Room for the telemetry stream (u16 length + postcard per record).
-const TELEMETRY_CAP: usize = 2 * 1024 * 1024;
+const TELEMETRY_CAP: usize = 3328 * 1024;
 
 /// Per-tick cost, in SysTick counts (× 1e9 / SYSCLK instructions when QEMU
 /// runs with `-icount shift=0`, one instruction per virtual ns).

@@ -131,6 +131,7 @@ pub fn session_file(header: &SessionHeader, events: &[u8]) -> anyhow::Result<Vec
     let n = write_header(header, &mut out).map_err(|e| anyhow::anyhow!("session header: {e}"))?;
     out.truncate(n);
     out.extend_from_slice(events);
+    tandem_kernel::record::seal(&mut out).map_err(|e| anyhow::anyhow!("session: {e}"))?;
     Ok(out)
 }
 
@@ -198,10 +199,14 @@ mod tests {
         assert!(telemetry.len() > 1000 * 50);
         let replayed = replay(&file).unwrap();
         assert!(replayed == telemetry, "telemetry differs");
-        // a corrupted event is found, not replayed silently
-        let mut bad = file.clone();
-        let at = bad.len() / 2;
-        bad[at] ^= 0xff;
-        assert!(replay(&bad).map(|t| t != telemetry).unwrap_or(true));
+        // A corrupted byte anywhere in the events is refused, not replayed
+        // silently (the events' CRC-32).
+        for k in 1..8 {
+            let mut bad = file.clone();
+            let at = bad.len() * k / 8;
+            bad[at] ^= 0xff;
+            let e = replay(&bad).unwrap_err();
+            assert!(e.to_string().contains("checksum"), "byte {at}: {e}");
+        }
     }
 }

@@ -215,7 +215,7 @@ fn le_f64(b: &[u8]) -> f64 {
 
 /// Split `n` bytes off the front of `rest`.
 fn take<'a>(rest: &mut &'a [u8], n: usize) -> &'a [u8] {
-    let (head, tail) = rest.split_at(n.min(rest.len()));
+    let (head, tail) = rest.split_at_checked(n).unwrap_or((rest, &[]));
     *rest = tail;
     head
 }
@@ -330,19 +330,21 @@ impl<'a> Network<'a> {
         for (zj, c) in z.iter_mut().zip(self.b.chunks_exact(8)) {
             *zj = le_f64(c);
         }
+        // (`max(1)`: h ≥ 1 was checked at load; a zero chunk size could panic.)
+        let row = (8 * 4 * h).max(1);
         let rows = self
             .w
-            .chunks_exact(8 * 4 * h)
+            .chunks_exact(row)
             .zip(x.iter())
-            .chain(self.u.chunks_exact(8 * 4 * h).zip(state.h.iter()));
+            .chain(self.u.chunks_exact(row).zip(state.h.iter()));
         for (row, &xk) in rows {
             for (zj, c) in z.iter_mut().zip(row.chunks_exact(8)) {
                 *zj += xk * le_f64(c);
             }
         }
-        let (zi, rest) = z.split_at(h);
-        let (zf, rest) = rest.split_at(h);
-        let (zc, zo) = rest.split_at(h);
+        let (zi, rest) = z.split_at_checked(h)?;
+        let (zf, rest) = rest.split_at_checked(h)?;
+        let (zc, zo) = rest.split_at_checked(h)?;
         let mut h_new = [0.0; MAX_HIDDEN];
         for ((((c, hn), &i), &f), (&g, &o)) in state
             .c
