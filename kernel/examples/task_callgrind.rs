@@ -10,7 +10,7 @@
 //!
 //! Collected instructions divided by the count (the argument) is the cost
 //! of one 200 Hz task stage with 8 candidates, each running the shipped
-//! LSTM (hidden 16) and the contention, or of one LSTM step alone.
+//! LSTM and the contention, or of one LSTM step alone.
 // Test and measurement code: unwraps, indexing and panics are fine here.
 #![allow(
     clippy::unwrap_used,
@@ -21,41 +21,9 @@
 
 use std::hint::black_box;
 
-use tandem_kernel::hal::msg::{Behaviour, BehaviourSet, MAX_BEHAVIOURS};
 use tandem_kernel::intention::{Network, Snapshot, State, DEFAULT_TABLE};
-use tandem_kernel::setpoint::Setpoint;
-use tandem_kernel::task::{TaskConfig, TaskStage};
-
-/// A stage with eight candidates around the origin, every stage running
-/// the networks.
-pub fn stage() -> TaskStage {
-    let mut s = TaskStage::new(TaskConfig {
-        intention_divider: 1,
-        ..TaskConfig::default()
-    })
-    .unwrap();
-    s.set_network(Network::from_bytes(DEFAULT_TABLE).unwrap());
-    let mut set = BehaviourSet {
-        sequence: 1,
-        count: MAX_BEHAVIOURS as u8,
-        mode: 255,
-        human_weight: 0.4,
-        ..BehaviourSet::default()
-    };
-    for (i, b) in set.behaviours.iter_mut().enumerate() {
-        let a = i as f64 * core::f64::consts::TAU / MAX_BEHAVIOURS as f64;
-        *b = Behaviour {
-            target: [0.3 * libm::cos(a), 0.3 * libm::sin(a), 0.05, 0.0],
-            task_influence: 0.1 * i as f64,
-            id: i as u32,
-            enabled: 1,
-            contends: 1,
-            reserved: [0; 2],
-        };
-    }
-    s.set(&set, &Setpoint::at_rest([0.0; 4]), |_| 1.0).unwrap();
-    s
-}
+use tandem_kernel::task::bench_support::{bench_input, bench_stage};
+use tandem_kernel::task::TaskStage;
 
 #[inline(never)]
 fn stage_with_intention(s: &mut TaskStage, ee: &[f64; 4], f: &[f64; 4]) -> Option<usize> {
@@ -72,12 +40,10 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(2000);
-    let mut s = stage();
+    let mut s = bench_stage(true).unwrap();
     let mut wins = 0usize;
-    for k in 0..n {
-        let t = k as f64 * 0.005;
-        let ee = [0.1 * t.min(2.0), 0.02 * libm::sin(t), 0.05, 0.0];
-        let f = [8.0, 2.0 * libm::cos(3.0 * t), 0.0, 0.0];
+    for k in 0..u64::from(n) {
+        let (ee, f) = bench_input(k);
         wins += black_box(stage_with_intention(&mut s, black_box(&ee), black_box(&f))).unwrap_or(0);
     }
     let net = Network::from_bytes(DEFAULT_TABLE).unwrap();

@@ -283,6 +283,17 @@ impl std::fmt::Display for JointBusError {
 
 impl std::error::Error for JointBusError {}
 
+/// Object `index:sub` of `node` holds `got` where commissioning expects
+/// `expected`.
+fn differs(node: u8, index: u16, sub: u8, expected: u32, got: u32) -> JointBusError {
+    JointBusError::Commissioning {
+        node,
+        index,
+        sub,
+        problem: CommissionProblem::Differs { expected, got },
+    }
+}
+
 impl tandem_hal::Error for JointBusError {
     fn kind(&self) -> ErrorKind {
         match self {
@@ -871,102 +882,84 @@ impl<P: BusPort> CanJointBus<P> {
 
     /// Commission one drive (see the module docs).
     fn commission(&mut self, node: u8) -> Result<(), JointBusError> {
-        let differs = |index, sub, expected, got| JointBusError::Commissioning {
-            node,
-            index,
-            sub,
-            problem: CommissionProblem::Differs { expected, got },
-        };
-        let device_type = self.sdo_upload(node, 0x1000, 0)?;
-        if device_type & 0xFFFF != tandem_canopen::DEVICE_PROFILE_402 {
-            return Err(differs(
-                0x1000,
-                0,
-                tandem_canopen::DEVICE_PROFILE_402,
-                device_type & 0xFFFF,
-            ));
-        }
+        let device_type = self.check_device_type(node, tandem_canopen::DEVICE_PROFILE_402)?;
         let vendor = self.sdo_upload(node, 0x1018, 1)?;
         let product = self.sdo_upload(node, 0x1018, 2)?;
         log::info!("joint bus: node {node}: CiA 402 device type {device_type:#010x}, vendor {vendor:#010x}, product {product:#010x}");
         let id = u32::from(node);
-        let pdos: [(u16, u16, &[u32], u32); 2] = [
-            (
-                0x1400,
-                0x1600,
-                &tandem_canopen::RPDO1_MAPPING,
-                u32::from(tandem_canopen::COB_RPDO1) + id,
-            ),
-            (
-                0x1800,
-                0x1A00,
-                &tandem_canopen::TPDO1_MAPPING,
-                u32::from(tandem_canopen::COB_TPDO1) + id,
-            ),
-        ];
-        for (comm, map, expected, cob) in pdos {
-            // Valid (bit 31 clear), 11-bit, the default CAN-ID.
-            let got = self.sdo_upload(node, comm, 1)?;
-            if got & 0xBFFF_FFFF != cob {
-                return Err(differs(comm, 1, cob, got));
-            }
-            let n = self.sdo_upload(node, map, 0)?;
-            if n != expected.len() as u32 {
-                return Err(differs(map, 0, expected.len() as u32, n));
-            }
-            for (k, e) in expected.iter().enumerate() {
-                let sub = k as u8 + 1;
-                let got = self.sdo_upload(node, map, sub)?;
-                if got != *e {
-                    return Err(differs(map, sub, *e, got));
-                }
-            }
-        }
+        self.check_pdo(
+            node,
+            0x1400,
+            0x1600,
+            &tandem_canopen::RPDO1_MAPPING,
+            u32::from(tandem_canopen::COB_RPDO1) + id,
+        )?;
+        self.check_pdo(
+            node,
+            0x1800,
+            0x1A00,
+            &tandem_canopen::TPDO1_MAPPING,
+            u32::from(tandem_canopen::COB_TPDO1) + id,
+        )?;
         // Cyclic synchronous position mode; the producer heartbeat time.
         self.sdo_download(node, 0x6060, 0, &[8])?;
-        let ms = self
-            .cfg
-            .producer_heartbeat
-            .as_millis()
-            .min(u128::from(u16::MAX)) as u16;
-        self.sdo_download(node, 0x1017, 0, &ms.to_le_bytes())
+        self.write_heartbeat(node)
     }
 
     /// Commission the F/T node: CiA 404, the wrench TPDO1, 0x1017.
     fn commission_ft(&mut self) -> Result<(), JointBusError> {
         let node = tandem_canopen::FT_NODE_ID;
-        let differs = |index, sub, expected, got| JointBusError::Commissioning {
+        self.check_device_type(node, tandem_canopen::DEVICE_PROFILE_404)?;
+        self.check_pdo(
             node,
-            index,
-            sub,
-            problem: CommissionProblem::Differs { expected, got },
-        };
+            0x1800,
+            0x1A00,
+            &tandem_canopen::WRENCH_MAPPING,
+            u32::from(tandem_canopen::COB_TPDO1) + u32::from(node),
+        )?;
+        self.write_heartbeat(node)
+    }
+
+    /// 0x1000 must name device `profile` (its low 16 bits); the device type.
+    fn check_device_type(&mut self, node: u8, profile: u32) -> Result<u32, JointBusError> {
         let device_type = self.sdo_upload(node, 0x1000, 0)?;
-        if device_type & 0xFFFF != tandem_canopen::DEVICE_PROFILE_404 {
-            return Err(differs(
-                0x1000,
-                0,
-                tandem_canopen::DEVICE_PROFILE_404,
-                device_type & 0xFFFF,
-            ));
+        if device_type & 0xFFFF != profile {
+            return Err(differs(node, 0x1000, 0, profile, device_type & 0xFFFF));
         }
-        let cob = u32::from(tandem_canopen::COB_TPDO1) + u32::from(node);
-        let got = self.sdo_upload(node, 0x1800, 1)?;
+        Ok(device_type)
+    }
+
+    /// One PDO: its communication object `comm` holds the valid (bit 31
+    /// clear), 11-bit COB-ID `cob`, and its mapping object `map` exactly
+    /// `expected`.
+    fn check_pdo(
+        &mut self,
+        node: u8,
+        comm: u16,
+        map: u16,
+        expected: &[u32],
+        cob: u32,
+    ) -> Result<(), JointBusError> {
+        let got = self.sdo_upload(node, comm, 1)?;
         if got & 0xBFFF_FFFF != cob {
-            return Err(differs(0x1800, 1, cob, got));
+            return Err(differs(node, comm, 1, cob, got));
         }
-        let expected = tandem_canopen::WRENCH_MAPPING;
-        let n = self.sdo_upload(node, 0x1A00, 0)?;
+        let n = self.sdo_upload(node, map, 0)?;
         if n != expected.len() as u32 {
-            return Err(differs(0x1A00, 0, expected.len() as u32, n));
+            return Err(differs(node, map, 0, expected.len() as u32, n));
         }
         for (k, e) in expected.iter().enumerate() {
             let sub = k as u8 + 1;
-            let got = self.sdo_upload(node, 0x1A00, sub)?;
+            let got = self.sdo_upload(node, map, sub)?;
             if got != *e {
-                return Err(differs(0x1A00, sub, *e, got));
+                return Err(differs(node, map, sub, *e, got));
             }
         }
+        Ok(())
+    }
+
+    /// The producer heartbeat time 0x1017 (ms, at most 65535).
+    fn write_heartbeat(&mut self, node: u8) -> Result<(), JointBusError> {
         let ms = self
             .cfg
             .producer_heartbeat

@@ -15,6 +15,15 @@ use tandem_hal::{
     Clock, DriveState, Error as _, ErrorKind, ForceTorqueSensor, HostLink, Instant, JointBus,
 };
 
+/// A message's mode code: `Some(None)` for 255 (keep the mode),
+/// `Some(Some(m))` for a mode, `None` for an unknown code (refused).
+fn mode_change(code: u8) -> Option<Option<Mode>> {
+    match code {
+        255 => Some(None),
+        c => Mode::from_code(c).map(Some),
+    }
+}
+
 /// What the read phase sensed.
 pub(super) struct Sensed {
     /// The force pipeline's output (`None` after a sensor fault).
@@ -132,12 +141,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if n_c > MAX_PLAN_CONSTRAINTS || n_t > MAX_TARGETS {
             return false;
         }
-        let mode = match plan.mode {
-            255 => None,
-            c => match Mode::from_code(c) {
-                Some(m) => Some(m),
-                None => return false,
-            },
+        let Some(mode) = mode_change(plan.mode) else {
+            return false;
         };
         if let Some(seq) = self.last_plan_sequence {
             if plan.sequence == seq {
@@ -179,12 +184,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     /// the contention, their targets the target list. Refused whole when a
     /// value is out of range or the mode code is unknown.
     pub(super) fn handle_behaviours(&mut self, set: &BehaviourSet) -> bool {
-        let mode = match set.mode {
-            255 => None,
-            c => match Mode::from_code(c) {
-                Some(m) => Some(m),
-                None => return false,
-            },
+        let Some(mode) = mode_change(set.mode) else {
+            return false;
         };
         let from = self.commanded_setpoint();
         let duration = self.move_duration(&from);

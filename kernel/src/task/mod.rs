@@ -24,6 +24,7 @@
 //!
 //! No allocation: at most [`MAX_BEHAVIOURS`] candidates.
 
+pub mod bench_support;
 pub mod contention;
 pub mod path;
 
