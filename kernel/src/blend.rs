@@ -100,6 +100,28 @@ pub struct BlendInput<'a> {
     pub setpoint: Option<&'a Setpoint>,
     /// Processed human force f_h.
     pub human_force: &'a TaskVector,
+    /// How the partner's guidance stands to the target (design §12).
+    pub selection: Selection,
+}
+
+/// How the partner's guidance stands to the active target, as the task
+/// stage reads it (seed 003: the LSTM's class for the winner).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Selection {
+    /// No target contention: the plan selects the target.
+    Plan,
+    /// The guidance is recognised as concordant with the winner (Concorde
+    /// or Deviation Concorde assigned, h_i > 0 in eq. 5).
+    Recognised,
+    /// No class assigned for the winner yet (or a concordant one below λ).
+    Unconfirmed,
+    /// The guidance opposes the winner (Opposite or Deviation Opposite):
+    /// no target counts as selected, so f_a is nullified (seed 003, low
+    /// level control) until the contention has a winner it does not oppose.
+    Opposed,
+    /// The contention has no winner (no eligible behaviour): f_a is
+    /// nullified as for [`Selection::Opposed`], the partner leads.
+    Unselected,
 }
 
 /// Result of one blending step.
@@ -134,6 +156,8 @@ pub struct Blender {
     cfg: BlendConfig,
     mode: Mode,
     phase: GuidedPhase,
+    /// Proactive mode yielded to opposing guidance (g_a → 0).
+    yielded: bool,
     ramp: JerkLimitedRamp<RAMP_WINDOW>,
 }
 
@@ -159,6 +183,7 @@ impl Blender {
             cfg,
             mode: Mode::Passive,
             phase: GuidedPhase::Waiting,
+            yielded: false,
             ramp,
         })
     }
@@ -173,6 +198,7 @@ impl Blender {
         if mode != self.mode {
             self.mode = mode;
             self.phase = GuidedPhase::Waiting;
+            self.yielded = false;
         }
     }
 
@@ -200,16 +226,42 @@ impl Blender {
     }
 
     /// One 1 kHz step.
+    ///
+    /// g_a's target: 0 in passive mode, without a setpoint, while the
+    /// guidance opposes the winner or with no winner
+    /// ([`Selection::Opposed`], [`Selection::Unselected`]); 1 in proactive
+    /// mode otherwise; in guided mode 1 once the guidance was taken up —
+    /// a push of at least `guidance_force` with the target selected by the
+    /// plan or recognised — until the target is reached or the guidance
+    /// opposes it (or the contention has no winner). `engaged` marks the
+    /// step where the robot starts (again) toward its target: guided
+    /// take-up, or proactive after it yielded.
     pub fn step(&mut self, input: &BlendInput<'_>) -> BlendOutput {
         let fh = input.human_force;
-        let guidance =
+        let push =
             libm::sqrt(fh[0] * fh[0] + fh[1] * fh[1] + fh[2] * fh[2]) >= self.cfg.guidance_force;
+        let selected = matches!(input.selection, Selection::Plan | Selection::Recognised);
+        let opposed = matches!(input.selection, Selection::Opposed | Selection::Unselected);
         let mut engaged = false;
         let target = match (self.mode, input.setpoint) {
             (_, None) | (Mode::Passive, _) => 0.0,
-            (Mode::Proactive, Some(_)) => 1.0,
+            (Mode::Proactive, Some(_)) => {
+                if opposed {
+                    self.yielded = true;
+                    0.0
+                } else {
+                    if self.yielded {
+                        self.yielded = false;
+                        engaged = true;
+                    }
+                    1.0
+                }
+            }
             (Mode::Guided, Some(_)) => {
-                if self.phase == GuidedPhase::Waiting && guidance {
+                if opposed {
+                    self.phase = GuidedPhase::Waiting;
+                }
+                if self.phase == GuidedPhase::Waiting && push && selected {
                     self.phase = GuidedPhase::Assisting;
                     engaged = true;
                 }
@@ -295,6 +347,7 @@ mod tests {
             velocity: v,
             setpoint: sp,
             human_force: f,
+            selection: Selection::Plan,
         }
     }
 
@@ -332,6 +385,94 @@ mod tests {
         let fa = 60.0 * 0.2 + 30.0 * (0.1 - 0.05);
         assert!((o.autonomous_force[0] - fa).abs() < 1e-12);
         assert!((o.total_force[0] - (1.0 + fa)).abs() < 1e-12);
+    }
+
+    fn with(sel: Selection, i: BlendInput<'_>) -> BlendInput<'_> {
+        BlendInput {
+            selection: sel,
+            ..i
+        }
+    }
+
+    #[test]
+    fn guided_takes_up_only_guidance_recognised_for_the_winner() {
+        let mut b = Blender::new(BlendConfig::default(), 1e-3).unwrap();
+        b.set_mode(Mode::Guided);
+        let sp = Setpoint::at_rest([0.2, 0.0, 0.0, 0.0]);
+        let (x, v, push) = ([0.0; 4], [0.0; 4], [8.0, 0.0, 0.0, 0.0]);
+        // A push the task stage has not recognised (or that opposes the
+        // winner, or with no winner) is not taken up.
+        for sel in [
+            Selection::Unconfirmed,
+            Selection::Opposed,
+            Selection::Unselected,
+        ] {
+            for _ in 0..500 {
+                let o = b.step(&with(sel, input(&x, &v, Some(&sp), &push)));
+                assert!(!o.engaged);
+                assert_eq!(o.autonomy_gain, 0.0);
+            }
+        }
+        let o = b.step(&with(
+            Selection::Recognised,
+            input(&x, &v, Some(&sp), &push),
+        ));
+        assert!(o.engaged);
+        for _ in 0..1000 {
+            b.step(&with(
+                Selection::Unconfirmed,
+                input(&x, &v, Some(&sp), &[0.0; 4]),
+            ));
+        }
+        assert_eq!(
+            b.autonomy_gain(),
+            1.0,
+            "assisting goes on while unconfirmed"
+        );
+        // Opposition sends it back to waiting.
+        for _ in 0..1000 {
+            b.step(&with(
+                Selection::Opposed,
+                input(&x, &v, Some(&sp), &[0.0; 4]),
+            ));
+        }
+        assert_eq!(b.autonomy_gain(), 0.0);
+        assert_eq!(b.guided_phase(), GuidedPhase::Waiting);
+    }
+
+    #[test]
+    fn proactive_yields_to_opposition_and_leads_again_after_it() {
+        let mut b = Blender::new(BlendConfig::default(), 1e-3).unwrap();
+        b.set_mode(Mode::Proactive);
+        let sp = Setpoint::at_rest([0.2, 0.0, 0.0, 0.0]);
+        let (x, v, f) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        for _ in 0..1000 {
+            assert!(
+                !b.step(&with(Selection::Unconfirmed, input(&x, &v, Some(&sp), &f)))
+                    .engaged
+            );
+        }
+        assert_eq!(
+            b.autonomy_gain(),
+            1.0,
+            "proactive leads without confirmation"
+        );
+        let mut prev = 1.0;
+        for _ in 0..1000 {
+            let o = b.step(&with(Selection::Opposed, input(&x, &v, Some(&sp), &f)));
+            assert!(!o.engaged && o.autonomy_gain <= prev + 1e-15);
+            prev = o.autonomy_gain;
+        }
+        assert_eq!(b.autonomy_gain(), 0.0, "f_a nullified while opposed");
+        let o = b.step(&with(Selection::Unconfirmed, input(&x, &v, Some(&sp), &f)));
+        assert!(o.engaged, "leading again restarts the trajectory from here");
+        for _ in 0..1000 {
+            assert!(
+                !b.step(&with(Selection::Unconfirmed, input(&x, &v, Some(&sp), &f)))
+                    .engaged
+            );
+        }
+        assert_eq!(b.autonomy_gain(), 1.0);
     }
 
     #[test]

@@ -849,7 +849,10 @@ fn telemetry_fingerprint_is_unchanged() {
 
 // Changed 2026-12-15: an idle trajectory now starts exactly at the commanded
 // state (it ran 5 ms ahead before, issue "trajectory exact from any state").
-const FINGERPRINT: u64 = 0x19fe_fa20_0e9b_4624;
+// Changed again 2026-12-15: "hold where the robot is" (guided mode waiting,
+// a reached target) brakes on the time-optimal stop from the commanded
+// state instead of planning back to the position it had (design §12).
+const FINGERPRINT: u64 = 0xb5d7_0568_ac36_c4d3;
 
 /// A target selected while the robot moves under the partner's force: the
 /// trajectory starts from the commanded state, so x_d, ẋ_d and ẍ_d at the

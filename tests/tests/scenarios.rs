@@ -143,6 +143,49 @@ fn contention_waypoints_meets_its_criteria_and_wp4_wins_past_wp3() {
     );
 }
 
+/// Seed 003's tapping with contention: in every mode the end effector
+/// rests at the holes in the partner's order (3, 1, 5, 2, 4), read from the
+/// telemetry's measured pose (rest within 2 cm for 0.3 s, the tap of the
+/// schema), independently of the working memory's own facts; the winner is
+/// always one of the five approach behaviours; and only guided and
+/// proactive modes let the robot lead (g_a > 0.5 at some point).
+#[test]
+fn tapping_contention_taps_every_hole_in_the_partners_order_in_every_mode() {
+    let s = load("tapping-contention.toml");
+    let task = s.task.clone().unwrap();
+    let wm = task.memory().unwrap();
+    let id = |name: &str| wm.nodes().iter().position(|n| n.name == name).unwrap() as u32;
+    let approaches: Vec<u32> = (1..=5).map(|k| id(&format!("approach({k})"))).collect();
+    let holes: Vec<[f64; 4]> = (1..=5)
+        .map(|k| task.waypoints[&format!("{k}.approach")])
+        .collect();
+    for (variant, v) in s.expand() {
+        let o = run(&v, |_| {}).unwrap();
+        for verdict in &o.verdicts {
+            assert!(verdict.pass, "{}: {:?}", v.name, verdict);
+        }
+        let dt = o.records[1].t - o.records[0].t;
+        let mut visited: Vec<usize> = Vec::new();
+        let mut rest = [0.0f64; 5];
+        let mut led = false;
+        for r in &o.records {
+            let t = &r.telemetry;
+            let w = t.winner_id;
+            assert!(w == u32::MAX || approaches.contains(&w), "winner {w}");
+            led |= t.autonomy_gain > 0.5;
+            for (k, h) in holes.iter().enumerate() {
+                let d = ((t.x_meas[0] - h[0]).powi(2) + (t.x_meas[1] - h[1]).powi(2)).sqrt();
+                rest[k] = if d <= 0.02 { rest[k] + dt } else { 0.0 };
+                if rest[k] >= 0.3 && !visited.contains(&(k + 1)) {
+                    visited.push(k + 1);
+                }
+            }
+        }
+        assert_eq!(visited, vec![3, 1, 5, 2, 4], "{variant:?}");
+        assert_eq!(led, variant.as_deref() != Some("passive"), "{variant:?}");
+    }
+}
+
 #[test]
 fn a_scenario_with_an_unknown_key_is_refused_with_the_key() {
     let text = std::fs::read_to_string(

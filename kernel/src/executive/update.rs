@@ -5,7 +5,7 @@
 //! Also the target and mode logic the host messages and the stage share.
 
 use super::Kernel;
-use crate::blend::{BlendInput, BlendOutput};
+use crate::blend::{BlendInput, BlendOutput, Selection};
 use crate::force::ForceOutput;
 use crate::forest::{LittleEndian, Model};
 use crate::kinematics::Kinematics;
@@ -109,11 +109,17 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         } else {
             None
         };
+        let selection = if self.task.active() {
+            self.task.selection()
+        } else {
+            Selection::Plan
+        };
         let mut blend = self.blender.step(&BlendInput {
             position: &x_c,
             velocity: &v_c,
             setpoint: sp.as_ref(),
             human_force: &f_h,
+            selection,
         });
         if blend.engaged {
             // Guided mode took up the human's guidance: the target is
@@ -128,6 +134,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                     velocity: &v_c,
                     setpoint: sp.as_ref(),
                     human_force: &f_h,
+                    selection,
                 },
                 &blend,
             );
@@ -229,8 +236,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                     // Guided waits for the partner to select the move: x_d
                     // holds where the robot is until the guidance is taken
                     // up (then `restart_target_trajectory`).
-                    self.hold.clear();
-                    self.hold.set_target(from.position, &from, at);
+                    self.hold.stop_from(&from, at);
                 } else {
                     self.hold.set_target(p, &from, at);
                 }
@@ -258,8 +264,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if self.guided_waiting() {
             let from = self.commanded_setpoint();
             let at = self.command_age();
-            self.hold.clear();
-            self.hold.set_target(from.position, &from, at);
+            self.hold.stop_from(&from, at);
         } else {
             self.restart_target_trajectory();
         }
@@ -363,6 +368,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     fn select_target(&mut self, w: Option<usize>) {
         self.target_index = w;
         let Some(p) = w.and_then(|i| self.targets.get(i)).map(|t| t.position) else {
+            // No winner: no target is selected; x_d comes to rest (and the
+            // blending nullifies f_a, `Selection::Unselected`).
+            self.hold.brake();
             return;
         };
         let from = self.commanded_setpoint();
@@ -436,9 +444,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 let from = self.commanded_setpoint();
                 let duration = self.move_duration(&from);
                 self.task.replan(&from, duration);
-                self.hold.clear();
-                self.hold
-                    .set_target(from.position, &from, self.command_age());
+                self.hold.stop_from(&from, self.command_age());
             } else if let Some(i) = self.target_index {
                 self.select_next_target(Some(i));
             }

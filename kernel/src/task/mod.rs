@@ -31,9 +31,10 @@ pub mod path;
 pub use contention::{Balance, ContentionConfig};
 pub use path::{CandidatePath, Nearest, Point, PATH_SEGMENTS};
 
+use crate::blend::Selection;
 use crate::config::ConfigError;
 use crate::intention::{
-    human_score, Network, SequenceRule, SequenceState, Snapshot, State, CLASSES,
+    human_score, Class, Network, SequenceRule, SequenceState, Snapshot, State, CLASSES,
 };
 use crate::setpoint::Setpoint;
 use crate::TaskVector;
@@ -345,6 +346,21 @@ impl TaskStage {
     /// The winner of the latest stage.
     pub fn winner(&self) -> Option<usize> {
         self.winner
+    }
+
+    /// How the partner's guidance stands to the winner (for the blending):
+    /// recognised when its h_i (eq. 5) is above 0, opposed when the
+    /// sequence rule assigned Opposite or Deviation Opposite, unselected
+    /// with no winner, else unconfirmed.
+    pub fn selection(&self) -> Selection {
+        let Some(c) = self.winner.and_then(|i| self.candidates.get(i)) else {
+            return Selection::Unselected;
+        };
+        match c.class() {
+            Some(Class::Opposite | Class::DeviationOpposite) => Selection::Opposed,
+            _ if c.human_influence > 0.0 => Selection::Recognised,
+            _ => Selection::Unconfirmed,
+        }
     }
 
     /// The winner's behaviour id.
