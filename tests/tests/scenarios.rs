@@ -143,15 +143,16 @@ fn contention_waypoints_meets_its_criteria_and_wp4_wins_past_wp3() {
     );
 }
 
-/// Seed 003's tapping with contention: in every mode the end effector
-/// rests at the holes in the partner's order (3, 1, 5, 2, 4), read from the
+/// Seed 003's tapping with contention, one scenario file: in every mode
+/// the end effector rests at the holes in `order`, read from the
 /// telemetry's measured pose (rest within 2 cm for 0.3 s, the tap of the
 /// schema), independently of the working memory's own facts; the winner is
-/// always one of the five approach behaviours; and only guided and
-/// proactive modes let the robot lead (g_a > 0.5 at some point).
-#[test]
-fn tapping_contention_taps_every_hole_in_the_partners_order_in_every_mode() {
-    let s = load("tapping-contention.toml");
+/// always one of the five approach behaviours; only guided and proactive
+/// modes let the robot lead (g_a > 0.5 at some point). Returns per variant
+/// the partner's effort (∫|f_h| dt of the plant's true force) and the time
+/// of the fifth rest.
+fn tapping_with_contention(file: &str, order: [usize; 5]) -> Vec<(String, f64, f64)> {
+    let s = load(file);
     let task = s.task.clone().unwrap();
     let wm = task.memory().unwrap();
     let id = |name: &str| wm.nodes().iter().position(|n| n.name == name).unwrap() as u32;
@@ -159,6 +160,7 @@ fn tapping_contention_taps_every_hole_in_the_partners_order_in_every_mode() {
     let holes: Vec<[f64; 4]> = (1..=5)
         .map(|k| task.waypoints[&format!("{k}.approach")])
         .collect();
+    let mut out = Vec::new();
     for (variant, v) in s.expand() {
         let o = run(&v, |_| {}).unwrap();
         for verdict in &o.verdicts {
@@ -166,6 +168,7 @@ fn tapping_contention_taps_every_hole_in_the_partners_order_in_every_mode() {
         }
         let dt = o.records[1].t - o.records[0].t;
         let mut visited: Vec<usize> = Vec::new();
+        let mut done_at = f64::NAN;
         let mut rest = [0.0f64; 5];
         let mut led = false;
         for r in &o.records {
@@ -178,12 +181,37 @@ fn tapping_contention_taps_every_hole_in_the_partners_order_in_every_mode() {
                 rest[k] = if d <= 0.02 { rest[k] + dt } else { 0.0 };
                 if rest[k] >= 0.3 && !visited.contains(&(k + 1)) {
                     visited.push(k + 1);
+                    done_at = r.t;
                 }
             }
         }
-        assert_eq!(visited, vec![3, 1, 5, 2, 4], "{variant:?}");
-        assert_eq!(led, variant.as_deref() != Some("passive"), "{variant:?}");
+        let name = variant.unwrap_or_default();
+        assert_eq!(visited, order.to_vec(), "{name}");
+        assert_eq!(led, name != "passive", "{name}");
+        out.push((name, effort(&o.records, dt), done_at));
     }
+    out
+}
+
+#[test]
+fn tapping_contention_taps_every_hole_in_the_partners_order_in_every_mode() {
+    tapping_with_contention("tapping-contention.toml", [3, 1, 5, 2, 4]);
+}
+
+/// With the partner going nearest-first, Table 3's ordering holds from the
+/// records themselves: effort and the time of the fifth tap, proactive <
+/// guided < passive (expand() order: passive, guided, proactive).
+#[test]
+fn tapping_table3_orders_effort_and_time_as_the_paper() {
+    let m = tapping_with_contention("tapping-table3.toml", [5, 1, 4, 3, 2]);
+    let names: Vec<&str> = m.iter().map(|(n, _, _)| n.as_str()).collect();
+    assert_eq!(names, ["passive", "guided", "proactive"]);
+    let (passive, guided, proactive) = (&m[0], &m[1], &m[2]);
+    assert!(
+        proactive.1 < guided.1 && guided.1 < passive.1,
+        "effort {m:?}"
+    );
+    assert!(proactive.2 < guided.2 && guided.2 < passive.2, "time {m:?}");
 }
 
 #[test]
