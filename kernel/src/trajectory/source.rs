@@ -485,12 +485,8 @@ mod tests {
         assert_eq!(src.pending_target(), None);
         // |ẏ| never rose above where it started; x did not move before rest.
         assert!(t.peak_before_rest[1] <= 0.4 + 1e-12 && t.peak_before_rest[0] < 1e-12);
-        for i in 0..3 {
-            assert!(
-                (end.position[i] - target[i]).abs() < 1e-9,
-                "{:?}",
-                end.position
-            );
+        for (p, g) in end.position.iter().zip(target.iter()).take(3) {
+            assert!((p - g).abs() < 1e-9, "{:?}", end.position);
         }
     }
 
@@ -522,12 +518,8 @@ mod tests {
         assert!(!t.rejected, "the refused move became stop, then go");
         assert!(t.rested);
         assert_eq!(src.pending_target(), None);
-        for i in 0..3 {
-            assert!(
-                (end.position[i] - target[i]).abs() < 1e-9,
-                "{:?}",
-                end.position
-            );
+        for (p, g) in end.position.iter().zip(target.iter()).take(3) {
+            assert!((p - g).abs() < 1e-9, "{:?}", end.position);
         }
     }
 
@@ -547,8 +539,8 @@ mod tests {
             "stopped short of the old target"
         );
         let goal = src.target().unwrap();
-        for i in 0..3 {
-            assert!((goal[i] - end.position[i]).abs() < 1e-9);
+        for (g, p) in goal.iter().zip(end.position.iter()).take(3) {
+            assert!((g - p).abs() < 1e-9);
         }
         // Idle: nothing to brake.
         let mut idle = TrajectorySource::new(&cfg).unwrap();
