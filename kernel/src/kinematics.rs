@@ -5,6 +5,25 @@
 //! to `x` and back. The first implementation is the Cartesian [`Gantry`]: one
 //! joint per task axis, `x_i = s_i q_i + o_i` with sign/scale `s_i` and
 //! offset `o_i`, and joint limits.
+//!
+//! Serial arms (design §13) have their own submodules: the parameter table
+//! ([`chain`]: modified DH rows, flange row, joint limits, checked by
+//! [`Chain::new`]), forward kinematics ([`forward`]), the geometric
+//! Jacobian ([`jacobian`]), differential IK by damped least squares with
+//! null-space motion and joint limits ([`dls`]), and the shipped tables of
+//! the KUKA LBR iiwa 14 R820 and the UR5e ([`arms`]). The joint count is a
+//! const generic; nothing allocates.
+
+pub mod arms;
+pub mod chain;
+pub mod dls;
+pub mod forward;
+pub mod jacobian;
+
+pub use chain::{ArmError, Chain, ChainError, ChainSpec, DhRow, JointLimits};
+pub use dls::{Conditioning, Dls, DlsConfig, DlsStep, SpeedBound};
+pub use forward::{Frames, Pose};
+pub use jacobian::Jacobian;
 
 use crate::config::{finite, ConfigError};
 use crate::TaskVector;

@@ -24,7 +24,7 @@
 //! | [`trajectory`] | minimum-jerk receding horizon, full/partial constraints | seed 002 §V, design §6 |
 //! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | design §5–6 |
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | design §2 |
-//! | [`kinematics`] | joint ↔ task space | — |
+//! | [`kinematics`] | joint ↔ task space; serial arms: DH table, FK, Jacobian, DLS | design §13 |
 //! | [`trust`] | trust model, gate, assist, hand-over trust | seed 000 eq. 8–17, seed 001, design §7 |
 //! | [`executive`] | the tick, the state machine, timing | design §2 |
 //! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, design §8 |

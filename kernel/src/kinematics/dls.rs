@@ -1,0 +1,479 @@
+//! Differential inverse kinematics by damped least squares (design §13).
+//!
+//! One [`Dls::step`] turns a flange twist ẋ = [v; ω] (base coordinates,
+//! the rows of the [`Jacobian`]) into a joint velocity q̇ and the next
+//! commanded position q + q̇ Δt:
+//!
+//! 1. **Damping.** w = √det(J Jᵀ) is Yoshikawa's manipulability (for six
+//!    joints |det J|). Away from singularities (w ≥ w₀) λ² = 0; below,
+//!    λ² = λ_max² (1 − (w/w₀)²), the manipulability-based damping of
+//!    Nakamura & Hanafusa (1986) in the form used by Chiaverini et al.
+//!    (1994). J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (one 6 × 6 Cholesky factorisation).
+//! 2. **Null space** (only for N > 6, the redundant arm):
+//!    q̇ = q̇₀ + J⁺ (ẋ − J q̇₀) with the secondary motion
+//!    q̇₀ = −k_jl ∇H(q) + k_p (q_pref − q), H the joint-limit measure
+//!    Σ rᵢ² / (4 (q_max,i − qᵢ)(qᵢ − q_min,i)) of Chan & Dubey (1995)
+//!    (rᵢ = q_max,i − q_min,i), each component of q̇₀ saturated at half the
+//!    joint's speed limit. With six joints q̇ = J⁺ ẋ.
+//! 3. **Velocity and position limits, direction kept.** The box
+//!    lᵢ ≤ q̇ᵢ ≤ hᵢ with hᵢ = min(v_max, (q_max − q)/Δt, √(2 a_max (q_max − q)))
+//!    (and lᵢ the mirror image) always contains 0; q̇ is scaled by the
+//!    largest s ∈ [0, 1] that puts it in the box, so the flange keeps its
+//!    direction of motion and only slows down.
+//! 4. **Acceleration limits, direction kept.** The change Δ = s q̇ − q̇_prev
+//!    is scaled by the largest r ∈ [0, 1] with |r Δᵢ| ≤ a_max,i Δt.
+//! 5. **Hard limits last.** The result is clamped into the box of step 3
+//!    (the joints where this changed it are reported in
+//!    [`DlsStep::overridden`]: there the acceleration limit gave way to the
+//!    position or speed limit), and q + q̇ Δt is clamped into the position
+//!    limits.
+//!
+//! So the commanded q is always within its limits, |q̇| ≤ v_max always,
+//! and both are finite or the step is an error; the result says what
+//! happened ([`DlsStep`]). The input q must be within the limits (feed the
+//! previous step's commanded q back).
+
+use nalgebra::{Cholesky, SMatrix, SVector};
+
+use super::chain::ArmError;
+use super::chain::{Chain, ChainError, JointLimits};
+use super::forward::Pose;
+use super::jacobian::Jacobian;
+use crate::num::clamp;
+
+/// Settings of the damped least squares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DlsConfig<const N: usize> {
+    /// w₀ > 0: below this manipulability the damping starts.
+    pub manipulability_threshold: f64,
+    /// λ_max > 0: the damping at w = 0.
+    pub max_damping: f64,
+    /// k_jl ≥ 0: gain of the joint-limit avoidance in the null space, 1/s.
+    pub joint_limit_gain: f64,
+    /// k_p ≥ 0: gain towards the preferred posture in the null space, 1/s.
+    pub posture_gain: f64,
+    /// q_pref: the preferred posture (within the joint limits), rad.
+    pub preferred_posture: [f64; N],
+}
+
+/// What limited the speed in step 3 of [`Dls::step`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpeedBound {
+    /// The joint's speed limit v_max.
+    Velocity,
+    /// Reaching the position limit within this step.
+    Position,
+    /// Stopping before the position limit at a_max (√(2 a_max d)).
+    Braking,
+}
+
+/// How close to a singularity the step was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Conditioning {
+    /// w ≥ w₀: no damping, J q̇ = ẋ up to rounding unless limits bound.
+    Regular,
+    /// 0 < w < w₀: damped, λ² > 0.
+    NearSingular,
+    /// J Jᵀ is numerically singular (its Cholesky factorisation failed;
+    /// w is reported as 0): damped with λ_max.
+    Singular,
+}
+
+/// The result of one [`Dls::step`]: the command and exactly what shaped it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DlsStep<const N: usize> {
+    /// The next commanded joint positions, within the limits, rad.
+    pub q: [f64; N],
+    /// The commanded joint velocity, |q̇ᵢ| ≤ v_max,i, rad/s.
+    pub qd: [f64; N],
+    /// The flange pose at the input q.
+    pub pose: Pose,
+    /// w = √det(J Jᵀ) at the input q (0 when [`Conditioning::Singular`]).
+    pub manipulability: f64,
+    /// λ² used.
+    pub damping: f64,
+    /// Regular, near-singular or singular.
+    pub conditioning: Conditioning,
+    /// s of step 3 (1: the velocity and position limits did not bind).
+    pub velocity_scale: f64,
+    /// The joint and the bound that set s < 1.
+    pub velocity_limited_by: Option<(usize, SpeedBound)>,
+    /// r of step 4 (1: the acceleration limits did not bind).
+    pub acceleration_scale: f64,
+    /// The joint that set r < 1.
+    pub acceleration_limited_by: Option<usize>,
+    /// Bit i set: joint i's velocity was clamped in step 5, its
+    /// acceleration limit exceeded to keep the position or speed limit.
+    pub overridden: u32,
+    /// ‖(J q̇ − ẋ)_linear‖, m/s: how far the command misses the linear twist.
+    pub linear_residual: f64,
+    /// ‖(J q̇ − ẋ)_angular‖, rad/s.
+    pub angular_residual: f64,
+}
+
+/// The damped-least-squares differential IK of a chain. Construct with
+/// [`Dls::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dls<const N: usize> {
+    chain: Chain<N>,
+    cfg: DlsConfig<N>,
+}
+
+fn check_non_negative(field: &'static str, v: f64) -> Result<(), ChainError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ChainError {
+            joint: None,
+            field,
+            problem: "must be finite and >= 0",
+        })
+    }
+}
+
+fn check_finite_input<const M: usize>(input: &'static str, v: &[f64; M]) -> Result<(), ArmError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(ArmError::NonFinite { input, index }),
+        None => Ok(()),
+    }
+}
+
+/// −∂H/∂qᵢ of the Chan–Dubey joint-limit measure, the distances to the
+/// limits floored at 10⁻³ of the range (finite at the limits).
+fn joint_limit_push(q: f64, l: &JointLimits) -> f64 {
+    let r = l.position_max - l.position_min;
+    let floor = 1e-3 * r;
+    let up = (l.position_max - q).max(floor);
+    let down = (q - l.position_min).max(floor);
+    -(r * r * (2.0 * q - l.position_max - l.position_min)) / (4.0 * up * up * down * down)
+}
+
+impl<const N: usize> Dls<N> {
+    /// Check the settings against the chain: w₀ and λ_max finite and > 0,
+    /// the gains finite and ≥ 0, the preferred posture within the limits.
+    pub fn new(chain: Chain<N>, cfg: DlsConfig<N>) -> Result<Self, ChainError> {
+        for (field, v) in [
+            ("dls.manipulability_threshold", cfg.manipulability_threshold),
+            ("dls.max_damping", cfg.max_damping),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ChainError {
+                    joint: None,
+                    field,
+                    problem: "must be finite and > 0",
+                });
+            }
+        }
+        check_non_negative("dls.joint_limit_gain", cfg.joint_limit_gain)?;
+        check_non_negative("dls.posture_gain", cfg.posture_gain)?;
+        if let Some(j) = chain.outside_limits(&cfg.preferred_posture) {
+            return Err(ChainError {
+                joint: Some(j),
+                field: "dls.preferred_posture",
+                problem: "must be finite and within the joint's position limits",
+            });
+        }
+        Ok(Dls { chain, cfg })
+    }
+
+    /// The chain.
+    pub fn chain(&self) -> &Chain<N> {
+        &self.chain
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &DlsConfig<N> {
+        &self.cfg
+    }
+
+    /// The secondary (null-space) joint velocity q̇₀ at `q`.
+    fn secondary(&self, q: &[f64; N]) -> SVector<f64, N> {
+        let mut out = SVector::<f64, N>::zeros();
+        if N <= 6 {
+            return out;
+        }
+        for (((o, qi), l), pref) in out
+            .iter_mut()
+            .zip(q.iter())
+            .zip(self.chain.limits().iter())
+            .zip(self.cfg.preferred_posture.iter())
+        {
+            let v = self.cfg.joint_limit_gain * joint_limit_push(*qi, l)
+                + self.cfg.posture_gain * (pref - qi);
+            let cap = 0.5 * l.velocity_max;
+            *o = clamp(v, -cap, cap);
+        }
+        out
+    }
+
+    /// One step from the commanded joint positions `q` (within the limits)
+    /// and the previous commanded joint velocity `qd_prev` towards the
+    /// flange twist `twist` = [v; ω] (m/s, rad/s, base coordinates) over
+    /// `dt` seconds.
+    ///
+    /// Errors: a non-finite input (named, with its index), `dt` not finite
+    /// and > 0, a `q` outside its limits, a factorisation that fails even
+    /// with damping, or a non-finite result; never a non-finite command.
+    pub fn step(
+        &self,
+        q: &[f64; N],
+        qd_prev: &[f64; N],
+        twist: &[f64; 6],
+        dt: f64,
+    ) -> Result<DlsStep<N>, ArmError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ArmError::InvalidPeriod);
+        }
+        check_finite_input("q", q)?;
+        check_finite_input("qd_prev", qd_prev)?;
+        check_finite_input("twist", twist)?;
+        if let Some(joint) = self.chain.outside_limits(q) {
+            return Err(ArmError::OutsideLimits { joint });
+        }
+        let frames = self.chain.frames(q)?;
+        let j: Jacobian<N> = frames.jacobian();
+        let xd = SVector::<f64, 6>::from_column_slice(twist);
+
+        // 1. Damping from the manipulability.
+        let a: SMatrix<f64, 6, 6> = j * j.transpose();
+        let w0 = self.cfg.manipulability_threshold;
+        let (chol, w, conditioning) = match Cholesky::new(a) {
+            Some(c) => {
+                let w = c.l_dirty().diagonal().product();
+                let cond = if w >= w0 {
+                    Conditioning::Regular
+                } else {
+                    Conditioning::NearSingular
+                };
+                (Some(c), w, cond)
+            }
+            None => (None, 0.0, Conditioning::Singular),
+        };
+        let lambda_sq = if w >= w0 {
+            0.0
+        } else {
+            let ratio = w / w0;
+            self.cfg.max_damping * self.cfg.max_damping * (1.0 - ratio * ratio)
+        };
+        let chol = match chol {
+            Some(c) if lambda_sq == 0.0 => c,
+            _ => Cholesky::new(a + SMatrix::<f64, 6, 6>::identity() * lambda_sq)
+                .ok_or(ArmError::Unsolvable)?,
+        };
+
+        // 2. Task plus null-space motion.
+        let q0 = self.secondary(q);
+        let y = chol.solve(&(xd - j * q0));
+        let qd_des = q0 + j.transpose() * y;
+
+        // 3. Velocity / position box and the direction-keeping scale s.
+        let mut lo = [0.0; N];
+        let mut hi = [0.0; N];
+        let mut s = 1.0;
+        let mut velocity_limited_by = None;
+        for (i, ((((lo, hi), qi), l), d)) in lo
+            .iter_mut()
+            .zip(hi.iter_mut())
+            .zip(q.iter())
+            .zip(self.chain.limits().iter())
+            .zip(qd_des.iter())
+            .enumerate()
+        {
+            let up = (l.position_max - qi).max(0.0);
+            let down = (qi - l.position_min).max(0.0);
+            let (h, hb) = tightest(
+                l.velocity_max,
+                up / dt,
+                libm::sqrt(2.0 * l.acceleration_max * up),
+            );
+            let (m, mb) = tightest(
+                l.velocity_max,
+                down / dt,
+                libm::sqrt(2.0 * l.acceleration_max * down),
+            );
+            *hi = h;
+            *lo = -m;
+            let limit = if *d > h {
+                Some((h / d, hb))
+            } else if *d < -m {
+                Some((-m / d, mb))
+            } else {
+                None
+            };
+            if let Some((si, b)) = limit {
+                if si < s {
+                    s = si;
+                    velocity_limited_by = Some((i, b));
+                }
+            }
+        }
+        let qd_scaled = qd_des * s;
+
+        // 4. Acceleration: scale the change.
+        let mut r = 1.0;
+        let mut acceleration_limited_by = None;
+        for (i, ((d, p), l)) in qd_scaled
+            .iter()
+            .zip(qd_prev.iter())
+            .zip(self.chain.limits().iter())
+            .enumerate()
+        {
+            let change = (d - p).abs();
+            let cap = l.acceleration_max * dt;
+            if change > cap {
+                let ri = cap / change;
+                if ri < r {
+                    r = ri;
+                    acceleration_limited_by = Some(i);
+                }
+            }
+        }
+
+        // 5. Hard limits.
+        let mut qd = [0.0; N];
+        let mut q_next = [0.0; N];
+        let mut overridden = 0u32;
+        for (i, (((((out, qn), d), p), (lo, hi)), (qi, l))) in qd
+            .iter_mut()
+            .zip(q_next.iter_mut())
+            .zip(qd_scaled.iter())
+            .zip(qd_prev.iter())
+            .zip(lo.iter().zip(hi.iter()))
+            .zip(q.iter().zip(self.chain.limits().iter()))
+            .enumerate()
+        {
+            let v = p + r * (d - p);
+            let c = clamp(v, *lo, *hi);
+            if c != v {
+                overridden |= 1u32.checked_shl(i as u32).unwrap_or(0);
+            }
+            *out = c;
+            *qn = clamp(qi + c * dt, l.position_min, l.position_max);
+        }
+        if qd.iter().chain(q_next.iter()).any(|v| !v.is_finite()) {
+            return Err(ArmError::NonFiniteResult);
+        }
+        let e = j * SVector::<f64, N>::from_column_slice(&qd) - xd;
+        Ok(DlsStep {
+            q: q_next,
+            qd,
+            pose: frames.flange,
+            manipulability: w,
+            damping: lambda_sq,
+            conditioning,
+            velocity_scale: s,
+            velocity_limited_by,
+            acceleration_scale: r,
+            acceleration_limited_by,
+            overridden,
+            linear_residual: e.fixed_rows::<3>(0).norm(),
+            angular_residual: e.fixed_rows::<3>(3).norm(),
+        })
+    }
+}
+
+/// The smallest of the three speed bounds and which it is.
+fn tightest(velocity: f64, position: f64, braking: f64) -> (f64, SpeedBound) {
+    let mut b = (velocity, SpeedBound::Velocity);
+    if position < b.0 {
+        b = (position, SpeedBound::Position);
+    }
+    if braking < b.0 {
+        b = (braking, SpeedBound::Braking);
+    }
+    b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::arms;
+    use super::*;
+
+    fn iiwa() -> Dls<7> {
+        Dls::new(arms::iiwa14_r820().unwrap(), arms::IIWA14_DLS).unwrap()
+    }
+
+    #[test]
+    fn regular_step_follows_the_twist_exactly() {
+        let d = iiwa();
+        let q = arms::IIWA14_DLS.preferred_posture;
+        let twist = [0.05, -0.02, 0.03, 0.0, 0.1, 0.0];
+        let r = d.step(&q, &[0.0; 7], &twist, 1e-3).unwrap();
+        assert_eq!(r.conditioning, Conditioning::Regular);
+        // From rest the acceleration limit binds: the direction is kept.
+        assert!(r.acceleration_scale < 1.0);
+        let mut prev = r.qd;
+        let mut last = r;
+        for _ in 0..200 {
+            last = d.step(&q, &prev, &twist, 1e-3).unwrap();
+            prev = last.qd;
+        }
+        assert_eq!(last.acceleration_scale, 1.0);
+        assert_eq!(last.velocity_scale, 1.0);
+        assert!(last.linear_residual < 1e-12 && last.angular_residual < 1e-12);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let d = iiwa();
+        let q = arms::IIWA14_DLS.preferred_posture;
+        let z = [0.0; 7];
+        let t = [0.0; 6];
+        assert_eq!(d.step(&q, &z, &t, 0.0), Err(ArmError::InvalidPeriod));
+        assert_eq!(d.step(&q, &z, &t, f64::NAN), Err(ArmError::InvalidPeriod));
+        let mut bad = t;
+        bad[4] = f64::INFINITY;
+        assert_eq!(
+            d.step(&q, &z, &bad, 1e-3),
+            Err(ArmError::NonFinite {
+                input: "twist",
+                index: 4
+            })
+        );
+        let mut qb = q;
+        qb[3] = 3.0;
+        assert_eq!(
+            d.step(&qb, &z, &t, 1e-3),
+            Err(ArmError::OutsideLimits { joint: 3 })
+        );
+        let mut zb = z;
+        zb[6] = f64::NAN;
+        assert_eq!(
+            d.step(&q, &zb, &t, 1e-3),
+            Err(ArmError::NonFinite {
+                input: "qd_prev",
+                index: 6
+            })
+        );
+    }
+
+    #[test]
+    fn rejects_bad_settings() {
+        let c = arms::iiwa14_r820().unwrap();
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.max_damping = 0.0;
+        assert_eq!(Dls::new(c, cfg).unwrap_err().field, "dls.max_damping");
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.preferred_posture[1] = 3.0;
+        let e = Dls::new(c, cfg).unwrap_err();
+        assert_eq!((e.joint, e.field), (Some(1), "dls.preferred_posture"));
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.posture_gain = -1.0;
+        assert_eq!(Dls::new(c, cfg).unwrap_err().field, "dls.posture_gain");
+    }
+
+    #[test]
+    fn at_the_stretched_singularity_the_step_is_damped_and_bounded() {
+        let d = iiwa();
+        let q = [0.0; 7];
+        // Straight up: a push along z (the singular direction) at 1 m/s.
+        let r = d
+            .step(&q, &[0.0; 7], &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 1e-3)
+            .unwrap();
+        assert_ne!(r.conditioning, Conditioning::Regular);
+        assert!(r.damping > 0.0);
+        for (v, l) in r.qd.iter().zip(d.chain().limits()) {
+            assert!(v.abs() <= l.velocity_max);
+        }
+    }
+}
