@@ -144,6 +144,13 @@ pub const COMMANDS: &[Cmd] = &[
         run: |a| no_args(a, vision_python_tests),
     },
     Cmd {
+        name: "test-kinematics",
+        alias: None,
+        args: "",
+        about: "serial-arm FK and Jacobian against Pinocchio (pytest, tools/kinematics/tests)",
+        run: |a| no_args(a, kinematics_python_tests),
+    },
+    Cmd {
         name: "python",
         alias: None,
         args: "",
@@ -154,13 +161,14 @@ pub const COMMANDS: &[Cmd] = &[
         name: "setup-python",
         alias: None,
         args: "",
-        about: ".venv/ with every Python package the tests use (bus + tools/forest + tools/intention + tools/vision)",
+        about: ".venv/ with every Python package the tests use (bus + tools/forest + tools/intention + tools/vision + tools/kinematics)",
         run: |a| {
             no_args(a, || {
                 setup_python()?;
                 setup_python_forest()?;
                 setup_python_intention()?;
-                setup_python_vision()
+                setup_python_vision()?;
+                setup_python_kinematics()
             })
         },
     },
@@ -740,6 +748,30 @@ fn setup_python_vision() -> Result<()> {
     )
 }
 
+/// Install the pinned tools/kinematics requirements (Pinocchio) into
+/// `.venv` (once per requirements file content).
+fn setup_python_kinematics() -> Result<()> {
+    install_requirements(
+        "tools/kinematics/requirements.txt",
+        ".tandem-kinematics-requirements",
+    )
+}
+
+/// The serial-arm agreement tests (pytest, tools/kinematics/tests): the
+/// kernel's FK and Jacobian (`kinematics_dump` example) against Pinocchio
+/// and the published DH tables.
+fn kinematics_python_tests() -> Result<()> {
+    setup_python_kinematics()?;
+    let pkg = package_with("example", "kinematics_dump")?;
+    run(cargo().args(["build", "-p", &pkg.name, "--example", "kinematics_dump"]))?;
+    run(Command::new(venv_python())
+        .args(["-m", "pytest", "-q", "tools/kinematics/tests"])
+        .env(
+            "TANDEM_KINEMATICS_DUMP",
+            target_dir().join("debug/examples/kinematics_dump"),
+        ))
+}
+
 /// `pip install -r REQ` into `.venv` (created if missing) unless
 /// `.venv/STAMP` holds the file's current content.
 fn install_requirements(req: &str, stamp: &str) -> Result<()> {
@@ -974,6 +1006,10 @@ fn test() -> Result<()> {
         ("forest Python tests", forest_python_tests),
         ("intention classifier Python tests", intention_python_tests),
         ("vision Python tests (OpenCV flow)", vision_python_tests),
+        (
+            "serial-arm kinematics against Pinocchio",
+            kinematics_python_tests,
+        ),
         (
             "firmware in QEMU: byte-identical replays on Cortex-M7 and M4F, no-panic check",
             firmware_replays,
