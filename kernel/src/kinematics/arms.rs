@@ -116,7 +116,7 @@ pub const IIWA14_DLS: DlsConfig<7> = DlsConfig {
     manipulability_threshold: 0.02,
     max_damping: 0.05,
     joint_limit_gain: 0.5,
-    posture_gain: 0.5,
+    posture_gain: 0.2,
     preferred_posture: [0.0, deg(30.0), 0.0, deg(-60.0), 0.0, deg(90.0), 0.0],
 };
 

@@ -13,16 +13,26 @@
 //!    q̇ = q̇₀ + J⁺ (ẋ − J q̇₀) with the secondary motion
 //!    q̇₀ = −k_jl ∇H(q) + k_p (q_pref − q), H the joint-limit measure
 //!    Σ rᵢ² / (4 (q_max,i − qᵢ)(qᵢ − q_min,i)) of Chan & Dubey (1995)
-//!    (rᵢ = q_max,i − q_min,i), each component of q̇₀ saturated at half the
-//!    joint's speed limit. With six joints q̇ = J⁺ ẋ.
-//! 3. **Velocity and position limits, direction kept.** The box
-//!    lᵢ ≤ q̇ᵢ ≤ hᵢ with hᵢ = min(v_max, (q_max − q)/Δt, √(2 a_max (q_max − q)))
-//!    (and lᵢ the mirror image) always contains 0; q̇ is scaled by the
-//!    largest s ∈ [0, 1] that puts it in the box, so the flange keeps its
-//!    direction of motion and only slows down.
-//! 4. **Acceleration limits, direction kept.** The change Δ = s q̇ − q̇_prev
+//!    (rᵢ = q_max,i − q_min,i), each component of q̇₀ saturated at a quarter of
+//!    the joint's speed limit (a gentle motion the partner does not feel as
+//!    the arm's own). With six joints q̇ = J⁺ ẋ.
+//! 3. **Position limits by saturation.** Each joint has the speed box
+//!    lᵢ ≤ q̇ᵢ ≤ hᵢ, hᵢ = min(v_max, (q_max − q)/Δt, √(2 a_max (q_max − q)))
+//!    (lᵢ the mirror image), which always contains 0. A joint whose
+//!    solution crosses a position-type bound (the second or third term) is
+//!    held at that bound and the task is solved again by the other joints
+//!    (J with that column zeroed, ẋ less the held joint's share; one joint
+//!    per round, the worst first; reported in [`DlsStep::held`]) — a
+//!    simplified form of the saturation in the null space of Flacco, De
+//!    Luca & Khatib (2012). A redundant arm keeps the full task while one
+//!    joint rests at its limit; a six-joint arm loses the direction that
+//!    joint served and keeps the rest (damped least squares on the others).
+//! 4. **Speed limits, direction kept.** q̇ is scaled by the largest
+//!    s ∈ [0, 1] that puts it in the box, so the flange keeps its direction
+//!    of motion and only slows down.
+//! 5. **Acceleration limits, direction kept.** The change Δ = s q̇ − q̇_prev
 //!    is scaled by the largest r ∈ [0, 1] with |r Δᵢ| ≤ a_max,i Δt.
-//! 5. **Hard limits last.** The result is clamped into the box of step 3
+//! 6. **Hard limits last.** The result is clamped into the box of step 3
 //!    (the joints where this changed it are reported in
 //!    [`DlsStep::overridden`]: there the acceleration limit gave way to the
 //!    position or speed limit), and q + q̇ Δt is clamped into the position
@@ -56,7 +66,7 @@ pub struct DlsConfig<const N: usize> {
     pub preferred_posture: [f64; N],
 }
 
-/// What limited the speed in step 3 of [`Dls::step`].
+/// Which term of a joint's speed box (step 3 of [`Dls::step`]) binds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SpeedBound {
     /// The joint's speed limit v_max.
@@ -94,15 +104,19 @@ pub struct DlsStep<const N: usize> {
     pub damping: f64,
     /// Regular, near-singular or singular.
     pub conditioning: Conditioning,
-    /// s of step 3 (1: the velocity and position limits did not bind).
+    /// Bit i set: joint i would have crossed its position bound (reaching
+    /// the limit, or braking before it) and was held at that bound while
+    /// the other joints took the task (step 3).
+    pub held: u32,
+    /// s of step 4 (1: the speed bounds did not bind).
     pub velocity_scale: f64,
     /// The joint and the bound that set s < 1.
     pub velocity_limited_by: Option<(usize, SpeedBound)>,
-    /// r of step 4 (1: the acceleration limits did not bind).
+    /// r of step 5 (1: the acceleration limits did not bind).
     pub acceleration_scale: f64,
     /// The joint that set r < 1.
     pub acceleration_limited_by: Option<usize>,
-    /// Bit i set: joint i's velocity was clamped in step 5, its
+    /// Bit i set: joint i's velocity was clamped in step 6, its
     /// acceleration limit exceeded to keep the position or speed limit.
     pub overridden: u32,
     /// ‖(J q̇ − ẋ)_linear‖, m/s: how far the command misses the linear twist.
@@ -200,10 +214,24 @@ impl<const N: usize> Dls<N> {
         {
             let v = self.cfg.joint_limit_gain * joint_limit_push(*qi, l)
                 + self.cfg.posture_gain * (pref - qi);
-            let cap = 0.5 * l.velocity_max;
+            let cap = 0.25 * l.velocity_max;
             *o = clamp(v, -cap, cap);
         }
         out
+    }
+
+    /// The Cholesky factor of `a + λ² I`; when that fails (a numerically
+    /// singular `a` with λ² = 0, e.g. after a joint was held), of
+    /// `a + λ_max² I`.
+    fn factor(
+        &self,
+        a: &SMatrix<f64, 6, 6>,
+        lambda_sq: f64,
+    ) -> Result<Cholesky<f64, nalgebra::Const<6>>, ArmError> {
+        let eye = SMatrix::<f64, 6, 6>::identity();
+        Cholesky::new(a + eye * lambda_sq)
+            .or_else(|| Cholesky::new(a + eye * (self.cfg.max_damping * self.cfg.max_damping)))
+            .ok_or(ArmError::Unsolvable)
     }
 
     /// One step from the commanded joint positions `q` (within the limits)
@@ -255,29 +283,23 @@ impl<const N: usize> Dls<N> {
             let ratio = w / w0;
             self.cfg.max_damping * self.cfg.max_damping * (1.0 - ratio * ratio)
         };
-        let chol = match chol {
+        let mut chol = match chol {
             Some(c) if lambda_sq == 0.0 => c,
-            _ => Cholesky::new(a + SMatrix::<f64, 6, 6>::identity() * lambda_sq)
-                .ok_or(ArmError::Unsolvable)?,
+            _ => self.factor(&a, lambda_sq)?,
         };
 
-        // 2. Task plus null-space motion.
-        let q0 = self.secondary(q);
-        let y = chol.solve(&(xd - j * q0));
-        let qd_des = q0 + j.transpose() * y;
-
-        // 3. Velocity / position box and the direction-keeping scale s.
-        let mut lo = [0.0; N];
-        let mut hi = [0.0; N];
-        let mut s = 1.0;
-        let mut velocity_limited_by = None;
-        for (i, ((((lo, hi), qi), l), d)) in lo
+        // The per-joint bounds: position (reach the limit within this step,
+        // or stop before it at a_max) and speed.
+        let mut pos_lo = [0.0; N];
+        let mut pos_hi = [0.0; N];
+        let mut bound_lo = [SpeedBound::Velocity; N];
+        let mut bound_hi = [SpeedBound::Velocity; N];
+        for ((((plo, phi), (blo, bhi)), qi), l) in pos_lo
             .iter_mut()
-            .zip(hi.iter_mut())
+            .zip(pos_hi.iter_mut())
+            .zip(bound_lo.iter_mut().zip(bound_hi.iter_mut()))
             .zip(q.iter())
             .zip(self.chain.limits().iter())
-            .zip(qd_des.iter())
-            .enumerate()
         {
             let up = (l.position_max - qi).max(0.0);
             let down = (qi - l.position_min).max(0.0);
@@ -291,12 +313,76 @@ impl<const N: usize> Dls<N> {
                 down / dt,
                 libm::sqrt(2.0 * l.acceleration_max * down),
             );
-            *hi = h;
-            *lo = -m;
-            let limit = if *d > h {
-                Some((h / d, hb))
-            } else if *d < -m {
-                Some((-m / d, mb))
+            *phi = h;
+            *plo = -m;
+            *bhi = hb;
+            *blo = mb;
+        }
+
+        // 2. Task plus null-space motion; 3. a joint whose position bound
+        // the solution crosses is held at that bound and the task solved
+        // again with the other joints (at most N rounds).
+        let q0 = self.secondary(q);
+        let mut held = 0u32;
+        let mut qd_held = SVector::<f64, N>::zeros();
+        let mut jw = j;
+        let mut q0w = q0;
+        let mut qd_des = q0;
+        for _ in 0..=N {
+            let y = chol.solve(&(xd - j * qd_held - jw * q0w));
+            qd_des = qd_held + q0w + jw.transpose() * y;
+            // The joint that crosses a position bound the most.
+            let mut worst: Option<(usize, f64, f64)> = None;
+            for (i, (((d, lo), hi), (blo, bhi))) in qd_des
+                .iter()
+                .zip(pos_lo.iter())
+                .zip(pos_hi.iter())
+                .zip(bound_lo.iter().zip(bound_hi.iter()))
+                .enumerate()
+            {
+                let over = if *d > *hi && *bhi != SpeedBound::Velocity {
+                    (d - hi, *hi)
+                } else if *d < *lo && *blo != SpeedBound::Velocity {
+                    (lo - d, *lo)
+                } else {
+                    continue;
+                };
+                if held & bit(i) == 0 && worst.is_none_or(|(_, o, _)| over.0 > o) {
+                    worst = Some((i, over.0, over.1));
+                }
+            }
+            let Some((i, _, at)) = worst else { break };
+            held |= bit(i);
+            if let Some(v) = qd_held.get_mut(i) {
+                *v = at;
+            }
+            if let Some(v) = q0w.get_mut(i) {
+                *v = 0.0;
+            }
+            jw.column_iter_mut()
+                .nth(i)
+                .into_iter()
+                .for_each(|mut c| c.fill(0.0));
+            chol = self.factor(&(jw * jw.transpose()), lambda_sq)?;
+        }
+
+        // 4. The direction-keeping scale s into the box.
+        let lo = pos_lo;
+        let hi = pos_hi;
+        let mut s = 1.0;
+        let mut velocity_limited_by = None;
+        for (i, ((((lo, hi), d), blo), bhi)) in lo
+            .iter()
+            .zip(hi.iter())
+            .zip(qd_des.iter())
+            .zip(bound_lo.iter())
+            .zip(bound_hi.iter())
+            .enumerate()
+        {
+            let limit = if *d > *hi {
+                Some((hi / d, *bhi))
+            } else if *d < *lo {
+                Some((lo / d, *blo))
             } else {
                 None
             };
@@ -309,7 +395,7 @@ impl<const N: usize> Dls<N> {
         }
         let qd_scaled = qd_des * s;
 
-        // 4. Acceleration: scale the change.
+        // 5. Acceleration: scale the change.
         let mut r = 1.0;
         let mut acceleration_limited_by = None;
         for (i, ((d, p), l)) in qd_scaled
@@ -329,7 +415,7 @@ impl<const N: usize> Dls<N> {
             }
         }
 
-        // 5. Hard limits.
+        // 6. Hard limits.
         let mut qd = [0.0; N];
         let mut q_next = [0.0; N];
         let mut overridden = 0u32;
@@ -345,7 +431,7 @@ impl<const N: usize> Dls<N> {
             let v = p + r * (d - p);
             let c = clamp(v, *lo, *hi);
             if c != v {
-                overridden |= 1u32.checked_shl(i as u32).unwrap_or(0);
+                overridden |= bit(i);
             }
             *out = c;
             *qn = clamp(qi + c * dt, l.position_min, l.position_max);
@@ -361,6 +447,7 @@ impl<const N: usize> Dls<N> {
             manipulability: w,
             damping: lambda_sq,
             conditioning,
+            held,
             velocity_scale: s,
             velocity_limited_by,
             acceleration_scale: r,
@@ -370,6 +457,15 @@ impl<const N: usize> Dls<N> {
             angular_residual: e.fixed_rows::<3>(3).norm(),
         })
     }
+}
+
+/// Bit `i` of a joint mask (0 past bit 31; [`Chain::new`] allows at most
+/// 32 joints).
+fn bit(i: usize) -> u32 {
+    u32::try_from(i)
+        .ok()
+        .and_then(|i| 1u32.checked_shl(i))
+        .unwrap_or(0)
 }
 
 /// The smallest of the three speed bounds and which it is.
@@ -411,6 +507,35 @@ mod tests {
         assert_eq!(last.acceleration_scale, 1.0);
         assert_eq!(last.velocity_scale, 1.0);
         assert!(last.linear_residual < 1e-12 && last.angular_residual < 1e-12);
+    }
+
+    #[test]
+    fn a_joint_at_its_limit_is_held_and_the_redundant_arm_keeps_the_task() {
+        // No null-space motion: the minimum-norm solution would move joint 1.
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.joint_limit_gain = 0.0;
+        cfg.posture_gain = 0.0;
+        let d = Dls::new(arms::iiwa14_r820().unwrap(), cfg).unwrap();
+        let mut q = arms::IIWA14_DLS.preferred_posture;
+        q[0] = d.chain().limits()[0].position_max;
+        let (_, j) = d.chain().forward_jacobian(&q).unwrap();
+        // The twist joint 1 alone would make, moving up its limit.
+        let t: [f64; 6] = core::array::from_fn(|i| 0.05 * j[(i, 0)]);
+        let mut prev = [0.0; 7];
+        let mut last = None;
+        for _ in 0..400 {
+            let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+            assert!(r.q[0] <= d.chain().limits()[0].position_max);
+            prev = r.qd;
+            last = Some(r);
+        }
+        let r = last.unwrap();
+        assert_eq!(r.held & 1, 1);
+        assert_eq!(r.qd[0], 0.0);
+        assert!(
+            r.linear_residual < 1e-9 && r.angular_residual < 1e-9,
+            "{r:?}"
+        );
     }
 
     #[test]

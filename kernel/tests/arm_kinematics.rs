@@ -1,0 +1,326 @@
+//! Property tests of the serial-arm differential IK (design §13) on the
+//! shipped iiwa 14 R820 and UR5e: the command is always finite and within
+//! the joint limits; a closed loop on the DLS reaches a pose away from
+//! singularities to a tight bound; at singular poses the joint speed stays
+//! within its limit; a non-finite input is an error, never a NaN command.
+// Tests may unwrap, index and panic (the Cargo lints deny it in the kernel).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
+use nalgebra::{Matrix3, Vector3};
+use proptest::prelude::*;
+use tandem_kernel::kinematics::{arms, Chain, Conditioning, Dls, DlsStep, Pose};
+
+fn iiwa() -> Dls<7> {
+    Dls::new(arms::iiwa14_r820().unwrap(), arms::IIWA14_DLS).unwrap()
+}
+
+fn ur5e() -> Dls<6> {
+    Dls::new(arms::ur5e().unwrap(), arms::UR5E_DLS).unwrap()
+}
+
+/// Joint positions in [min + margin, max − margin] from unit draws.
+fn within<const N: usize>(c: &Chain<N>, u: &[f64], margin: f64) -> [f64; N] {
+    let mut q = [0.0; N];
+    for (i, l) in c.limits().iter().enumerate() {
+        let lo = l.position_min + margin;
+        let hi = l.position_max - margin;
+        q[i] = lo + u[i] * (hi - lo);
+    }
+    q
+}
+
+fn assert_command_ok<const N: usize>(c: &Chain<N>, r: &DlsStep<N>, prev: &[f64; N], dt: f64) {
+    for (i, l) in c.limits().iter().enumerate() {
+        assert!(
+            r.q[i].is_finite() && r.qd[i].is_finite(),
+            "joint {i} not finite"
+        );
+        assert!(
+            r.q[i] >= l.position_min && r.q[i] <= l.position_max,
+            "joint {i}: q {} outside [{}, {}]",
+            r.q[i],
+            l.position_min,
+            l.position_max
+        );
+        assert!(
+            r.qd[i].abs() <= l.velocity_max,
+            "joint {i}: speed {} > {}",
+            r.qd[i],
+            l.velocity_max
+        );
+        if r.overridden & (1 << i) == 0 {
+            assert!(
+                (r.qd[i] - prev[i]).abs() <= l.acceleration_max * dt * (1.0 + 1e-12),
+                "joint {i}: acceleration {} > {}",
+                (r.qd[i] - prev[i]).abs() / dt,
+                l.acceleration_max
+            );
+        }
+    }
+    assert!((0.0..=1.0).contains(&r.velocity_scale));
+    assert!((0.0..=1.0).contains(&r.acceleration_scale));
+    assert!(r.damping >= 0.0 && r.manipulability >= 0.0);
+}
+
+/// The rotation vector of R (log map), for the small errors of the loop.
+fn rotation_vector(r: &Matrix3<f64>) -> Vector3<f64> {
+    let c = ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0);
+    let angle = c.acos();
+    let v = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    );
+    if angle < 1e-9 {
+        v / 2.0
+    } else {
+        v * (angle / (2.0 * angle.sin()))
+    }
+}
+
+/// Run a P loop on the pose for `steps` ms; the final (position, rotation)
+/// errors and whether any joint was held at a position bound on the way.
+fn track<const N: usize>(
+    d: &Dls<N>,
+    q0: [f64; N],
+    target: &Pose,
+    steps: usize,
+) -> (f64, f64, bool) {
+    let dt = 1e-3;
+    let gain = 8.0;
+    let mut q = q0;
+    let mut qd = [0.0; N];
+    let mut last = (f64::INFINITY, f64::INFINITY);
+    let mut held = false;
+    for _ in 0..steps {
+        let p = d.chain().forward(&q).unwrap();
+        let ep = target.translation - p.translation;
+        let er = rotation_vector(&(target.rotation * p.rotation.transpose()));
+        last = (ep.norm(), er.norm());
+        let t = [
+            gain * ep.x,
+            gain * ep.y,
+            gain * ep.z,
+            gain * er.x,
+            gain * er.y,
+            gain * er.z,
+        ];
+        let r = d.step(&q, &qd, &t, dt).unwrap();
+        assert_command_ok(d.chain(), &r, &qd, dt);
+        held |= r.held != 0;
+        q = r.q;
+        qd = r.qd;
+    }
+    (last.0, last.1, held)
+}
+
+fn any_twist(scale_v: f64, scale_w: f64) -> impl Strategy<Value = [f64; 6]> {
+    (
+        prop::array::uniform3(-1.0..1.0f64),
+        prop::array::uniform3(-1.0..1.0f64),
+    )
+        .prop_map(move |(v, w)| {
+            [
+                v[0] * scale_v,
+                v[1] * scale_v,
+                v[2] * scale_v,
+                w[0] * scale_w,
+                w[1] * scale_w,
+                w[2] * scale_w,
+            ]
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// Any state within the limits, any previous velocity (up to twice the
+    /// speed limit), any twist up to 100 m/s and 100 rad/s, any period in
+    /// [0.1, 10] ms: the command is finite, within the position and speed
+    /// limits, and within the acceleration limit wherever it is not
+    /// reported overridden.
+    #[test]
+    fn iiwa_commands_stay_within_limits(
+        u in prop::collection::vec(0.0..=1.0f64, 7),
+        p in prop::collection::vec(-2.0..=2.0f64, 7),
+        t in any_twist(100.0, 100.0),
+        dt in 1e-4..1e-2f64,
+    ) {
+        let d = iiwa();
+        let q = within(d.chain(), &u, 0.0);
+        let mut prev = [0.0; 7];
+        for (i, l) in d.chain().limits().iter().enumerate() {
+            prev[i] = p[i] * l.velocity_max;
+        }
+        let r = d.step(&q, &prev, &t, dt).unwrap();
+        assert_command_ok(d.chain(), &r, &prev, dt);
+    }
+
+    #[test]
+    fn ur5e_commands_stay_within_limits(
+        u in prop::collection::vec(0.0..=1.0f64, 6),
+        p in prop::collection::vec(-2.0..=2.0f64, 6),
+        t in any_twist(100.0, 100.0),
+        dt in 1e-4..1e-2f64,
+    ) {
+        let d = ur5e();
+        let q = within(d.chain(), &u, 0.0);
+        let mut prev = [0.0; 6];
+        for (i, l) in d.chain().limits().iter().enumerate() {
+            prev[i] = p[i] * l.velocity_max;
+        }
+        let r = d.step(&q, &prev, &t, dt).unwrap();
+        assert_command_ok(d.chain(), &r, &prev, dt);
+    }
+
+    /// A non-finite element anywhere in the input is an error naming it.
+    #[test]
+    fn non_finite_input_is_an_error(which in 0usize..3, index in 0usize..6, bad in prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY])) {
+        let d = ur5e();
+        let mut q = arms::UR5E_DLS.preferred_posture;
+        let mut prev = [0.0; 6];
+        let mut t = [0.0; 6];
+        let name = ["q", "qd_prev", "twist"][which];
+        match which {
+            0 => q[index] = bad,
+            1 => prev[index] = bad,
+            _ => t[index] = bad,
+        }
+        let e = d.step(&q, &prev, &t, 1e-3).unwrap_err();
+        prop_assert_eq!(e, tandem_kernel::kinematics::ArmError::NonFinite { input: name, index });
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// Away from singularities (w ≥ 2 w₀ at start and target) and from the
+    /// joint limits (0.4 rad inside at the start, no joint held on the way), a 1 kHz P loop (gain 8 /s) on the DLS reaches a
+    /// pose up to 0.1 rad per joint away to within 1 µm and 10 µrad in 3 s.
+    #[test]
+    fn iiwa_tracks_a_pose_away_from_singularities(
+        u in prop::collection::vec(0.0..=1.0f64, 7),
+        dq in prop::collection::vec(-0.1..=0.1f64, 7),
+    ) {
+        let d = iiwa();
+        let q0 = within(d.chain(), &u, 0.4);
+        let mut qt = q0;
+        for (a, b) in qt.iter_mut().zip(&dq) { *a += b; }
+        let w = |q: &[f64; 7]| d.step(q, &[0.0; 7], &[0.0; 6], 1e-3).unwrap().manipulability;
+        prop_assume!(w(&q0) >= 2.0 * arms::IIWA14_DLS.manipulability_threshold);
+        prop_assume!(w(&qt) >= 2.0 * arms::IIWA14_DLS.manipulability_threshold);
+        let target = d.chain().forward(&qt).unwrap();
+        let (ep, er, held) = track(&d, q0, &target, 3000);
+        // Away from the joint limits too: a joint held at its bound is a
+        // transient the acceleration limits of the others may not absorb.
+        prop_assume!(!held);
+        prop_assert!(ep < 1e-6 && er < 1e-5, "errors {ep:.3e} m, {er:.3e} rad");
+    }
+
+    #[test]
+    fn ur5e_tracks_a_pose_away_from_singularities(
+        u in prop::collection::vec(0.0..=1.0f64, 6),
+        dq in prop::collection::vec(-0.1..=0.1f64, 6),
+    ) {
+        let d = ur5e();
+        // The UR5e's ±2π range holds every singular family: draw within ±π.
+        let q0: [f64; 6] = core::array::from_fn(|i| -3.0 + 6.0 * u[i]);
+        let mut qt = q0;
+        for (a, b) in qt.iter_mut().zip(&dq) { *a += b; }
+        let w = |q: &[f64; 6]| d.step(q, &[0.0; 6], &[0.0; 6], 1e-3).unwrap().manipulability;
+        prop_assume!(w(&q0) >= 2.0 * arms::UR5E_DLS.manipulability_threshold);
+        prop_assume!(w(&qt) >= 2.0 * arms::UR5E_DLS.manipulability_threshold);
+        let target = d.chain().forward(&qt).unwrap();
+        let (ep, er, held) = track(&d, q0, &target, 3000);
+        // Away from the joint limits too: a joint held at its bound is a
+        // transient the acceleration limits of the others may not absorb.
+        prop_assume!(!held);
+        prop_assert!(ep < 1e-6 && er < 1e-5, "errors {ep:.3e} m, {er:.3e} rad");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    /// UR5e at its wrist (q5 = 0) and elbow (q3 = 0) singularities (the
+    /// shoulder singularity, wrist centre on the base axis, is no single
+    /// joint value and is not drawn). Any twist up to 2 m/s and 3 rad/s,
+    /// from rest and held for 200 ms: damped at the start, and every command
+    /// within the speed (and all other) limits.
+    #[test]
+    fn ur5e_at_singularities_keeps_the_speed_limit(
+        u in prop::collection::vec(0.0..=1.0f64, 6),
+        which in prop::sample::select(vec![2usize, 4]),
+        t in any_twist(2.0, 3.0),
+    ) {
+        let d = ur5e();
+        let mut q: [f64; 6] = core::array::from_fn(|i| -3.0 + 6.0 * u[i]);
+        q[which] = 0.0;
+        let first = d.step(&q, &[0.0; 6], &t, 1e-3).unwrap();
+        prop_assert_ne!(first.conditioning, Conditioning::Regular);
+        prop_assert!(first.damping > 0.0);
+        let mut prev = [0.0; 6];
+        for _ in 0..200 {
+            let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+            assert_command_ok(d.chain(), &r, &prev, 1e-3);
+            q = r.q;
+            prev = r.qd;
+        }
+    }
+
+    /// iiwa stretched (q4 = 0), or stretched with q2 = q6 = 0 as well
+    /// (joints 1, 3, 5 and 7 on one line): as for the UR5e.
+    #[test]
+    fn iiwa_at_singularities_keeps_the_speed_limit(
+        u in prop::collection::vec(0.0..=1.0f64, 7),
+        all in any::<bool>(),
+        t in any_twist(2.0, 3.0),
+    ) {
+        let d = iiwa();
+        let mut q = within(d.chain(), &u, 0.0);
+        q[3] = 0.0;
+        if all {
+            q[1] = 0.0;
+            q[5] = 0.0;
+        }
+        let first = d.step(&q, &[0.0; 7], &t, 1e-3).unwrap();
+        prop_assert_ne!(first.conditioning, Conditioning::Regular);
+        prop_assert!(first.damping > 0.0);
+        let mut prev = [0.0; 7];
+        for _ in 0..200 {
+            let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+            assert_command_ok(d.chain(), &r, &prev, 1e-3);
+            q = r.q;
+            prev = r.qd;
+        }
+    }
+}
+
+/// Pushed straight through the UR5e's wrist singularity at constant twist:
+/// the damping rises and falls, every command stays within the speed limit.
+#[test]
+fn ur5e_driven_through_wrist_alignment() {
+    let d = ur5e();
+    let mut q = [0.0, -1.2, 1.5, -1.0, 0.3, 0.0];
+    let mut prev = [0.0; 6];
+    // Joint 5 towards and past 0 through a joint-space motion mapped to a twist.
+    let (_, j) = d.chain().forward_jacobian(&q).unwrap();
+    let push = j * nalgebra::SVector::<f64, 6>::from_column_slice(&[0.0, 0.0, 0.0, 0.0, -0.5, 0.0]);
+    let t: [f64; 6] = core::array::from_fn(|i| push[i]);
+    let mut damped = 0;
+    for _ in 0..2000 {
+        let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+        assert_command_ok(d.chain(), &r, &prev, 1e-3);
+        if r.conditioning != Conditioning::Regular {
+            damped += 1;
+        }
+        q = r.q;
+        prev = r.qd;
+    }
+    assert!(damped > 0, "never near the singularity");
+}
