@@ -144,6 +144,18 @@ pub const COMMANDS: &[Cmd] = &[
         run: |a| no_args(a, vision_python_tests),
     },
     Cmd {
+        name: "bench-kinematics",
+        alias: None,
+        args: "",
+        about: "serial-arm kinematics vs Pinocchio (tools/kinematics/bench.py)",
+        run: |a| {
+            no_args(a, || {
+                setup_python_kinematics()?;
+                run(Command::new(venv_python()).args(["tools/kinematics/bench.py"]))
+            })
+        },
+    },
+    Cmd {
         name: "test-kinematics",
         alias: None,
         args: "",
