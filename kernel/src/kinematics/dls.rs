@@ -1,7 +1,7 @@
 //! Differential inverse kinematics by damped least squares (design §13).
 //!
 //! One [`Dls::step`] turns a flange twist ẋ = [v; ω] (base coordinates,
-//! the rows of the [`Jacobian`]) into a joint velocity q̇ and the next
+//! the rows of the [`Jacobian`](super::jacobian::Jacobian)) into a joint velocity q̇ and the next
 //! commanded position q + q̇ Δt:
 //!
 //! 1. **Damping.** w = √det(J Jᵀ) is Yoshikawa's manipulability (for six
@@ -43,12 +43,9 @@
 //! happened ([`DlsStep`]). The input q must be within the limits (feed the
 //! previous step's commanded q back).
 
-use nalgebra::{Cholesky, SMatrix, SVector};
-
 use super::chain::ArmError;
 use super::chain::{Chain, ChainError, JointLimits};
 use super::forward::Pose;
-use super::jacobian::Jacobian;
 use crate::num::clamp;
 
 /// Settings of the damped least squares.
@@ -131,6 +128,8 @@ pub struct DlsStep<const N: usize> {
 pub struct Dls<const N: usize> {
     chain: Chain<N>,
     cfg: DlsConfig<N>,
+    /// v_max² / (2 a_max) per joint: the stopping distance at full speed.
+    braking_distance: [f64; N],
 }
 
 fn check_non_negative(field: &'static str, v: f64) -> Result<(), ChainError> {
@@ -187,7 +186,15 @@ impl<const N: usize> Dls<N> {
                 problem: "must be finite and within the joint's position limits",
             });
         }
-        Ok(Dls { chain, cfg })
+        let mut braking_distance = [0.0; N];
+        for (b, l) in braking_distance.iter_mut().zip(chain.limits().iter()) {
+            *b = l.velocity_max * l.velocity_max / (2.0 * l.acceleration_max);
+        }
+        Ok(Dls {
+            chain,
+            cfg,
+            braking_distance,
+        })
     }
 
     /// The chain.
@@ -200,9 +207,10 @@ impl<const N: usize> Dls<N> {
         &self.cfg
     }
 
-    /// The secondary (null-space) joint velocity q̇₀ at `q`.
-    fn secondary(&self, q: &[f64; N]) -> SVector<f64, N> {
-        let mut out = SVector::<f64, N>::zeros();
+    /// The secondary (null-space) joint velocity q̇₀ at `q` (zero for
+    /// N ≤ 6).
+    fn secondary(&self, q: &[f64; N]) -> [f64; N] {
+        let mut out = [0.0; N];
         if N <= 6 {
             return out;
         }
@@ -223,14 +231,9 @@ impl<const N: usize> Dls<N> {
     /// The Cholesky factor of `a + λ² I`; when that fails (a numerically
     /// singular `a` with λ² = 0, e.g. after a joint was held), of
     /// `a + λ_max² I`.
-    fn factor(
-        &self,
-        a: &SMatrix<f64, 6, 6>,
-        lambda_sq: f64,
-    ) -> Result<Cholesky<f64, nalgebra::Const<6>>, ArmError> {
-        let eye = SMatrix::<f64, 6, 6>::identity();
-        Cholesky::new(a + eye * lambda_sq)
-            .or_else(|| Cholesky::new(a + eye * (self.cfg.max_damping * self.cfg.max_damping)))
+    fn factor(&self, a: &[[f64; 6]; 6], lambda_sq: f64) -> Result<Chol6, ArmError> {
+        cholesky6(a, lambda_sq)
+            .or_else(|| cholesky6(a, self.cfg.max_damping * self.cfg.max_damping))
             .ok_or(ArmError::Unsolvable)
     }
 
@@ -259,21 +262,20 @@ impl<const N: usize> Dls<N> {
             return Err(ArmError::OutsideLimits { joint });
         }
         let frames = self.chain.frames(q)?;
-        let j: Jacobian<N> = frames.jacobian();
-        let xd = SVector::<f64, 6>::from_column_slice(twist);
+        let cols = frames.columns();
 
-        // 1. Damping from the manipulability.
-        let a: SMatrix<f64, 6, 6> = j * j.transpose();
+        // 1. Damping from the manipulability: w = Π Lᵢᵢ of J Jᵀ = L Lᵀ.
+        let a = outer_sum(&cols);
         let w0 = self.cfg.manipulability_threshold;
-        let (chol, w, conditioning) = match Cholesky::new(a) {
-            Some(c) => {
-                let w = c.l_dirty().diagonal().product();
+        let (l, w, conditioning) = match cholesky6(&a, 0.0) {
+            Some(l) => {
+                let w = l.det_l();
                 let cond = if w >= w0 {
                     Conditioning::Regular
                 } else {
                     Conditioning::NearSingular
                 };
-                (Some(c), w, cond)
+                (Some(l), w, cond)
             }
             None => (None, 0.0, Conditioning::Singular),
         };
@@ -283,36 +285,41 @@ impl<const N: usize> Dls<N> {
             let ratio = w / w0;
             self.cfg.max_damping * self.cfg.max_damping * (1.0 - ratio * ratio)
         };
-        let mut chol = match chol {
-            Some(c) if lambda_sq == 0.0 => c,
+        let mut l = match l {
+            Some(l) if lambda_sq == 0.0 => l,
             _ => self.factor(&a, lambda_sq)?,
         };
 
         // The per-joint bounds: position (reach the limit within this step,
-        // or stop before it at a_max) and speed.
-        let mut pos_lo = [0.0; N];
-        let mut pos_hi = [0.0; N];
+        // or stop before it at a_max) and speed. Far from both limits (the
+        // common case) the speed limit is the tightest without computing
+        // the others.
+        let mut lo = [0.0; N];
+        let mut hi = [0.0; N];
         let mut bound_lo = [SpeedBound::Velocity; N];
         let mut bound_hi = [SpeedBound::Velocity; N];
-        for ((((plo, phi), (blo, bhi)), qi), l) in pos_lo
+        for (((((plo, phi), (blo, bhi)), qi), lim), brake) in lo
             .iter_mut()
-            .zip(pos_hi.iter_mut())
+            .zip(hi.iter_mut())
             .zip(bound_lo.iter_mut().zip(bound_hi.iter_mut()))
             .zip(q.iter())
             .zip(self.chain.limits().iter())
+            .zip(self.braking_distance.iter())
         {
-            let up = (l.position_max - qi).max(0.0);
-            let down = (qi - l.position_min).max(0.0);
-            let (h, hb) = tightest(
-                l.velocity_max,
-                up / dt,
-                libm::sqrt(2.0 * l.acceleration_max * up),
-            );
-            let (m, mb) = tightest(
-                l.velocity_max,
-                down / dt,
-                libm::sqrt(2.0 * l.acceleration_max * down),
-            );
+            let v = lim.velocity_max;
+            let far = brake.max(v * dt);
+            let up = (lim.position_max - qi).max(0.0);
+            let down = (qi - lim.position_min).max(0.0);
+            let (h, hb) = if up >= far {
+                (v, SpeedBound::Velocity)
+            } else {
+                tightest(v, up / dt, libm::sqrt(2.0 * lim.acceleration_max * up))
+            };
+            let (m, mb) = if down >= far {
+                (v, SpeedBound::Velocity)
+            } else {
+                tightest(v, down / dt, libm::sqrt(2.0 * lim.acceleration_max * down))
+            };
             *phi = h;
             *plo = -m;
             *bhi = hb;
@@ -324,19 +331,28 @@ impl<const N: usize> Dls<N> {
         // again with the other joints (at most N rounds).
         let q0 = self.secondary(q);
         let mut held = 0u32;
-        let mut qd_held = SVector::<f64, N>::zeros();
-        let mut jw = j;
+        let mut qd_held = [0.0; N];
+        // J with the held joints' columns zeroed (a copy only once one is).
+        let mut cols_w: Option<[[f64; 6]; N]> = None;
         let mut q0w = q0;
-        let mut qd_des = q0;
-        for _ in 0..=N {
-            let y = chol.solve(&(xd - j * qd_held - jw * q0w));
-            qd_des = qd_held + q0w + jw.transpose() * y;
+        let mut rhs = *twist;
+        if N > 6 {
+            sub_assign(&mut rhs, &mul_j(&cols, &q0));
+        }
+        let mut qd_des;
+        let mut round = 0;
+        loop {
+            let y = solve6(&l, &rhs);
+            qd_des = mul_jt(cols_w.as_ref().unwrap_or(&cols), &y);
+            for ((d, h), z) in qd_des.iter_mut().zip(qd_held.iter()).zip(q0w.iter()) {
+                *d += h + z;
+            }
             // The joint that crosses a position bound the most.
             let mut worst: Option<(usize, f64, f64)> = None;
             for (i, (((d, lo), hi), (blo, bhi))) in qd_des
                 .iter()
-                .zip(pos_lo.iter())
-                .zip(pos_hi.iter())
+                .zip(lo.iter())
+                .zip(hi.iter())
                 .zip(bound_lo.iter().zip(bound_hi.iter()))
                 .enumerate()
             {
@@ -352,6 +368,10 @@ impl<const N: usize> Dls<N> {
                 }
             }
             let Some((i, _, at)) = worst else { break };
+            round += 1;
+            if round > N {
+                break;
+            }
             held |= bit(i);
             if let Some(v) = qd_held.get_mut(i) {
                 *v = at;
@@ -359,16 +379,17 @@ impl<const N: usize> Dls<N> {
             if let Some(v) = q0w.get_mut(i) {
                 *v = 0.0;
             }
-            jw.column_iter_mut()
-                .nth(i)
-                .into_iter()
-                .for_each(|mut c| c.fill(0.0));
-            chol = self.factor(&(jw * jw.transpose()), lambda_sq)?;
+            let cw = cols_w.get_or_insert(cols);
+            if let Some(c) = cw.get_mut(i) {
+                *c = [0.0; 6];
+            }
+            rhs = *twist;
+            sub_assign(&mut rhs, &mul_j(&cols, &qd_held));
+            sub_assign(&mut rhs, &mul_j(cw, &q0w));
+            l = self.factor(&outer_sum(cw), lambda_sq)?;
         }
 
         // 4. The direction-keeping scale s into the box.
-        let lo = pos_lo;
-        let hi = pos_hi;
         let mut s = 1.0;
         let mut velocity_limited_by = None;
         for (i, ((((lo, hi), d), blo), bhi)) in lo
@@ -393,19 +414,18 @@ impl<const N: usize> Dls<N> {
                 }
             }
         }
-        let qd_scaled = qd_des * s;
 
         // 5. Acceleration: scale the change.
         let mut r = 1.0;
         let mut acceleration_limited_by = None;
-        for (i, ((d, p), l)) in qd_scaled
+        for (i, ((d, p), lim)) in qd_des
             .iter()
             .zip(qd_prev.iter())
             .zip(self.chain.limits().iter())
             .enumerate()
         {
-            let change = (d - p).abs();
-            let cap = l.acceleration_max * dt;
+            let change = (s * d - p).abs();
+            let cap = lim.acceleration_max * dt;
             if change > cap {
                 let ri = cap / change;
                 if ri < r {
@@ -419,27 +439,29 @@ impl<const N: usize> Dls<N> {
         let mut qd = [0.0; N];
         let mut q_next = [0.0; N];
         let mut overridden = 0u32;
-        for (i, (((((out, qn), d), p), (lo, hi)), (qi, l))) in qd
+        for (i, (((((out, qn), d), p), (lo, hi)), (qi, lim))) in qd
             .iter_mut()
             .zip(q_next.iter_mut())
-            .zip(qd_scaled.iter())
+            .zip(qd_des.iter())
             .zip(qd_prev.iter())
             .zip(lo.iter().zip(hi.iter()))
             .zip(q.iter().zip(self.chain.limits().iter()))
             .enumerate()
         {
-            let v = p + r * (d - p);
+            let v = p + r * (s * d - p);
             let c = clamp(v, *lo, *hi);
             if c != v {
                 overridden |= bit(i);
             }
             *out = c;
-            *qn = clamp(qi + c * dt, l.position_min, l.position_max);
+            *qn = clamp(qi + c * dt, lim.position_min, lim.position_max);
         }
         if qd.iter().chain(q_next.iter()).any(|v| !v.is_finite()) {
             return Err(ArmError::NonFiniteResult);
         }
-        let e = j * SVector::<f64, N>::from_column_slice(&qd) - xd;
+        let mut e = mul_j(&cols, &qd);
+        sub_assign(&mut e, twist);
+        let [ex, ey, ez, wx, wy, wz] = e;
         Ok(DlsStep {
             q: q_next,
             qd,
@@ -453,10 +475,167 @@ impl<const N: usize> Dls<N> {
             acceleration_scale: r,
             acceleration_limited_by,
             overridden,
-            linear_residual: e.fixed_rows::<3>(0).norm(),
-            angular_residual: e.fixed_rows::<3>(3).norm(),
+            linear_residual: libm::sqrt(ex * ex + ey * ey + ez * ez),
+            angular_residual: libm::sqrt(wx * wx + wy * wy + wz * wz),
         })
     }
+}
+
+/// The lower triangle of Σₖ cₖ cₖᵀ over the columns: J Jᵀ (symmetric;
+/// the upper triangle is left 0, [`cholesky6`] reads only the lower).
+#[inline]
+fn outer_sum<const N: usize>(cols: &[[f64; 6]; N]) -> [[f64; 6]; 6] {
+    let mut a = [[0.0; 6]; 6];
+    let [[a00, ..], [a10, a11, ..], [a20, a21, a22, ..], [a30, a31, a32, a33, ..], [a40, a41, a42, a43, a44, _], [a50, a51, a52, a53, a54, a55]] =
+        &mut a;
+    for &[c0, c1, c2, c3, c4, c5] in cols.iter() {
+        *a00 += c0 * c0;
+        *a10 += c1 * c0;
+        *a11 += c1 * c1;
+        *a20 += c2 * c0;
+        *a21 += c2 * c1;
+        *a22 += c2 * c2;
+        *a30 += c3 * c0;
+        *a31 += c3 * c1;
+        *a32 += c3 * c2;
+        *a33 += c3 * c3;
+        *a40 += c4 * c0;
+        *a41 += c4 * c1;
+        *a42 += c4 * c2;
+        *a43 += c4 * c3;
+        *a44 += c4 * c4;
+        *a50 += c5 * c0;
+        *a51 += c5 * c1;
+        *a52 += c5 * c2;
+        *a53 += c5 * c3;
+        *a54 += c5 * c4;
+        *a55 += c5 * c5;
+    }
+    a
+}
+
+/// J x from the columns.
+#[inline]
+fn mul_j<const N: usize>(cols: &[[f64; 6]; N], x: &[f64; N]) -> [f64; 6] {
+    let mut out = [0.0; 6];
+    for (c, xk) in cols.iter().zip(x.iter()) {
+        for (o, ck) in out.iter_mut().zip(c.iter()) {
+            *o += ck * xk;
+        }
+    }
+    out
+}
+
+/// Jᵀ y from the columns.
+#[inline]
+fn mul_jt<const N: usize>(cols: &[[f64; 6]; N], y: &[f64; 6]) -> [f64; N] {
+    let mut out = [0.0; N];
+    for (o, c) in out.iter_mut().zip(cols.iter()) {
+        *o = c.iter().zip(y.iter()).map(|(a, b)| a * b).sum();
+    }
+    out
+}
+
+#[inline]
+fn sub_assign(a: &mut [f64; 6], b: &[f64; 6]) {
+    for (x, y) in a.iter_mut().zip(b.iter()) {
+        *x -= y;
+    }
+}
+
+/// The Cholesky factor L Lᵀ of a 6 × 6 symmetric positive definite
+/// matrix: L's lower triangle (row-major) and the reciprocals of its
+/// diagonal.
+#[derive(Debug, Clone, Copy)]
+struct Chol6 {
+    l: [[f64; 6]; 6],
+    inv: [f64; 6],
+}
+
+impl Chol6 {
+    /// det(L) = √det(A).
+    fn det_l(&self) -> f64 {
+        let [i0, i1, i2, i3, i4, i5] = self.inv;
+        1.0 / (i0 * i1 * i2 * i3 * i4 * i5)
+    }
+}
+
+/// A pivot: √v when v is finite and > 0.
+#[inline]
+fn pivot(v: f64) -> Option<f64> {
+    if v > 0.0 && v.is_finite() {
+        Some(libm::sqrt(v))
+    } else {
+        None
+    }
+}
+
+/// The factor of `a + shift I` from `a`'s lower triangle, or `None` when a
+/// pivot is not finite and > 0. Written out for 6 × 6 (no indexing).
+#[inline]
+fn cholesky6(a: &[[f64; 6]; 6], shift: f64) -> Option<Chol6> {
+    let [[a00, ..], [a10, a11, ..], [a20, a21, a22, ..], [a30, a31, a32, a33, ..], [a40, a41, a42, a43, a44, _], [a50, a51, a52, a53, a54, a55]] =
+        *a;
+    let l00 = pivot(a00 + shift)?;
+    let i0 = 1.0 / l00;
+    let l10 = a10 * i0;
+    let l11 = pivot(a11 + shift - l10 * l10)?;
+    let i1 = 1.0 / l11;
+    let l20 = a20 * i0;
+    let l21 = (a21 - l20 * l10) * i1;
+    let l22 = pivot(a22 + shift - l20 * l20 - l21 * l21)?;
+    let i2 = 1.0 / l22;
+    let l30 = a30 * i0;
+    let l31 = (a31 - l30 * l10) * i1;
+    let l32 = (a32 - l30 * l20 - l31 * l21) * i2;
+    let l33 = pivot(a33 + shift - l30 * l30 - l31 * l31 - l32 * l32)?;
+    let i3 = 1.0 / l33;
+    let l40 = a40 * i0;
+    let l41 = (a41 - l40 * l10) * i1;
+    let l42 = (a42 - l40 * l20 - l41 * l21) * i2;
+    let l43 = (a43 - l40 * l30 - l41 * l31 - l42 * l32) * i3;
+    let l44 = pivot(a44 + shift - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43)?;
+    let i4 = 1.0 / l44;
+    let l50 = a50 * i0;
+    let l51 = (a51 - l50 * l10) * i1;
+    let l52 = (a52 - l50 * l20 - l51 * l21) * i2;
+    let l53 = (a53 - l50 * l30 - l51 * l31 - l52 * l32) * i3;
+    let l54 = (a54 - l50 * l40 - l51 * l41 - l52 * l42 - l53 * l43) * i4;
+    let l55 = pivot(a55 + shift - l50 * l50 - l51 * l51 - l52 * l52 - l53 * l53 - l54 * l54)?;
+    let i5 = 1.0 / l55;
+    Some(Chol6 {
+        l: [
+            [l00, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [l10, l11, 0.0, 0.0, 0.0, 0.0],
+            [l20, l21, l22, 0.0, 0.0, 0.0],
+            [l30, l31, l32, l33, 0.0, 0.0],
+            [l40, l41, l42, l43, l44, 0.0],
+            [l50, l51, l52, l53, l54, l55],
+        ],
+        inv: [i0, i1, i2, i3, i4, i5],
+    })
+}
+
+/// y with L Lᵀ y = b (forward then back substitution), written out.
+#[inline]
+fn solve6(c: &Chol6, b: &[f64; 6]) -> [f64; 6] {
+    let [[_, ..], [l10, ..], [l20, l21, ..], [l30, l31, l32, ..], [l40, l41, l42, l43, ..], [l50, l51, l52, l53, l54, _]] =
+        c.l;
+    let [i0, i1, i2, i3, i4, i5] = c.inv;
+    let [b0, b1, b2, b3, b4, b5] = *b;
+    let z0 = b0 * i0;
+    let z1 = (b1 - l10 * z0) * i1;
+    let z2 = (b2 - l20 * z0 - l21 * z1) * i2;
+    let z3 = (b3 - l30 * z0 - l31 * z1 - l32 * z2) * i3;
+    let z4 = (b4 - l40 * z0 - l41 * z1 - l42 * z2 - l43 * z3) * i4;
+    let z5 = (b5 - l50 * z0 - l51 * z1 - l52 * z2 - l53 * z3 - l54 * z4) * i5;
+    let y5 = z5 * i5;
+    let y4 = (z4 - l54 * y5) * i4;
+    let y3 = (z3 - l43 * y4 - l53 * y5) * i3;
+    let y2 = (z2 - l32 * y3 - l42 * y4 - l52 * y5) * i2;
+    let y1 = (z1 - l21 * y2 - l31 * y3 - l41 * y4 - l51 * y5) * i1;
+    let y0 = (z0 - l10 * y1 - l20 * y2 - l30 * y3 - l40 * y4 - l50 * y5) * i0;
+    [y0, y1, y2, y3, y4, y5]
 }
 
 /// Bit `i` of a joint mask (0 past bit 31; [`Chain::new`] allows at most

@@ -83,6 +83,7 @@ impl<const N: usize> Chain<N> {
     /// Every joint frame and the flange pose at `q` (rad). A non-finite
     /// `q` is an error naming the joint. Positions outside the limits are
     /// computed (forward kinematics is defined everywhere).
+    #[inline]
     pub fn frames(&self, q: &[f64; N]) -> Result<Frames<N>, ArmError> {
         check_q(q)?;
         let mut f = Frame {

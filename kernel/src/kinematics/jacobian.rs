@@ -22,7 +22,14 @@ pub type Jacobian<const N: usize> = SMatrix<f64, 6, N>;
 
 impl<const N: usize> Frames<N> {
     /// The geometric Jacobian of these frames at the flange origin.
+    #[inline]
     pub fn jacobian(&self) -> Jacobian<N> {
+        Jacobian::from_array_storage(ArrayStorage(self.columns()))
+    }
+
+    /// The Jacobian's columns [vx, vy, vz, ωx, ωy, ωz].
+    #[inline]
+    pub(crate) fn columns(&self) -> [[f64; 6]; N] {
         let pe = self.flange.translation;
         let mut cols = [[0.0; 6]; N];
         for ((col, z), p) in cols
@@ -33,7 +40,7 @@ impl<const N: usize> Frames<N> {
             let lin = z.cross(&(pe - p));
             *col = [lin.x, lin.y, lin.z, z.x, z.y, z.z];
         }
-        Jacobian::from_array_storage(ArrayStorage(cols))
+        cols
     }
 }
 
