@@ -5,13 +5,15 @@
 Workload: the 1024 configurations of kernel/examples/support/kinematics_workload.rs (a Weyl sequence
 inside the joint limits), cycled. For the iiwa 14 R820 and the UR5e:
 
-* kernel (Rust, release): criterion medians of `forward`, `forward_jacobian` and one full DLS step
-  (FK + Jacobian + damping + null space + limits), and callgrind instructions per call (difference of
-  a run with 10,000 calls and one with none);
+* kernel (Rust, release): `forward`, `forward_jacobian` and one full DLS step (FK + Jacobian + damping
+  + null space + limits): criterion medians; the best of 5 timed runs of 200,000 calls by
+  examples/kinematics_callgrind.rs (the C++ harness's method); callgrind instructions per call
+  (difference of a run with 10,000 calls and one with none);
 * Pinocchio C++ (the pinned `pin` wheel's headers and libpinocchio_default, g++ -O3, same machine):
   forwardKinematics; computeJointJacobians; computeJointJacobians + updateFramePlacements +
   getFrameJacobian(LOCAL_WORLD_ALIGNED) at the flange (= the kernel's forward_jacobian), best of 5
-  timed runs of 200,000 calls, and callgrind instructions per call the same way;
+  timed runs of 200,000 calls, and callgrind instructions per call the same way. The kernel's and
+  Pinocchio's timed runs alternate, 3 rounds, the best kept;
 * Pinocchio from Python (the same three calls in a Python loop), and the cost of one bound call that
   does no work (forwardKinematics of a model without joints): the binding overhead.
 
@@ -156,20 +158,30 @@ def main():
     rows = {}
     for arm in ARMS:
         tab = table(arm)
+        args = cpp_args(tab)
         r = {}
         for what, crit in [("forward", "forward"), ("fkj", "forward_jacobian"), ("dls", "dls_step")]:
             est = json.loads((ROOT / "target/criterion" / f"kinematics_{arm}_{crit}" / "new/estimates.json").read_text())
             r[f"kernel {what}"] = {
-                "ns": est["median"]["point_estimate"],
+                "criterion": est["median"]["point_estimate"],
+                "ns": float("inf"),
                 "ir": callgrind([str(rust_cg), what, arm, "0"], [str(rust_cg), what, arm, "10000"], 10_000),
             }
-        args = cpp_args(tab)
         for what in ["fk", "jac", "fjac"]:
-            out = subprocess.run([str(cpp), what, "200000", *args], capture_output=True, text=True, check=True).stdout
             r[f"pinocchio C++ {what}"] = {
-                "ns": float(out.split()[0]),
+                "ns": float("inf"),
                 "ir": callgrind([str(cpp), what, "0", *args], [str(cpp), what, "-10000", *args], 10_000),
             }
+        # The same timing for both (best of 5 runs of 200,000 calls), the
+        # kernel and Pinocchio alternating, 3 rounds, best kept: the
+        # machine is shared, and the minimum is the least disturbed.
+        for _ in range(3):
+            for what in ["forward", "fkj", "dls"]:
+                out = subprocess.run([str(rust_cg), what, arm, "200000", "time"], capture_output=True, text=True, check=True)
+                r[f"kernel {what}"]["ns"] = min(r[f"kernel {what}"]["ns"], float(out.stdout.split()[0]))
+            for what in ["fk", "jac", "fjac"]:
+                out = subprocess.run([str(cpp), what, "200000", *args], capture_output=True, text=True, check=True)
+                r[f"pinocchio C++ {what}"]["ns"] = min(r[f"pinocchio C++ {what}"]["ns"], float(out.stdout.split()[0]))
         for what, ns in python_pinocchio(tab).items():
             r[f"pinocchio Python {what}"] = {"ns": ns}
         rows[arm] = r
@@ -189,13 +201,14 @@ def main():
         "pinocchio Python fjac": "Pinocchio Python, the three calls",
         "pinocchio Python call": "Pinocchio Python, one bound call doing nothing (0-joint model)",
     }
-    print("| what | " + " | ".join(f"{a} ns | {a} instructions" for a in ARMS) + " |")
-    print("|---|" + "---:|---:|" * len(ARMS))
+    print("| what | " + " | ".join(f"{a} ns (best) | {a} ns (criterion median) | {a} instructions" for a in ARMS) + " |")
+    print("|---|" + "---:|---:|---:|" * len(ARMS))
     for key, label in labels.items():
         cells = []
         for arm in ARMS:
             v = rows[arm][key]
-            cells += [f"{v['ns']:.0f}", f"{v['ir']:.0f}" if "ir" in v else "—"]
+            cells += [f"{v['ns']:.0f}", f"{v['criterion']:.0f}" if "criterion" in v else "—",
+                      f"{v['ir']:.0f}" if "ir" in v else "—"]
         print(f"| {label} | " + " | ".join(cells) + " |")
     for arm in ARMS:
         r = rows[arm]
