@@ -9,6 +9,10 @@
 //! feature and fails if the scan does not find that panic, so the check is
 //! shown to catch one.
 //!
+//! Each loop also runs one damped-least-squares step of each shipped serial
+//! arm (iiwa 14 R820, UR5e; design §13) on inputs the compiler cannot know,
+//! so the scan covers the arm kinematics too (not yet on the tick's path).
+//!
 //! (A panic handler calling an undefined symbol, the usual link-time
 //! trick, does not work here: core keeps `panic`/`panic_fmt` and the
 //! handler in the image although nothing calls them, so the link would
@@ -29,6 +33,7 @@ use tandem_hal::{
     JointFeedback, Parts, Wrench, WrenchSample,
 };
 use tandem_kernel::forest::{Combine, LittleEndian, Model};
+use tandem_kernel::kinematics::{arms, Dls};
 use tandem_kernel::{FollowerKind, Gantry, GantryConfig, Kernel, KernelConfig};
 
 static FOREST: &[u8] = include_bytes!("../../../sim/data/default_forest.tdf");
@@ -153,8 +158,29 @@ fn main() -> ! {
         let i = black_box(7usize);
         black_box(v[i]); // an index the compiler cannot check: a panic path
     }
+    let (Ok(iiwa), Ok(ur5e)) = (arms::iiwa14_r820(), arms::ur5e()) else {
+        loop {}
+    };
+    let (Ok(iiwa), Ok(ur5e)) = (
+        Dls::new(iiwa, black_box(arms::IIWA14_DLS)),
+        Dls::new(ur5e, black_box(arms::UR5E_DLS)),
+    ) else {
+        loop {}
+    };
+    let mut k = 0usize;
     loop {
         black_box(kernel.tick(&mut hal));
+        k = k.wrapping_add(1);
+        let q7: [f64; 7] = core::array::from_fn(|i| input(k + i));
+        let q6: [f64; 6] = core::array::from_fn(|i| input(k + 2 * i));
+        let v6: [f64; 6] = core::array::from_fn(|i| input(k + 3 * i));
+        let dt = input(k + 5);
+        if let Ok(r) = iiwa.step(&q7, &black_box([0.0; 7]), &v6, dt) {
+            black_box(r);
+        }
+        if let Ok(r) = ur5e.step(&q6, &black_box(q6), &v6, dt) {
+            black_box(r);
+        }
     }
 }
 
