@@ -130,6 +130,8 @@ pub struct Dls<const N: usize> {
     cfg: DlsConfig<N>,
     /// v_max² / (2 a_max) per joint: the stopping distance at full speed.
     braking_distance: [f64; N],
+    /// The secondary motion's constants per joint.
+    secondary: [Secondary; N],
 }
 
 fn check_non_negative(field: &'static str, v: f64) -> Result<(), ChainError> {
@@ -151,14 +153,29 @@ fn check_finite_input<const M: usize>(input: &'static str, v: &[f64; M]) -> Resu
     }
 }
 
-/// −∂H/∂qᵢ of the Chan–Dubey joint-limit measure, the distances to the
-/// limits floored at 10⁻³ of the range (finite at the limits).
-fn joint_limit_push(q: f64, l: &JointLimits) -> f64 {
-    let r = l.position_max - l.position_min;
-    let floor = 1e-3 * r;
-    let up = (l.position_max - q).max(floor);
-    let down = (q - l.position_min).max(floor);
-    -(r * r * (2.0 * q - l.position_max - l.position_min)) / (4.0 * up * up * down * down)
+/// Per-joint constants of the secondary motion, from [`Dls::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Secondary {
+    /// (q_max + q_min) / 2.
+    mid: f64,
+    /// k_jl r² / 2: −k_jl ∂H/∂q = −k_jl (r²/2)(q − mid) / (d₊ d₋)².
+    gain: f64,
+    /// 10⁻³ r: the floor of the distances to the limits (finite at them).
+    floor: f64,
+    /// A quarter of the speed limit.
+    cap: f64,
+}
+
+impl Secondary {
+    fn new(l: &JointLimits, joint_limit_gain: f64) -> Self {
+        let r = l.position_max - l.position_min;
+        Secondary {
+            mid: 0.5 * (l.position_max + l.position_min),
+            gain: 0.5 * joint_limit_gain * r * r,
+            floor: 1e-3 * r,
+            cap: 0.25 * l.velocity_max,
+        }
+    }
 }
 
 impl<const N: usize> Dls<N> {
@@ -190,10 +207,15 @@ impl<const N: usize> Dls<N> {
         for (b, l) in braking_distance.iter_mut().zip(chain.limits().iter()) {
             *b = l.velocity_max * l.velocity_max / (2.0 * l.acceleration_max);
         }
+        let mut secondary = [Secondary::new(&JointLimits::symmetric(1.0, 1.0, 1.0), 0.0); N];
+        for (c, l) in secondary.iter_mut().zip(chain.limits().iter()) {
+            *c = Secondary::new(l, cfg.joint_limit_gain);
+        }
         Ok(Dls {
             chain,
             cfg,
             braking_distance,
+            secondary,
         })
     }
 
@@ -214,16 +236,20 @@ impl<const N: usize> Dls<N> {
         if N <= 6 {
             return out;
         }
-        for (((o, qi), l), pref) in out
+        let kp = self.cfg.posture_gain;
+        for ((((o, qi), l), pref), c) in out
             .iter_mut()
             .zip(q.iter())
             .zip(self.chain.limits().iter())
             .zip(self.cfg.preferred_posture.iter())
+            .zip(self.secondary.iter())
         {
-            let v = self.cfg.joint_limit_gain * joint_limit_push(*qi, l)
-                + self.cfg.posture_gain * (pref - qi);
-            let cap = 0.25 * l.velocity_max;
-            *o = clamp(v, -cap, cap);
+            // −∂H/∂qᵢ of the Chan–Dubey measure, distances floored.
+            let up = (l.position_max - qi).max(c.floor);
+            let down = (qi - l.position_min).max(c.floor);
+            let ud = up * down;
+            let v = c.gain * (c.mid - qi) / (ud * ud) + kp * (pref - qi);
+            *o = clamp(v, -c.cap, c.cap);
         }
         out
     }
@@ -231,6 +257,7 @@ impl<const N: usize> Dls<N> {
     /// The Cholesky factor of `a + λ² I`; when that fails (a numerically
     /// singular `a` with λ² = 0, e.g. after a joint was held), of
     /// `a + λ_max² I`.
+    #[inline]
     fn factor(&self, a: &[[f64; 6]; 6], lambda_sq: f64) -> Result<Chol6, ArmError> {
         cholesky6(a, lambda_sq)
             .or_else(|| cholesky6(a, self.cfg.max_damping * self.cfg.max_damping))
@@ -261,7 +288,8 @@ impl<const N: usize> Dls<N> {
         if let Some(joint) = self.chain.outside_limits(q) {
             return Err(ArmError::OutsideLimits { joint });
         }
-        let frames = self.chain.frames(q)?;
+        // q is checked finite above.
+        let frames = self.chain.sweep(q);
         let cols = frames.columns();
 
         // 1. Damping from the manipulability: w = Π Lᵢᵢ of J Jᵀ = L Lᵀ.
@@ -439,6 +467,7 @@ impl<const N: usize> Dls<N> {
         let mut qd = [0.0; N];
         let mut q_next = [0.0; N];
         let mut overridden = 0u32;
+        let mut finite = true;
         for (i, (((((out, qn), d), p), (lo, hi)), (qi, lim))) in qd
             .iter_mut()
             .zip(q_next.iter_mut())
@@ -455,8 +484,9 @@ impl<const N: usize> Dls<N> {
             }
             *out = c;
             *qn = clamp(qi + c * dt, lim.position_min, lim.position_max);
+            finite &= c.is_finite() && qn.is_finite();
         }
-        if qd.iter().chain(q_next.iter()).any(|v| !v.is_finite()) {
+        if !finite {
             return Err(ArmError::NonFiniteResult);
         }
         let mut e = mul_j(&cols, &qd);
@@ -563,7 +593,8 @@ impl Chol6 {
 /// A pivot: √v when v is finite and > 0.
 #[inline]
 fn pivot(v: f64) -> Option<f64> {
-    if v > 0.0 && v.is_finite() {
+    // NaN fails both comparisons.
+    if v > 0.0 && v < f64::INFINITY {
         Some(libm::sqrt(v))
     } else {
         None

@@ -86,6 +86,12 @@ impl<const N: usize> Chain<N> {
     #[inline]
     pub fn frames(&self, q: &[f64; N]) -> Result<Frames<N>, ArmError> {
         check_q(q)?;
+        Ok(self.sweep(q))
+    }
+
+    /// The sweep of [`Chain::frames`] for a `q` already checked finite.
+    #[inline]
+    pub(crate) fn sweep(&self, q: &[f64; N]) -> Frames<N> {
         let mut f = Frame {
             u: Vector3::x(),
             v: Vector3::y(),
@@ -107,20 +113,37 @@ impl<const N: usize> Chain<N> {
             *axis = f.w;
             *origin = f.p;
         }
-        let fl = self.flange();
-        let (ftw, fth) = self.flange_trig;
-        f.row(ftw, fl.a, fl.d, fth);
-        Ok(Frames {
+        self.flange_row(&mut f);
+        Frames {
             axes,
             origins,
             flange: f.pose(),
-        })
+        }
+    }
+
+    #[inline(always)]
+    fn flange_row(&self, f: &mut Frame) {
+        let fl = self.flange();
+        let (ftw, fth) = self.flange_trig;
+        f.row(ftw, fl.a, fl.d, fth);
     }
 
     /// The flange pose at `q` (rad); a non-finite `q` is an error naming the
     /// joint.
     pub fn forward(&self, q: &[f64; N]) -> Result<Pose, ArmError> {
-        self.frames(q).map(|f| f.flange)
+        check_q(q)?;
+        let mut f = Frame {
+            u: Vector3::x(),
+            v: Vector3::y(),
+            w: Vector3::z(),
+            p: Vector3::zeros(),
+        };
+        for ((row, tw), qi) in self.rows().iter().zip(self.twist.iter()).zip(q.iter()) {
+            let (s, c) = libm::sincos(qi + row.theta_offset);
+            f.row(*tw, row.a, row.d, (c, s));
+        }
+        self.flange_row(&mut f);
+        Ok(f.pose())
     }
 }
 
