@@ -202,7 +202,8 @@ proptest! {
     /// Away from singularities (w ≥ 2 w₀ at start and target) and from the
     /// joint limits (0.4 rad inside at the start, no joint held on the way),
     /// a 1 kHz P loop (gain 8 /s) on the DLS reaches a pose up to 0.1 rad
-    /// per joint away: the UR5e to within 1 µm and 10 µrad in 3 s; the iiwa,
+    /// per joint away in 3 s: the UR5e to within 1 nm and 1 nrad (at most
+    /// 6e-12 m, 1.2e-11 rad seen in 200 cases); the iiwa,
     /// whose self-motion (up to a quarter of the speed limits) goes on and
     /// drifts the flange by O(|q̇|² Δt) per step for the loop to correct,
     /// to within 10 µm and 50 µrad (400 cases: at most 2.2 µm, 5.5 µrad).
@@ -244,7 +245,7 @@ proptest! {
         // Away from the joint limits too: a joint held at its bound is a
         // transient the acceleration limits of the others may not absorb.
         prop_assume!(!held);
-        prop_assert!(ep < 1e-6 && er < 1e-5, "errors {ep:.3e} m, {er:.3e} rad");
+        prop_assert!(ep < 1e-9 && er < 1e-9, "errors {ep:.3e} m, {er:.3e} rad");
     }
 }
 
