@@ -426,8 +426,37 @@ mod tests {
             "{}",
             b.report(&d)
         );
+        // The serial-arm buses (docs/joint-bus.md "Serial arms"), by hand:
+        // a 12-byte FD PDO is 34 bits at 1 Mbit/s + 153 data-phase bits, the
+        // 20-byte wrench 34 + 238; SYNC 65 µs; heartbeats 65 µs / 100 cycles.
+        let by_hand = |joints: f64, ft: bool, data_mbit: f64| {
+            let pdo = 34.0 + 153.0 / data_mbit;
+            let wrench = if ft { 34.0 + 238.0 / data_mbit } else { 0.0 };
+            let nodes = joints + if ft { 1.0 } else { 0.0 };
+            (65.0 + 2.0 * joints * pdo + wrench + nodes * 0.65) * 1e-6
+        };
+        for (file, joints, ft, mbit, verdict) in [
+            ("ur5e-fd-5mbit.toml", 6.0, true, 5.0, Verdict::Warn),
+            ("ur5e-fd-8mbit.toml", 6.0, true, 8.0, Verdict::Ok),
+            ("iiwa-fd-5mbit.toml", 7.0, true, 5.0, Verdict::Refuse),
+            ("iiwa-fd-8mbit.toml", 7.0, true, 8.0, Verdict::Warn),
+            ("iiwa-bus-a-fd-5mbit.toml", 4.0, true, 5.0, Verdict::Ok),
+            ("iiwa-bus-b-fd-5mbit.toml", 3.0, false, 5.0, Verdict::Ok),
+        ] {
+            let c =
+                LoadConfig::from_toml(&std::fs::read_to_string(format!("{root}{file}")).unwrap())
+                    .unwrap();
+            let b = c.budget().unwrap();
+            assert_eq!(b.verdict(), verdict, "{file}: {}", b.report(&c));
+            let want = by_hand(joints, ft, mbit);
+            assert!(
+                (b.time_per_cycle - want).abs() < 1e-12,
+                "{file}: {} against {want}",
+                b.time_per_cycle
+            );
+        }
         // Every shipped configuration counts the SYNC counter byte and the
-        // heartbeats of the 4 joints and the F/T node.
+        // heartbeats of every node: each joint and the F/T node.
         for entry in std::fs::read_dir(root).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().and_then(|e| e.to_str()) != Some("toml") {
@@ -443,9 +472,12 @@ mod tests {
                     .unwrap_or_else(|| panic!("{}: no {prefix} frame", path.display()))
             };
             assert_eq!(row("SYNC").nominal_bits, 65, "{}", path.display());
+            let spec = |prefix: &str| cfg.frames.iter().find(|f| f.name.starts_with(prefix));
+            let joints = spec("RPDO1").map_or(0, |f| f.count);
+            let nodes = joints + u32::from(spec("TPDO1 (F/T").is_some());
             let hb = row("heartbeat");
             assert!(
-                (hb.time_per_cycle - 5.0 * 65e-6 / 100.0).abs() < 1e-12,
+                (hb.time_per_cycle - f64::from(nodes) * 65e-6 / 100.0).abs() < 1e-12,
                 "{}",
                 path.display()
             );
