@@ -133,7 +133,7 @@ fn planner_killed_leaves_the_plan_in_force_and_a_restart_is_picked_up() {
         ),
         (1, 1, 2)
     );
-    assert_eq!(last.constraints[1].position, [0.8, 0.1, 0.8, 0.0]);
+    assert_eq!(last.constraints[1].position[..4], [0.8, 0.1, 0.8, 0.0]);
 
     planner.kill9();
     kernel.pump_for(Duration::from_millis(500));

@@ -10,14 +10,35 @@
 use crate::time::Instant;
 use crate::AXES;
 
-/// Capacity of one planner constraint set.
+/// Capacity of one planner constraint set in plan layout 1 (and of the
+/// kernel's task-space generator).
 pub const MAX_PLAN_CONSTRAINTS: usize = 8;
+/// Capacity of [`PlannerMessage::constraints`]: the constraints of one
+/// plan in layout 2 at most.
+pub const PLAN_CAPACITY: usize = 16;
+/// DoFs one [`PlanConstraint`] carries at most (layout 2's DoF count).
+pub const MAX_PLAN_DOFS: usize = 8;
+/// Plan layout codes of [`PlannerMessage::layout`].
+pub mod plan_layout {
+    /// The task-space plan: DoFs `[x, y, z, yaw]` (the first 4 entries of
+    /// each constraint, the rest free and zero), at most
+    /// [`MAX_PLAN_CONSTRAINTS`](super::MAX_PLAN_CONSTRAINTS) constraints,
+    /// `n_dofs` zero.
+    pub const TASK: u8 = 1;
+    /// A plan of `n_dofs` ∈ 1..=[`MAX_PLAN_DOFS`](super::MAX_PLAN_DOFS)
+    /// DoFs (entries beyond free and zero), at most
+    /// [`PLAN_CAPACITY`](super::PLAN_CAPACITY) constraints. With `n_dofs`
+    /// equal to the task space's 4 axes and at most 8 constraints it is a
+    /// task-space plan; with more DoFs it is an object-task plan (the
+    /// object-centred task space of design §11).
+    pub const DOFS: u8 = 2;
+}
 /// Capacity of one planner target list.
 pub const MAX_TARGETS: usize = 8;
 /// Joints carried in telemetry.
 pub const MAX_TELEMETRY_JOINTS: usize = 8;
 /// Version of the telemetry layout; bumped on every change.
-pub const TELEMETRY_VERSION: u16 = 3;
+pub const TELEMETRY_VERSION: u16 = 4;
 /// Inbound host-link channels counted in [`Telemetry::link`], in this
 /// order: operator, planner, hand-over cues, vision, behaviours.
 pub const HOST_CHANNELS: usize = 5;
@@ -248,7 +269,9 @@ pub mod constraint_kind {
     pub const FULL: u8 = 2;
 }
 
-/// One constraint of a plan: a time and, per task-space DoF, a kind and values.
+/// One constraint of a plan: a time and, per DoF, a kind and values (DoF
+/// `d` is entry `d`; the plan's [`plan_layout`] says how many are used,
+/// the entries beyond must be free and zero).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -257,15 +280,43 @@ pub struct PlanConstraint {
     /// the plan (must be > 0 and strictly increasing within a plan).
     pub time: f64,
     /// Per DoF: [`constraint_kind`] code.
-    pub kind: [u8; AXES],
-    /// Padding, zero.
-    pub reserved: [u8; 4],
+    pub kind: [u8; MAX_PLAN_DOFS],
     /// Per DoF: position.
-    pub position: [f64; AXES],
+    pub position: [f64; MAX_PLAN_DOFS],
     /// Per DoF: velocity (full constraints only).
-    pub velocity: [f64; AXES],
+    pub velocity: [f64; MAX_PLAN_DOFS],
     /// Per DoF: acceleration (full constraints only).
-    pub acceleration: [f64; AXES],
+    pub acceleration: [f64; MAX_PLAN_DOFS],
+}
+
+impl PlanConstraint {
+    /// A task-space constraint (plan layout 1): kinds and values of the 4
+    /// axes `[x, y, z, yaw]`, the other DoFs free and zero.
+    pub fn task(
+        time: f64,
+        kind: [u8; AXES],
+        position: [f64; AXES],
+        velocity: [f64; AXES],
+        acceleration: [f64; AXES],
+    ) -> Self {
+        let mut c = PlanConstraint {
+            time,
+            ..PlanConstraint::default()
+        };
+        for (d, s) in c.kind.iter_mut().zip(kind) {
+            *d = s;
+        }
+        for (d, s) in c.position.iter_mut().zip(position) {
+            *d = s;
+        }
+        for (d, s) in c.velocity.iter_mut().zip(velocity) {
+            *d = s;
+        }
+        for (d, s) in c.acceleration.iter_mut().zip(acceleration) {
+            *d = s;
+        }
+        c
+    }
 }
 
 /// A candidate target for target selection (seed 003 eq. 1–5).
@@ -338,7 +389,10 @@ pub struct BehaviourSet {
 }
 
 /// A planner result: optionally a new mode, a constraint set and a target list.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+///
+/// [`Default`] is an empty message in layout 1 ([`plan_layout::TASK`]),
+/// every other field zero.
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PlannerMessage {
@@ -352,12 +406,54 @@ pub struct PlannerMessage {
     pub n_constraints: u8,
     /// Number of valid entries in `targets` (0: keep the current list).
     pub n_targets: u8,
+    /// The constraint set's [`plan_layout`] code.
+    pub layout: u8,
+    /// DoFs of the constraint set in layout 2 (1..=[`MAX_PLAN_DOFS`]); 0 in
+    /// layout 1.
+    pub n_dofs: u8,
     /// Padding, zero.
-    pub reserved: u8,
+    pub reserved: [u8; 7],
     /// The constraint set.
-    pub constraints: [PlanConstraint; MAX_PLAN_CONSTRAINTS],
+    pub constraints: [PlanConstraint; PLAN_CAPACITY],
     /// The target list.
     pub targets: [PlanTarget; MAX_TARGETS],
+}
+
+impl Default for PlannerMessage {
+    fn default() -> Self {
+        PlannerMessage {
+            stamp: Instant::default(),
+            sequence: 0,
+            mode: 0,
+            n_constraints: 0,
+            n_targets: 0,
+            layout: plan_layout::TASK,
+            n_dofs: 0,
+            reserved: [0; 7],
+            constraints: [PlanConstraint::default(); PLAN_CAPACITY],
+            targets: [PlanTarget::default(); MAX_TARGETS],
+        }
+    }
+}
+
+impl PlannerMessage {
+    /// DoFs of the constraint set: 4 (the task axes) in layout 1, `n_dofs`
+    /// in layout 2, `None` for an unknown layout code.
+    pub const fn dofs(&self) -> Option<usize> {
+        match self.layout {
+            plan_layout::TASK => Some(AXES),
+            plan_layout::DOFS => Some(self.n_dofs as usize),
+            _ => None,
+        }
+    }
+    /// Constraints the layout allows at most, `None` for an unknown code.
+    pub const fn capacity(&self) -> Option<usize> {
+        match self.layout {
+            plan_layout::TASK => Some(MAX_PLAN_CONSTRAINTS),
+            plan_layout::DOFS => Some(PLAN_CAPACITY),
+            _ => None,
+        }
+    }
 }
 
 /// A message from the host side to the kernel.
@@ -512,6 +608,22 @@ pub struct Telemetry {
     pub winner_id: u32,
     /// Explicit padding (always 0).
     pub reserved2: u32,
+    /// Desired state x_d of the object task (plan layout 2 with more DoFs
+    /// than the task space, design §11): offsets from the session's start
+    /// pose, in the plan's DoF order; 0 when no such plan ever ran.
+    pub object_x_des: [f64; MAX_PLAN_DOFS],
+    /// Desired velocity ẋ_d of the object task.
+    pub object_v_des: [f64; MAX_PLAN_DOFS],
+    /// Object-task plans applied so far.
+    pub object_plans: u32,
+    /// Object-task plans the limits rejected when applied (the link and the
+    /// kernel's decoding reject malformed ones before; those count in
+    /// `host_rejects`).
+    pub object_rejects: u32,
+    /// Object-task motion: 0 at rest, 1 knots ahead, 2 stopping.
+    pub object_motion: u8,
+    /// Explicit padding (always 0).
+    pub reserved3: [u8; 7],
 }
 
 /// The simulated plant's ground truth, published by the plant simulation for

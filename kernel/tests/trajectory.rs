@@ -736,7 +736,7 @@ fn planner_message_rejections_reach_the_generator() {
     assert_eq!(g.set_plan_message(&m), Ok(false));
     m.n_constraints = 1;
     m.constraints[0].time = 0.5;
-    m.constraints[0].kind = [constraint_kind::FULL, 9, 0, 0];
+    m.constraints[0].kind = [constraint_kind::FULL, 9, 0, 0, 0, 0, 0, 0];
     assert_eq!(
         g.set_plan_message(&m),
         Err(PlanError::UnknownKind {
@@ -745,8 +745,17 @@ fn planner_message_rejections_reach_the_generator() {
             code: 9
         })
     );
-    m.constraints[0].kind = [constraint_kind::FULL, constraint_kind::PARTIAL, 0, 0];
-    m.constraints[0].position = [0.1, 0.2, 0.0, 0.0];
+    m.constraints[0].kind = [
+        constraint_kind::FULL,
+        constraint_kind::PARTIAL,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    ];
+    m.constraints[0].position = [0.1, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     assert_eq!(g.set_plan_message(&m), Ok(true));
     assert_eq!(g.step().plan, PlanEvent::Applied);
     assert!((g.sample(0.5)[1].position - 0.2).abs() < 1e-12);

@@ -836,8 +836,8 @@ mod tests {
         assert_eq!(n, plan.constraints.len());
         assert!(m.constraints[..n - 1]
             .iter()
-            .all(|c| c.kind == [constraint_kind::PARTIAL; 4]));
-        assert_eq!(m.constraints[n - 1].kind, [constraint_kind::FULL; 4]);
+            .all(|c| c.kind[..4] == [constraint_kind::PARTIAL; 4]));
+        assert_eq!(m.constraints[n - 1].kind[..4], [constraint_kind::FULL; 4]);
         let back = Plan::<4, MAX_PLAN_CONSTRAINTS>::from_message(&m)
             .unwrap()
             .unwrap();

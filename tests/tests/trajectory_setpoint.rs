@@ -39,23 +39,20 @@ fn planner_constraints_drive_a_continuous_minimum_jerk_setpoint() {
         n_constraints: 2,
         ..PlannerMessage::default()
     };
-    plan.constraints[0] = PlanConstraint {
-        time: 0.6,
-        kind: [
+    plan.constraints[0] = PlanConstraint::task(
+        0.6,
+        [
             constraint_kind::PARTIAL,
             constraint_kind::FREE,
             constraint_kind::FREE,
             constraint_kind::FREE,
         ],
-        position: [0.04, 0.0, 0.0, 0.0],
-        ..PlanConstraint::default()
-    };
-    plan.constraints[1] = PlanConstraint {
-        time: 1.5,
-        kind: [constraint_kind::FULL; 4],
-        position: goal,
-        ..PlanConstraint::default()
-    };
+        [0.04, 0.0, 0.0, 0.0],
+        [0.0; 4],
+        [0.0; 4],
+    );
+    plan.constraints[1] =
+        PlanConstraint::task(1.5, [constraint_kind::FULL; 4], goal, [0.0; 4], [0.0; 4]);
     s.send(HostMessage::Plan(plan));
     let dt = 1e-3;
     let mut prev: Option<([f64; 4], [f64; 4])> = None;
@@ -96,4 +93,91 @@ fn planner_constraints_drive_a_continuous_minimum_jerk_setpoint() {
         "plant at {p:?}"
     );
     assert_eq!(s.kernel.state(), KernelState::Active);
+}
+
+/// Plan layout 2 with the object task's 8 DoFs (design §11): the kernel's
+/// second generator instance follows it, its x_d goes out in telemetry, the
+/// task-space setpoint is untouched; malformed messages are refused whole
+/// and counted.
+#[test]
+fn object_task_plans_in_layout_2_drive_the_object_setpoint() {
+    use tandem_hal::msg::{plan_layout, MAX_PLAN_DOFS, PLAN_CAPACITY};
+    let cfg = KernelConfig {
+        auto_enable: true,
+        ..KernelConfig::default()
+    };
+    let human = HumanParams {
+        intent: Intent::Absent,
+        ..HumanParams::default()
+    };
+    let mut s = Simulation::new(
+        cfg,
+        GantryConfig::default(),
+        PlantParams::default(),
+        human,
+        7,
+    )
+    .unwrap();
+    s.run_for(0.3);
+    let x0 = s.hal.host.latest.expect("telemetry").x_des;
+    // 16 constraints: DoF d rises to 0.01·(d + 1) through partial knots
+    let goal: [f64; MAX_PLAN_DOFS] = core::array::from_fn(|d| 0.01 * (d + 1) as f64);
+    let mut plan = PlannerMessage {
+        sequence: 1,
+        mode: 255,
+        layout: plan_layout::DOFS,
+        n_dofs: MAX_PLAN_DOFS as u8,
+        n_constraints: PLAN_CAPACITY as u8,
+        ..PlannerMessage::default()
+    };
+    for (i, c) in plan.constraints.iter_mut().enumerate() {
+        let f = (i + 1) as f64 / PLAN_CAPACITY as f64;
+        c.time = 0.1 * (i + 1) as f64;
+        c.kind = [constraint_kind::PARTIAL; MAX_PLAN_DOFS];
+        c.position = goal.map(|g| g * f);
+    }
+    if let Some(last) = plan.constraints.last_mut() {
+        last.kind = [constraint_kind::FULL; MAX_PLAN_DOFS];
+    }
+    let rejects = s.hal.host.latest.expect("telemetry").host_rejects;
+    // malformed: a DoF count of 9, an unknown layout, a set DoF beyond n_dofs
+    let mut bad = plan;
+    bad.n_dofs = 9;
+    s.send(HostMessage::Plan(bad));
+    let mut bad = plan;
+    bad.layout = 7;
+    s.send(HostMessage::Plan(bad));
+    let mut bad = plan;
+    bad.n_dofs = 6;
+    s.send(HostMessage::Plan(bad));
+    s.run_for(0.01);
+    let t = s.hal.host.latest.expect("telemetry");
+    assert_eq!(t.host_rejects, rejects + 3);
+    assert_eq!(t.object_plans, 0);
+    assert_eq!(t.object_x_des, [0.0; MAX_PLAN_DOFS]);
+    s.send(HostMessage::Plan(plan));
+    let mut peak = [0.0f64; MAX_PLAN_DOFS];
+    for _ in 0..2500 {
+        s.step();
+        let t = s.hal.host.latest.expect("telemetry");
+        for (p, v) in peak.iter_mut().zip(t.object_v_des) {
+            *p = p.max(v.abs());
+        }
+    }
+    let t = s.hal.host.latest.expect("telemetry");
+    assert_eq!(t.object_plans, 1);
+    assert_eq!(t.object_rejects, 0);
+    assert_eq!(t.object_motion, 0, "at rest at the end");
+    for d in 0..MAX_PLAN_DOFS {
+        assert!(
+            (t.object_x_des[d] - goal[d]).abs() < 1e-9,
+            "dof {d}: {} vs {}",
+            t.object_x_des[d],
+            goal[d]
+        );
+        assert!(peak[d] > 0.0 && peak[d] <= cfg.object_task.limits[d].velocity);
+    }
+    // the task-space setpoint did not move
+    assert_eq!(t.x_des, x0);
+    assert_eq!(t.host_rejects, rejects + 3);
 }

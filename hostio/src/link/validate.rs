@@ -18,8 +18,8 @@
 use super::wire::{WireHeader, WireMessage};
 use core::f64::consts::PI;
 use tandem_hal::msg::{
-    constraint_kind, BehaviourSet, HandoverCues, Mode, OperatorCode, OperatorCommand,
-    PlannerMessage, VisionSummary, MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
+    constraint_kind, plan_layout, BehaviourSet, HandoverCues, Mode, OperatorCode, OperatorCommand,
+    PlannerMessage, VisionSummary, MAX_PLAN_DOFS, MAX_TARGETS,
 };
 use tandem_hal::{Duration, Instant};
 
@@ -280,22 +280,44 @@ pub fn check_vision(v: &VisionSummary, limits: &Limits) -> Result<(), RejectReas
 }
 
 /// Check the values of a planner message (design §6: times > 0 and strictly
-/// increasing, finite values, at most the capacity).
+/// increasing, finite values, at most the capacity) in either plan layout
+/// (`tandem_hal::msg::plan_layout`): an unknown layout code is a
+/// [`RejectReason::BadCode`]; a DoF count outside the layout's range (layout
+/// 1: 0, layout 2: 1..=8) or more constraints than its capacity (8, 16)
+/// [`RejectReason::OutOfRange`]; a kind code or value set beyond the DoF
+/// count [`RejectReason::Padding`] (entries past `n_constraints` are not
+/// looked at).
 pub fn check_plan(p: &PlannerMessage, limits: &Limits) -> Result<(), RejectReason> {
-    if p.reserved != 0 {
+    if p.reserved != [0; 7] {
         return Err(RejectReason::Padding);
     }
     if p.mode != 255 && Mode::from_code(p.mode).is_none() {
         return Err(RejectReason::BadCode);
     }
+    let (Some(dofs), Some(capacity)) = (p.dofs(), p.capacity()) else {
+        return Err(RejectReason::BadCode);
+    };
+    let dofs_ok = match p.layout {
+        plan_layout::TASK => p.n_dofs == 0,
+        _ => (1..=MAX_PLAN_DOFS).contains(&dofs),
+    };
+    if !dofs_ok {
+        return Err(RejectReason::OutOfRange);
+    }
     let n_c = usize::from(p.n_constraints);
     let n_t = usize::from(p.n_targets);
-    if n_c > MAX_PLAN_CONSTRAINTS || n_t > MAX_TARGETS {
+    if n_c > capacity || n_t > MAX_TARGETS {
         return Err(RejectReason::OutOfRange);
     }
     let mut previous = 0.0;
     for c in p.constraints.iter().take(n_c) {
-        if c.reserved != [0; 4] {
+        let unused = |i: usize| {
+            c.kind.get(i).is_some_and(|k| *k != constraint_kind::FREE)
+                || c.position.get(i).is_some_and(|v| *v != 0.0)
+                || c.velocity.get(i).is_some_and(|v| *v != 0.0)
+                || c.acceleration.get(i).is_some_and(|v| *v != 0.0)
+        };
+        if (dofs..MAX_PLAN_DOFS).any(unused) {
             return Err(RejectReason::Padding);
         }
         if c.kind.iter().any(|k| *k > constraint_kind::FULL) {
@@ -534,7 +556,16 @@ mod tests {
         for (c, t) in p.constraints.iter_mut().zip(times) {
             *c = PlanConstraint {
                 time: *t,
-                kind: [constraint_kind::FULL; 4],
+                kind: [
+                    constraint_kind::FULL,
+                    constraint_kind::FULL,
+                    constraint_kind::FULL,
+                    constraint_kind::FULL,
+                    0,
+                    0,
+                    0,
+                    0,
+                ],
                 ..Default::default()
             };
         }
@@ -570,6 +601,64 @@ mod tests {
         let mut p = plan(&[1.0]);
         p.constraints[5].time = f64::NAN;
         assert_eq!(check_plan(&p, &l), Ok(()));
+    }
+
+    #[test]
+    fn plan_layouts_are_checked() {
+        use tandem_hal::msg::{plan_layout, PLAN_CAPACITY};
+        let l = Limits::default();
+        // layout 1: DoFs beyond 4 are padding, n_dofs must be 0, 8 at most
+        let mut p = plan(&[1.0]);
+        p.constraints[0].kind[4] = constraint_kind::PARTIAL;
+        assert_eq!(check_plan(&p, &l), Err(RejectReason::Padding));
+        let mut p = plan(&[1.0]);
+        p.constraints[0].velocity[7] = 1.0;
+        assert_eq!(check_plan(&p, &l), Err(RejectReason::Padding));
+        let mut p = plan(&[1.0]);
+        p.n_dofs = 4;
+        assert_eq!(check_plan(&p, &l), Err(RejectReason::OutOfRange));
+        let times: Vec<f64> = (1..=PLAN_CAPACITY).map(|i| 0.1 * i as f64).collect();
+        assert_eq!(check_plan(&plan(&times), &l), Err(RejectReason::OutOfRange));
+        // layout 2: 8 DoFs, 16 constraints
+        let mut p = plan(&times);
+        p.layout = plan_layout::DOFS;
+        p.n_dofs = 8;
+        for c in p.constraints.iter_mut() {
+            c.kind = [constraint_kind::PARTIAL; 8];
+            c.position = [0.25; 8];
+        }
+        assert_eq!(check_plan(&p, &l), Ok(()));
+        for n_dofs in [0, 9, 255] {
+            let mut q = p;
+            q.n_dofs = n_dofs;
+            assert_eq!(check_plan(&q, &l), Err(RejectReason::OutOfRange));
+        }
+        let mut q = p;
+        q.n_dofs = 7;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::Padding));
+        let mut q = p;
+        q.n_constraints = PLAN_CAPACITY as u8 + 1;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::OutOfRange));
+        let mut q = p;
+        q.constraints[15].position[7] = f64::NAN;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::NonFinite));
+        let mut q = p;
+        q.constraints[3].kind[6] = 3;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::BadCode));
+        let mut q = p;
+        q.constraints[9].time = q.constraints[8].time;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::OutOfRange));
+        let mut q = p;
+        q.constraints[2].position[5] = 1e9;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::OutOfRange));
+        for layout in [0, 3, 255] {
+            let mut q = p;
+            q.layout = layout;
+            assert_eq!(check_plan(&q, &l), Err(RejectReason::BadCode));
+        }
+        let mut q = p;
+        q.reserved[6] = 1;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::Padding));
     }
 
     #[test]

@@ -77,7 +77,9 @@ impl WireMessage for VisionSummary {
 impl WireMessage for PlannerMessage {
     const TYPE_NAME: &'static str = "tandem::PlannerMessage";
     const KIND: u16 = 2;
-    const LAYOUT: u16 = 1;
+    /// 2: `layout`, `n_dofs`, 16 constraints of 8 DoFs (plan layouts 1
+    /// and 2 in one struct, `tandem_hal::msg::plan_layout`).
+    const LAYOUT: u16 = 2;
 }
 impl WireMessage for OperatorCommand {
     const TYPE_NAME: &'static str = "tandem::OperatorCommand";

@@ -64,7 +64,7 @@ use crate::trust::{
 };
 
 use crate::task::{TaskConfig, TaskStage};
-use crate::trajectory::{TrajectoryConfig, TrajectorySource};
+use crate::trajectory::{ObjectTask, ObjectTaskConfig, TrajectoryConfig, TrajectorySource};
 use crate::{TaskVector, AXES, TICK_PERIOD_S};
 use heapless::Vec;
 use tandem_hal::msg::{
@@ -183,6 +183,10 @@ pub struct KernelConfig {
     /// The minimum-jerk trajectory generator (the setpoint source).
     pub trajectory: TrajectoryConfig,
 
+    /// The object task: the generator's instance for object-centred plans
+    /// (plan layout 2, more DoFs than the task space; design §11).
+    pub object_task: ObjectTaskConfig,
+
     /// Task-level target selection among the working memory's behaviours
     /// (seed 003 eq. 1–5, design §12).
     pub task: TaskConfig,
@@ -250,6 +254,7 @@ impl Default for KernelConfig {
             handover: HandoverConfig::default(),
 
             trajectory: TrajectoryConfig::default(),
+            object_task: ObjectTaskConfig::default(),
             task: TaskConfig::default(),
             follower: FollowerKind::Admittance,
         }
@@ -320,6 +325,8 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     blender: Blender,
     safety: SafetyLimiter,
     hold: TrajectorySource,
+    /// The object task (plan layout 2 with more DoFs than the task space).
+    object: ObjectTask,
     targets: Vec<PlanTarget, MAX_TARGETS>,
     target_index: Option<usize>,
     task: TaskStage,
@@ -411,6 +418,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             blender,
             safety,
             hold: TrajectorySource::new(&cfg.trajectory)?,
+            object: ObjectTask::from_config(&cfg.object_task)?,
             targets: Vec::new(),
             target_index: None,
             task: TaskStage::new(cfg.task)?,
@@ -582,6 +590,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
         // ---- update ----------------------------------------------------------
         let upd = self.update(tick, sensed.force.as_ref(), &sensed.f_h);
+        if upd.slow {
+            // the object task (design §11): stops in Fault
+            if self.state == KernelState::Fault {
+                self.object.stop();
+            }
+            self.object.step();
+        }
 
         // ---- write -----------------------------------------------------------
         let cmds = self.write_joints(joints, &upd.out);

@@ -78,6 +78,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         t.bus_errors = self.counters.bus_errors;
         self.trust.write_telemetry(t);
         self.task.write_telemetry(t);
+        self.object.write_telemetry(t, phase_dt);
         if !self.cfg.trust_gating {
             t.follow_gain = 1.0;
         } else {

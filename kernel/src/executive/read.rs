@@ -135,12 +135,36 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         }
     }
 
+    /// A planner message: its targets to the target list, its constraint
+    /// set to the task-space source (layout 1; layout 2 with at most the
+    /// task's 4 DoFs) or to the object task (layout 2 with more DoFs,
+    /// design §11). Refused whole (and counted) when any field is
+    /// malformed.
     pub(super) fn handle_plan(&mut self, plan: &PlannerMessage) -> bool {
         let n_c = plan.n_constraints as usize;
         let n_t = plan.n_targets as usize;
-        if n_c > MAX_PLAN_CONSTRAINTS || n_t > MAX_TARGETS {
+        let (Some(dofs), Some(capacity)) = (plan.dofs(), plan.capacity()) else {
+            return false; // unknown layout
+        };
+        if n_c > capacity || n_t > MAX_TARGETS || plan.reserved != [0; 7] {
             return false;
         }
+        let object = dofs > AXES;
+        if !object && n_c > MAX_PLAN_CONSTRAINTS {
+            return false;
+        }
+        // decoded before anything changes: a refused message changes nothing
+        let object_plan = if object {
+            match self.object.decode(plan) {
+                Ok(p) => p,
+                Err(e) => {
+                    log::warn!("tandem: object-task plan rejected: {e}");
+                    return false;
+                }
+            }
+        } else {
+            None
+        };
         let Some(mode) = mode_change(plan.mode) else {
             return false;
         };
@@ -157,7 +181,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 return false;
             }
         }
-        if n_c > 0 {
+        if let Some(p) = object_plan {
+            // The object task: applied at the next 200 Hz step (limits
+            // checked there, a refusal counted in telemetry).
+            self.object.stage(p);
+        } else if n_c > 0 {
             // The constraint set goes to the trajectory generator (applied at
             // the next 200 Hz step; invalid plans are refused and counted).
             let from = self.commanded_setpoint();

@@ -46,6 +46,7 @@
 #[doc(hidden)]
 pub mod bench_support;
 pub mod generator;
+pub mod object;
 pub mod plan;
 pub mod quintic;
 pub mod solve;
@@ -56,6 +57,7 @@ pub use generator::{
     DofLimits, Generator, GeneratorConfig, LimitPolicy, Motion, PlanEvent, StepReport,
     MIN_KNOT_GAP, STRETCH_SCAN,
 };
+pub use object::{ObjectTask, ObjectTaskConfig, PlanSource, OBJECT_CAPACITY, OBJECT_DOFS};
 pub use plan::{Constraint, DofConstraint, Plan, PlanError, Quantity};
 pub use source::{TrajectoryConfig, TrajectorySource};
 

@@ -11,7 +11,6 @@
 
 use super::DofState;
 use tandem_hal::msg::{constraint_kind, PlannerMessage};
-use tandem_hal::AXES;
 
 /// What one constraint fixes for one DoF.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -176,6 +175,27 @@ pub enum PlanError {
         /// The DoF.
         dof: usize,
     },
+    /// A planner message names an unknown plan layout code.
+    UnknownLayout {
+        /// The code.
+        code: u8,
+    },
+    /// A planner message's DoF count is outside its layout's range (layout
+    /// 1: 0; layout 2: 1..=8).
+    DofCount {
+        /// The layout code.
+        layout: u8,
+        /// The DoF count.
+        n_dofs: u8,
+    },
+    /// A planner message sets a DoF beyond its DoF count (a kind code or a
+    /// value not zero).
+    UnusedDofSet {
+        /// Index of the constraint.
+        index: usize,
+        /// The DoF.
+        dof: usize,
+    },
 }
 
 impl core::fmt::Display for PlanError {
@@ -211,6 +231,16 @@ impl core::fmt::Display for PlanError {
                 write!(
                     f,
                     "constraint {index}: dof {dof} is beyond the generator's DoFs"
+                )
+            }
+            PlanError::UnknownLayout { code } => write!(f, "unknown plan layout {code}"),
+            PlanError::DofCount { layout, n_dofs } => {
+                write!(f, "plan layout {layout}: DoF count {n_dofs} out of range")
+            }
+            PlanError::UnusedDofSet { index, dof } => {
+                write!(
+                    f,
+                    "constraint {index}, dof {dof}: set beyond the plan's DoF count"
                 )
             }
             PlanError::HorizonTooLong { index, time, max } => {
@@ -313,30 +343,53 @@ impl<const N: usize, const C: usize> Plan<N, C> {
         Ok(())
     }
 
-    /// Decode and validate the constraint set of a planner message.
+    /// Decode and validate the constraint set of a planner message, in
+    /// either layout (`tandem_hal::msg::plan_layout`).
     ///
     /// `Ok(None)` when the message carries no constraints (`n_constraints ==
-    /// 0`: keep the current plan). Axis `d` of the message is DoF `d`; axes
-    /// beyond `N` must be free.
+    /// 0`: keep the current plan). DoF `d` of the message is DoF `d` of the
+    /// plan; DoFs beyond `N` must be free; entries beyond the message's DoF
+    /// count (layout 1: 4) must be free and zero; at most the layout's
+    /// capacity (layout 1: 8, layout 2: 16) and `C` constraints.
     pub fn from_message(msg: &PlannerMessage) -> Result<Option<Self>, PlanError> {
+        let (Some(dofs), Some(capacity)) = (msg.dofs(), msg.capacity()) else {
+            return Err(PlanError::UnknownLayout { code: msg.layout });
+        };
+        let dofs_ok = match msg.layout {
+            tandem_hal::msg::plan_layout::TASK => msg.n_dofs == 0,
+            _ => (1..=tandem_hal::msg::MAX_PLAN_DOFS).contains(&dofs),
+        };
+        if !dofs_ok {
+            return Err(PlanError::DofCount {
+                layout: msg.layout,
+                n_dofs: msg.n_dofs,
+            });
+        }
         let n = usize::from(msg.n_constraints);
         if n == 0 {
             return Ok(None);
         }
-        if n > msg.constraints.len() || n > C {
+        let capacity = capacity.min(msg.constraints.len());
+        if n > capacity || n > C {
             return Err(PlanError::TooManyConstraints {
                 count: n,
-                capacity: C.min(msg.constraints.len()),
+                capacity: C.min(capacity),
             });
         }
         let mut plan = Self::empty();
         for (index, mc) in msg.constraints.iter().take(n).enumerate() {
             let mut c = Constraint::<N>::free(mc.time);
-            for dof in 0..AXES {
+            for dof in 0..mc.kind.len() {
                 let code = mc.kind.get(dof).copied().unwrap_or(constraint_kind::FREE);
                 let p = mc.position.get(dof).copied().unwrap_or(0.0);
                 let v = mc.velocity.get(dof).copied().unwrap_or(0.0);
                 let a = mc.acceleration.get(dof).copied().unwrap_or(0.0);
+                if dof >= dofs {
+                    if code != constraint_kind::FREE || p != 0.0 || v != 0.0 || a != 0.0 {
+                        return Err(PlanError::UnusedDofSet { index, dof });
+                    }
+                    continue;
+                }
                 let dc = match code {
                     constraint_kind::FREE => DofConstraint::Free,
                     constraint_kind::PARTIAL => DofConstraint::Partial { position: p },
@@ -500,18 +553,101 @@ mod tests {
                 constraint_kind::FREE,
                 constraint_kind::FULL,
                 constraint_kind::FREE,
+                0,
+                0,
+                0,
+                0,
             ],
-            position: [1.0, 2.0, 3.0, 4.0],
-            velocity: [0.1, 0.2, 0.3, 0.4],
-            acceleration: [0.01, 0.02, 0.03, 0.04],
+            position: [1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0, 0.0],
+            velocity: [0.1, 0.2, 0.3, 0.4, 0.0, 0.0, 0.0, 0.0],
+            acceleration: [0.01, 0.02, 0.03, 0.04, 0.0, 0.0, 0.0, 0.0],
             ..Default::default()
         };
         m.constraints[1] = PlanConstraint {
             time: 1.0,
-            kind: [constraint_kind::FULL; 4],
+            kind: [
+                constraint_kind::FULL,
+                constraint_kind::FULL,
+                constraint_kind::FULL,
+                constraint_kind::FULL,
+                0,
+                0,
+                0,
+                0,
+            ],
             ..Default::default()
         };
         m
+    }
+
+    #[test]
+    fn layout_2_carries_more_dofs_and_constraints() {
+        use tandem_hal::msg::{plan_layout, PLAN_CAPACITY};
+        let mut m = PlannerMessage {
+            layout: plan_layout::DOFS,
+            n_dofs: 8,
+            n_constraints: PLAN_CAPACITY as u8,
+            ..PlannerMessage::default()
+        };
+        for (i, c) in m.constraints.iter_mut().enumerate() {
+            c.time = 0.1 * (i + 1) as f64;
+            c.kind = [constraint_kind::PARTIAL; 8];
+            c.position = [i as f64; 8];
+        }
+        let p = Plan::<8, 16>::from_message(&m).unwrap().unwrap();
+        assert_eq!(p.len(), 16);
+        assert_eq!(
+            p.constraints()[15].dofs[7],
+            DofConstraint::Partial { position: 15.0 }
+        );
+        // the same 16 constraints overflow layout 1 and the 4-axis generator
+        assert_eq!(
+            Plan::<4, 8>::from_message(&m),
+            Err(PlanError::TooManyConstraints {
+                count: 16,
+                capacity: 8
+            })
+        );
+        // a DoF count of 3: DoF 3 set is refused
+        m.n_dofs = 3;
+        assert_eq!(
+            Plan::<8, 16>::from_message(&m),
+            Err(PlanError::UnusedDofSet { index: 0, dof: 3 })
+        );
+        for n_dofs in [0, 9] {
+            m.n_dofs = n_dofs;
+            assert_eq!(
+                Plan::<8, 16>::from_message(&m),
+                Err(PlanError::DofCount { layout: 2, n_dofs })
+            );
+        }
+        m.layout = 3;
+        assert_eq!(
+            Plan::<8, 16>::from_message(&m),
+            Err(PlanError::UnknownLayout { code: 3 })
+        );
+        // layout 1: n_dofs must be 0, entries beyond 4 zero, at most 8
+        let mut l1 = message();
+        l1.n_dofs = 4;
+        assert_eq!(
+            Plan::<4, 8>::from_message(&l1),
+            Err(PlanError::DofCount {
+                layout: 1,
+                n_dofs: 4
+            })
+        );
+        let mut l1 = message();
+        l1.constraints[1].position[5] = 1.0;
+        assert_eq!(
+            Plan::<4, 8>::from_message(&l1),
+            Err(PlanError::UnusedDofSet { index: 1, dof: 5 })
+        );
+        let mut l1 = message();
+        l1.n_constraints = 9;
+        assert!(matches!(
+            Plan::<8, 16>::from_message(&l1),
+            Err(PlanError::TooManyConstraints { count: 9, .. })
+        ));
     }
 
     #[test]

@@ -167,14 +167,7 @@ impl Step {
                     out
                 }
             };
-            *slot = PlanConstraint {
-                time: c.time,
-                kind,
-                reserved: [0; 4],
-                position: c.position,
-                velocity: c.velocity,
-                acceleration: c.acceleration,
-            };
+            *slot = PlanConstraint::task(c.time, kind, c.position, c.velocity, c.acceleration);
         }
         for (slot, t) in m.targets.iter_mut().zip(&self.target) {
             *slot = PlanTarget {
@@ -297,8 +290,8 @@ mode = "guided"
         );
         let m1 = s.step[1].message().unwrap();
         assert_eq!((m1.mode, m1.n_constraints, m1.n_targets), (255, 1, 1));
-        assert_eq!(m1.constraints[0].kind, [2, 1, 0, 2]);
-        assert_eq!(m1.constraints[0].position, [0.6, 0.1, 0.8, 0.0]);
+        assert_eq!(m1.constraints[0].kind, [2, 1, 0, 2, 0, 0, 0, 0]);
+        assert_eq!(m1.constraints[0].position[..4], [0.6, 0.1, 0.8, 0.0]);
         assert_eq!(
             (
                 m1.targets[0].id,
