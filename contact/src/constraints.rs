@@ -359,3 +359,54 @@ pub fn sample_action(
     }
     Ok(out)
 }
+
+/// An action's constraint set as a planner message in plan layout 2 (the
+/// object task, design §11): [`TASK_DOFS`] DoFs, every position an offset
+/// from `origin` (the task pose at the start of the session, where the
+/// kernel's object task starts), mode unchanged, no targets.
+pub fn plan_message(
+    ac: &ActionConstraints,
+    origin: &[f64; TASK_DOFS],
+    sequence: u32,
+    stamp: tandem_kernel::hal::Instant,
+) -> tandem_kernel::hal::msg::PlannerMessage {
+    use tandem_kernel::hal::msg::{constraint_kind, plan_layout, PlannerMessage};
+    let mut m = PlannerMessage {
+        stamp,
+        sequence,
+        mode: 255,
+        layout: plan_layout::DOFS,
+        n_dofs: TASK_DOFS as u8,
+        n_constraints: ac.plan.len() as u8,
+        ..PlannerMessage::default()
+    };
+    for (slot, c) in m.constraints.iter_mut().zip(ac.plan.constraints()) {
+        slot.time = c.time;
+        for (d, (dof, o)) in c.dofs.iter().zip(origin).enumerate() {
+            let (kind, p, v, a) = match *dof {
+                DofConstraint::Free => (constraint_kind::FREE, 0.0, 0.0, 0.0),
+                DofConstraint::Partial { position } => {
+                    (constraint_kind::PARTIAL, position - o, 0.0, 0.0)
+                }
+                DofConstraint::Full(s) => (
+                    constraint_kind::FULL,
+                    s.position - o,
+                    s.velocity,
+                    s.acceleration,
+                ),
+            };
+            if let (Some(k), Some(pp), Some(vv), Some(aa)) = (
+                slot.kind.get_mut(d),
+                slot.position.get_mut(d),
+                slot.velocity.get_mut(d),
+                slot.acceleration.get_mut(d),
+            ) {
+                *k = kind;
+                *pp = p;
+                *vv = v;
+                *aa = a;
+            }
+        }
+    }
+    m
+}

@@ -18,7 +18,9 @@
 //! effort beyond holding the object still (the robot knows the static part
 //! from its grasp and subtracts it).
 
-use crate::constraints::{action_constraints, sample_action, task_pose, TASK_DOFS};
+use crate::constraints::{
+    action_constraints, sample_action, task_pose, ActionConstraints, TASK_DOFS,
+};
 use crate::interaction::{
     prerequisite, CueConfig, Decision, Direction, Intention, Interaction, Prerequisite,
     WrenchSample,
@@ -119,6 +121,54 @@ impl std::fmt::Display for TurnError {
 
 impl std::error::Error for TurnError {}
 
+/// What runs a started action's constraints: the generator here
+/// ([`LocalExecutor`]) or the kernel's object task (a `box-turn` session
+/// sends them over the plan channel and follows the kernel's x_d).
+pub trait Executor {
+    /// Start `ac` from `from` (the task pose of the state it starts in,
+    /// at rest).
+    fn start(&mut self, ac: &ActionConstraints, from: &[f64; TASK_DOFS]) -> Result<(), TurnError>;
+    /// Advance 5 ms (one 200 Hz sample): the task pose now and whether the
+    /// action has ended (at rest at its last constraint).
+    fn advance(&mut self) -> Result<([f64; TASK_DOFS], bool), TurnError>;
+    /// 5 ms pass with no action running.
+    fn idle(&mut self) -> Result<(), TurnError> {
+        Ok(())
+    }
+}
+
+/// The generator in this process, sampled at 1 kHz (the default of
+/// [`simulate`]).
+#[derive(Debug, Default)]
+pub struct LocalExecutor {
+    motion: Option<(Vec<[DofState; TASK_DOFS]>, usize)>,
+}
+
+impl Executor for LocalExecutor {
+    fn start(&mut self, ac: &ActionConstraints, from: &[f64; TASK_DOFS]) -> Result<(), TurnError> {
+        let traj = sample_action(from, ac).map_err(|e| TurnError::Constraints(e.to_string()))?;
+        self.motion = Some((traj, 0));
+        Ok(())
+    }
+
+    fn advance(&mut self) -> Result<([f64; TASK_DOFS], bool), TurnError> {
+        let Some((traj, at)) = &mut self.motion else {
+            return Err(TurnError::Constraints("no action running".into()));
+        };
+        *at += 5;
+        let last = traj.len().saturating_sub(1);
+        let pose = traj
+            .get((*at).min(last))
+            .map(|s| s.map(|d| d.position))
+            .ok_or_else(|| TurnError::Constraints("empty trajectory".into()))?;
+        let done = *at >= last;
+        if done {
+            self.motion = None;
+        }
+        Ok((pose, done))
+    }
+}
+
 /// The hands' normal forces holding the weight `w` still at state `s`:
 /// the lever rule about the COM (clamped to the hands' order).
 fn static_split(p: &Planner, s: State, w: f64) -> (f64, f64) {
@@ -154,13 +204,33 @@ fn direction_of(a: &Action) -> Option<Direction> {
 }
 
 /// Simulate the turn from `start` until the partner's last target is
-/// reached and the robot idles (or `limit` s).
+/// reached and the robot idles (or `limit` s), the actions run by the
+/// generator in this process.
 pub fn simulate(
     planner: &Planner,
     start: State,
     cues: CueConfig,
     script: &PartnerScript,
     limit: f64,
+) -> Result<TurnResult, TurnError> {
+    simulate_with(
+        planner,
+        start,
+        cues,
+        script,
+        limit,
+        &mut LocalExecutor::default(),
+    )
+}
+
+/// [`simulate`] with the actions run by `exec`.
+pub fn simulate_with(
+    planner: &Planner,
+    start: State,
+    cues: CueConfig,
+    script: &PartnerScript,
+    limit: f64,
+    exec: &mut dyn Executor,
 ) -> Result<TurnResult, TurnError> {
     let dt = cues.dt;
     let per_state = (cues.state_step_deg / planner.config().angle_step_deg).round() as i32;
@@ -171,8 +241,8 @@ pub fn simulate(
     let mut pose = task_pose(planner, start, height);
     let mut samples = Vec::new();
     let mut executed: Vec<Executed> = Vec::new();
-    // the running action's 1 kHz trajectory and where it is
-    let mut motion: Option<(Vec<[DofState; TASK_DOFS]>, usize)> = None;
+    // an action is running on the executor
+    let mut moving = false;
     let mut waiting: Option<(Prerequisite, f64)> = None;
     let mut max_regrasp_torque: f64 = 0.0;
     let steps = (limit / dt).ceil() as usize;
@@ -247,12 +317,13 @@ pub fn simulate(
         };
         max_regrasp_torque = max_regrasp_torque.max(regrasp_torque);
         // the robot
-        if let Some((traj, at)) = &mut motion {
-            *at += 5;
-            let i = (*at).min(traj.len() - 1);
-            pose = traj[i].map(|s| s.position);
-            if *at >= traj.len() - 1 {
-                motion = None;
+        if !moving {
+            exec.idle()?;
+        } else {
+            let (p, done) = exec.advance()?;
+            pose = p;
+            if done {
+                moving = false;
                 if let Some(e) = executed.last_mut() {
                     e.end = t;
                 }
@@ -266,10 +337,8 @@ pub fn simulate(
                 let (_, raw_ok) = prerequisite(a, &raw, layer.estimator().config());
                 let ac = action_constraints(planner, layer.replanner().state(), a, height)
                     .map_err(|e| TurnError::Constraints(e.to_string()))?;
-                let traj =
-                    sample_action(&task_pose(planner, layer.replanner().state(), height), &ac)
-                        .map_err(|e| TurnError::Constraints(e.to_string()))?;
-                motion = Some((traj, 0));
+                exec.start(&ac, &task_pose(planner, layer.replanner().state(), height))?;
+                moving = true;
                 executed.push(Executed {
                     action: a,
                     start: t,

@@ -145,6 +145,10 @@ fn run_one(
         Runner::InProcess => {
             tandem_sim::scenario::run::run(s, |_| dot("")).map(|o| (o, RunInfo::default()))
         }
+        Runner::Processes(_) if s.contact.is_some() => anyhow::bail!(
+            "scenario `{}`: a [contact] section (seed 002's joint turn) runs in process only; as processes it is not supported yet",
+            s.name
+        ),
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");
             crate::io::write_atomic(&file, src.text.as_bytes())?;
@@ -432,6 +436,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             Source::new(&text, &p.display().to_string(), args.max_seconds)
                 .map_err(crate::io::input_error)?,
         );
+    }
+    if !args.in_process {
+        if let Some(src) = sources.iter().find(|s| s.scenario.contact.is_some()) {
+            return Err(crate::io::input_error(format!(
+                "scenario `{}`: a [contact] section (seed 002's joint turn) runs in process only (add --in-process); as processes it is not supported yet",
+                src.scenario.name
+            )));
+        }
     }
     crate::io::ensure_writable_dir(&args.report, "report folder")?;
     let runner = if args.in_process {

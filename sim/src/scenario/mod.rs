@@ -6,6 +6,7 @@
 //! keys, missing values and impossible parameters are refused with the key
 //! and the reason.
 
+pub mod contact;
 pub mod handover;
 pub mod metrics;
 pub mod ranges;
@@ -216,6 +217,9 @@ pub struct Variant {
     pub follower: Option<FollowerKind>,
     /// Balance override of the `[task]` section (m_h of seed 003 eq. 3).
     pub balance: Option<tandem_kernel::task::Balance>,
+    /// The partner's targets of the `[contact]` section for this variant
+    /// (replacing the section's).
+    pub partner_targets: Option<Vec<contact::TargetAt>>,
     /// Criteria of this variant only (added to the scenario's).
     #[serde(default)]
     pub criteria: Vec<Criterion>,
@@ -271,6 +275,9 @@ pub struct Scenario {
     /// The working memory driving the kernel's contention (absent: none;
     /// seed 003).
     pub task: Option<task::TaskSection>,
+    /// Seed 002's joint turn (absent: none): the object, the partner, the
+    /// planner and the cues.
+    pub contact: Option<contact::ContactSection>,
     /// Timed events.
     #[serde(default)]
     pub events: Vec<Event>,
@@ -306,6 +313,9 @@ impl Scenario {
                 }
                 if let Some(f) = v.follower {
                     s.kernel.follower = f;
+                }
+                if let (Some(p), Some(c)) = (&v.partner_targets, s.contact.as_mut()) {
+                    c.partner.targets = p.clone();
                 }
                 if let (Some(b), Some(t)) = (v.balance, s.task.as_mut()) {
                     t.balance = b;
@@ -366,6 +376,7 @@ impl Scenario {
         if let Some(t) = s.task.as_mut() {
             t.base = task::base_of(path);
         }
+
         s.validate().map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
         Ok(s)
     }
@@ -376,6 +387,7 @@ impl Scenario {
         metrics::METRICS.iter().any(|(m, _)| *m == name)
             || self.handover.as_ref().is_some_and(|h| h.knows_metric(name))
             || (self.task.is_some() && task::TASK_METRICS.iter().any(|(m, _)| *m == name))
+            || (self.contact.is_some() && contact::CONTACT_METRICS.iter().any(|(m, _)| *m == name))
     }
 
     /// Check every parameter; the error names the key.
@@ -407,6 +419,28 @@ impl Scenario {
         }
         if let Some(t) = &self.task {
             t.validate()?;
+        }
+        if let Some(c) = &self.contact {
+            c.validate(self.duration)?;
+            for (i, v) in self.variants.iter().enumerate() {
+                if let Some(p) = &v.partner_targets {
+                    let mut c = c.clone();
+                    c.partner.targets = p.clone();
+                    c.validate(self.duration)
+                        .map_err(|e| anyhow::anyhow!("variants[{i}].partner_targets: {e}"))?;
+                }
+            }
+        }
+        if self.contact.is_none() {
+            if let Some(i) = self
+                .variants
+                .iter()
+                .position(|v| v.partner_targets.is_some())
+            {
+                anyhow::bail!(
+                    "variants[{i}].partner_targets: the scenario has no [contact] section"
+                );
+            }
         }
         for (i, e) in self.events.iter().enumerate() {
             if !(e.at.is_finite() && e.at >= 0.0 && e.at <= self.duration) {

@@ -20,6 +20,9 @@ pub struct Outcome {
     /// Why the run failed before its end (a process died, a timeout), if it
     /// did; the records, metrics and verdicts cover what ran.
     pub failure: Option<String>,
+    /// The joint turn of a `[contact]` scenario (its 200 Hz samples and
+    /// actions), for the report.
+    pub contact: Option<super::contact::ContactTrace>,
 }
 
 /// The kernel configuration a scenario asks for, checked.
@@ -53,6 +56,9 @@ pub fn plan_message(seq: u32, p: &super::PlanSpec) -> anyhow::Result<PlannerMess
 
 /// Run a scenario in process; `progress` is called about every simulated second.
 pub fn run(s: &Scenario, progress: impl FnMut(f64)) -> anyhow::Result<Outcome> {
+    if let Some(c) = &s.contact {
+        return super::contact::run(s, c, progress);
+    }
     run_inner(s, progress, None).map(|(outcome, _)| outcome)
 }
 
@@ -206,5 +212,6 @@ pub fn finish(
         verdicts,
         transitions,
         failure,
+        contact: None,
     }
 }
