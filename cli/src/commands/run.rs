@@ -250,6 +250,9 @@ pub fn run_scenarios_until(
                         _ => report::plots::Timing::Recorded,
                     };
                     plots = report::plots::all(&sub, &s, &o.records, hist)?;
+                    if let Some(c) = &o.contact {
+                        plots.extend(report::contact::plots(&sub, c, &o.records)?);
+                    }
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;
                     if !quiet {

@@ -9,6 +9,8 @@
 //!   `trust.svg` (scenarios with vision), `timing.svg` (every tick of the
 //!   kernel process), `handover.svg` (hand-over cues); none for a run with
 //!   fewer than two records;
+//! - for a joint turn (`[contact]` scenario), [`contact::plots`]:
+//!   `contact-cues.svg`, `contact-states.svg`, `contact-hands.svg`;
 //!
 //! and `index.html` ([`html::render`]) with a summary row per scenario and,
 //! per scenario, its criteria and metrics with units ("—" where a metric
@@ -16,6 +18,7 @@
 //! failure with the child's log preformatted, and the plots written. Every
 //! file is written atomically ([`crate::io::OutputFile`]).
 
+pub mod contact;
 pub mod csv;
 pub mod html;
 pub mod plots;

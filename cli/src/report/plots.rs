@@ -80,7 +80,7 @@ const LEGEND_COLUMNS: usize = 3;
 const LEGEND_ROW: u32 = 22;
 
 /// Draw the legend entries in `area` (below the chart), three per row.
-fn legend<DB: DrawingBackend>(
+pub(crate) fn legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     entries: &[(&str, RGBColor)],
 ) -> anyhow::Result<()> {
