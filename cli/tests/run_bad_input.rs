@@ -49,7 +49,61 @@ fn bad_scenarios_and_report_folders_exit_2_before_anything_starts() {
     let file = d.join("file");
     std::fs::write(&file, "").unwrap();
     let in_file = file.join("r");
+    let box_turn = scenarios().join("box-turn.toml");
+    let contact = |tag: &str, body: &str| {
+        let p = d.join(format!("{tag}.toml"));
+        std::fs::write(
+            &p,
+            format!("name = \"c\"\nduration = 10.0\n[contact]\nobject = \"box\"\n{body}"),
+        )
+        .unwrap();
+        p
+    };
+    let step = contact(
+        "step",
+        "[contact.partner]\ntargets = [{ at = 1.0, rotation_deg = 45.0 }]\n",
+    );
+    let torque = contact(
+        "torque",
+        "[contact.planner]\ntorque_limit = 0.5\n[contact.partner]\ntargets = [{ at = 1.0, rotation_deg = 180.0 }]\n",
+    );
+    let start = contact(
+        "start",
+        "start = { right = 0, left = 99 }\n[contact.partner]\ntargets = [{ at = 1.0, rotation_deg = 90.0 }]\n",
+    );
+    let no_object = d.join("no-object.toml");
+    std::fs::write(
+        &no_object,
+        "name = \"c\"\nduration = 10.0\n[contact]\nobject = \"nope.toml\"\n[contact.partner]\ntargets = [{ at = 1.0, rotation_deg = 90.0 }]\n",
+    )
+    .unwrap();
     let cases: Vec<(Vec<&str>, String)> = vec![
+        (
+            vec![box_turn.to_str().unwrap(), "--report", r],
+            "scenario `box-turn`: a [contact] section (seed 002's joint turn) runs in process only (add --in-process)".into(),
+        ),
+        (
+            vec!["--in-process", step.to_str().unwrap(), "--report", r],
+            format!(
+                "{}: contact.partner.targets[0].rotation_deg: 45 is not a multiple of the abstract state step 90°",
+                step.display()
+            ),
+        ),
+        (
+            vec!["--in-process", torque.to_str().unwrap(), "--report", r],
+            format!(
+                "{}: contact.partner.targets[0] (180°): unreachable with object `box`: goal unreachable: from the start only -30° … 30° can be reached; the edges out of those states are blocked by: the partner's torque would exceed the limit",
+                torque.display()
+            ),
+        ),
+        (
+            vec!["--in-process", start.to_str().unwrap(), "--report", r],
+            "contact.start: contact indices must be below 16".into(),
+        ),
+        (
+            vec!["--in-process", no_object.to_str().unwrap(), "--report", r],
+            "contact.object: nope.toml: cannot read".into(),
+        ),
         (
             vec![mass.to_str().unwrap(), "--report", r],
             format!(
