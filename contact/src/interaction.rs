@@ -14,7 +14,7 @@ use crate::planner::{Action, Goal, Hand, PlanError, Planner, Replanner, State};
 use serde::Deserialize;
 
 /// One wrench measurement as the interaction layer sees it.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct WrenchSample {
     /// Normal force the object presses on the right hand (N, ≥ 0 when loaded).
     pub right_normal: f64,
@@ -96,7 +96,7 @@ impl CueConfig {
 }
 
 /// A rotation direction as the robot sees the plane.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Direction {
     /// Counter-clockwise (positive angle).
     Ccw,
@@ -122,7 +122,7 @@ impl Direction {
 }
 
 /// The partner's estimated intention.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Intention {
     /// Unclear: the robot defers.
     None,
@@ -348,7 +348,7 @@ impl IntentionEstimator {
 }
 
 /// What must hold before an action starts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Prerequisite {
     /// The partner's intention must be clear (the robot defers).
     ClearIntention,

@@ -41,7 +41,7 @@ pub struct PartnerScript {
 }
 
 /// One 200 Hz sample of the simulation.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TurnSample {
     /// Time (s).
     pub t: f64,
@@ -62,7 +62,7 @@ pub struct TurnSample {
 }
 
 /// One executed action.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Executed {
     /// The action.
     pub action: Action,

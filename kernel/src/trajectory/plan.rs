@@ -561,7 +561,6 @@ mod tests {
             position: [1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0, 0.0],
             velocity: [0.1, 0.2, 0.3, 0.4, 0.0, 0.0, 0.0, 0.0],
             acceleration: [0.01, 0.02, 0.03, 0.04, 0.0, 0.0, 0.0, 0.0],
-            ..Default::default()
         };
         m.constraints[1] = PlanConstraint {
             time: 1.0,
