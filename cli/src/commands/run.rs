@@ -145,10 +145,6 @@ fn run_one(
         Runner::InProcess => {
             tandem_sim::scenario::run::run(s, |_| dot("")).map(|o| (o, RunInfo::default()))
         }
-        Runner::Processes(_) if s.contact.is_some() => anyhow::bail!(
-            "scenario `{}`: a [contact] section (seed 002's joint turn) runs in process only; as processes it is not supported yet",
-            s.name
-        ),
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");
             crate::io::write_atomic(&file, src.text.as_bytes())?;
@@ -169,10 +165,23 @@ fn run_one(
                 end: r.end,
                 interrupted: r.interrupted,
             };
-            Ok((
-                tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure),
-                info,
-            ))
+            let mut o = tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure);
+            if let Some(c) = &s.contact {
+                // the session planner's log of the joint turn
+                let log = sub.join("contact.json");
+                match std::fs::read(&log)
+                    .map_err(anyhow::Error::from)
+                    .and_then(|b| Ok(serde_json::from_slice(&b)?))
+                {
+                    Ok(l) => o = tandem_sim::scenario::contact::with_turn(s, c, o, l),
+                    Err(e) => {
+                        o.failure.get_or_insert_with(|| {
+                            format!("the planner left no turn log {}: {e}", log.display())
+                        });
+                    }
+                }
+            }
+            Ok((o, info))
         }
     }
 }
@@ -439,14 +448,6 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             Source::new(&text, &p.display().to_string(), args.max_seconds)
                 .map_err(crate::io::input_error)?,
         );
-    }
-    if !args.in_process {
-        if let Some(src) = sources.iter().find(|s| s.scenario.contact.is_some()) {
-            return Err(crate::io::input_error(format!(
-                "scenario `{}`: a [contact] section (seed 002's joint turn) runs in process only (add --in-process); as processes it is not supported yet",
-                src.scenario.name
-            )));
-        }
     }
     crate::io::ensure_writable_dir(&args.report, "report folder")?;
     let runner = if args.in_process {

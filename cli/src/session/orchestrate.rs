@@ -331,10 +331,16 @@ pub fn run(
                 group,
             )?);
         }
+        let mut planner_args = vec!["--linger".to_string(), life.clone()];
+        if s.contact.is_some() {
+            let log = dir.join("contact.json");
+            let _ = std::fs::remove_file(&log);
+            planner_args.extend(["--contact-log".to_string(), log.display().to_string()]);
+        }
         procs.push(spawn(
             &exe,
             "planner",
-            &with(&["planner"], &["--linger".into(), life.clone()]),
+            &with(&["planner"], &planner_args),
             &logs,
             false,
             group,

@@ -418,53 +418,7 @@ pub fn run(s: &Scenario, c: &ContactSection, mut progress: impl FnMut(f64)) -> R
     };
     progress(t0);
     let turn = simulate_with(&planner, start, c.cues, &script, limit, &mut exec);
-    let mut failure = None;
-    let trace = match turn {
-        Ok(r) => {
-            let mut state = start;
-            let mut actions = Vec::new();
-            for e in r.executed {
-                let ac =
-                    tandem_contact::constraints::action_constraints(&planner, state, e.action, 0.0)
-                        .context("replaying the actions")?;
-                let from = state;
-                state = apply(state, e.action);
-                actions.push((
-                    Executed {
-                        start: e.start + t0,
-                        end: e.end + t0,
-                        ..e
-                    },
-                    from,
-                    ac,
-                ));
-            }
-            Some(ContactTrace {
-                samples: r
-                    .samples
-                    .into_iter()
-                    .map(|x| TurnSample { t: x.t + t0, ..x })
-                    .collect(),
-                actions,
-                start,
-                origin,
-                t0,
-                plans_made: r.plans_made,
-                planner: planner.clone(),
-                cues: c.cues,
-                targets: c
-                    .partner
-                    .targets
-                    .iter()
-                    .map(|t| (t.at + t0, t.rotation_deg))
-                    .collect(),
-            })
-        }
-        Err(e) => {
-            failure = Some(format!("the turn did not complete: {e}"));
-            None
-        }
-    };
+    let log = TurnLog::of(turn, t0, None);
     let mut transitions = Vec::new();
     let tr = sim.kernel.last_transition();
     if tr.to != KernelState::Init {
@@ -478,13 +432,139 @@ pub fn run(s: &Scenario, c: &ContactSection, mut progress: impl FnMut(f64)) -> R
     }
     progress(sim.plant.time());
     let records = std::mem::take(&mut sim.records);
-    let mut o = super::run::finish(s, records, transitions, failure);
-    if let Some(t) = &trace {
-        o.metrics.extend(metrics_of(t, &o.records));
-        o.verdicts = metrics::judge(s, &o.metrics);
+    let o = super::run::finish(s, records, transitions, None);
+    Ok(with_turn(s, c, o, log))
+}
+
+/// What the turn's driver leaves: its samples and actions, `t` on the
+/// kernel's clock (in process: the plant's). The session planner writes it
+/// as JSON for the report.
+#[derive(Debug, Clone, serde::Serialize, Deserialize)]
+pub struct TurnLog {
+    /// The 200 Hz samples.
+    pub samples: Vec<TurnSample>,
+    /// The actions.
+    pub executed: Vec<Executed>,
+    /// A* plans made.
+    pub plans_made: usize,
+    /// When the turn began (s).
+    pub t0: f64,
+    /// Why the turn did not complete, if it did not.
+    pub failure: Option<String>,
+}
+
+impl TurnLog {
+    /// The log of a turn that began at `t0`; `times`, when given, are the
+    /// samples' own times (the kernel's, one per sample), else
+    /// `t0 + the turn's time`.
+    pub fn of(
+        turn: Result<tandem_contact::turn::TurnResult, TurnError>,
+        t0: f64,
+        times: Option<&[f64]>,
+    ) -> TurnLog {
+        match turn {
+            Ok(r) => {
+                let at = |i: usize, t: f64| {
+                    times
+                        .and_then(|v| v.get(i).copied())
+                        .unwrap_or(t + t0)
+                };
+                // the samples' times map the turn's clock to the kernel's
+                let map: Vec<(f64, f64)> = r
+                    .samples
+                    .iter()
+                    .enumerate()
+                    .map(|(i, x)| (x.t, at(i, x.t)))
+                    .collect();
+                let kernel_time = |t: f64| {
+                    let i = map.partition_point(|m| m.0 < t - 1e-9);
+                    map.get(i).map_or(t + t0, |m| m.1)
+                };
+                TurnLog {
+                    executed: r
+                        .executed
+                        .iter()
+                        .map(|e| Executed {
+                            start: kernel_time(e.start),
+                            end: kernel_time(e.end),
+                            ..e.clone()
+                        })
+                        .collect(),
+                    samples: r
+                        .samples
+                        .into_iter()
+                        .zip(map.iter())
+                        .map(|(x, m)| TurnSample { t: m.1, ..x })
+                        .collect(),
+                    plans_made: r.plans_made,
+                    t0,
+                    failure: None,
+                }
+            }
+            Err(e) => TurnLog {
+                samples: Vec::new(),
+                executed: Vec::new(),
+                plans_made: 0,
+                t0,
+                failure: Some(format!("the turn did not complete: {e}")),
+            },
+        }
     }
-    o.contact = trace;
-    Ok(o)
+}
+
+/// The outcome `o` of a `[contact]` scenario's run with its turn: the
+/// trace, the contact metrics and the verdicts (a failed turn is the run's
+/// failure).
+pub fn with_turn(s: &Scenario, c: &ContactSection, mut o: Outcome, log: TurnLog) -> Outcome {
+    if let Some(f) = &log.failure {
+        o.failure.get_or_insert_with(|| f.clone());
+    }
+    match trace_of(c, log) {
+        Ok(Some(t)) => {
+            o.metrics.extend(metrics_of(&t, &o.records));
+            o.verdicts = metrics::judge(s, &o.metrics);
+            o.contact = Some(t);
+        }
+        Ok(None) => {}
+        Err(e) => {
+            o.failure.get_or_insert_with(|| format!("{e:#}"));
+        }
+    }
+    o
+}
+
+/// The trace of a turn's log (`None` for a turn that did not complete).
+pub fn trace_of(c: &ContactSection, log: TurnLog) -> Result<Option<ContactTrace>> {
+    if log.failure.is_some() {
+        return Ok(None);
+    }
+    let planner = c.planner()?;
+    let start = c.start(&planner)?;
+    let mut state = start;
+    let mut actions = Vec::new();
+    for e in log.executed {
+        let ac = tandem_contact::constraints::action_constraints(&planner, state, e.action, 0.0)
+            .context("replaying the actions")?;
+        let from = state;
+        state = apply(state, e.action);
+        actions.push((e, from, ac));
+    }
+    Ok(Some(ContactTrace {
+        samples: log.samples,
+        actions,
+        start,
+        origin: task_pose(&planner, start, 0.0),
+        t0: log.t0,
+        plans_made: log.plans_made,
+        planner,
+        cues: c.cues,
+        targets: c
+            .partner
+            .targets
+            .iter()
+            .map(|t| (t.at + log.t0, t.rotation_deg))
+            .collect(),
+    }))
 }
 
 /// The state after `a`.

@@ -421,6 +421,16 @@ impl Scenario {
             t.validate()?;
         }
         if let Some(c) = &self.contact {
+            for (present, what) in [
+                (!self.events.is_empty(), "[[events]]"),
+                (self.task.is_some(), "a [task] section"),
+                (self.handover.is_some(), "a [handover] section"),
+                (self.vision.is_some(), "a [vision] section"),
+            ] {
+                if present {
+                    anyhow::bail!("contact: a [contact] scenario cannot have {what} (the joint turn drives the session alone)");
+                }
+            }
             c.validate(self.duration)?;
             for (i, v) in self.variants.iter().enumerate() {
                 if let Some(p) = &v.partner_targets {

@@ -3,6 +3,7 @@
 //! ([`script`]) or a session scenario's `[[events]]` on the kernel's clock
 //! ([`session`]).
 
+pub mod contact;
 pub mod script;
 pub mod session;
 
@@ -25,12 +26,24 @@ pub struct PlannerArgs {
     /// Exit this many seconds after the last step (default: run until killed).
     #[arg(long)]
     pub linger: Option<f64>,
+    /// For a session scenario with a `[contact]` section: write the turn's samples and actions (JSON) here (see [`contact`]).
+    #[arg(long, requires = "session")]
+    pub contact_log: Option<PathBuf>,
 }
 
 /// Run `tandem planner`.
 pub fn run(args: PlannerArgs) -> Result<()> {
     match (args.session.load()?, args.scenario) {
-        (Some(s), _) => session::run(&args.ipc.config()?, &s, args.linger),
+        (Some(s), _) => match &s.contact {
+            Some(c) => contact::run(
+                &args.ipc.config()?,
+                &s,
+                c,
+                args.contact_log.as_deref(),
+                args.linger,
+            ),
+            None => session::run(&args.ipc.config()?, &s, args.linger),
+        },
         (None, Some(p)) => script::run_planner(
             &args.ipc.config()?,
             &script::Scenario::load(&p)?,
