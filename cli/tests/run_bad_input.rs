@@ -49,7 +49,6 @@ fn bad_scenarios_and_report_folders_exit_2_before_anything_starts() {
     let file = d.join("file");
     std::fs::write(&file, "").unwrap();
     let in_file = file.join("r");
-    let box_turn = scenarios().join("box-turn.toml");
     let contact = |tag: &str, body: &str| {
         let p = d.join(format!("{tag}.toml"));
         std::fs::write(
@@ -71,6 +70,10 @@ fn bad_scenarios_and_report_folders_exit_2_before_anything_starts() {
         "start",
         "start = { right = 0, left = 99 }\n[contact.partner]\ntargets = [{ at = 1.0, rotation_deg = 90.0 }]\n",
     );
+    let events = contact(
+        "events",
+        "[contact.partner]\ntargets = [{ at = 1.0, rotation_deg = 90.0 }]\n[[events]]\nat = 1.0\noperator = \"hold\"\n",
+    );
     let no_object = d.join("no-object.toml");
     std::fs::write(
         &no_object,
@@ -79,8 +82,11 @@ fn bad_scenarios_and_report_folders_exit_2_before_anything_starts() {
     .unwrap();
     let cases: Vec<(Vec<&str>, String)> = vec![
         (
-            vec![box_turn.to_str().unwrap(), "--report", r],
-            "scenario `box-turn`: a [contact] section (seed 002's joint turn) runs in process only (add --in-process)".into(),
+            vec!["--in-process", events.to_str().unwrap(), "--report", r],
+            format!(
+                "{}: contact: a [contact] scenario cannot have [[events]] (the joint turn drives the session alone)",
+                events.display()
+            ),
         ),
         (
             vec!["--in-process", step.to_str().unwrap(), "--report", r],

@@ -60,8 +60,9 @@ fn scenario_files() -> Vec<PathBuf> {
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         // Not a session scenario: the planner's own step format.
         .filter(|p| !p.ends_with("planner_demo.toml"))
-        // Seed 002's joint turn ([contact]) runs in process only (`tandem
-        // run` refuses it as processes); its own test: tests/tests/box_turn.rs.
+        // Seed 002's joint turn: its two variants take ≈ 65 s of real time
+        // as processes (the kernel runs the scenario's 32 s each); it has
+        // its own processes test, `session_box_turn`.
         .filter(|p| !p.ends_with("box-turn.toml"))
         .collect();
     files.sort();

@@ -464,11 +464,7 @@ impl TurnLog {
     ) -> TurnLog {
         match turn {
             Ok(r) => {
-                let at = |i: usize, t: f64| {
-                    times
-                        .and_then(|v| v.get(i).copied())
-                        .unwrap_or(t + t0)
-                };
+                let at = |i: usize, t: f64| times.and_then(|v| v.get(i).copied()).unwrap_or(t + t0);
                 // the samples' times map the turn's clock to the kernel's
                 let map: Vec<(f64, f64)> = r
                     .samples

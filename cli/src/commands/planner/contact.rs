@@ -89,13 +89,12 @@ impl Remote<'_> {
 }
 
 impl Executor for Remote<'_> {
-    fn start(
-        &mut self,
-        ac: &ActionConstraints,
-        _from: &[f64; TASK_DOFS],
-    ) -> Result<(), TurnError> {
+    fn start(&mut self, ac: &ActionConstraints, _from: &[f64; TASK_DOFS]) -> Result<(), TurnError> {
         self.applied_before = self.latest.object_plans;
-        self.rejects_before = self.latest.object_rejects.saturating_add(self.latest.host_rejects);
+        self.rejects_before = self
+            .latest
+            .object_rejects
+            .saturating_add(self.latest.host_rejects);
         self.sequence = self.sequence.wrapping_add(1);
         let m = plan_message(
             ac,
