@@ -167,3 +167,82 @@ fn a_service_with_another_payload_type_is_a_clear_error() {
     assert!(matches!(err, LinkError::QosMismatch { .. }), "{err:?}");
     assert!(err.to_string().contains("another payload"), "{err}");
 }
+
+/// Plan layout 2 over iceoryx2 (design §11): an 8-DoF, 16-constraint plan
+/// is delivered whole; each malformed layout field is rejected at the host
+/// link with its reason and counted; layout 1 still passes.
+#[test]
+fn plan_layouts_cross_the_plan_channel_and_bad_ones_are_counted() {
+    use tandem_hal::msg::{constraint_kind, plan_layout, PlannerMessage, PLAN_CAPACITY};
+    use tandem_hostio::link::{monotonic_now, Channel, Endpoint};
+    let inst = instance("layout");
+    let ipc = IpcConfig::new(&inst).unwrap();
+    let mut kernel = Consumer::open(&ipc);
+    let endpoint = Endpoint::open(&ipc, "test-planner").unwrap();
+    let mut tx = endpoint.sender::<PlannerMessage>(Channel::Planner).unwrap();
+    let mut good = PlannerMessage {
+        mode: 255,
+        layout: plan_layout::DOFS,
+        n_dofs: 8,
+        n_constraints: PLAN_CAPACITY as u8,
+        ..PlannerMessage::default()
+    };
+    for (i, c) in good.constraints.iter_mut().enumerate() {
+        c.time = 0.1 * (i + 1) as f64;
+        c.kind = [constraint_kind::PARTIAL; 8];
+        c.position = [0.01 * i as f64; 8];
+    }
+    let layout1 = PlannerMessage {
+        mode: 255,
+        n_constraints: 1,
+        constraints: {
+            let mut c = good.constraints;
+            c[0] = tandem_hal::msg::PlanConstraint::task(
+                0.5,
+                [constraint_kind::FULL; 4],
+                [0.1, 0.0, 0.0, 0.0],
+                [0.0; 4],
+                [0.0; 4],
+            );
+            c
+        },
+        ..PlannerMessage::default()
+    };
+    let mut bad_layout = good;
+    bad_layout.layout = 9;
+    let mut bad_dofs = good;
+    bad_dofs.n_dofs = 9;
+    let mut too_many = layout1;
+    too_many.n_constraints = 9;
+    let mut beyond = good;
+    beyond.n_dofs = 5;
+    let mut nan = good;
+    nan.constraints[15].position[7] = f64::NAN;
+    let script = [good, bad_layout, bad_dofs, too_many, beyond, nan, layout1];
+    for (seq, m) in script.iter().enumerate() {
+        let m = PlannerMessage {
+            sequence: seq as u32,
+            stamp: monotonic_now(),
+            ..*m
+        };
+        tx.send(&m).unwrap();
+        kernel.pump_for(Duration::from_millis(5));
+    }
+    kernel.pump_until(Duration::from_secs(5), |k| {
+        k.plans.len() + k.rejected.len() >= script.len()
+    });
+    let s = kernel.link.stats().planner;
+    assert_eq!(s.accepted, 2, "{s:?}");
+    assert_eq!(s.rejected_for(RejectReason::BadCode), 1, "{s:?}");
+    assert_eq!(s.rejected_for(RejectReason::OutOfRange), 2, "{s:?}");
+    assert_eq!(s.rejected_for(RejectReason::Padding), 1, "{s:?}");
+    assert_eq!(s.rejected_for(RejectReason::NonFinite), 1, "{s:?}");
+    assert_eq!(s.rejected_total(), 5, "{s:?}");
+    let layouts: Vec<(u8, u8, u8)> = kernel
+        .plans
+        .iter()
+        .map(|(_, p)| (p.layout, p.n_dofs, p.n_constraints))
+        .collect();
+    assert_eq!(layouts, vec![(2, 8, 16), (1, 0, 1)]);
+    assert_eq!(kernel.plans[0].1.constraints[15].position[7], 0.15);
+}
