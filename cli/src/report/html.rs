@@ -58,6 +58,17 @@ pub fn unit(metric: &str) -> &'static str {
         "late_ticks" | "missed_ticks" => "ticks",
         "handover_level" | "handover_decision" => "code",
         "handover_state" => "state",
+        "contact_final_rotation_deg"
+        | "contact_goal_error_deg"
+        | "contact_max_rotation_deg"
+        | "contact_min_rotation_deg" => "deg",
+        "contact_max_regrasp_torque" => "N·m",
+        "contact_supporting_hand_moves" | "contact_moves_before_cue" => "records",
+        "contact_rotations_before_load"
+        | "contact_actions"
+        | "contact_plans_applied"
+        | "contact_plan_rejects"
+        | "contact_plans_made" => "count",
         _ => "",
     }
 }
