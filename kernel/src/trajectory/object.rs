@@ -126,6 +126,17 @@ impl<const N: usize, const C: usize> PlanSource<N, C> {
     /// Decode and check (structure, horizon) the constraint set of a
     /// planner message without staging it. `Ok(None)` when it carries none.
     pub fn decode(&self, msg: &PlannerMessage) -> Result<Option<Plan<N, C>>, PlanError> {
+        if N == 0 || C == 0 {
+            // built without the object task: nothing to decode into (and
+            // no code for it in the firmware)
+            return match msg.n_constraints {
+                0 => Ok(None),
+                n => Err(PlanError::TooManyConstraints {
+                    count: usize::from(n),
+                    capacity: 0,
+                }),
+            };
+        }
         let Some(plan) = Plan::<N, C>::from_message(msg)? else {
             return Ok(None);
         };
@@ -148,6 +159,9 @@ impl<const N: usize, const C: usize> PlanSource<N, C> {
     /// Stage a decoded plan for the next [`step`](Self::step) (it replaces
     /// a staged one).
     pub fn stage(&mut self, plan: Plan<N, C>) {
+        if N == 0 || C == 0 {
+            return;
+        }
         if self.generator.set_plan(plan).is_ok() {
             self.active = true;
         }
@@ -156,6 +170,9 @@ impl<const N: usize, const C: usize> PlanSource<N, C> {
     /// The 200 Hz update: advance and apply a staged plan (a plan the
     /// limits refuse is counted and dropped; the motion goes on).
     pub fn step(&mut self) {
+        if N == 0 || C == 0 {
+            return;
+        }
         match self.generator.step().plan {
             PlanEvent::Applied | PlanEvent::Stretched { .. } => {
                 self.applied = self.applied.saturating_add(1);
@@ -168,6 +185,9 @@ impl<const N: usize, const C: usize> PlanSource<N, C> {
     /// Drop any plan and stop from the state at the last step (once per
     /// plan: a stopped source is left alone).
     pub fn stop(&mut self) {
+        if N == 0 || C == 0 {
+            return;
+        }
         if self.active {
             let s = self.generator.sample(0.0);
             self.generator.reset(s);
@@ -177,11 +197,17 @@ impl<const N: usize, const C: usize> PlanSource<N, C> {
 
     /// The desired state `dt` s after the last step.
     pub fn sample(&self, dt: f64) -> [DofState; N] {
+        if N == 0 || C == 0 {
+            return [DofState::default(); N];
+        }
         self.generator.sample(dt)
     }
 
     /// Where the motion stands.
     pub fn motion(&self) -> Motion {
+        if N == 0 || C == 0 {
+            return Motion::Finished;
+        }
         self.generator.motion()
     }
 
