@@ -257,3 +257,56 @@ impl ObjectTask {
         Self::new(limits, cfg.max_horizon)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem_hal::msg::{constraint_kind, plan_layout};
+
+    fn plan() -> PlannerMessage {
+        let mut m = PlannerMessage {
+            layout: plan_layout::DOFS,
+            n_dofs: MAX_PLAN_DOFS as u8,
+            n_constraints: 1,
+            ..PlannerMessage::default()
+        };
+        if let Some(c) = m.constraints.first_mut() {
+            c.time = 0.5;
+            c.kind = [constraint_kind::FULL; MAX_PLAN_DOFS];
+            c.position = [0.01; MAX_PLAN_DOFS];
+        }
+        m
+    }
+
+    /// With the feature the object task runs the plan; without it (the
+    /// firmware) it refuses it and its telemetry stays zero.
+    #[test]
+    fn the_object_task_runs_or_refuses_by_feature() {
+        let mut o = ObjectTask::from_config(&ObjectTaskConfig::default()).unwrap();
+        let r = o.set_plan_message(&plan());
+        for _ in 0..200 {
+            o.step();
+        }
+        let mut t = Telemetry::default();
+        o.write_telemetry(&mut t, 0.0);
+        if cfg!(feature = "object-task") {
+            assert_eq!(r, Ok(true));
+            assert_eq!(o.counts(), (1, 0));
+            assert!(t.object_x_des.iter().all(|x| (x - 0.01).abs() < 1e-12));
+        } else {
+            assert_eq!(
+                r,
+                Err(PlanError::TooManyConstraints {
+                    count: 1,
+                    capacity: 0
+                })
+            );
+            assert_eq!(o.counts(), (0, 0));
+            assert_eq!(t.object_x_des, [0.0; MAX_PLAN_DOFS]);
+        }
+        // an empty constraint set is no plan either way
+        let mut empty = plan();
+        empty.n_constraints = 0;
+        assert_eq!(o.set_plan_message(&empty), Ok(false));
+    }
+}
