@@ -165,10 +165,23 @@ fn run_one(
                 end: r.end,
                 interrupted: r.interrupted,
             };
-            Ok((
-                tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure),
-                info,
-            ))
+            let mut o = tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure);
+            if let Some(c) = &s.contact {
+                // the session planner's log of the joint turn
+                let log = sub.join("contact.json");
+                match std::fs::read(&log)
+                    .map_err(anyhow::Error::from)
+                    .and_then(|b| Ok(serde_json::from_slice(&b)?))
+                {
+                    Ok(l) => o = tandem_sim::scenario::contact::with_turn(s, c, o, l),
+                    Err(e) => {
+                        o.failure.get_or_insert_with(|| {
+                            format!("the planner left no turn log {}: {e}", log.display())
+                        });
+                    }
+                }
+            }
+            Ok((o, info))
         }
     }
 }
@@ -246,6 +259,9 @@ pub fn run_scenarios_until(
                         _ => report::plots::Timing::Recorded,
                     };
                     plots = report::plots::all(&sub, &s, &o.records, hist)?;
+                    if let Some(c) = &o.contact {
+                        plots.extend(report::contact::plots(&sub, c, &o.records)?);
+                    }
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;
                     if !quiet {
