@@ -439,6 +439,12 @@ pub struct VisionConfig {
     pub camera: CameraConfig,
     /// The tracker.
     pub tracker: TrackerConfig,
+    /// `"points"` (default): this module's point-level tracker;
+    /// `"pixels"`: rendered frames through the OpenCV node
+    /// ([`crate::pixel_camera`]).
+    pub source: crate::pixel_camera::VisionSource,
+    /// The rendered camera (`source = "pixels"`).
+    pub pixels: crate::pixel_camera::PixelConfig,
 }
 
 impl Default for VisionConfig {
@@ -448,6 +454,8 @@ impl Default for VisionConfig {
             truth_timeout: 0.25,
             camera: CameraConfig::default(),
             tracker: TrackerConfig::default(),
+            source: crate::pixel_camera::VisionSource::Points,
+            pixels: crate::pixel_camera::PixelConfig::default(),
         }
     }
 }
@@ -464,6 +472,7 @@ impl VisionConfig {
             "truth_timeout must be positive"
         );
         self.camera.validate()?;
+        self.pixels.validate()?;
         self.tracker.validate()
     }
 }

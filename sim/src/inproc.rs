@@ -164,42 +164,98 @@ pub struct Record {
 /// tracker's summary to the kernel, as the `tandem vision` node does over
 /// iceoryx2. Watching the hands rather than the held object matters: a
 /// robot holding still would otherwise hide the partner's motion.
+///
+/// With `source = "pixels"` the frames are rendered and tracked by the
+/// OpenCV node, a child process ([`crate::pixel_camera`]), in lock step
+/// with the simulated time.
 pub struct VisionSim {
-    camera: crate::camera::SimCamera<rand::rngs::StdRng>,
-    tracker: crate::camera::TrackerConfig,
+    backend: VisionBackend,
     period_ticks: u64,
     sequence: u32,
+    /// Why the pixel camera stopped, if it did (the run is then a failure).
+    pub failure: Option<String>,
+}
+
+enum VisionBackend {
+    Points {
+        camera: crate::camera::SimCamera<rand::rngs::StdRng>,
+        tracker: crate::camera::TrackerConfig,
+    },
+    Pixels(crate::pixel_camera::PixelCamera),
 }
 
 impl VisionSim {
-    /// A camera at `rate_hz` (frames per second, ≤ 1000).
-    pub fn new(config: &crate::camera::VisionConfig, seed: u64) -> anyhow::Result<Self> {
+    /// A camera at `rate_hz` (frames per second, ≤ 1000): the point-level
+    /// tracker or, with `source = "pixels"`, the OpenCV node over the
+    /// plant's `start` (`[x, y]`), writing its sample frames to `frames`.
+    pub fn new(
+        config: &crate::camera::VisionConfig,
+        seed: u64,
+        start: [f64; 2],
+        frames: Option<&std::path::Path>,
+    ) -> anyhow::Result<Self> {
         use rand::SeedableRng;
         config.validate()?;
-        let rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_c0de);
-        let camera = crate::camera::SimCamera::new(config.camera, &config.tracker, rng)?;
+        let backend = match config.source {
+            crate::pixel_camera::VisionSource::Points => {
+                let rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_c0de);
+                VisionBackend::Points {
+                    camera: crate::camera::SimCamera::new(config.camera, &config.tracker, rng)?,
+                    tracker: config.tracker,
+                }
+            }
+            crate::pixel_camera::VisionSource::Pixels => VisionBackend::Pixels(
+                crate::pixel_camera::PixelCamera::spawn(config, start, seed, frames)?,
+            ),
+        };
         let period_ticks = ((1.0 / config.rate_hz) / tandem_kernel::TICK_PERIOD_S)
             .round()
             .max(1.0) as u64;
         Ok(VisionSim {
-            camera,
-            tracker: config.tracker,
+            backend,
             period_ticks,
             sequence: 0,
+            failure: None,
         })
     }
 
-    fn frame(&mut self, plant: &Plant) -> HostMessage {
+    /// The pixel camera's frame-to-summary times (ms); empty for points.
+    pub fn process_ms(&self) -> &[f64] {
+        match &self.backend {
+            VisionBackend::Pixels(c) => &c.process_ms,
+            VisionBackend::Points { .. } => &[],
+        }
+    }
+
+    fn frame(&mut self, plant: &Plant) -> Option<HostMessage> {
         let t = plant.time();
         let (p, v) = plant.human().intended(t);
         let (sp, sv) = plant.human().shake(t);
         let pose = [p[0] + sp[0], p[1] + sp[1], p[2], p[3]];
         let vel = [v[0] + sv[0], v[1] + sv[1], v[2], v[3]];
         let dt = self.period_ticks as f64 * tandem_kernel::TICK_PERIOD_S;
-        let frame = self.camera.observe(&pose, &vel, dt);
-        let summary = crate::camera::summarise(&frame.flows, &self.tracker);
-        self.sequence = self.sequence.wrapping_add(1);
-        HostMessage::Vision(summary.to_message(Instant(plant.time_ns()), self.sequence))
+        match &mut self.backend {
+            VisionBackend::Points { camera, tracker } => {
+                let frame = camera.observe(&pose, &vel, dt);
+                let summary = crate::camera::summarise(&frame.flows, tracker);
+                self.sequence = self.sequence.wrapping_add(1);
+                Some(HostMessage::Vision(
+                    summary.to_message(Instant(plant.time_ns()), self.sequence),
+                ))
+            }
+            VisionBackend::Pixels(cam) => {
+                if self.failure.is_some() {
+                    return None;
+                }
+                match cam.frame(Instant(plant.time_ns()), [pose[0], pose[1], pose[3]]) {
+                    Ok(m) => m.map(HostMessage::Vision),
+                    Err(e) => {
+                        self.failure = Some(format!("{e:#}"));
+                        None
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -271,8 +327,9 @@ impl Simulation {
     pub fn step(&mut self) -> TickReport {
         if let Some(v) = self.vision.as_mut() {
             if self.ticks.is_multiple_of(v.period_ticks) {
-                let msg = v.frame(&self.plant);
-                self.hal.host.inbox.push_back(msg);
+                if let Some(msg) = v.frame(&self.plant) {
+                    self.hal.host.inbox.push_back(msg);
+                }
             }
         }
         self.hal.joints.feedback = self.plant.feedback();

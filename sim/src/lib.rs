@@ -25,6 +25,7 @@ pub mod camera;
 pub mod demos;
 pub mod forest_model;
 pub mod inproc;
+pub mod pixel_camera;
 pub mod plant;
 pub mod record;
 pub mod scenario;

@@ -13,6 +13,14 @@ Frame sources (one of):
                     unless --fast
   --device DEV      a V4L2 camera (index or /dev/videoN); a frame is stamped
                     at its arrival minus --latency
+  --poses           frames rendered from scene poses read on stdin, one line
+                    per frame: "T_NS X Y YAW" (the kernel-clock time of the
+                    frame and the partner's hands in the world, m, m, rad; the
+                    object is held at their far side); answers each line with
+                    exactly one JSON line on stdout, {"frame": k} alone while
+                    there is no flow yet (the first frame); exits 0 at the end
+                    of stdin, 2 on a bad line. This is how `tandem run` drives the node from
+                    the plant's truth ([vision] source = "pixels").
 
 Each JSON line has: sequence, stamp_ns, tracked, inliers, moving,
 mean_flow_px_s, mean_direction, coherence, velocity_m_s (the mean flow on
@@ -71,6 +79,7 @@ def parse(argv):
     src.add_argument("--render", choices=sorted(MOTIONS), help="render frames of this motion")
     src.add_argument("--video", type=pathlib.Path, help="read this video file")
     src.add_argument("--device", help="V4L2 camera: an index or /dev/videoN")
+    src.add_argument("--poses", action="store_true", help="render frames of the scene poses read on stdin (see above)")
     ap.add_argument("--instance", help="publish on tandem/<instance>/vision (default: only print)")
     ap.add_argument("--wait", type=float, default=0.0, help="seconds to wait for a subscriber before the first frame (default 0)")
     ap.add_argument("--count", type=int, help="stop after this many frames")
@@ -84,6 +93,7 @@ def parse(argv):
     ap.add_argument("--fx", type=positive("--fx"), default=600.0, help="focal length, px (default 600; fy = fx)")
     ap.add_argument("--camera-height", type=float, default=2.0, help="camera height above the floor, m (default 2.0)")
     ap.add_argument("--table-z", type=float, default=0.8, help="height of the tracked plane, m (default 0.8)")
+    ap.add_argument("--camera-xy", default="0.5,0.0", help="--poses: the camera's x,y in the world, m (default 0.5,0.0)")
     ap.add_argument("--latency", type=float, default=0.0, help="--device: exposure-to-arrival latency, s (default 0)")
     ap.add_argument("--csv", type=pathlib.Path, help="also write the summaries as the vision CSV of `tandem replay trust` (columns stamp_ns, sequence, tracked, inliers, moving, flow_u, flow_v, direction, coherence, arrival_ns)")
     ap.add_argument("--save-frames", type=pathlib.Path, help="write every --save-every-th frame with points and arrows (PNG) here")
@@ -103,12 +113,83 @@ def parse(argv):
         ap.error("--prerender needs --render and --count")
     if a.save_every < 1:
         ap.error(f"--save-every: {a.save_every} must be ≥ 1")
+    try:
+        xy = [float(v) for v in a.camera_xy.split(",")]
+    except ValueError:
+        xy = []
+    if len(xy) != 2 or not all(abs(v) < 1e3 for v in xy):
+        ap.error(f"--camera-xy: {a.camera_xy!r} must be two numbers X,Y (m)")
+    a.camera_xy = tuple(xy)
     return a
 
 
 def make_renderer(a):
     cam = render.CameraModel(width=a.width, height=a.height, fx=a.fx, fy=a.fx, cx=a.width / 2, cy=a.height / 2, position=(0.5, 0.0, a.camera_height), table_z=a.table_z)
     return render.Renderer(MOTIONS[a.render](), cam, render.RenderConfig(rate_hz=a.rate, object_z=a.table_z), seed=a.seed)
+
+
+HAND_TO_OBJECT = 0.2  # the object's centre beyond the hands along +y (as render.steady), m
+
+
+def poses_renderer(a):
+    cam = render.CameraModel(width=a.width, height=a.height, fx=a.fx, fy=a.fx, cx=a.width / 2, cy=a.height / 2, position=(a.camera_xy[0], a.camera_xy[1], a.camera_height), table_z=a.table_z)
+    return render.Renderer(lambda t: render.SceneState((0.0, 0.0, 0.0), (0.0, 0.0)), cam, render.RenderConfig(rate_hz=a.rate, object_z=a.table_z), seed=a.seed)
+
+
+def pose_lines(lines):
+    """Parse "T_NS X Y YAW" lines; a bad line is an error naming its number."""
+    for i, line in enumerate(lines, 1):
+        parts = line.split()
+        try:
+            if len(parts) != 4:
+                raise ValueError
+            t_ns = int(parts[0])
+            x, y, yaw = (float(v) for v in parts[1:])
+            if t_ns < 0 or not all(abs(v) < 1e3 for v in (x, y, yaw)):
+                raise ValueError
+        except ValueError:
+            print(f"node.py: --poses: stdin line {i}: {line.strip()!r} is not \"T_NS X Y YAW\" (ns ≥ 0, then three finite numbers)", file=sys.stderr)
+            raise SystemExit(2)
+        yield t_ns, x, y, yaw
+
+
+def run_poses(a, tracker) -> int:
+    """The --poses loop: one frame and one JSON line per input line."""
+    r = poses_renderer(a)
+    seq = 0
+    for k, (t_ns, x, y, yaw) in enumerate(pose_lines(sys.stdin)):
+        t = t_ns * 1e-9
+        c, s = np.cos(yaw), np.sin(yaw)
+        st = render.SceneState((x - s * HAND_TO_OBJECT, y + c * HAND_TO_OBJECT, yaw), (x, y))
+        img, _ = r.image(st, t)
+        t_in = time.perf_counter()
+        step = tracker.update(img, t)
+        if step is None:
+            print(json.dumps({"frame": k}), flush=True)
+            continue
+        s_ = step.summary
+        msg = wire.message(s_, t_ns, seq)
+        vel = r.camera.metric_velocity(np.array(s_.mean_flow))
+        print(json.dumps(summary_json(msg, s_, vel, (time.perf_counter() - t_in) * 1e3) | {"frame": k}), flush=True)
+        if a.save_frames and seq % a.save_every == 0:
+            cv2.imwrite(str(a.save_frames / f"frame_{seq:05d}.png"), flow.draw(img, step))
+        seq += 1
+    return 0
+
+
+def summary_json(msg, s, vel, process_ms):
+    return {
+        "sequence": msg.sequence,
+        "stamp_ns": msg.stamp,
+        "tracked": s.tracked,
+        "inliers": s.inliers,
+        "moving": s.moving,
+        "mean_flow_px_s": list(s.mean_flow),
+        "mean_direction": msg.mean_direction,
+        "coherence": s.coherence,
+        "velocity_m_s": [float(vel[0]), float(vel[1])],
+        "process_ms": process_ms,
+    }
 
 
 def frames_render(a, r, t0):
@@ -163,6 +244,17 @@ def main(argv=None) -> int:
         if a.wait > 0 and not pub.wait_for_subscriber(a.wait):
             print(f"node.py: no subscriber on tandem/{a.instance}/vision within {a.wait} s", file=sys.stderr)
             return 1
+    if a.save_frames:
+        try:
+            a.save_frames.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            print(f"node.py: --save-frames {a.save_frames}: {e.strerror}", file=sys.stderr)
+            return 2
+    if a.poses:
+        try:
+            return run_poses(a, flow.Tracker(flow.FlowConfig(max_points=a.points)))
+        except (KeyboardInterrupt, BrokenPipeError):
+            return 0
     t0 = time.monotonic()
     cap = None
     if a.render:
@@ -183,8 +275,6 @@ def main(argv=None) -> int:
         source = frames_capture(cap, a, t0, bool(a.video))
     cam = render.CameraModel(fx=a.fx, fy=a.fx, position=(0.0, 0.0, a.camera_height), table_z=a.table_z)
     tracker = flow.Tracker(flow.FlowConfig(max_points=a.points))
-    if a.save_frames:
-        a.save_frames.mkdir(parents=True, exist_ok=True)
     csv_file = None
     if a.csv:
         try:
@@ -207,23 +297,7 @@ def main(argv=None) -> int:
                     pub.send(msg)
                 done = time.perf_counter()
                 vel = cam.metric_velocity(np.array(s.mean_flow))
-                print(
-                    json.dumps(
-                        {
-                            "sequence": seq,
-                            "stamp_ns": msg.stamp,
-                            "tracked": s.tracked,
-                            "inliers": s.inliers,
-                            "moving": s.moving,
-                            "mean_flow_px_s": list(s.mean_flow),
-                            "mean_direction": s.mean_direction,
-                            "coherence": s.coherence,
-                            "velocity_m_s": [float(vel[0]), float(vel[1])],
-                            "process_ms": (done - t_in) * 1e3,
-                        }
-                    ),
-                    flush=True,
-                )
+                print(json.dumps(summary_json(msg, s, vel, (done - t_in) * 1e3)), flush=True)
                 if csv_file is not None:
                     arrival = max(msg.stamp, round(time.monotonic() * 1e9)) if not a.fast else msg.stamp
                     csv_file.write(

@@ -288,14 +288,22 @@ class Renderer:
         c = self.config
         t = self.capture_time(k)
         st = self.motion(t)
+        image, occluded = self.image(st, t, occlusion, noise)
+        return Frame(k, image, t, self.camera_stamp(k), t + c.exposure_s / 2 + c.readout_s, st, occluded)
+
+    def image(self, st: SceneState, t: float, occlusion: bool = True, noise: bool = True) -> tuple[np.ndarray, bool]:
+        """The 8-bit frame of scene ``st`` at kernel time ``t`` (lighting drift,
+        occluders, sensor noise) and whether an occluder is in it; for a scene
+        given from outside (``node.py --poses``: the plant's truth) instead of
+        the renderer's motion. Call in time order for the occluders' continuity."""
+        c = self.config
         img = self.render_state(st, t)
         occluded = False
         if occlusion:
             occluded = self._occlude(img)
         if noise and c.noise_grey > 0:
             img = img + self.rng.normal(0.0, c.noise_grey, img.shape).astype(np.float32)
-        image = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-        return Frame(k, image, t, self.camera_stamp(k), t + c.exposure_s / 2 + c.readout_s, st, occluded)
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8), occluded
 
     def _occlude(self, img: np.ndarray) -> bool:
         c = self.config

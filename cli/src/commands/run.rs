@@ -143,7 +143,9 @@ fn run_one(
     };
     match runner {
         Runner::InProcess => {
-            tandem_sim::scenario::run::run(s, |_| dot("")).map(|o| (o, RunInfo::default()))
+            let frames = sub.join("frames");
+            tandem_sim::scenario::run::run_with_frames(s, |_| dot(""), Some(&frames))
+                .map(|o| (o, RunInfo::default()))
         }
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");

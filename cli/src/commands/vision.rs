@@ -3,6 +3,12 @@
 //! renders a frame at the configured rate (30 Hz by default) with
 //! [`tandem_sim::camera`], and publishes one [`tandem_hal::msg::VisionSummary`] per frame.
 //!
+//! With `[vision] source = "pixels"` in the session's scenario the frames
+//! are instead rendered from the truth and tracked by the OpenCV node,
+//! `tools/vision/node.py --poses`, a child of this process
+//! ([`tandem_sim::pixel_camera`]); the summaries it answers are published
+//! here. A frame slot that comes while the node is still busy is skipped.
+//!
 //! When no truth arrives for `truth_timeout` the node publishes nothing, so
 //! the kernel's trust module sees the vision go stale — exactly what a
 //! crashed camera would look like.
@@ -26,6 +32,18 @@ pub enum TruthSource {
     Builtin(Motion),
 }
 
+/// The pixel camera of a session: the plant's start `[x, y]`, the
+/// renderer's seed and the folder for the sample frames.
+#[derive(Debug, Clone)]
+pub struct PixelSession {
+    /// The plant's start `[x, y]` (m).
+    pub start: [f64; 2],
+    /// The renderer's seed.
+    pub seed: u64,
+    /// Where the node writes its sample frames.
+    pub frames: Option<PathBuf>,
+}
+
 /// Run the vision node until `duration` (if any) or a termination signal.
 pub fn run_vision(
     ipc: &IpcConfig,
@@ -33,8 +51,18 @@ pub fn run_vision(
     source: TruthSource,
     seed: u64,
     duration: Option<f64>,
+    pixels: Option<&PixelSession>,
 ) -> Result<()> {
     config.validate()?;
+    let mut pixel_camera = match (config.source, pixels) {
+        (tandem_sim::pixel_camera::VisionSource::Pixels, Some(p)) => Some(
+            tandem_sim::pixel_camera::PixelCamera::spawn(config, p.start, p.seed, p.frames.as_deref())?,
+        ),
+        (tandem_sim::pixel_camera::VisionSource::Pixels, None) => anyhow::bail!(
+            "source = \"pixels\" needs --session FILE (the plant's start and the scenario's seed)"
+        ),
+        _ => None,
+    };
     let endpoint = Endpoint::open(ipc, "tandem-vision")?;
     // After the iceoryx2 node (which installs its own handler): ours chains to it.
     let stop = crate::session::stop_flag()?;
@@ -109,6 +137,20 @@ pub fn run_vision(
             (None, TruthSource::Service) => continue,
         };
         let (pose, vel) = extrapolate(&truth, now);
+        if let Some(cam) = pixel_camera.as_mut() {
+            // The node answers with the summary of the flow into this frame
+            // (none for the first); the stamp is the frame's time.
+            match cam.frame(now, [pose[0], pose[1], pose[3]]) {
+                Ok(Some(msg)) => {
+                    sender.send(&msg)?;
+                }
+                Ok(None) => {}
+                // A stop signal reached the node too (the session's group).
+                Err(_) if stop.load(std::sync::atomic::Ordering::Relaxed) => break,
+                Err(e) => return Err(e),
+            }
+            continue;
+        }
         let frame = camera.observe(&pose, &vel, dt);
         let summary = summarise(&frame.flows, &config.tracker);
         sender.send(&summary.to_message(now, seq))?;
@@ -164,6 +206,10 @@ pub struct VisionArgs {
     /// --video: process frames as fast as possible instead of at the file's rate.
     #[arg(long, requires = "video")]
     pub fast: bool,
+    /// With a scenario of `[vision] source = "pixels"`: write the node's
+    /// sample frames (tracked points and flow arrows) to this folder.
+    #[arg(long, requires = "session")]
+    pub frames: Option<PathBuf>,
 }
 
 /// Run `tandem vision`.
@@ -183,6 +229,7 @@ pub fn run(args: VisionArgs) -> Result<()> {
         python,
         node,
         fast,
+        frames,
     } = args;
     if let Some(v) = video {
         return super::vision_video::run_video(
@@ -194,6 +241,11 @@ pub fn run(args: VisionArgs) -> Result<()> {
         );
     }
     let scenario = session.load()?;
+    let pixels = scenario.as_ref().map(|s| PixelSession {
+        start: [s.plant.start[0], s.plant.start[1]],
+        seed: s.seed,
+        frames,
+    });
     let mut seed = seed;
     let mut cfg = match (config, &scenario) {
         (Some(p), _) => {
@@ -229,5 +281,5 @@ pub fn run(args: VisionArgs) -> Result<()> {
         }),
         None => TruthSource::Service,
     };
-    run_vision(&ipc.config()?, &cfg, source, seed, duration)
+    run_vision(&ipc.config()?, &cfg, source, seed, duration, pixels.as_ref())
 }

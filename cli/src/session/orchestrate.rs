@@ -321,11 +321,16 @@ pub fn run(
             0,
         )?);
         group = procs[0].child.id();
-        if s.vision.is_some() {
+        if let Some(v) = &s.vision {
+            let mut extra = vec!["--duration".to_string(), life.clone()];
+            if v.source == tandem_sim::pixel_camera::VisionSource::Pixels {
+                extra.push("--frames".into());
+                extra.push(dir.join("frames").display().to_string());
+            }
             procs.push(spawn(
                 &exe,
                 "vision",
-                &with(&["vision"], &["--duration".into(), life.clone()]),
+                &with(&["vision"], &extra),
                 &logs,
                 false,
                 group,

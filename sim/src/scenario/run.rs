@@ -53,7 +53,17 @@ pub fn plan_message(seq: u32, p: &super::PlanSpec) -> anyhow::Result<PlannerMess
 
 /// Run a scenario in process; `progress` is called about every simulated second.
 pub fn run(s: &Scenario, progress: impl FnMut(f64)) -> anyhow::Result<Outcome> {
-    run_inner(s, progress, None).map(|(outcome, _)| outcome)
+    run_inner(s, progress, None, None).map(|(outcome, _)| outcome)
+}
+
+/// [`run`], with the pixel camera's sample frames (`[vision] source =
+/// "pixels"`) written to `frames`.
+pub fn run_with_frames(
+    s: &Scenario,
+    progress: impl FnMut(f64),
+    frames: Option<&std::path::Path>,
+) -> anyhow::Result<Outcome> {
+    run_inner(s, progress, None, frames).map(|(outcome, _)| outcome)
 }
 
 /// A recorded session of a scenario's first `ticks` ticks (at most its
@@ -61,7 +71,7 @@ pub fn run(s: &Scenario, progress: impl FnMut(f64)) -> anyhow::Result<Outcome> {
 /// and the telemetry stream the kernel published (`u16` length + postcard
 /// per record), which a replay must reproduce byte for byte.
 pub fn record(s: &Scenario, ticks: u64) -> anyhow::Result<(Vec<u8>, Vec<u8>)> {
-    let (_, rec) = run_inner(s, |_| {}, Some(ticks))?;
+    let (_, rec) = run_inner(s, |_| {}, Some(ticks), None)?;
     rec.ok_or_else(|| anyhow::anyhow!("no recording"))
 }
 
@@ -72,6 +82,7 @@ fn run_inner(
     s: &Scenario,
     mut progress: impl FnMut(f64),
     record: Option<u64>,
+    frames: Option<&std::path::Path>,
 ) -> anyhow::Result<(Outcome, Option<Recording>)> {
     let cfg = kernel_config(s)?;
     let mut sim = Simulation::new(
@@ -83,7 +94,11 @@ fn run_inner(
     )?;
     sim.record_every = s.record_every;
     if let Some(v) = &s.vision {
-        sim.vision = Some(crate::inproc::VisionSim::new(v, s.seed)?);
+        let start = [s.plant.start[0], s.plant.start[1]];
+        sim.vision = Some(
+            crate::inproc::VisionSim::new(v, s.seed, start, frames)
+                .map_err(|e| anyhow::anyhow!("scenario `{}`: [vision]: {e:#}", s.name))?,
+        );
     }
     let mut cues = s.handover.as_ref().map(super::handover::CueSource::new);
     let mut memory = match &s.task {
@@ -168,10 +183,11 @@ fn run_inner(
         }
         None => None,
     };
-    Ok((
-        finish(s, std::mem::take(&mut sim.records), transitions, None),
-        recording,
-    ))
+    let failure = sim.vision.as_ref().and_then(|v| v.failure.clone());
+    let outcome = finish(s, std::mem::take(&mut sim.records), transitions, failure);
+    // The node ends (its input closes) before the report is written.
+    sim.vision = None;
+    Ok((outcome, recording))
 }
 
 /// Metrics and verdicts of a run's records (in-process or multi-process).
