@@ -94,3 +94,60 @@ fn bad_scenarios_and_report_folders_exit_2_before_anything_starts() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A scenario from pixels whose vision node cannot run is refused before
+/// anything starts, naming the file, the key and what is missing.
+#[test]
+fn a_pixel_scenario_without_its_vision_node_exits_2() {
+    let d = folder("pixels");
+    let report = d.join("report");
+    let scenario = scenarios().join("pixels-false-positive.toml");
+    let s = scenario.display().to_string();
+    let missing = d.join("no-node.py");
+    let no_cv2 = d.join("python-without-cv2");
+    // An interpreter that fails to import anything: as a Python without OpenCV.
+    std::fs::write(
+        &no_cv2,
+        "#!/bin/sh\necho \"ModuleNotFoundError: No module named 'cv2'\" >&2\nexit 1\n",
+    )
+    .unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&no_cv2, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let cases = [
+        (
+            ("TANDEM_VISION_NODE", missing.display().to_string()),
+            format!(
+                "{s}: [vision] source = \"pixels\": TANDEM_VISION_NODE={}: no such file",
+                missing.display()
+            ),
+        ),
+        (
+            ("TANDEM_PYTHON", no_cv2.display().to_string()),
+            format!(
+                "{s}: [vision] source = \"pixels\": the vision node's Python {} lacks OpenCV or numpy (ModuleNotFoundError: No module named 'cv2')",
+                no_cv2.display()
+            ),
+        ),
+    ];
+    for in_process in [true, false] {
+        for ((key, value), want) in &cases {
+            let mut cmd = Command::new(env!("CARGO_BIN_EXE_tandem"));
+            cmd.arg("run").arg(&scenario).arg("--report").arg(&report);
+            if in_process {
+                cmd.arg("--in-process");
+            }
+            let out = cmd
+                .env("RUST_LOG", "warn")
+                .env(key, value)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{key}: {err}");
+            assert!(err.contains(want.as_str()), "`{want}` not in {err}");
+            assert!(!report.exists(), "{key} created the report folder");
+        }
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

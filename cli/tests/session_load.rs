@@ -68,14 +68,30 @@ fn scenario_files() -> Vec<PathBuf> {
 #[test]
 fn every_scenario_meets_its_criteria_as_processes_with_every_core_loaded() {
     let files = scenario_files();
-    assert!(files.len() >= 6, "{files:?}");
-    let sources: Vec<Source> = files
+    assert!(files.len() >= 10, "{files:?}");
+    let mut sources: Vec<Source> = files
         .iter()
         .map(|p| {
             let text = std::fs::read_to_string(p).unwrap();
             Source::new(&text, &p.display().to_string(), None).unwrap()
         })
         .collect();
+    // The scenarios from pixels need the OpenCV vision node (`cargo xtask
+    // test` installs it and sets TANDEM_REQUIRE_VISION).
+    let pixels = |s: &Source| {
+        s.scenario
+            .vision
+            .is_some_and(|v| v.source == tandem_sim::pixel_camera::VisionSource::Pixels)
+    };
+    assert!(sources.iter().filter(|s| pixels(s)).count() >= 4);
+    if let Err(e) = tandem_sim::pixel_camera::check_node() {
+        assert!(
+            std::env::var_os("TANDEM_REQUIRE_VISION").is_none(),
+            "the vision node is required: {e:#}"
+        );
+        eprintln!("SKIPPED the scenarios from pixels: {e:#}");
+        sources.retain(|s| !pixels(s));
+    }
     let out = std::env::temp_dir().join(format!("tandem-session-load-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let runner = Runner::Processes(ProcOptions {

@@ -85,7 +85,11 @@ impl PixelConfig {
         if !(1..=10_000).contains(&self.points) {
             bail!("pixels.points = {}: must be within 1..10000", self.points);
         }
-        if !self.camera_offset.iter().all(|v| v.is_finite() && v.abs() <= 100.0) {
+        if !self
+            .camera_offset
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= 100.0)
+        {
             bail!(
                 "pixels.camera_offset = {:?}: must be finite, within ±100 m",
                 self.camera_offset
@@ -104,7 +108,10 @@ pub fn locate() -> Result<(PathBuf, PathBuf)> {
     if let Ok(d) = std::env::current_dir() {
         starts.push(d);
     }
-    if let Some(d) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
+    if let Some(d) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
         starts.push(d);
     }
     let find = |rel: &str| {
@@ -126,7 +133,9 @@ pub fn locate() -> Result<(PathBuf, PathBuf)> {
             anyhow!(
                 "the vision node tools/vision/node.py is not in any folder above {} \
                  (run from the repository or set TANDEM_VISION_NODE)",
-                starts.first().map_or_else(String::new, |s| s.display().to_string())
+                starts
+                    .first()
+                    .map_or_else(String::new, |s| s.display().to_string())
             )
         })?,
     };
@@ -145,6 +154,32 @@ pub fn locate() -> Result<(PathBuf, PathBuf)> {
             }
         }
     };
+    Ok((python, node))
+}
+
+/// [`locate`], then check that the interpreter has the node's packages
+/// (OpenCV's `cv2` and numpy): the error says what is missing and how to
+/// install it.
+pub fn check_node() -> Result<(PathBuf, PathBuf)> {
+    let (python, node) = locate()?;
+    let out = Command::new(&python)
+        .args(["-c", "import cv2, numpy"])
+        .stdin(Stdio::null())
+        .output()
+        .with_context(|| {
+            format!(
+                "the vision node's Python {} cannot be started (run `cargo xtask setup-python`, or set TANDEM_PYTHON)",
+                python.display()
+            )
+        })?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        bail!(
+            "the vision node's Python {} lacks OpenCV or numpy ({}): run `cargo xtask setup-python`",
+            python.display(),
+            err.lines().last().unwrap_or("no message").trim()
+        );
+    }
     Ok((python, node))
 }
 
@@ -237,10 +272,16 @@ impl PixelCamera {
     /// the node's summary, none for the first frame.
     pub fn frame(&mut self, at: Instant, hands: [f64; 3]) -> Result<Option<VisionSummary>> {
         if !hands.iter().all(|v| v.is_finite()) {
-            bail!("vision node: frame {}: the hands' pose {hands:?} is not finite", self.frames);
+            bail!(
+                "vision node: frame {}: the hands' pose {hands:?} is not finite",
+                self.frames
+            );
         }
         let k = self.frames;
-        let stdin = self.stdin.as_mut().ok_or_else(|| anyhow!("vision node: closed"))?;
+        let stdin = self
+            .stdin
+            .as_mut()
+            .ok_or_else(|| anyhow!("vision node: closed"))?;
         let sent = writeln!(
             stdin,
             "{} {:.9} {:.9} {:.9}",
@@ -278,7 +319,8 @@ impl PixelCamera {
                 moving: l.moving?,
             })
         };
-        let s = get().ok_or_else(|| anyhow!("vision node: frame {k}: a summary field is missing"))?;
+        let s =
+            get().ok_or_else(|| anyhow!("vision node: frame {k}: a summary field is missing"))?;
         if let Some(ms) = l.process_ms {
             self.process_ms.push(ms);
         }

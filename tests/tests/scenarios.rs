@@ -16,6 +16,7 @@ fn check_all_criteria(name: &str) {
     let s = load(name);
     for (_, v) in s.expand() {
         let o = run(&v, |_| {}).unwrap();
+        assert_eq!(o.failure, None, "{}", v.name);
         for verdict in &o.verdicts {
             assert!(
                 verdict.pass,
@@ -40,6 +41,70 @@ fn false_positive_meets_its_criteria() {
 #[test]
 fn stop_and_go_meets_its_criteria() {
     check_all_criteria("stop-and-go.toml");
+}
+
+/// The OpenCV vision node is there (else the test is skipped, unless
+/// `TANDEM_REQUIRE_VISION` is set, as `cargo xtask test` does).
+fn vision_node() -> bool {
+    match tandem_sim::pixel_camera::check_node() {
+        Ok(_) => true,
+        Err(e) if std::env::var_os("TANDEM_REQUIRE_VISION").is_some() => {
+            panic!("the vision node is required: {e:#}")
+        }
+        Err(e) => {
+            eprintln!("SKIPPED: {e:#}");
+            false
+        }
+    }
+}
+
+/// Seed 000 Fig. 7a-b from pixels: rendered frames through the OpenCV L–K
+/// node open the gate and the robot follows, both ways.
+#[test]
+fn co_carry_from_pixels_meets_its_criteria_both_ways() {
+    if vision_node() {
+        check_all_criteria("pixels-co-carry-left-right.toml");
+        check_all_criteria("pixels-co-carry-right-left.toml");
+    }
+}
+
+/// Seed 000 Fig. 7c from pixels: the robot moves < 1 mm, the gate never opens.
+#[test]
+fn false_positive_from_pixels_meets_its_criteria() {
+    if vision_node() {
+        check_all_criteria("pixels-false-positive.toml");
+    }
+}
+
+/// Stop-and-go from pixels: T = 0 after every stop, three openings.
+#[test]
+fn stop_and_go_from_pixels_meets_its_criteria() {
+    if vision_node() {
+        check_all_criteria("pixels-stop-and-go.toml");
+    }
+}
+
+/// The same carry from pixels and from points: the pixel camera's summaries
+/// really drive the gate (it opens a few frames after the motion starts in
+/// both) and are not the point camera's.
+#[test]
+fn the_pixel_camera_drives_the_gate_like_the_point_camera() {
+    if !vision_node() {
+        return;
+    }
+    let px = load("pixels-co-carry-left-right.toml");
+    let mut pt = px.clone();
+    if let Some(v) = pt.vision.as_mut() {
+        v.source = tandem_sim::pixel_camera::VisionSource::Points;
+    }
+    let a = run(&px, |_| {}).unwrap();
+    let b = run(&pt, |_| {}).unwrap();
+    let (da, db) = (a.metrics["gate_open_delay"], b.metrics["gate_open_delay"]);
+    assert!(
+        da.is_finite() && db.is_finite() && (da - db).abs() < 0.2,
+        "{da} {db}"
+    );
+    assert_ne!(a.metrics["trust_max"], b.metrics["trust_max"]);
 }
 
 /// Seed 004 Fig. 15: every follower (admittance, shipped RF, shipped WRF)

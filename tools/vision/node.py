@@ -44,8 +44,12 @@ import time
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+try:
+    import cv2  # noqa: E402
+    import numpy as np  # noqa: E402
+except ImportError as e:
+    print(f"node.py: {e} in {sys.executable}: run `cargo xtask setup-python` (tools/vision/requirements.txt)", file=sys.stderr)
+    sys.exit(2)
 
 import flow  # noqa: E402
 import render  # noqa: E402

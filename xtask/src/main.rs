@@ -651,7 +651,11 @@ fn example_minimal_hal() -> Result<()> {
 }
 
 fn workspace_tests() -> Result<()> {
-    run(cargo().args(["test", "--workspace", "--exclude", "xtask"]))
+    // The scenarios from pixels run the OpenCV vision node.
+    setup_python_vision()?;
+    run(cargo()
+        .args(["test", "--workspace", "--exclude", "xtask"])
+        .env("TANDEM_REQUIRE_VISION", "1"))
 }
 
 /// The iceoryx2 version the Python example needs (same as the Rust crate).

@@ -435,6 +435,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 .map_err(crate::io::input_error)?,
         );
     }
+    // A scenario from pixels needs the OpenCV vision node.
+    for (p, src) in args.scenarios.iter().zip(&sources) {
+        let vision = src.scenario.vision;
+        if vision.is_some_and(|v| v.source == tandem_sim::pixel_camera::VisionSource::Pixels) {
+            tandem_sim::pixel_camera::check_node().map_err(|e| {
+                crate::io::input_error(format!(
+                    "{}: [vision] source = \"pixels\": {e:#}",
+                    p.display()
+                ))
+            })?;
+        }
+    }
     crate::io::ensure_writable_dir(&args.report, "report folder")?;
     let runner = if args.in_process {
         Runner::InProcess

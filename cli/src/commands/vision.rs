@@ -55,9 +55,14 @@ pub fn run_vision(
 ) -> Result<()> {
     config.validate()?;
     let mut pixel_camera = match (config.source, pixels) {
-        (tandem_sim::pixel_camera::VisionSource::Pixels, Some(p)) => Some(
-            tandem_sim::pixel_camera::PixelCamera::spawn(config, p.start, p.seed, p.frames.as_deref())?,
-        ),
+        (tandem_sim::pixel_camera::VisionSource::Pixels, Some(p)) => {
+            Some(tandem_sim::pixel_camera::PixelCamera::spawn(
+                config,
+                p.start,
+                p.seed,
+                p.frames.as_deref(),
+            )?)
+        }
         (tandem_sim::pixel_camera::VisionSource::Pixels, None) => anyhow::bail!(
             "source = \"pixels\" needs --session FILE (the plant's start and the scenario's seed)"
         ),
@@ -281,5 +286,12 @@ pub fn run(args: VisionArgs) -> Result<()> {
         }),
         None => TruthSource::Service,
     };
-    run_vision(&ipc.config()?, &cfg, source, seed, duration, pixels.as_ref())
+    run_vision(
+        &ipc.config()?,
+        &cfg,
+        source,
+        seed,
+        duration,
+        pixels.as_ref(),
+    )
 }
