@@ -137,7 +137,7 @@ HAND_TO_OBJECT = 0.2  # the object's centre beyond the hands along +y (as render
 
 def poses_renderer(a):
     cam = render.CameraModel(width=a.width, height=a.height, fx=a.fx, fy=a.fx, cx=a.width / 2, cy=a.height / 2, position=(a.camera_xy[0], a.camera_xy[1], a.camera_height), table_z=a.table_z)
-    return render.Renderer(lambda t: render.SceneState((0.0, 0.0, 0.0), (0.0, 0.0)), cam, render.RenderConfig(rate_hz=a.rate, object_z=a.table_z), seed=a.seed)
+    return render.Renderer(lambda t: render.SceneState((0.0, 0.0, 0.0), (0.0, 0.0)), cam, render.RenderConfig(rate_hz=a.rate, object_z=a.table_z), seed=a.seed, affine=True)
 
 
 def pose_lines(lines):
@@ -158,7 +158,10 @@ def pose_lines(lines):
 
 
 def run_poses(a, tracker) -> int:
-    """The --poses loop: one frame and one JSON line per input line."""
+    """The --poses loop: one frame and one JSON line per input line. One
+    OpenCV thread: the node shares a loaded machine with the kernel and the
+    plant, and a frame's few milliseconds gain nothing from a thread pool."""
+    cv2.setNumThreads(1)
     r = poses_renderer(a)
     seq = 0
     for k, (t_ns, x, y, yaw) in enumerate(pose_lines(sys.stdin)):

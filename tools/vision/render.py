@@ -190,8 +190,14 @@ def _texture(rng: np.random.Generator, shape: tuple[int, int], blur: float, lo: 
 class Renderer:
     """Renders frames of ``motion`` (kernel-clock time → scene) as the camera sees them."""
 
-    def __init__(self, motion: Motion, camera: CameraModel | None = None, config: RenderConfig | None = None, seed: int = 0):
+    def __init__(self, motion: Motion, camera: CameraModel | None = None, config: RenderConfig | None = None, seed: int = 0, affine: bool = False):
+        """``affine``: draw each layer with one ``cv2.warpAffine`` of its
+        texture and of a precomputed edge-distance image (the camera looks
+        straight down, so pixel → body is affine) instead of per-pixel maps
+        and ``remap``: the same image within a grey level or so, several
+        times faster (what ``node.py --poses`` uses to keep up in real time)."""
         self.motion = motion
+        self.affine = affine
         self.camera = camera or CameraModel()
         self.config = config or RenderConfig()
         self.config.validate()
@@ -207,6 +213,7 @@ class Renderer:
         r2 = ((xx - w / 2) / w) ** 2 + ((yy - h / 2) / h) ** 2
         self.table = (c.table_grey * (1.0 - 0.3 * r2)).astype(np.float32)  # smooth vignetting, no corners
         self._occluder: tuple[int, np.ndarray, np.ndarray] | None = None  # frames left, centre, velocity
+        self._affine_layers = None
 
     # ---- time -------------------------------------------------------------
     def camera_stamp(self, k: int) -> float:
@@ -270,9 +277,82 @@ class Renderer:
         my = ((b[..., 1] + size[1] / 2) * s).astype(np.float32)
         return cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
 
+    def _pixel_m(self) -> float:
+        """One image pixel on the object's plane, m (the edges' ramp)."""
+        return 1.0 / (self.camera.fx / self.camera.depth(self.config.object_z))
+
+    def _affine_setup(self):
+        """Padded textures and edge-distance images (m, > 0 inside) of the
+        object and a hand, in texture pixels."""
+        c = self.config
+        s = c.texture_px_per_m
+        pad_m = max(3 * self._pixel_m(), 0.01)
+        pad = int(math.ceil(pad_m * s))
+        layers = []
+        for tex, size, ellipse in ((self.obj_tex, c.object_size, False), (self.hand_tex, (2 * c.hand_size[0], 2 * c.hand_size[1]), True)):
+            padded = cv2.copyMakeBorder(tex, pad, pad, pad, pad, cv2.BORDER_REFLECT)
+            h, w = padded.shape
+            bx = (np.arange(w, dtype=np.float32) / s - pad / s - size[0] / 2)[None, :]
+            by = (np.arange(h, dtype=np.float32) / s - pad / s - size[1] / 2)[:, None]
+            if ellipse:
+                hs = c.hand_size
+                dist = (1.0 - np.sqrt((bx / hs[0]) ** 2 + (by / hs[1]) ** 2)) * min(hs)
+            else:
+                dist = np.minimum(size[0] / 2 - np.abs(bx), size[1] / 2 - np.abs(by))
+            layers.append((padded, dist.astype(np.float32), size, pad / s))
+        self._affine_layers = layers
+
+    def _affine_matrix(self, pose, z: float, size, pad_m: float) -> np.ndarray:
+        """Image (u, v) → padded-texture pixel of a rigid layer at ``pose``."""
+        cam, s = self.camera, self.config.texture_px_per_m
+        d = cam.depth(z)
+        a, b = d / cam.fx, -d / cam.fy
+        x0 = cam.position[0] - a * cam.cx - pose[0]
+        y0 = cam.position[1] - b * cam.cy - pose[1]
+        cs, sn = math.cos(pose[2]), math.sin(pose[2])
+        return s * np.array(
+            [
+                [cs * a, sn * b, cs * x0 + sn * y0 + size[0] / 2 + pad_m],
+                [-sn * a, cs * b, -sn * x0 + cs * y0 + size[1] / 2 + pad_m],
+            ]
+        )
+
+    def _render_affine(self, st: SceneState) -> np.ndarray:
+        if self._affine_layers is None:
+            self._affine_setup()
+        c = self.config
+        w, h = self.camera.width, self.camera.height
+        px = self._pixel_m()
+        obj, hands = self._layer_poses(st)
+        (otex, odist, osize, opad), (htex, hdist, hsize, hpad) = self._affine_layers
+        img = self.table.copy()
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        for pose, z, tex, dist, size, pad in [(obj, c.object_z, otex, odist, osize, opad)] + [(hp, self._hand_z(), htex, hdist, hsize, hpad) for hp in hands]:
+            # Only the layer's bounding box (with its edge ramp) is drawn.
+            cs, sn = math.cos(pose[2]), math.sin(pose[2])
+            hx, hy = size[0] / 2 + 2 * px, size[1] / 2 + 2 * px
+            corners = np.array([[pose[0] + cs * x - sn * y, pose[1] + sn * x + cs * y] for x in (-hx, hx) for y in (-hy, hy)])
+            uv = self.camera.project(corners, z)
+            u0, v0 = max(0, int(math.floor(uv[:, 0].min()))), max(0, int(math.floor(uv[:, 1].min())))
+            u1, v1 = min(w, int(math.ceil(uv[:, 0].max())) + 1), min(h, int(math.ceil(uv[:, 1].max())) + 1)
+            if u1 <= u0 or v1 <= v0:
+                continue
+            m = self._affine_matrix(pose, z, size, pad)
+            m[:, 2] += m[:, 0] * u0 + m[:, 1] * v0
+            roi = (u1 - u0, v1 - v0)
+            layer = cv2.warpAffine(tex, m, roi, flags=flags, borderMode=cv2.BORDER_REPLICATE)
+            dd = cv2.warpAffine(dist, m, roi, flags=flags, borderMode=cv2.BORDER_REPLICATE)
+            cov = np.clip(0.5 + dd / px, 0, 1)
+            sub = img[v0:v1, u0:u1]
+            img[v0:v1, u0:u1] = sub * (1 - cov) + layer * cov
+        return img
+
     def render_state(self, st: SceneState, t: float) -> np.ndarray:
         """The noiseless float image of the scene (before occlusion and noise)."""
         c = self.config
+        if self.affine:
+            gain = 1.0 + c.drift_amplitude * math.sin(2 * math.pi * t / c.drift_period_s)
+            return (self._render_affine(st) * gain).astype(np.float32)
         b, cov_obj, hands = self._masks(st, self.uv)
         img = self.table.copy()
         obj = self._sample(self.obj_tex, b, c.object_size)

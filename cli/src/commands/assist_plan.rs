@@ -59,6 +59,10 @@ pub struct AssistPlanArgs {
     /// Send the plan on the plan channel (`tandem/<instance>/planner`).
     #[arg(long)]
     pub send: bool,
+    /// Also draw the plan as SVG here: the obstacles, the waypoints, the
+    /// shortened path and the sampled trajectory, the trees' size in the title.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
 }
 
 fn parse_xy(s: &str) -> std::result::Result<[f64; 2], String> {
@@ -159,6 +163,11 @@ pub fn run(args: AssistPlanArgs) -> Result<()> {
         .iter()
         .map(|p| ws.distance(*p))
         .fold(f64::INFINITY, f64::min));
+    if let Some(svg) = &args.svg {
+        crate::report::plots::assist_plan(svg, &ws, &wps, &plan, &stats, planning_ms)
+            .with_context(|| format!("--svg {}", svg.display()))?;
+        report["svg"] = serde_json::json!(svg.display().to_string());
+    }
     if args.send {
         let ipc = args.ipc.config()?;
         let endpoint = Endpoint::open(&ipc, "tandem-assist-plan")?;

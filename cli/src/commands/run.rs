@@ -103,6 +103,7 @@ struct Done {
     scenario: Scenario,
     outcome: Result<(Outcome, RunInfo), String>,
     plots: Vec<String>,
+    frames: Vec<String>,
 }
 
 /// What a multi-process run adds to the [`Outcome`] for the report.
@@ -125,6 +126,25 @@ pub struct Summary {
     pub interrupted: Option<i32>,
 }
 
+/// The pixel camera's sample frames in `sub/frames/` (`frames/NAME.png`,
+/// sorted), at most eight spread over the run.
+fn sample_frames(sub: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(sub.join("frames"))
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    names.sort();
+    let step = names.len().div_ceil(8).max(1);
+    names
+        .into_iter()
+        .step_by(step)
+        .map(|n| format!("frames/{n}"))
+        .collect()
+}
+
 /// Run one expanded scenario with `runner`; `sub` is its report folder.
 fn run_one(
     runner: &Runner,
@@ -141,6 +161,8 @@ fn run_one(
             let _ = std::io::stdout().flush();
         }
     };
+    // The sample frames are this run's only.
+    let _ = std::fs::remove_dir_all(sub.join("frames"));
     match runner {
         Runner::InProcess => {
             let frames = sub.join("frames");
@@ -222,6 +244,7 @@ pub fn run_scenarios_until(
                         crate::session::lifetime::signal_name(sig)
                     )),
                     plots: Vec::new(),
+                    frames: Vec::new(),
                 });
                 continue;
             }
@@ -235,6 +258,7 @@ pub fn run_scenarios_until(
                 .with_context(|| format!("creating report folder {}", sub.display()))?;
             let outcome = run_one(runner, src, variant.as_deref(), &s, &sub, quiet);
             let mut plots = Vec::new();
+            let mut frames = Vec::new();
             let outcome = match outcome {
                 Ok((o, info)) => {
                     if info.interrupted.is_some() {
@@ -248,6 +272,7 @@ pub fn run_scenarios_until(
                         _ => report::plots::Timing::Recorded,
                     };
                     plots = report::plots::all(&sub, &s, &o.records, hist)?;
+                    frames = sample_frames(&sub);
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;
                     if !quiet {
@@ -284,6 +309,7 @@ pub fn run_scenarios_until(
                 scenario: s,
                 outcome,
                 plots,
+                frames,
             });
         }
         for o in &base.orderings {
@@ -334,6 +360,7 @@ pub fn run_scenarios_until(
                     _ => Vec::new(),
                 },
                 plots: &d.plots,
+                frames: d.frames.clone(),
                 memory: d
                     .scenario
                     .task
@@ -351,6 +378,7 @@ pub fn run_scenarios_until(
                 counters: Vec::new(),
                 plots: &[],
                 memory: None,
+                frames: Vec::new(),
             },
         })
         .collect();

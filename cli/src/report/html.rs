@@ -30,6 +30,9 @@ pub struct ScenarioReport<'a> {
     /// The working memory at the end of a `[task]` run, as HTML
     /// (`tandem_sim::task::WorkingMemory::to_html`).
     pub memory: Option<String>,
+    /// Sample camera frames under `NAME/` (a scenario from pixels: the
+    /// vision node's PNGs with the tracked points and flow arrows).
+    pub frames: Vec<String>,
 }
 
 /// Escape text for HTML.
@@ -312,6 +315,21 @@ pub fn render(title: &str, runs: &[ScenarioReport<'_>]) -> String {
         for plot in r.plots {
             let p = esc(plot);
             let _ = write!(h, "<h4>{p}</h4><img src=\"{n}/{p}.svg\" alt=\"{p}\">");
+        }
+        if !r.frames.is_empty() {
+            h.push_str(
+                "<h3>Camera frames</h3><p><small>rendered frames as the OpenCV node tracked them \
+                 (seed 000 Fig. 6): kept points with their Lucas–Kanade flow, inliers green, \
+                 outliers red, arrows 5× the displacement since the previous frame</small></p><div>",
+            );
+            for f in &r.frames {
+                let f = esc(f);
+                let _ = write!(
+                    h,
+                    "<figure style=\"display:inline-block;margin:4px\"><img src=\"{n}/{f}\" alt=\"{f}\" style=\"width:320px\"><figcaption><small>{f}</small></figcaption></figure>"
+                );
+            }
+            h.push_str("</div>");
         }
         let _ = write!(h, "<p><a href=\"{n}/telemetry.csv\">telemetry.csv</a>");
         if !r.processes.is_empty() {

@@ -498,3 +498,118 @@ pub fn handover(path: &Path, records: &[Record]) -> anyhow::Result<()> {
         ],
     )
 }
+
+/// The assisting planner's plan in the table plane (`tandem assist-plan
+/// --svg`): the workspace bounds, the obstacles (grey) and their clearance
+/// (light), the waypoints P_j (eq. 15–17), the shortened RRT-Connect path's
+/// via-points and the sampled minimum-jerk trajectory; the title gives the
+/// trees' size.
+pub fn assist_plan(
+    path: &Path,
+    ws: &tandem_sim::assist_plan::Workspace,
+    waypoints: &[[f64; 2]],
+    plan: &tandem_sim::assist_plan::AssistPlan,
+    stats: &tandem_sim::assist_plan::PlanStats,
+    planning_ms: f64,
+) -> anyhow::Result<()> {
+    use tandem_sim::assist_plan::Obstacle;
+    let (w, h) = (ws.max[0] - ws.min[0], ws.max[1] - ws.min[1]);
+    let px_per_m = (f64::from(WIDTH) - 90.0) / w;
+    let chart_h = ((h * px_per_m) as u32 + 80).clamp(200, 1200);
+    let entries = [
+        ("obstacle (clearance light)", RGBColor(120, 120, 120)),
+        ("waypoints P_j", RGBColor(200, 30, 30)),
+        ("shortened path (via-points)", RGBColor(30, 30, 200)),
+        ("minimum-jerk trajectory", RGBColor(30, 150, 30)),
+    ];
+    let rows = entries.len().div_ceil(LEGEND_COLUMNS) as u32;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, chart_h + rows * LEGEND_ROW + 10))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (top, bottom) = root.split_vertically(chart_h);
+        let title = format!(
+            "RRT-Connect: {} tree vertices, {} collision checks, {} repairs, {} skipped, {:.1} ms",
+            stats.tree_vertices,
+            stats.tree_checks,
+            stats.repairs,
+            stats.skipped.len(),
+            planning_ms
+        );
+        let mut chart = ChartBuilder::on(&top)
+            .caption(title, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(50)
+            .build_cartesian_2d(ws.min[0]..ws.max[0], ws.min[1]..ws.max[1])
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("x [m]")
+            .y_desc("y [m]")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        let c = ws.clearance;
+        for o in &ws.obstacles {
+            match *o {
+                Obstacle::Box { min, max } => {
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(min[0] - c, min[1] - c), (max[0] + c, max[1] + c)],
+                            RGBColor(225, 225, 225).filled(),
+                        )))
+                        .map_err(err)?;
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(min[0], min[1]), (max[0], max[1])],
+                            RGBColor(120, 120, 120).filled(),
+                        )))
+                        .map_err(err)?;
+                }
+                Obstacle::Circle { centre, radius } => {
+                    let disc = |r: f64, color: RGBColor| {
+                        let pts: Vec<(f64, f64)> = (0..=64)
+                            .map(|k| {
+                                let a = f64::from(k) / 64.0 * std::f64::consts::TAU;
+                                (centre[0] + r * a.cos(), centre[1] + r * a.sin())
+                            })
+                            .collect();
+                        Polygon::new(pts, color.filled())
+                    };
+                    chart
+                        .draw_series([
+                            disc(radius + c, RGBColor(225, 225, 225)),
+                            disc(radius, RGBColor(120, 120, 120)),
+                        ])
+                        .map_err(err)?;
+                }
+            }
+        }
+        let traj: Vec<(f64, f64)> = plan.trajectory.iter().map(|p| (p[0], p[1])).collect();
+        chart
+            .draw_series(LineSeries::new(traj, entries[3].1.stroke_width(2)))
+            .map_err(err)?;
+        let via: Vec<(f64, f64)> = plan.points.iter().map(|p| (p[0], p[1])).collect();
+        chart
+            .draw_series(LineSeries::new(via.clone(), entries[2].1.stroke_width(1)))
+            .map_err(err)?;
+        chart
+            .draw_series(
+                via.iter()
+                    .map(|&p| Circle::new(p, 3, entries[2].1.filled())),
+            )
+            .map_err(err)?;
+        chart
+            .draw_series(
+                waypoints
+                    .iter()
+                    .map(|p| Cross::new((p[0], p[1]), 6, entries[1].1.stroke_width(2))),
+            )
+            .map_err(err)?;
+        legend(&bottom, &entries)?;
+        root.present().map_err(err)?;
+    }
+    crate::io::write_atomic(path, svg.as_bytes())
+}

@@ -133,3 +133,37 @@ def test_tandem_vision_video_prints_summaries_and_trust(tmp_path):
     assert rows[-1][7] == "open" and float(rows[-1][6]) > 0.3
     p = subprocess.run([str(tandem_bin()), "vision", "--video", str(tmp_path / "none.avi")], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "no such file" in p.stderr
+
+
+def test_affine_renderer_draws_the_exact_renderers_image():
+    """The warpAffine path of --poses against the per-pixel maps, rotated
+    and shifted layers, two image sizes: the same image within a few grey
+    levels at the worst pixel and 0.01 on average."""
+    for w, h, f in ((320, 240, 300.0), (640, 480, 600.0)):
+        cam = render.CameraModel(width=w, height=h, fx=f, fy=f, cx=w / 2, cy=h / 2)
+        for pose in ((0.45, 0.15, 0.0), (0.45, 0.15, 0.3), (1.1, 0.5, -0.2)):
+            st = render.SceneState(pose, (pose[0] + 0.05, pose[1] - 0.2))
+            exact = render.Renderer(render.steady(), cam, seed=1).render_state(st, 1.0)
+            fast = render.Renderer(render.steady(), cam, seed=1, affine=True).render_state(st, 1.0)
+            d = np.abs(exact - fast)
+            assert d.mean() < 0.01 and d.max() < 4.0, (w, pose, d.mean(), d.max())
+
+
+def test_poses_source_tracks_the_hands_it_is_given():
+    """--poses: one JSON line per input line, {"frame": 0} first; a carry at
+    0.18 m/s along +x is seen as that velocity; a bad line exits 2 naming it."""
+    poses = "".join(f"{k * 33_333_333} {0.5 + 0.006 * k:.4f} 0.0 0.0\n" for k in range(10))
+    p = subprocess.run(
+        [sys.executable, str(NODE), "--poses", "--width", "320", "--height", "240", "--fx", "300", "--camera-xy", "0.55,0.2"],
+        input=poses, capture_output=True, text=True, timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    rows = lines(p.stdout)
+    assert [r["frame"] for r in rows] == list(range(10))
+    assert rows[0] == {"frame": 0}
+    for r in rows[1:]:
+        assert r["moving"] and r["inliers"] > 50
+        assert abs(r["velocity_m_s"][0] - 0.18) < 0.009 and abs(r["velocity_m_s"][1]) < 0.009
+        assert r["stamp_ns"] == r["frame"] * 33_333_333
+    bad = subprocess.run([sys.executable, str(NODE), "--poses"], input="0 0 0 0\n1 2 x\n", capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "stdin line 2: '1 2 x'" in bad.stderr, bad.stderr
