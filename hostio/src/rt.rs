@@ -123,6 +123,28 @@ pub fn set_fifo(priority: i32) -> Setting {
     }
 }
 
+/// Set the nice value of process `pid` (0: the calling process) — a
+/// stronger claim on the CPU under normal scheduling (`SCHED_OTHER`), e.g.
+/// for a camera pipeline that shares a loaded machine with the kernel.
+/// Lowering it below 0 needs root or CAP_SYS_NICE.
+pub fn set_nice(pid: u32, nice: i32) -> Setting {
+    let name = format!("nice {nice} for PID {pid}");
+    // SAFETY: a plain system call with integer arguments.
+    let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::id_t::from(pid), nice) };
+    if rc == 0 {
+        Setting::ok(name, false)
+    } else {
+        let e = last_os_error();
+        let detail = match e.raw_os_error() {
+            Some(libc::EPERM) | Some(libc::EACCES) => {
+                format!("{e} — a negative nice value needs root or CAP_SYS_NICE")
+            }
+            _ => e.to_string(),
+        };
+        Setting::refused(name, detail, false)
+    }
+}
+
 /// Switch the calling thread back to normal scheduling (`SCHED_OTHER`), e.g.
 /// when a real-time loop is asked to stop and must not keep the CPU.
 pub fn set_normal() -> Setting {

@@ -268,6 +268,11 @@ impl PixelCamera {
         })
     }
 
+    /// The node's process ID.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// Frame at kernel time `at` of the hands at `hands` (`[x, y, yaw]`):
     /// the node's summary, none for the first frame.
     pub fn frame(&mut self, at: Instant, hands: [f64; 3]) -> Result<Option<VisionSummary>> {

@@ -32,6 +32,9 @@ pub enum TruthSource {
     Builtin(Motion),
 }
 
+/// The nice value of the pixel camera's processes (when permitted).
+pub const PIXEL_NICE: i32 = -10;
+
 /// The pixel camera of a session: the plant's start `[x, y]`, the
 /// renderer's seed and the folder for the sample frames.
 #[derive(Debug, Clone)]
@@ -68,6 +71,17 @@ pub fn run_vision(
         ),
         _ => None,
     };
+    if let Some(cam) = &pixel_camera {
+        // The frames must keep up in real time on a loaded machine: the
+        // node and this process get a larger share of the CPU (nice −10)
+        // when permitted, as the kernel gets SCHED_FIFO.
+        for pid in [0, cam.pid()] {
+            let s = tandem_hostio::rt::set_nice(pid, PIXEL_NICE);
+            if !s.applied {
+                eprintln!("vision (pixels): {} refused: {}", s.name, s.detail);
+            }
+        }
+    }
     let endpoint = Endpoint::open(ipc, "tandem-vision")?;
     // After the iceoryx2 node (which installs its own handler): ours chains to it.
     let stop = crate::session::stop_flag()?;
@@ -88,6 +102,10 @@ pub fn run_vision(
         config.rate_hz
     );
     let mut next = start;
+    // The pixel camera's figures, logged at the end: summaries sent, frame
+    // slots skipped while the node was busy, the longest gap between two
+    // summaries (s).
+    let (mut sent, mut skipped, mut max_gap, mut last_sent) = (0u64, 0u64, 0.0f64, None);
     loop {
         // Fixed-rate schedule: frame k is due at start + k·Δt. A late frame
         // is never caught up (a camera does not deliver frames in bursts,
@@ -98,6 +116,7 @@ pub fn run_vision(
         let late = monotonic_now().saturating_since(next).as_nanos();
         if late > 0 {
             next = next.saturating_add(tandem_hal::Duration::from_nanos((late / p + 1) * p));
+            skipped += late / p + 1;
         }
         let wait = next.saturating_since(monotonic_now());
         if endpoint
@@ -148,6 +167,12 @@ pub fn run_vision(
             match cam.frame(now, [pose[0], pose[1], pose[3]]) {
                 Ok(Some(msg)) => {
                     sender.send(&msg)?;
+                    let t = monotonic_now();
+                    if let Some(l) = last_sent {
+                        max_gap = max_gap.max(t.saturating_since(l).as_secs_f64());
+                    }
+                    last_sent = Some(t);
+                    sent += 1;
                 }
                 Ok(None) => {}
                 // A stop signal reached the node too (the session's group).
@@ -160,6 +185,23 @@ pub fn run_vision(
         let summary = summarise(&frame.flows, &config.tracker);
         sender.send(&summary.to_message(now, seq))?;
         seq = seq.wrapping_add(1);
+    }
+    if let Some(cam) = &pixel_camera {
+        let mut ms = cam.process_ms.clone();
+        ms.sort_by(f64::total_cmp);
+        let q = |f: f64| {
+            ms.get(((ms.len() as f64 - 1.0) * f).round() as usize)
+                .copied()
+                .unwrap_or(f64::NAN)
+        };
+        // To the vision log of a session (whose children log warnings only).
+        eprintln!(
+            "vision (pixels): {sent} summaries, {skipped} frame slots skipped while the node was busy, \
+             longest gap {:.0} ms; node frame-to-summary {:.1} ms median, {:.1} ms p95",
+            max_gap * 1e3,
+            q(0.5),
+            q(0.95)
+        );
     }
     Ok(())
 }
