@@ -349,3 +349,61 @@ impl Drop for PixelCamera {
         let _ = self.child.wait();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_source_and_the_pixel_keys_parse_with_defaults() {
+        let v: VisionConfig =
+            toml::from_str("source = \"pixels\"\n[pixels]\nwidth = 160\n").unwrap();
+        assert_eq!(v.source, VisionSource::Pixels);
+        assert_eq!(v.pixels.width, 160);
+        assert_eq!(v.pixels.height, PixelConfig::default().height);
+        let d: VisionConfig = toml::from_str("").unwrap();
+        assert_eq!(d.source, VisionSource::Points);
+        assert!(toml::from_str::<VisionConfig>("source = \"pixel\"").is_err());
+        let e = toml::from_str::<VisionConfig>("[pixels]\nwidht = 1").unwrap_err();
+        assert!(e.to_string().contains("unknown field `widht`"), "{e}");
+    }
+
+    #[test]
+    fn bad_pixel_values_are_refused_naming_the_key() {
+        let bad = [
+            (
+                PixelConfig {
+                    width: 8,
+                    ..PixelConfig::default()
+                },
+                "pixels.width",
+            ),
+            (
+                PixelConfig {
+                    fx: f64::NAN,
+                    ..PixelConfig::default()
+                },
+                "pixels.fx",
+            ),
+            (
+                PixelConfig {
+                    points: 0,
+                    ..PixelConfig::default()
+                },
+                "pixels.points",
+            ),
+            (
+                PixelConfig {
+                    camera_offset: [0.0, 1e9],
+                    ..PixelConfig::default()
+                },
+                "pixels.camera_offset",
+            ),
+        ];
+        for (c, key) in bad {
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.starts_with(key), "{e}");
+        }
+        PixelConfig::default().validate().unwrap();
+    }
+}
