@@ -130,6 +130,7 @@ fn a_passing_and_a_failing_run() {
                 counters: html::counter_rows(&counters),
                 plots: &written,
                 memory: None,
+                frames: vec!["frames/frame_00030.png".to_owned()],
             },
             html::ScenarioReport {
                 scenario: &fs,
@@ -141,6 +142,7 @@ fn a_passing_and_a_failing_run() {
                 counters: Vec::new(),
                 plots: &fwritten,
                 memory: None,
+                frames: Vec::new(),
             },
         ],
     );
@@ -157,6 +159,12 @@ fn a_passing_and_a_failing_run() {
     assert!(page.contains(
         "<td>max_displacement</td><td class=\"num\">0.1998</td><td>≤ 0.5</td><td>m</td>"
     ));
+    // A scenario from pixels: its sample frames, once.
+    assert_eq!(page.matches("<h3>Camera frames</h3>").count(), 1);
+    assert!(page.contains(&format!(
+        "<img src=\"{}/frames/frame_00030.png\"",
+        s.name
+    )));
     // Not applicable: the gate never opened (no vision).
     assert!(page.contains("<td>gate_open_delay</td><td class=\"num\">— (never)</td><td>s</td>"));
     // Tables: transitions, processes, counters.

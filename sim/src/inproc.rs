@@ -178,7 +178,7 @@ pub struct VisionSim {
 
 enum VisionBackend {
     Points {
-        camera: crate::camera::SimCamera<rand::rngs::StdRng>,
+        camera: Box<crate::camera::SimCamera<rand::rngs::StdRng>>,
         tracker: crate::camera::TrackerConfig,
     },
     Pixels(crate::pixel_camera::PixelCamera),
@@ -200,7 +200,11 @@ impl VisionSim {
             crate::pixel_camera::VisionSource::Points => {
                 let rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_c0de);
                 VisionBackend::Points {
-                    camera: crate::camera::SimCamera::new(config.camera, &config.tracker, rng)?,
+                    camera: Box::new(crate::camera::SimCamera::new(
+                        config.camera,
+                        &config.tracker,
+                        rng,
+                    )?),
                     tracker: config.tracker,
                 }
             }
