@@ -161,10 +161,7 @@ fn a_passing_and_a_failing_run() {
     ));
     // A scenario from pixels: its sample frames, once.
     assert_eq!(page.matches("<h3>Camera frames</h3>").count(), 1);
-    assert!(page.contains(&format!(
-        "<img src=\"{}/frames/frame_00030.png\"",
-        s.name
-    )));
+    assert!(page.contains(&format!("<img src=\"{}/frames/frame_00030.png\"", s.name)));
     // Not applicable: the gate never opened (no vision).
     assert!(page.contains("<td>gate_open_delay</td><td class=\"num\">— (never)</td><td>s</td>"));
     // Tables: transitions, processes, counters.
@@ -184,7 +181,8 @@ fn a_passing_and_a_failing_run() {
     ));
     let fail_section = &page[page.rfind("<h2 id=\"synthetic\">").unwrap()..];
     assert!(!fail_section.contains("<img"));
-    assert_eq!(page.matches("<img").count(), 4);
+    // The passing run's plots and its one sample frame.
+    assert_eq!(page.matches("<img").count(), 5);
     let _ = BTreeMap::<String, f64>::new();
     std::fs::remove_dir_all(&dir).ok();
 }
