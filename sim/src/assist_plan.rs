@@ -958,6 +958,88 @@ mod tests {
     /// bench_random_workspaces -- --ignored --nocapture`): success rate and
     /// planning time over 100 random workspaces (6 boxes and 2 discs each,
     /// kept off the 5 waypoints on the line y = 0 from x = 0.1 to 1.3).
+    /// The benchmark's random workspace of one case (6 boxes and 2 discs,
+    /// kept off the 5 waypoints on y = 0) and its waypoints.
+    fn random_case(rng: &mut StdRng) -> (Workspace, Vec<[f64; 2]>) {
+        let mut ws = Workspace {
+            min: [0.0, -0.6],
+            max: [1.4, 0.6],
+            clearance: 0.04,
+            obstacles: vec![],
+        };
+        let wps: Vec<[f64; 2]> = (0..5).map(|i| [0.1 + 0.3 * f64::from(i), 0.0]).collect();
+        while ws.obstacles.len() < 8 {
+            let c = [rng.random_range(0.3..1.1), rng.random_range(-0.45..0.45)];
+            let o = if ws.obstacles.len() < 6 {
+                let h = [rng.random_range(0.02..0.08), rng.random_range(0.03..0.2)];
+                Obstacle::Box {
+                    min: [c[0] - h[0], c[1] - h[1]],
+                    max: [c[0] + h[0], c[1] + h[1]],
+                }
+            } else {
+                Obstacle::Circle {
+                    centre: c,
+                    radius: rng.random_range(0.03..0.1),
+                }
+            };
+            // Obstacles keep off the waypoints (clearance + margin + 1 cm).
+            if wps.iter().all(|w| o.distance(*w) > 0.04 + 0.02 + 0.01) {
+                ws.obstacles.push(o);
+            }
+        }
+        (ws, wps)
+    }
+
+    /// Benchmark export, not a test (`TANDEM_BENCH_EXPORT=FILE cargo test
+    /// -p tandem-sim --release --lib export_random_workspaces -- --ignored`):
+    /// the 100 workspaces of [`bench_random_workspaces`] as JSON, each with
+    /// this crate's RRT-Connect path planning alone (`plan_path`: every
+    /// segment, shortcuts; no minimum-jerk step) — its success, time and
+    /// tree size — for `tools/vision/bench_ompl.py`, which runs OMPL's
+    /// RRTConnect on the same segments.
+    #[test]
+    #[ignore = "benchmark"]
+    fn export_random_workspaces() {
+        let Some(out) = std::env::var_os("TANDEM_BENCH_EXPORT") else {
+            panic!("set TANDEM_BENCH_EXPORT=FILE");
+        };
+        let mut rng = StdRng::seed_from_u64(2026);
+        let mut cases = Vec::new();
+        for case in 0..100u64 {
+            let (ws, wps) = random_case(&mut rng);
+            let cfg = RrtConfig {
+                seed: case,
+                ..RrtConfig::default()
+            };
+            let t = std::time::Instant::now();
+            let r = plan_path(&ws, &wps, &cfg);
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let (ok, vertices) = match &r {
+                Ok(p) => (p.stats.skipped.is_empty(), p.stats.tree_vertices),
+                Err(_) => (false, 0),
+            };
+            let obstacles: Vec<serde_json::Value> = ws
+                .obstacles
+                .iter()
+                .map(|o| match *o {
+                    Obstacle::Box { min, max } => {
+                        serde_json::json!({"kind": "box", "min": min, "max": max})
+                    }
+                    Obstacle::Circle { centre, radius } => {
+                        serde_json::json!({"kind": "circle", "centre": centre, "radius": radius})
+                    }
+                })
+                .collect();
+            cases.push(serde_json::json!({
+                "case": case, "min": ws.min, "max": ws.max, "clearance": ws.clearance,
+                "margin": cfg.margin, "extend_length": cfg.extend_length, "check_step": cfg.check_step,
+                "max_tries": cfg.max_tries, "obstacles": obstacles, "waypoints": wps,
+                "tandem": {"ok": ok, "ms": ms, "tree_vertices": vertices},
+            }));
+        }
+        std::fs::write(out, serde_json::to_string(&cases).unwrap()).unwrap();
+    }
+
     #[test]
     #[ignore = "benchmark"]
     fn bench_random_workspaces() {
@@ -966,32 +1048,7 @@ mod tests {
         let mut failures = Vec::new();
         let n = 100;
         for case in 0..n {
-            let mut ws = Workspace {
-                min: [0.0, -0.6],
-                max: [1.4, 0.6],
-                clearance: 0.04,
-                obstacles: vec![],
-            };
-            let wps: Vec<[f64; 2]> = (0..5).map(|i| [0.1 + 0.3 * f64::from(i), 0.0]).collect();
-            while ws.obstacles.len() < 8 {
-                let c = [rng.random_range(0.3..1.1), rng.random_range(-0.45..0.45)];
-                let o = if ws.obstacles.len() < 6 {
-                    let h = [rng.random_range(0.02..0.08), rng.random_range(0.03..0.2)];
-                    Obstacle::Box {
-                        min: [c[0] - h[0], c[1] - h[1]],
-                        max: [c[0] + h[0], c[1] + h[1]],
-                    }
-                } else {
-                    Obstacle::Circle {
-                        centre: c,
-                        radius: rng.random_range(0.03..0.1),
-                    }
-                };
-                // Obstacles keep off the waypoints (clearance + margin + 1 cm).
-                if wps.iter().all(|w| o.distance(*w) > 0.04 + 0.02 + 0.01) {
-                    ws.obstacles.push(o);
-                }
-            }
+            let (ws, wps) = random_case(&mut rng);
             let cfg = RrtConfig {
                 seed: case,
                 ..RrtConfig::default()
