@@ -130,6 +130,7 @@ fn a_passing_and_a_failing_run() {
                 counters: html::counter_rows(&counters),
                 plots: &written,
                 memory: None,
+                frames: vec!["frames/frame_00030.png".to_owned()],
             },
             html::ScenarioReport {
                 scenario: &fs,
@@ -141,6 +142,7 @@ fn a_passing_and_a_failing_run() {
                 counters: Vec::new(),
                 plots: &fwritten,
                 memory: None,
+                frames: Vec::new(),
             },
         ],
     );
@@ -157,6 +159,9 @@ fn a_passing_and_a_failing_run() {
     assert!(page.contains(
         "<td>max_displacement</td><td class=\"num\">0.1998</td><td>≤ 0.5</td><td>m</td>"
     ));
+    // A scenario from pixels: its sample frames, once.
+    assert_eq!(page.matches("<h3>Camera frames</h3>").count(), 1);
+    assert!(page.contains(&format!("<img src=\"{}/frames/frame_00030.png\"", s.name)));
     // Not applicable: the gate never opened (no vision).
     assert!(page.contains("<td>gate_open_delay</td><td class=\"num\">— (never)</td><td>s</td>"));
     // Tables: transitions, processes, counters.
@@ -176,7 +181,8 @@ fn a_passing_and_a_failing_run() {
     ));
     let fail_section = &page[page.rfind("<h2 id=\"synthetic\">").unwrap()..];
     assert!(!fail_section.contains("<img"));
-    assert_eq!(page.matches("<img").count(), 4);
+    // The passing run's plots and its one sample frame.
+    assert_eq!(page.matches("<img").count(), 5);
     let _ = BTreeMap::<String, f64>::new();
     std::fs::remove_dir_all(&dir).ok();
 }

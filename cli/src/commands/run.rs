@@ -103,6 +103,7 @@ struct Done {
     scenario: Scenario,
     outcome: Result<(Outcome, RunInfo), String>,
     plots: Vec<String>,
+    frames: Vec<String>,
 }
 
 /// What a multi-process run adds to the [`Outcome`] for the report.
@@ -125,6 +126,25 @@ pub struct Summary {
     pub interrupted: Option<i32>,
 }
 
+/// The pixel camera's sample frames in `sub/frames/` (`frames/NAME.png`,
+/// sorted), at most eight spread over the run.
+fn sample_frames(sub: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(sub.join("frames"))
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    names.sort();
+    let step = names.len().div_ceil(8).max(1);
+    names
+        .into_iter()
+        .step_by(step)
+        .map(|n| format!("frames/{n}"))
+        .collect()
+}
+
 /// Run one expanded scenario with `runner`; `sub` is its report folder.
 fn run_one(
     runner: &Runner,
@@ -141,9 +161,13 @@ fn run_one(
             let _ = std::io::stdout().flush();
         }
     };
+    // The sample frames are this run's only.
+    let _ = std::fs::remove_dir_all(sub.join("frames"));
     match runner {
         Runner::InProcess => {
-            tandem_sim::scenario::run::run(s, |_| dot("")).map(|o| (o, RunInfo::default()))
+            let frames = sub.join("frames");
+            tandem_sim::scenario::run::run_with_frames(s, |_| dot(""), Some(&frames))
+                .map(|o| (o, RunInfo::default()))
         }
         Runner::Processes(opts) => {
             let file = sub.join("scenario.toml");
@@ -233,6 +257,7 @@ pub fn run_scenarios_until(
                         crate::session::lifetime::signal_name(sig)
                     )),
                     plots: Vec::new(),
+                    frames: Vec::new(),
                 });
                 continue;
             }
@@ -246,6 +271,7 @@ pub fn run_scenarios_until(
                 .with_context(|| format!("creating report folder {}", sub.display()))?;
             let outcome = run_one(runner, src, variant.as_deref(), &s, &sub, quiet);
             let mut plots = Vec::new();
+            let mut frames = Vec::new();
             let outcome = match outcome {
                 Ok((o, info)) => {
                     if info.interrupted.is_some() {
@@ -262,6 +288,7 @@ pub fn run_scenarios_until(
                     if let Some(c) = &o.contact {
                         plots.extend(report::contact::plots(&sub, c, &o.records)?);
                     }
+                    frames = sample_frames(&sub);
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;
                     if !quiet {
@@ -298,6 +325,7 @@ pub fn run_scenarios_until(
                 scenario: s,
                 outcome,
                 plots,
+                frames,
             });
         }
         for o in &base.orderings {
@@ -348,6 +376,7 @@ pub fn run_scenarios_until(
                     _ => Vec::new(),
                 },
                 plots: &d.plots,
+                frames: d.frames.clone(),
                 memory: d
                     .scenario
                     .task
@@ -365,6 +394,7 @@ pub fn run_scenarios_until(
                 counters: Vec::new(),
                 plots: &[],
                 memory: None,
+                frames: Vec::new(),
             },
         })
         .collect();
@@ -448,6 +478,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             Source::new(&text, &p.display().to_string(), args.max_seconds)
                 .map_err(crate::io::input_error)?,
         );
+    }
+    // A scenario from pixels needs the OpenCV vision node.
+    for (p, src) in args.scenarios.iter().zip(&sources) {
+        let vision = src.scenario.vision;
+        if vision.is_some_and(|v| v.source == tandem_sim::pixel_camera::VisionSource::Pixels) {
+            tandem_sim::pixel_camera::check_node().map_err(|e| {
+                crate::io::input_error(format!(
+                    "{}: [vision] source = \"pixels\": {e:#}",
+                    p.display()
+                ))
+            })?;
+        }
     }
     crate::io::ensure_writable_dir(&args.report, "report folder")?;
     let runner = if args.in_process {
