@@ -426,6 +426,70 @@ pub fn extrapolate(truth: &PlantTruth, at: Instant) -> ([f64; 4], [f64; 4]) {
     (pose, vel)
 }
 
+/// The recent truth samples of a camera process, so that a frame shows the
+/// scene at its exposure instant on the camera's own clock, however late
+/// the process woke to take it: a real camera's exposures are periodic even
+/// when its host is busy; only their delivery is late. Holds at most
+/// [`TruthHistory::CAPACITY`] samples, oldest dropped first.
+#[derive(Debug, Clone, Default)]
+pub struct TruthHistory {
+    samples: std::collections::VecDeque<PlantTruth>,
+}
+
+impl TruthHistory {
+    /// Samples kept (half a second of a 1 kHz plant).
+    pub const CAPACITY: usize = 512;
+
+    /// An empty history.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Add a sample; one older than the newest is ignored (the channel
+    /// delivers in order, so that is a repeat).
+    pub fn push(&mut self, t: PlantTruth) {
+        if self.samples.back().is_some_and(|b| t.stamp < b.stamp) {
+            return;
+        }
+        if self.samples.len() == Self::CAPACITY {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(t);
+    }
+
+    /// The newest sample.
+    pub fn latest(&self) -> Option<&PlantTruth> {
+        self.samples.back()
+    }
+
+    /// Hand pose (x, y, z, object yaw) and velocity at `at`: linear
+    /// interpolation between the two samples around it, else
+    /// [`extrapolate`] from the nearest end. `None` when empty.
+    pub fn at(&self, at: Instant) -> Option<([f64; 4], [f64; 4])> {
+        let after = self.samples.iter().position(|s| s.stamp >= at);
+        let (a, b) = match after {
+            None => return self.samples.back().map(|s| extrapolate(s, at)),
+            Some(0) => return self.samples.front().map(|s| extrapolate(s, at)),
+            Some(i) => (self.samples.get(i - 1)?, self.samples.get(i)?),
+        };
+        let span = b.stamp.saturating_since(a.stamp).as_nanos() as f64;
+        let w = if span > 0.0 {
+            at.saturating_since(a.stamp).as_nanos() as f64 / span
+        } else {
+            1.0
+        };
+        let (pa, va) = extrapolate(a, a.stamp);
+        let (pb, vb) = extrapolate(b, b.stamp);
+        let mut pose = [0.0; 4];
+        let mut vel = [0.0; 4];
+        for i in 0..4 {
+            pose[i] = pa[i] + w * (pb[i] - pa[i]);
+            vel[i] = va[i] + w * (vb[i] - va[i]);
+        }
+        Some((pose, vel))
+    }
+}
+
 /// The vision node's settings (a TOML file with `[camera]` and `[tracker]`
 /// tables, every field optional).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
@@ -483,6 +547,37 @@ mod tests {
     use core::f64::consts::PI;
     use rand::rngs::StdRng;
     use rand::SeedableRng;
+
+    fn truth_at(ns: u64, x: f64, v: f64) -> PlantTruth {
+        PlantTruth {
+            stamp: Instant::from_nanos(ns),
+            hand_position: [x, 0.0, 0.0],
+            hand_velocity: [v, 0.0, 0.0],
+            ..PlantTruth::default()
+        }
+    }
+
+    #[test]
+    fn truth_history_interpolates_at_the_exposure_instant() {
+        let mut h = TruthHistory::new();
+        assert!(h.at(Instant::from_nanos(0)).is_none());
+        // x = 0.5 t, sampled every 1 ms (one sample repeated out of order).
+        for k in 0..600u64 {
+            let t = k as f64 * 1e-3;
+            h.push(truth_at(k * 1_000_000, 0.5 * t, 0.5));
+        }
+        h.push(truth_at(10_000_000, 9.0, 9.0));
+        assert_eq!(h.samples.len(), TruthHistory::CAPACITY);
+        // Between samples: exact on linear motion.
+        let (p, v) = h.at(Instant::from_nanos(500_300_000)).unwrap();
+        assert!((p[0] - 0.5 * 0.5003).abs() < 1e-12 && (v[0] - 0.5).abs() < 1e-12);
+        // Beyond the newest and before the oldest: extrapolated.
+        let (p, _) = h.at(Instant::from_nanos(700_000_000)).unwrap();
+        assert!((p[0] - 0.35).abs() < 1e-12);
+        let (p, _) = h.at(Instant::from_nanos(0)).unwrap();
+        assert!(p[0].abs() < 1e-12, "{p:?}");
+        assert_eq!(h.latest().unwrap().stamp, Instant::from_nanos(599_000_000));
+    }
 
     fn camera(noise: f64, drop: f64, out: f64) -> SimCamera<StdRng> {
         let cam = CameraConfig {

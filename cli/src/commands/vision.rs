@@ -21,7 +21,7 @@ use rand::SeedableRng;
 use std::path::PathBuf;
 use tandem_hal::msg::PlantTruth;
 use tandem_hostio::link::{monotonic_now, Channel, Endpoint, IpcConfig};
-use tandem_sim::camera::{extrapolate, summarise, SimCamera, VisionConfig};
+use tandem_sim::camera::{extrapolate, summarise, SimCamera, TruthHistory, VisionConfig};
 
 /// Where the vision node gets the object's motion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,7 +94,7 @@ pub fn run_vision(
     let dt = 1.0 / config.rate_hz;
     let period = core::time::Duration::from_secs_f64(dt);
     let start = monotonic_now();
-    let mut latest: Option<PlantTruth> = None;
+    let mut history = TruthHistory::new();
     let mut seq = 0u32;
     log::info!(
         "vision (simulated camera): publishing on {} at {} Hz",
@@ -133,7 +133,13 @@ pub fn run_vision(
                 break;
             }
         }
-        let truth = match (&truth_rx, source) {
+        // The frame shows the scene at its exposure instant, the slot `next`
+        // of the camera's clock, however late this process woke: a busy
+        // host delays a camera's frames, it does not move its exposures
+        // (irregular exposures of a shake would give the trust gate
+        // confirmations that the shake does not).
+        let exposure = next;
+        let (pose, vel) = match (&truth_rx, source) {
             (Some(rx), _) => {
                 while let Some(r) = rx.receive()? {
                     if tandem_hostio::link::validate::check_header::<PlantTruth>(&r.header).is_ok()
@@ -145,26 +151,31 @@ pub fn run_vision(
                             .chain(r.payload.hand_velocity.iter())
                             .all(|v| v.is_finite())
                     {
-                        latest = Some(r.payload);
+                        history.push(r.payload);
                     }
                 }
-                match latest {
+                match history.latest() {
                     Some(t)
-                        if now.saturating_since(t.stamp).as_secs_f64() <= config.truth_timeout =>
+                        if exposure.saturating_since(t.stamp).as_secs_f64()
+                            <= config.truth_timeout =>
                     {
-                        t
+                        match history.at(exposure) {
+                            Some(pv) => pv,
+                            None => continue,
+                        }
                     }
                     _ => continue,
                 }
             }
-            (None, TruthSource::Builtin(m)) => m.truth(start, now, seq),
+            (None, TruthSource::Builtin(m)) => {
+                extrapolate(&m.truth(start, exposure, seq), exposure)
+            }
             (None, TruthSource::Service) => continue,
         };
-        let (pose, vel) = extrapolate(&truth, now);
         if let Some(cam) = pixel_camera.as_mut() {
             // The node answers with the summary of the flow into this frame
             // (none for the first); the stamp is the frame's time.
-            match cam.frame(now, [pose[0], pose[1], pose[3]]) {
+            match cam.frame(exposure, [pose[0], pose[1], pose[3]]) {
                 Ok(Some(msg)) => {
                     sender.send(&msg)?;
                     let t = monotonic_now();
@@ -183,7 +194,7 @@ pub fn run_vision(
         }
         let frame = camera.observe(&pose, &vel, dt);
         let summary = summarise(&frame.flows, &config.tracker);
-        sender.send(&summary.to_message(now, seq))?;
+        sender.send(&summary.to_message(exposure, seq))?;
         seq = seq.wrapping_add(1);
     }
     if let Some(cam) = &pixel_camera {
