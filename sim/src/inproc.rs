@@ -280,6 +280,11 @@ pub struct Simulation {
     /// When set, every HAL call of every tick is recorded here
     /// ([`crate::record`]).
     pub recorder: Option<crate::record::Recorder>,
+    /// When true, every vision summary sent to the kernel is also kept in
+    /// [`Simulation::vision_tap`] (for an in-process planner).
+    pub tap_vision: bool,
+    /// The vision summaries sent since the caller last drained it.
+    pub vision_tap: Vec<tandem_hal::msg::VisionSummary>,
     ticks: u64,
 }
 
@@ -318,6 +323,8 @@ impl Simulation {
             record_every: 1,
             vision: None,
             recorder: None,
+            tap_vision: false,
+            vision_tap: Vec::new(),
             ticks: 0,
         })
     }
@@ -332,6 +339,9 @@ impl Simulation {
         if let Some(v) = self.vision.as_mut() {
             if self.ticks.is_multiple_of(v.period_ticks) {
                 if let Some(msg) = v.frame(&self.plant) {
+                    if let (true, HostMessage::Vision(s)) = (self.tap_vision, &msg) {
+                        self.vision_tap.push(*s);
+                    }
                     self.hal.host.inbox.push_back(msg);
                 }
             }

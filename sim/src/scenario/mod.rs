@@ -6,6 +6,7 @@
 //! keys, missing values and impossible parameters are refused with the key
 //! and the reason.
 
+pub mod assist;
 pub mod contact;
 pub mod handover;
 pub mod metrics;
@@ -278,6 +279,9 @@ pub struct Scenario {
     /// Seed 002's joint turn (absent: none): the object, the partner, the
     /// planner and the cues.
     pub contact: Option<contact::ContactSection>,
+    /// The assisting planner fed live (absent: none; seed 000 eq. 12–17):
+    /// the workspace, the deadline, the planner's settings.
+    pub assist: Option<assist::AssistSection>,
     /// Timed events.
     #[serde(default)]
     pub events: Vec<Event>,
@@ -388,6 +392,7 @@ impl Scenario {
             || self.handover.as_ref().is_some_and(|h| h.knows_metric(name))
             || (self.task.is_some() && task::TASK_METRICS.iter().any(|(m, _)| *m == name))
             || (self.contact.is_some() && contact::CONTACT_METRICS.iter().any(|(m, _)| *m == name))
+            || (self.assist.is_some() && assist::ASSIST_METRICS.iter().any(|(m, _)| *m == name))
     }
 
     /// Check every parameter; the error names the key.
@@ -440,6 +445,18 @@ impl Scenario {
                         .map_err(|e| anyhow::anyhow!("variants[{i}].partner_targets: {e}"))?;
                 }
             }
+        }
+        if let Some(a) = &self.assist {
+            if self.contact.is_some() {
+                anyhow::bail!("assist: a [contact] scenario cannot have an [assist] section");
+            }
+            if self.vision.is_none() {
+                anyhow::bail!("assist: the assisting planner is fed by the vision summaries: the scenario needs a [vision] section");
+            }
+            if !self.kernel.trust_gating {
+                anyhow::bail!("assist: the planner plans while the trust gate is open: set `trust_gating = true` in [kernel]");
+            }
+            a.validate(self.duration)?;
         }
         if self.contact.is_none() {
             if let Some(i) = self

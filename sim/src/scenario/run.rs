@@ -23,6 +23,9 @@ pub struct Outcome {
     /// The joint turn of a `[contact]` scenario (its 200 Hz samples and
     /// actions), for the report.
     pub contact: Option<super::contact::ContactTrace>,
+    /// The assisting planner's workspace and what it did (an `[assist]`
+    /// scenario), for the report.
+    pub assist: Option<(crate::assist_plan::Workspace, super::assist::AssistLog)>,
 }
 
 /// The kernel configuration a scenario asks for, checked.
@@ -102,6 +105,7 @@ fn run_inner(
         s.seed,
     )?;
     sim.record_every = s.record_every;
+    sim.tap_vision = s.assist.is_some();
     if let Some(v) = &s.vision {
         let start = [s.plant.start[0], s.plant.start[1]];
         sim.vision = Some(
@@ -109,6 +113,16 @@ fn run_inner(
                 .map_err(|e| anyhow::anyhow!("scenario `{}`: [vision]: {e:#}", s.name))?,
         );
     }
+    let mut assist = match &s.assist {
+        Some(a) => {
+            let camera = s.vision.as_ref().map(|v| v.camera).unwrap_or_default();
+            Some(
+                super::assist::AssistPlanner::new(a, camera, cfg.trajectory.limits[0])
+                    .map_err(|e| anyhow::anyhow!("scenario `{}`: [assist]: {e:#}", s.name))?,
+            )
+        }
+        None => None,
+    };
     let mut cues = s.handover.as_ref().map(super::handover::CueSource::new);
     let mut memory = match &s.task {
         Some(t) => {
@@ -164,7 +178,20 @@ fn run_inner(
                 }
             }
         }
+        if let Some(a) = assist.as_mut() {
+            // The planner reads the kernel's latest telemetry and the
+            // vision summaries the camera sent it, as the planner process
+            // does over iceoryx2.
+            if let Some(m) = a.on_telemetry(t, sim.kernel.telemetry()) {
+                sim.send(HostMessage::Plan(m));
+            }
+        }
         let r = sim.step();
+        if let Some(a) = assist.as_mut() {
+            for v in sim.vision_tap.drain(..) {
+                a.on_vision(t, &v);
+            }
+        }
         if r.state != last {
             let tr = sim.kernel.last_transition();
             transitions.push(format!(
@@ -193,7 +220,13 @@ fn run_inner(
         None => None,
     };
     let failure = sim.vision.as_ref().and_then(|v| v.failure.clone());
-    let outcome = finish(s, std::mem::take(&mut sim.records), transitions, failure);
+    let outcome = finish_with(
+        s,
+        std::mem::take(&mut sim.records),
+        transitions,
+        failure,
+        assist.map(|a| (a.workspace().clone(), a.log)),
+    );
     // The node ends (its input closes) before the report is written.
     sim.vision = None;
     Ok((outcome, recording))
@@ -205,6 +238,18 @@ pub fn finish(
     records: Vec<Record>,
     transitions: Vec<String>,
     failure: Option<String>,
+) -> Outcome {
+    finish_with(s, records, transitions, failure, None)
+}
+
+/// [`finish`], with the assisting planner's workspace and log (an
+/// `[assist]` scenario): its metrics join the run's before the verdicts.
+pub fn finish_with(
+    s: &Scenario,
+    records: Vec<Record>,
+    transitions: Vec<String>,
+    failure: Option<String>,
+    assist: Option<(crate::assist_plan::Workspace, super::assist::AssistLog)>,
 ) -> Outcome {
     let dt = tandem_kernel::TICK_PERIOD_S * s.record_every as f64;
     let goal = s
@@ -224,6 +269,9 @@ pub fn finish(
             metrics.extend(m);
         }
     }
+    if let (Some(a), Some((ws, log))) = (&s.assist, &assist) {
+        metrics.extend(super::assist::metrics(a, ws, log, records.iter().map(|r| r.pose)));
+    }
     let verdicts = metrics::judge(s, &metrics);
     Outcome {
         records,
@@ -232,5 +280,6 @@ pub fn finish(
         transitions,
         failure,
         contact: None,
+        assist,
     }
 }
