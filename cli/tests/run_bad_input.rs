@@ -211,3 +211,59 @@ fn a_pixel_scenario_without_its_vision_node_exits_2() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn bad_assist_sections_name_the_key_and_processes_are_refused() {
+    let d = folder("assist");
+    let report = d.join("report");
+    let r = report.to_str().unwrap();
+    let good = std::fs::read_to_string(scenarios().join("co-carry-obstacle.toml")).unwrap();
+    let case = |tag: &str, from: &str, to: &str| {
+        assert!(good.contains(from), "{from}");
+        let p = d.join(format!("{tag}.toml"));
+        std::fs::write(&p, good.replacen(from, to, 1)).unwrap();
+        p
+    };
+    let cases = [
+        (
+            case("deadline", "deadline = 0.3", "deadline = 0.0"),
+            "assist.deadline: 0 s must be in (0, duration]",
+        ),
+        (
+            case("workspace", "workspace = \"obstacle\"", "workspace = \"no-such-ws.toml\""),
+            "assist.workspace `no-such-ws.toml`",
+        ),
+        (
+            case("horizon", "horizon = 1.2", "horizon = 3.0"),
+            "assist.horizon: 3 s must be ≥ waypoint_interval and at most 4 of them",
+        ),
+        (
+            case("margin", "margin = 0.05", "margin = -1.0"),
+            "assist.rrt.margin: -1 must be ≥ 0",
+        ),
+        (
+            case("gating", "trust_gating = true", "trust_gating = false"),
+            "assist: the planner plans while the trust gate is open",
+        ),
+        (
+            case("unknown", "deadline = 0.3", "deadline = 0.3\ndeadlin = 1.0"),
+            "unknown field `deadlin`",
+        ),
+    ];
+    for (p, want) in &cases {
+        let (code, err) = run(&[p.to_str().unwrap(), "--in-process", "--report", r]);
+        assert_eq!(code, 2, "{}: {err}", p.display());
+        assert!(err.contains(&p.display().to_string()), "{err}");
+        assert!(err.contains(want), "want {want:?} in {err}");
+        assert!(!report.exists(), "{}", p.display());
+    }
+    // As processes: refused before anything starts.
+    let s = scenarios().join("co-carry-obstacle.toml");
+    let (code, err) = run(&[s.to_str().unwrap(), "--report", r]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("[assist]: the assisting planner runs in process only"),
+        "{err}"
+    );
+    assert!(!report.exists());
+}

@@ -566,3 +566,28 @@ fn handover_keys_are_checked() {
     let e = Scenario::from_toml(&bad, "test").unwrap_err().to_string();
     assert!(e.contains("handover_tau.row9"), "{e}");
 }
+
+#[test]
+fn co_carry_around_an_obstacle_meets_its_criteria_and_the_plans_avoid_it() {
+    check_all_criteria("co-carry-obstacle.toml");
+    let s = load("co-carry-obstacle.toml");
+    let o = run(&s, |_| {}).unwrap();
+    let (ws, log) = o.assist.as_ref().expect("the planner's log");
+    assert!(!log.applied.is_empty());
+    // Every applied plan's sampled trajectory keeps the clearance, and the
+    // planner grew trees for at least one of them (the post is in the way).
+    for a in &log.applied {
+        assert!(a.plan.trajectory.iter().all(|p| ws.is_free(*p)), "t = {}", a.requested);
+    }
+    assert!(log.applied.iter().any(|a| a.stats.tree_vertices > 0));
+    // The straight carry would have entered the clearance: the robot's
+    // motion went around.
+    let straight = o
+        .records
+        .iter()
+        .map(|r| ws.distance([0.0, r.intended[1]]) - ws.clearance)
+        .fold(f64::INFINITY, f64::min);
+    assert!(straight < 0.0, "{straight}");
+    assert!(o.metrics["assist_min_clearance"] >= 0.0);
+    assert_eq!(o.metrics["assist_plans_late"], log.late as f64);
+}

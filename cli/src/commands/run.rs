@@ -170,6 +170,9 @@ fn run_one(
                 .map(|o| (o, RunInfo::default()))
         }
         Runner::Processes(opts) => {
+            if s.assist.is_some() {
+                anyhow::bail!("{ASSIST_IN_PROCESS_ONLY}");
+            }
             let file = sub.join("scenario.toml");
             crate::io::write_atomic(&file, src.text.as_bytes())?;
             let session = crate::session::SessionArgs {
@@ -445,6 +448,9 @@ fn bound(v: &Verdict) -> String {
     }
 }
 
+/// Why an `[assist]` scenario is refused as processes.
+pub const ASSIST_IN_PROCESS_ONLY: &str = "[assist]: the assisting planner runs in process only so far (`tandem run --in-process`); the session's planner process does not plan it yet";
+
 /// `tandem run`.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     if args.help_columns {
@@ -489,6 +495,16 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                     p.display()
                 ))
             })?;
+        }
+    }
+    if !args.in_process {
+        for (p, src) in args.scenarios.iter().zip(&sources) {
+            if src.scenario.assist.is_some() {
+                return Err(crate::io::input_error(format!(
+                    "{}: {ASSIST_IN_PROCESS_ONLY}",
+                    p.display()
+                )));
+            }
         }
     }
     crate::io::ensure_writable_dir(&args.report, "report folder")?;
