@@ -291,6 +291,9 @@ pub fn run_scenarios_until(
                     if let Some(c) = &o.contact {
                         plots.extend(report::contact::plots(&sub, c, &o.records)?);
                     }
+                    if let Some((ws, log)) = &o.assist {
+                        plots.extend(report::plots::assist_run(&sub, ws, log, &o.records)?);
+                    }
                     frames = sample_frames(&sub);
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
                     all_ok &= ok;

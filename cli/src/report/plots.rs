@@ -512,16 +512,44 @@ pub fn assist_plan(
     stats: &tandem_sim::assist_plan::PlanStats,
     planning_ms: f64,
 ) -> anyhow::Result<()> {
+    let title = format!(
+        "RRT-Connect: {} tree vertices, {} collision checks, {} repairs, {} skipped, {:.1} ms",
+        stats.tree_vertices,
+        stats.tree_checks,
+        stats.repairs,
+        stats.skipped.len(),
+        planning_ms
+    );
+    draw_assist(path, ws, waypoints, plan, &title, &[])
+}
+
+/// An extra line of an assist plot: legend, colour, width, points.
+type AssistLine<'a> = (&'a str, RGBColor, u32, Vec<(f64, f64)>);
+
+fn draw_assist(
+    path: &Path,
+    ws: &tandem_sim::assist_plan::Workspace,
+    waypoints: &[[f64; 2]],
+    plan: &tandem_sim::assist_plan::AssistPlan,
+    title: &str,
+    extra: &[AssistLine<'_>],
+) -> anyhow::Result<()> {
     use tandem_sim::assist_plan::Obstacle;
     let (w, h) = (ws.max[0] - ws.min[0], ws.max[1] - ws.min[1]);
     let px_per_m = (f64::from(WIDTH) - 90.0) / w;
     let chart_h = ((h * px_per_m) as u32 + 80).clamp(200, 1200);
-    let entries = [
+    let mut entries = vec![
         ("obstacle (clearance light)", RGBColor(120, 120, 120)),
         ("waypoints P_j", RGBColor(200, 30, 30)),
         ("shortened path (via-points)", RGBColor(30, 30, 200)),
         ("minimum-jerk trajectory", RGBColor(30, 150, 30)),
     ];
+    entries.extend(
+        extra
+            .iter()
+            .filter(|e| !e.0.is_empty())
+            .map(|(l, c, _, _)| (*l, *c)),
+    );
     let rows = entries.len().div_ceil(LEGEND_COLUMNS) as u32;
     let mut svg = String::new();
     {
@@ -529,14 +557,6 @@ pub fn assist_plan(
             .into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let (top, bottom) = root.split_vertically(chart_h);
-        let title = format!(
-            "RRT-Connect: {} tree vertices, {} collision checks, {} repairs, {} skipped, {:.1} ms",
-            stats.tree_vertices,
-            stats.tree_checks,
-            stats.repairs,
-            stats.skipped.len(),
-            planning_ms
-        );
         let mut chart = ChartBuilder::on(&top)
             .caption(title, ("sans-serif", 16))
             .margin(10)
@@ -587,6 +607,11 @@ pub fn assist_plan(
                 }
             }
         }
+        for (_, color, width, pts) in extra {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(*width)))
+                .map_err(err)?;
+        }
         let traj: Vec<(f64, f64)> = plan.trajectory.iter().map(|p| (p[0], p[1])).collect();
         chart
             .draw_series(LineSeries::new(traj, entries[3].1.stroke_width(2)))
@@ -612,4 +637,58 @@ pub fn assist_plan(
         root.present().map_err(err)?;
     }
     crate::io::write_atomic(path, svg.as_bytes())
+}
+
+/// `assist.svg` of an `[assist]` run: the workspace, the partner's
+/// waypoints integrated from the vision summaries (eq. 15–17), the applied
+/// plan whose trees were largest (its via-points and sampled minimum-jerk
+/// trajectory), the other applied plans' trajectories (light) and the
+/// object's true path; the title gives the plan counts and the shown plan's
+/// tree sizes. `None` when no plan was applied.
+pub fn assist_run(
+    dir: &Path,
+    ws: &tandem_sim::assist_plan::Workspace,
+    log: &tandem_sim::scenario::assist::AssistLog,
+    records: &[Record],
+) -> anyhow::Result<Option<String>> {
+    let Some(shown) = log
+        .applied
+        .iter()
+        .max_by_key(|a| (a.stats.tree_vertices, a.plan.points.len()))
+    else {
+        return Ok(None);
+    };
+    let title = format!(
+        "{} plans applied, {} late, {} failed; shown (t = {:.2} s): {} tree vertices, {} checks, {:.1} ms",
+        log.applied.len(),
+        log.late,
+        log.failed,
+        shown.requested,
+        shown.stats.tree_vertices,
+        shown.stats.tree_checks,
+        shown.planning_ms
+    );
+    let mut extra: Vec<AssistLine<'_>> = vec![(
+        "object (true)",
+        RGBColor(0, 0, 0),
+        1,
+        records.iter().map(|r| (r.pose[0], r.pose[1])).collect(),
+    )];
+    for a in log.applied.iter().filter(|a| !std::ptr::eq(*a, shown)) {
+        // One legend entry for all of them.
+        let label = if extra.len() == 1 {
+            "other plans' trajectories"
+        } else {
+            ""
+        };
+        extra.push((
+            label,
+            RGBColor(170, 220, 170),
+            1,
+            a.plan.trajectory.iter().map(|p| (p[0], p[1])).collect(),
+        ));
+    }
+    let file = "assist.svg";
+    draw_assist(&dir.join(file), ws, &log.waypoints, &shown.plan, &title, &extra)?;
+    Ok(Some(file.to_string()))
 }
