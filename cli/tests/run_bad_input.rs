@@ -213,7 +213,7 @@ fn a_pixel_scenario_without_its_vision_node_exits_2() {
 }
 
 #[test]
-fn bad_assist_sections_name_the_key_and_processes_are_refused() {
+fn bad_assist_sections_name_the_key() {
     let d = folder("assist");
     let report = d.join("report");
     let r = report.to_str().unwrap();
@@ -257,13 +257,5 @@ fn bad_assist_sections_name_the_key_and_processes_are_refused() {
         assert!(err.contains(want), "want {want:?} in {err}");
         assert!(!report.exists(), "{}", p.display());
     }
-    // As processes: refused before anything starts.
-    let s = scenarios().join("co-carry-obstacle.toml");
-    let (code, err) = run(&[s.to_str().unwrap(), "--report", r]);
-    assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("[assist]: the assisting planner runs in process only"),
-        "{err}"
-    );
     assert!(!report.exists());
 }

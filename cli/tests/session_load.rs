@@ -64,10 +64,6 @@ fn scenario_files() -> Vec<PathBuf> {
         // as processes (the kernel runs the scenario's 32 s each); it has
         // its own processes test, `session_box_turn`.
         .filter(|p| !p.ends_with("box-turn.toml"))
-        // The assisting planner fed live runs in process only so far: the
-        // session's planner process does not plan `[assist]` yet, and
-        // `tandem run` refuses it as processes (`run_bad_input`).
-        .filter(|p| !p.ends_with("co-carry-obstacle.toml"))
         .collect();
     files.sort();
     files

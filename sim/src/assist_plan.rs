@@ -286,7 +286,7 @@ impl RrtConfig {
 }
 
 /// What one planning call did.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, Deserialize)]
 pub struct PlanStats {
     /// Vertices the RRT-Connect trees grew (both trees, every segment and repair).
     pub tree_vertices: usize,

@@ -170,9 +170,6 @@ fn run_one(
                 .map(|o| (o, RunInfo::default()))
         }
         Runner::Processes(opts) => {
-            if s.assist.is_some() {
-                anyhow::bail!("{ASSIST_IN_PROCESS_ONLY}");
-            }
             let file = sub.join("scenario.toml");
             crate::io::write_atomic(&file, src.text.as_bytes())?;
             let session = crate::session::SessionArgs {
@@ -192,7 +189,18 @@ fn run_one(
                 end: r.end,
                 interrupted: r.interrupted,
             };
-            let mut o = tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure);
+            let assist = match &s.assist {
+                // the session planner's log of the assisting planner
+                Some(a) => Some(assist_log(a, sub)?),
+                None => None,
+            };
+            let mut o = tandem_sim::scenario::run::finish_with(
+                s,
+                r.records,
+                r.transitions,
+                r.failure,
+                assist,
+            );
             if let Some(c) = &s.contact {
                 // the session planner's log of the joint turn
                 let log = sub.join("contact.json");
@@ -451,8 +459,23 @@ fn bound(v: &Verdict) -> String {
     }
 }
 
-/// Why an `[assist]` scenario is refused as processes.
-pub const ASSIST_IN_PROCESS_ONLY: &str = "[assist]: the assisting planner runs in process only so far (`tandem run --in-process`); the session's planner process does not plan it yet";
+/// The workspace and the session planner's log (`assist.json`) of an
+/// `[assist]` run as processes.
+pub fn assist_log(
+    a: &tandem_sim::scenario::assist::AssistSection,
+    dir: &std::path::Path,
+) -> anyhow::Result<(
+    tandem_sim::assist_plan::Workspace,
+    tandem_sim::scenario::assist::AssistLog,
+)> {
+    let ws = a.load_workspace()?;
+    let path = dir.join("assist.json");
+    let bytes = std::fs::read(&path)
+        .with_context(|| format!("the session planner's assist log {}", path.display()))?;
+    let log = serde_json::from_slice(&bytes)
+        .with_context(|| format!("the session planner's assist log {}", path.display()))?;
+    Ok((ws, log))
+}
 
 /// `tandem run`.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -498,16 +521,6 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                     p.display()
                 ))
             })?;
-        }
-    }
-    if !args.in_process {
-        for (p, src) in args.scenarios.iter().zip(&sources) {
-            if src.scenario.assist.is_some() {
-                return Err(crate::io::input_error(format!(
-                    "{}: {ASSIST_IN_PROCESS_ONLY}",
-                    p.display()
-                )));
-            }
         }
     }
     crate::io::ensure_writable_dir(&args.report, "report folder")?;

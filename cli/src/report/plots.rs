@@ -654,7 +654,7 @@ pub fn assist_run(
     let Some(shown) = log
         .applied
         .iter()
-        .max_by_key(|a| (a.stats.tree_vertices, a.plan.points.len()))
+        .max_by_key(|a| (a.stats.tree_vertices, a.points.len()))
     else {
         return Ok(None);
     };
@@ -685,10 +685,15 @@ pub fn assist_run(
             label,
             RGBColor(170, 220, 170),
             1,
-            a.plan.trajectory.iter().map(|p| (p[0], p[1])).collect(),
+            a.trajectory.iter().map(|p| (p[0], p[1])).collect(),
         ));
     }
     let file = "assist.svg";
-    draw_assist(&dir.join(file), ws, &log.waypoints, &shown.plan, &title, &extra)?;
+    let plan = tandem_sim::assist_plan::AssistPlan {
+        points: shown.points.clone(),
+        constraints: Vec::new(),
+        trajectory: shown.trajectory.clone(),
+    };
+    draw_assist(&dir.join(file), ws, &log.waypoints, &plan, &title, &extra)?;
     Ok(Some(file.to_string()))
 }

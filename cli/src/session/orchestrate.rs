@@ -342,6 +342,11 @@ pub fn run(
             let _ = std::fs::remove_file(&log);
             planner_args.extend(["--contact-log".to_string(), log.display().to_string()]);
         }
+        if s.assist.is_some() {
+            let log = dir.join("assist.json");
+            let _ = std::fs::remove_file(&log);
+            planner_args.extend(["--assist-log".to_string(), log.display().to_string()]);
+        }
         procs.push(spawn(
             &exe,
             "planner",

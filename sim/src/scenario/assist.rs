@@ -33,7 +33,7 @@
 //! process); a plan whose planning took longer than `deadline` is dropped and
 //! counted (`assist_plans_late`).
 
-use crate::assist_plan::{self, AssistPlan, PlanStats, RrtConfig, Workspace};
+use crate::assist_plan::{self, PlanStats, RrtConfig, Workspace};
 use crate::camera::CameraConfig;
 use anyhow::{ensure, Context, Result};
 use serde::Deserialize;
@@ -167,22 +167,24 @@ impl AssistSection {
 }
 
 /// One applied plan, for the report.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, Deserialize)]
 pub struct AppliedPlan {
-    /// When it was requested (simulated time, s).
+    /// When it was requested (kernel time, s).
     pub requested: f64,
     /// The waypoints planned through (the robot's position first).
     pub waypoints: Vec<[f64; 2]>,
-    /// The plan.
-    pub plan: AssistPlan,
+    /// The plan's via-points (start first).
+    pub points: Vec<[f64; 2]>,
+    /// Its sampled minimum-jerk trajectory (x, y), checked against the obstacles.
+    pub trajectory: Vec<[f64; 2]>,
     /// Its tree sizes.
     pub stats: PlanStats,
     /// Planning time, ms.
     pub planning_ms: f64,
 }
 
-/// What the planner did in a run.
-#[derive(Debug, Clone, Default)]
+/// What the planner did in a run (the session planner writes it as JSON).
+#[derive(Debug, Clone, Default, serde::Serialize, Deserialize)]
 pub struct AssistLog {
     /// Requests.
     pub requested: u64,
@@ -219,6 +221,10 @@ pub struct AssistPlanner {
     next_request: f64,
     pending: Option<(f64, PlannerMessage)>,
     sequence: u32,
+    /// Send each plan as soon as it is planned (a planner process, where
+    /// planning takes real time); else at the request time plus the
+    /// measured planning time (in process, where the simulation waits).
+    pub immediate: bool,
     /// What it did.
     pub log: AssistLog,
 }
@@ -243,6 +249,7 @@ impl AssistPlanner {
             next_request: 0.0,
             pending: None,
             sequence: 0x4000_0000,
+            immediate: false,
             log: AssistLog::default(),
         })
     }
@@ -405,11 +412,15 @@ impl AssistPlanner {
             return;
         };
         m.mode = Mode::Proactive as u8;
-        self.pending = Some((t + ms * 1e-3, m));
+        // In process the plan arrives after its planning time; a planner
+        // process sends it as soon as it is planned (`immediate`).
+        let ready = if self.immediate { t } else { t + ms * 1e-3 };
+        self.pending = Some((ready, m));
         self.log.applied.push(AppliedPlan {
             requested: t,
             waypoints: wps,
-            plan,
+            points: plan.points,
+            trajectory: plan.trajectory,
             stats,
             planning_ms: ms,
         });

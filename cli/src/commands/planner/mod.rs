@@ -29,6 +29,9 @@ pub struct PlannerArgs {
     /// For a session scenario with a `[contact]` section: write the turn's samples and actions (JSON) here (see [`contact`]).
     #[arg(long, requires = "session")]
     pub contact_log: Option<PathBuf>,
+    /// For a session scenario with an `[assist]` section: write the assisting planner's log (JSON: plans applied with their paths and tree sizes, late, failed) here when the planner ends.
+    #[arg(long, requires = "session")]
+    pub assist_log: Option<PathBuf>,
 }
 
 /// Run `tandem planner`.
@@ -42,7 +45,12 @@ pub fn run(args: PlannerArgs) -> Result<()> {
                 args.contact_log.as_deref(),
                 args.linger,
             ),
-            None => session::run(&args.ipc.config()?, &s, args.linger),
+            None => session::run(
+                &args.ipc.config()?,
+                &s,
+                args.linger,
+                args.assist_log.as_deref(),
+            ),
         },
         (None, Some(p)) => script::run_planner(
             &args.ipc.config()?,

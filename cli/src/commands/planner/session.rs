@@ -13,6 +13,14 @@
 //! 5 ms of kernel time it is updated from the telemetry's measured pose and
 //! commanded speed, and a behaviour set that changed goes to the kernel on
 //! the `behaviours` channel — what the in-process runner does.
+//!
+//! An `[assist]` scenario's assisting planner runs here too
+//! ([`tandem_sim::scenario::assist`]): it subscribes to the vision channel
+//! (the summaries the kernel also reads) and follows the telemetry's gate;
+//! each plan goes on the plan channel as soon as it is planned (planning
+//! takes this process's time, never the kernel's), a plan whose planning
+//! took longer than the deadline is dropped and counted, and the planner's
+//! log is written as JSON to `--assist-log` when the process ends.
 
 use anyhow::Result;
 use std::sync::atomic::Ordering;
@@ -61,7 +69,12 @@ fn messages(s: &Scenario) -> Result<Vec<(f64, Out)>> {
 
 /// Run the session planner until every event is sent and `linger` seconds
 /// pass, or a termination signal.
-pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
+pub fn run(
+    ipc: &IpcConfig,
+    s: &Scenario,
+    linger: Option<f64>,
+    assist_log: Option<&std::path::Path>,
+) -> Result<()> {
     let msgs = messages(s)?;
     let endpoint = Endpoint::open(ipc, "tandem-planner")?;
     // After the iceoryx2 node (which installs its own handler): ours chains to it.
@@ -77,6 +90,22 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
         None => None,
     };
     let mut last_memory_tick: Option<u64> = None;
+    let mut assist = match &s.assist {
+        Some(a) => {
+            let camera = s.vision.as_ref().map(|v| v.camera).unwrap_or_default();
+            let mut p = tandem_sim::scenario::assist::AssistPlanner::new(
+                a,
+                camera,
+                s.kernel.trajectory.limits[0],
+            )?;
+            p.immediate = true;
+            Some((
+                p,
+                endpoint.receiver::<tandem_hal::msg::VisionSummary>(Channel::Vision)?,
+            ))
+        }
+        None => None,
+    };
     let mut cues = match &s.handover {
         Some(h) => Some((
             tandem_sim::scenario::handover::CueSource::new(h),
@@ -106,6 +135,12 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
                 let tel = r.payload;
                 let t = tel.tick as f64 * tandem_kernel::TICK_PERIOD_S;
                 kernel_t = Some(kernel_t.map_or(t, |k: f64| k.max(t)));
+                if let Some((a, _)) = assist.as_mut() {
+                    if let Some(mut m) = a.on_telemetry(t, &tel) {
+                        m.stamp = tandem_hostio::link::monotonic_now();
+                        plans.send(&m)?;
+                    }
+                }
                 if let Some((wm, tx)) = memory.as_mut() {
                     if last_memory_tick.is_none_or(|l| tel.tick >= l + 5) {
                         last_memory_tick = Some(tel.tick);
@@ -118,6 +153,17 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
                             tx.send(&set)?;
                         }
                     }
+                }
+            }
+        }
+        if let Some((a, rx)) = assist.as_mut() {
+            while let Some(r) = rx.receive()? {
+                let ok = tandem_hostio::link::validate::check_header::<tandem_hal::msg::VisionSummary>(
+                    &r.header,
+                )
+                .is_ok();
+                if let (true, Some(t)) = (ok, kernel_t) {
+                    a.on_vision(t, &r.payload);
                 }
             }
         }
@@ -143,12 +189,24 @@ pub fn run(ipc: &IpcConfig, s: &Scenario, linger: Option<f64>) -> Result<()> {
             println!("tandem planner: t={t:.3} sent the event due at {at:.3}");
             next += 1;
         }
-        if next == msgs.len() && ((cues.is_none() && memory.is_none()) || t >= s.duration) {
+        if next == msgs.len()
+            && ((cues.is_none() && memory.is_none() && assist.is_none()) || t >= s.duration)
+        {
             let d = *done_at.get_or_insert_with(std::time::Instant::now);
             if linger.is_some_and(|l| d.elapsed().as_secs_f64() >= l) {
                 break;
             }
         }
+    }
+    if let (Some((a, _)), Some(path)) = (&assist, assist_log) {
+        let json = serde_json::to_vec(&a.log)?;
+        crate::io::write_atomic(path, &json)?;
+        println!(
+            "tandem planner: assist: {} plan(s) applied, {} late, {} failed",
+            a.log.applied.len(),
+            a.log.late,
+            a.log.failed
+        );
     }
     Ok(())
 }
