@@ -72,6 +72,13 @@ pub fn unit(metric: &str) -> &'static str {
         | "contact_plans_applied"
         | "contact_plan_rejects"
         | "contact_plans_made" => "count",
+        "assist_min_clearance" | "assist_goal_error" => "m",
+        "assist_max_planning_ms" => "ms",
+        "assist_plans_requested"
+        | "assist_plans_applied"
+        | "assist_plans_late"
+        | "assist_plans_failed"
+        | "assist_tree_vertices" => "count",
         _ => "",
     }
 }
@@ -359,6 +366,9 @@ mod tests {
     #[test]
     fn every_metric_has_a_unit() {
         for (m, _) in tandem_sim::scenario::metrics::METRICS {
+            assert!(!unit(m).is_empty(), "{m} has no unit");
+        }
+        for (m, _) in tandem_sim::scenario::assist::ASSIST_METRICS {
             assert!(!unit(m).is_empty(), "{m} has no unit");
         }
         assert_eq!(unit("handover_level.give"), "code");
