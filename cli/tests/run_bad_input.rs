@@ -230,7 +230,11 @@ fn bad_assist_sections_name_the_key() {
             "assist.deadline: 0 s must be in (0, duration]",
         ),
         (
-            case("workspace", "workspace = \"obstacle\"", "workspace = \"no-such-ws.toml\""),
+            case(
+                "workspace",
+                "workspace = \"obstacle\"",
+                "workspace = \"no-such-ws.toml\"",
+            ),
             "assist.workspace `no-such-ws.toml`",
         ),
         (

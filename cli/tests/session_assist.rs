@@ -36,12 +36,23 @@ fn the_co_carry_around_an_obstacle_meets_its_criteria_as_processes() {
     let (ws, log) = assist_log(s.assist.as_ref().unwrap(), &dir).unwrap();
     assert!(!log.applied.is_empty());
     for a in &log.applied {
-        assert!(a.trajectory.iter().all(|p| ws.is_free(*p)), "t = {}", a.requested);
+        assert!(
+            a.trajectory.iter().all(|p| ws.is_free(*p)),
+            "t = {}",
+            a.requested
+        );
     }
     let o = finish_with(&s, r.records, r.transitions, r.failure, Some((ws, log)));
     for v in &o.verdicts {
-        assert!(v.pass, "{} = {} violates {:?}", v.criterion.metric, v.value, v.criterion);
+        assert!(
+            v.pass,
+            "{} = {} violates {:?}",
+            v.criterion.metric, v.value, v.criterion
+        );
     }
-    assert_eq!(o.metrics["assist_plans_applied"], o.assist.as_ref().unwrap().1.applied.len() as f64);
+    assert_eq!(
+        o.metrics["assist_plans_applied"],
+        o.assist.as_ref().unwrap().1.applied.len() as f64
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

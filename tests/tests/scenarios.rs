@@ -577,7 +577,11 @@ fn co_carry_around_an_obstacle_meets_its_criteria_and_the_plans_avoid_it() {
     // Every applied plan's sampled trajectory keeps the clearance, and the
     // planner grew trees for at least one of them (the post is in the way).
     for a in &log.applied {
-        assert!(a.trajectory.iter().all(|p| ws.is_free(*p)), "t = {}", a.requested);
+        assert!(
+            a.trajectory.iter().all(|p| ws.is_free(*p)),
+            "t = {}",
+            a.requested
+        );
     }
     assert!(log.applied.iter().any(|a| a.stats.tree_vertices > 0));
     // The straight carry would have entered the clearance: the robot's

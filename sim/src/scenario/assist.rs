@@ -452,7 +452,10 @@ pub fn metrics(
         ("assist_plans_failed".into(), log.failed as f64),
         (
             "assist_tree_vertices".into(),
-            log.applied.iter().map(|a| a.stats.tree_vertices).sum::<usize>() as f64,
+            log.applied
+                .iter()
+                .map(|a| a.stats.tree_vertices)
+                .sum::<usize>() as f64,
         ),
         ("assist_max_planning_ms".into(), log.max_planning_ms),
     ];

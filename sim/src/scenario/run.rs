@@ -270,7 +270,12 @@ pub fn finish_with(
         }
     }
     if let (Some(a), Some((ws, log))) = (&s.assist, &assist) {
-        metrics.extend(super::assist::metrics(a, ws, log, records.iter().map(|r| r.pose)));
+        metrics.extend(super::assist::metrics(
+            a,
+            ws,
+            log,
+            records.iter().map(|r| r.pose),
+        ));
     }
     let verdicts = metrics::judge(s, &metrics);
     Outcome {

@@ -158,9 +158,9 @@ pub fn run(
         }
         if let Some((a, rx)) = assist.as_mut() {
             while let Some(r) = rx.receive()? {
-                let ok = tandem_hostio::link::validate::check_header::<tandem_hal::msg::VisionSummary>(
-                    &r.header,
-                )
+                let ok = tandem_hostio::link::validate::check_header::<
+                    tandem_hal::msg::VisionSummary,
+                >(&r.header)
                 .is_ok();
                 if let (true, Some(t)) = (ok, kernel_t) {
                     a.on_vision(t, &r.payload);
