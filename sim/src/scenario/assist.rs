@@ -28,10 +28,11 @@
 //! the guidance threshold at every plan's end and let go in between).
 //!
 //! Planning never blocks the kernel: in process the simulation does not
-//! advance while the planner works and the plan is delivered at the request
-//! time plus the measured planning time (as it would arrive from a planner
-//! process); a plan whose planning took longer than `deadline` is dropped and
-//! counted (`assist_plans_late`).
+//! advance while the planner works, so the plan reaches the kernel in the
+//! tick it was requested in and the run does not depend on the planning
+//! time; a planner process plans in its own time and sends at once. Either
+//! way a plan whose planning took longer than `deadline` (wall clock) is
+//! dropped and counted (`assist_plans_late`).
 
 use crate::assist_plan::{self, PlanStats, RrtConfig, Workspace};
 use crate::camera::CameraConfig;
@@ -221,10 +222,6 @@ pub struct AssistPlanner {
     next_request: f64,
     pending: Option<(f64, PlannerMessage)>,
     sequence: u32,
-    /// Send each plan as soon as it is planned (a planner process, where
-    /// planning takes real time); else at the request time plus the
-    /// measured planning time (in process, where the simulation waits).
-    pub immediate: bool,
     /// What it did.
     pub log: AssistLog,
 }
@@ -249,7 +246,6 @@ impl AssistPlanner {
             next_request: 0.0,
             pending: None,
             sequence: 0x4000_0000,
-            immediate: false,
             log: AssistLog::default(),
         })
     }
@@ -412,10 +408,10 @@ impl AssistPlanner {
             return;
         };
         m.mode = Mode::Proactive as u8;
-        // In process the plan arrives after its planning time; a planner
-        // process sends it as soon as it is planned (`immediate`).
-        let ready = if self.immediate { t } else { t + ms * 1e-3 };
-        self.pending = Some((ready, m));
+        // Sent as soon as it is planned: in process the simulation waited
+        // for the planner (so a run does not depend on the planning time),
+        // a planner process sends it at once.
+        self.pending = Some((t, m));
         self.log.applied.push(AppliedPlan {
             requested: t,
             waypoints: wps,

@@ -93,12 +93,11 @@ pub fn run(
     let mut assist = match &s.assist {
         Some(a) => {
             let camera = s.vision.as_ref().map(|v| v.camera).unwrap_or_default();
-            let mut p = tandem_sim::scenario::assist::AssistPlanner::new(
+            let p = tandem_sim::scenario::assist::AssistPlanner::new(
                 a,
                 camera,
                 s.kernel.trajectory.limits[0],
             )?;
-            p.immediate = true;
             Some((
                 p,
                 endpoint.receiver::<tandem_hal::msg::VisionSummary>(Channel::Vision)?,
