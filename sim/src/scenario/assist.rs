@@ -463,3 +463,115 @@ pub fn metrics(
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn section(deadline: f64) -> AssistSection {
+        AssistSection {
+            workspace: "obstacle".into(),
+            deadline,
+            replan_period: 0.25,
+            waypoint_interval: 0.3,
+            horizon: 1.2,
+            goal: Some([0.0, 0.3]),
+            rrt: RrtConfig::default(),
+        }
+    }
+
+    /// The partner moving along +y at 0.15 m/s, seen by the default camera
+    /// model, the gate open; the robot at `y`. Returns the plans sent.
+    fn drive(p: &mut AssistPlanner, y: f64) -> Vec<PlannerMessage> {
+        let cam = CameraConfig::default();
+        let flow_v = -0.15 * cam.fy / cam.position[2];
+        let mut out = Vec::new();
+        for k in 0..60 {
+            let t = 1.0 + k as f64 * 0.01;
+            let v = VisionSummary {
+                moving: 1,
+                mean_flow: [0.0, flow_v],
+                ..VisionSummary::default()
+            };
+            p.on_vision(t, &v);
+            let tel = Telemetry {
+                gate_open: 1,
+                x_meas: [0.0, y, 0.0, 0.0],
+                ..Telemetry::default()
+            };
+            out.extend(p.on_telemetry(t, &tel));
+        }
+        out
+    }
+
+    #[test]
+    fn the_summaries_give_the_partners_velocity_and_a_proactive_plan_around_the_post() {
+        let s = section(5.0);
+        s.validate(10.0).unwrap();
+        let mut p = AssistPlanner::new(
+            &s,
+            CameraConfig::default(),
+            DofLimits {
+                velocity: 0.25,
+                acceleration: 1.0,
+                jerk: 5.0,
+            },
+        )
+        .unwrap();
+        let sent = drive(&mut p, -0.2);
+        assert!(!sent.is_empty());
+        let m = sent[0];
+        assert_eq!(m.mode, Mode::Proactive as u8);
+        assert!(m.n_constraints >= 1 && m.n_targets == 0);
+        assert_eq!(p.log.applied.len(), sent.len());
+        assert_eq!(p.log.late, 0);
+        let a = &p.log.applied[0];
+        // planned ahead: past the post, which the straight line touches
+        let end = a.points.last().unwrap();
+        assert!(end[1] > 0.05, "{end:?}");
+        assert!(a.trajectory.iter().all(|q| p.workspace().is_free(*q)));
+        assert!(!p.workspace().segment_free([0.0, -0.2], *end, 0.002, 0.0));
+        // the metric velocity through the camera model
+        let v = p.mean_velocity();
+        assert!((v[1] - 0.15).abs() < 1e-9 && v[0].abs() < 1e-12, "{v:?}");
+    }
+
+    #[test]
+    fn a_plan_later_than_the_deadline_is_dropped_and_counted() {
+        let s = section(1e-9);
+        let mut p = AssistPlanner::new(
+            &s,
+            CameraConfig::default(),
+            DofLimits {
+                velocity: 0.25,
+                acceleration: 1.0,
+                jerk: 5.0,
+            },
+        )
+        .unwrap();
+        let sent = drive(&mut p, -0.2);
+        assert!(sent.is_empty());
+        assert!(p.log.late >= 1);
+        assert!(p.log.applied.is_empty());
+        assert_eq!(p.log.requested, p.log.late + p.log.failed);
+    }
+
+    #[test]
+    fn a_closed_gate_plans_nothing() {
+        let mut p = AssistPlanner::new(
+            &section(5.0),
+            CameraConfig::default(),
+            DofLimits {
+                velocity: 0.25,
+                acceleration: 1.0,
+                jerk: 5.0,
+            },
+        )
+        .unwrap();
+        for k in 0..100 {
+            let t = k as f64 * 0.01;
+            assert!(p.on_telemetry(t, &Telemetry::default()).is_none());
+        }
+        assert_eq!(p.log.requested, 0);
+    }
+}
