@@ -189,7 +189,18 @@ fn run_one(
                 end: r.end,
                 interrupted: r.interrupted,
             };
-            let mut o = tandem_sim::scenario::run::finish(s, r.records, r.transitions, r.failure);
+            let assist = match &s.assist {
+                // the session planner's log of the assisting planner
+                Some(a) => Some(assist_log(a, sub)?),
+                None => None,
+            };
+            let mut o = tandem_sim::scenario::run::finish_with(
+                s,
+                r.records,
+                r.transitions,
+                r.failure,
+                assist,
+            );
             if let Some(c) = &s.contact {
                 // the session planner's log of the joint turn
                 let log = sub.join("contact.json");
@@ -287,6 +298,9 @@ pub fn run_scenarios_until(
                     plots = report::plots::all(&sub, &s, &o.records, hist)?;
                     if let Some(c) = &o.contact {
                         plots.extend(report::contact::plots(&sub, c, &o.records)?);
+                    }
+                    if let Some((ws, log)) = &o.assist {
+                        plots.extend(report::plots::assist_run(&sub, ws, log, &o.records)?);
                     }
                     frames = sample_frames(&sub);
                     let ok = o.verdicts.iter().all(|v| v.pass) && o.failure.is_none();
@@ -443,6 +457,24 @@ fn bound(v: &Verdict) -> String {
         (None, Some(b)) => format!("<= {b}"),
         (None, None) => String::new(),
     }
+}
+
+/// The workspace and the session planner's log (`assist.json`) of an
+/// `[assist]` run as processes.
+pub fn assist_log(
+    a: &tandem_sim::scenario::assist::AssistSection,
+    dir: &std::path::Path,
+) -> anyhow::Result<(
+    tandem_sim::assist_plan::Workspace,
+    tandem_sim::scenario::assist::AssistLog,
+)> {
+    let ws = a.load_workspace()?;
+    let path = dir.join("assist.json");
+    let bytes = std::fs::read(&path)
+        .with_context(|| format!("the session planner's assist log {}", path.display()))?;
+    let log = serde_json::from_slice(&bytes)
+        .with_context(|| format!("the session planner's assist log {}", path.display()))?;
+    Ok((ws, log))
 }
 
 /// `tandem run`.
