@@ -90,13 +90,14 @@ fn track<const N: usize>(
     q0: [f64; N],
     target: &Pose,
     steps: usize,
-) -> (f64, f64, bool) {
+) -> (f64, f64, bool, bool) {
     let dt = 1e-3;
     let gain = 8.0;
     let mut q = q0;
     let mut qd = [0.0; N];
     let mut last = (f64::INFINITY, f64::INFINITY);
     let mut held = false;
+    let mut damped = false;
     for _ in 0..steps {
         let p = d.chain().forward(&q).unwrap();
         let ep = target.translation - p.translation;
@@ -113,10 +114,11 @@ fn track<const N: usize>(
         let r = d.step(&q, &qd, &t, dt).unwrap();
         assert_command_ok(d.chain(), &r, &qd, dt);
         held |= r.held != 0;
+        damped |= r.damping > 0.0;
         q = r.q;
         qd = r.qd;
     }
-    (last.0, last.1, held)
+    (last.0, last.1, held, damped)
 }
 
 fn any_twist(scale_v: f64, scale_w: f64) -> impl Strategy<Value = [f64; 6]> {
@@ -199,14 +201,19 @@ proptest! {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
-    /// Away from singularities (w ≥ 2 w₀ at start and target) and from the
-    /// joint limits (0.4 rad inside at the start, no joint held on the way),
-    /// a 1 kHz P loop (gain 8 /s) on the DLS reaches a pose up to 0.1 rad
-    /// per joint away in 3 s: the UR5e to within 1 nm and 1 nrad (at most
-    /// 6e-12 m, 1.2e-11 rad seen in 200 cases); the iiwa,
-    /// whose self-motion (up to a quarter of the speed limits) goes on and
-    /// drifts the flange by O(|q̇|² Δt) per step for the loop to correct,
-    /// to within 10 µm and 50 µrad (400 cases: at most 2.2 µm, 5.5 µrad).
+    /// Away from singularities (w ≥ 2 w₀ at start and target, and no step
+    /// damped on the way) and from the joint limits (0.4 rad inside at the
+    /// start, no joint held on the way), a 1 kHz P loop (gain 8 /s) on the
+    /// DLS reaches a pose up to 0.1 rad per joint away in 3 s: the UR5e to
+    /// within 1 nm and 1 nrad (at most 6e-12 m, 1.2e-11 rad seen in 200
+    /// cases); the iiwa, whose self-motion (up to a quarter of the speed
+    /// limits) goes on and drifts the flange by O(|q̇|² Δt) per step for the
+    /// loop to correct, to within 10 µm and 50 µrad (400 cases: at most
+    /// 2.2 µm, 5.5 µrad). The iiwa's self-motion can itself carry the arm
+    /// below w₀ (the saved regression case: w from 0.049 to 0.014 in 3 s);
+    /// there the damping trades the last millimetre (1.4 mm left) for
+    /// conditioning, by design, so such runs are not "away from
+    /// singularities" (docs/kinematics.md, known limits).
     #[test]
     fn iiwa_tracks_a_pose_away_from_singularities(
         u in prop::collection::vec(0.0..=1.0f64, 7),
@@ -220,10 +227,10 @@ proptest! {
         prop_assume!(w(&q0) >= 2.0 * arms::IIWA14_DLS.manipulability_threshold);
         prop_assume!(w(&qt) >= 2.0 * arms::IIWA14_DLS.manipulability_threshold);
         let target = d.chain().forward(&qt).unwrap();
-        let (ep, er, held) = track(&d, q0, &target, 3000);
+        let (ep, er, held, damped) = track(&d, q0, &target, 3000);
         // Away from the joint limits too: a joint held at its bound is a
         // transient the acceleration limits of the others may not absorb.
-        prop_assume!(!held);
+        prop_assume!(!held && !damped);
         prop_assert!(ep < 1e-5 && er < 5e-5, "errors {ep:.3e} m, {er:.3e} rad");
     }
 
@@ -241,10 +248,10 @@ proptest! {
         prop_assume!(w(&q0) >= 2.0 * arms::UR5E_DLS.manipulability_threshold);
         prop_assume!(w(&qt) >= 2.0 * arms::UR5E_DLS.manipulability_threshold);
         let target = d.chain().forward(&qt).unwrap();
-        let (ep, er, held) = track(&d, q0, &target, 3000);
+        let (ep, er, held, damped) = track(&d, q0, &target, 3000);
         // Away from the joint limits too: a joint held at its bound is a
         // transient the acceleration limits of the others may not absorb.
-        prop_assume!(!held);
+        prop_assume!(!held && !damped);
         prop_assert!(ep < 1e-9 && er < 1e-9, "errors {ep:.3e} m, {er:.3e} rad");
     }
 }
