@@ -29,7 +29,18 @@ use core::cell::RefCell;
 pub const MAX_RECORDED_JOINTS: usize = 16;
 
 /// Largest encoded event (bytes), the length prefix excluded.
-pub const MAX_EVENT_BYTES: usize = 2048;
+///
+/// Twice the largest event in memory. postcard writes a float as its 8
+/// bytes and an integer as a varint of at most 1.5× its width (a `u16` in 3
+/// bytes), and skips padding, so every event fits; the unit test
+/// `the_largest_events_fit` encodes the largest ones with every integer at
+/// its maximum. (It was 2048 bytes until the plan message grew to 16
+/// constraints of 8 DoFs: a full plan did not fit, and the recorder
+/// dropped it.)
+pub const MAX_EVENT_BYTES: usize = 2 * core::mem::size_of::<Event>();
+
+// The length prefix is a u16.
+const _: () = assert!(MAX_EVENT_BYTES <= u16::MAX as usize);
 
 /// The result of one HAL call.
 // One event is decoded at a time, on the stack; there is no heap to box
@@ -306,4 +317,101 @@ impl<F: FnMut(&Telemetry)> HostLink for PlayerHost<'_, '_, F> {
 /// replay check compares byte for byte; `Err(Full)` if `out` is too small.
 pub fn telemetry_bytes<'o>(t: &Telemetry, out: &'o mut [u8]) -> Result<&'o mut [u8], RecordError> {
     postcard::to_slice(t, out).map_err(|_| RecordError::Full)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{
+        BehaviourSet, PlanConstraint, PlanTarget, PlannerMessage, MAX_PLAN_DOFS, PLAN_CAPACITY,
+    };
+
+    /// Every integer at its maximum (the longest varints), every float
+    /// non-zero.
+    fn largest_plan() -> PlannerMessage {
+        let c = PlanConstraint {
+            time: f64::MAX,
+            kind: [u8::MAX; MAX_PLAN_DOFS],
+            position: [-1.5e300; MAX_PLAN_DOFS],
+            velocity: [1.0; MAX_PLAN_DOFS],
+            acceleration: [f64::MIN_POSITIVE; MAX_PLAN_DOFS],
+        };
+        let mut m = PlannerMessage {
+            stamp: Instant(u64::MAX),
+            sequence: u32::MAX,
+            mode: u8::MAX,
+            n_constraints: u8::MAX,
+            n_targets: u8::MAX,
+            layout: u8::MAX,
+            n_dofs: u8::MAX,
+            reserved: [u8::MAX; 7],
+            constraints: [c; PLAN_CAPACITY],
+            ..PlannerMessage::default()
+        };
+        for t in m.targets.iter_mut() {
+            *t = PlanTarget {
+                position: [3.0; crate::AXES],
+                relevance: 2.0,
+                id: u32::MAX,
+                enabled: u8::MAX,
+                reserved: [u8::MAX; 3],
+            };
+        }
+        m
+    }
+
+    /// The largest events encode within [`MAX_EVENT_BYTES`] and decode to
+    /// themselves; a smaller buffer is `Full`, not a silent truncation.
+    #[test]
+    fn the_largest_events_fit() {
+        let mut behaviours = BehaviourSet {
+            stamp: Instant(u64::MAX),
+            sequence: u32::MAX,
+            count: u8::MAX,
+            mode: u8::MAX,
+            human_weight: 0.5,
+            ..BehaviourSet::default()
+        };
+        for b in behaviours.behaviours.iter_mut() {
+            b.id = u32::MAX;
+            b.task_influence = 1.0;
+        }
+        let feedback = JointFeedback {
+            position: 1.0,
+            velocity: 2.0,
+            effort: 3.0,
+            stamp: Instant(u64::MAX),
+            fresh: true,
+            ..JointFeedback::default()
+        };
+        let mut joints = heapless::Vec::new();
+        for _ in 0..MAX_RECORDED_JOINTS {
+            assert!(joints.push(feedback).is_ok());
+        }
+        let events = [
+            Event::Poll(Ok(Some(HostMessage::Plan(largest_plan())))),
+            Event::Poll(Ok(Some(HostMessage::Behaviours(behaviours)))),
+            Event::JointsRead(Ok(()), joints),
+        ];
+        let mut out = [0u8; MAX_EVENT_BYTES + 2];
+        for event in &events {
+            let mut pos = 0;
+            encode(event, &mut out, &mut pos).unwrap();
+            assert!(pos - 2 <= MAX_EVENT_BYTES, "{pos}");
+            let (back, end) = decode(&out, 0).unwrap();
+            assert_eq!(&back, event);
+            assert_eq!(end, pos);
+            // A buffer one byte short is refused.
+            let mut short = [0u8; MAX_EVENT_BYTES + 2];
+            let mut p = 0;
+            assert_eq!(
+                encode(event, &mut short[..pos - 1], &mut p),
+                Err(RecordError::Full)
+            );
+        }
+        // The full plan is far beyond the old 2048-byte bound.
+        let mut pos = 0;
+        encode(&events[0], &mut out, &mut pos).unwrap();
+        assert!(pos > 2048 + 2, "{pos}");
+    }
 }

@@ -173,7 +173,7 @@ fn active(mode: Mode) -> (K, MockHal) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
+    #![proptest_config(ProptestConfig::with_cases(256))]
 
     #[test]
     fn a_switch_of_winner_never_makes_the_setpoint_jump(
@@ -194,9 +194,11 @@ proptest! {
         }
         assert!(h.host.push(HostMessage::Behaviours(set(&entries, 1, m_h))));
         let limits = k.config().trajectory.limits;
-        let mut last: Option<Setpoint> = None;
+        let mut last: Option<(u64, Setpoint)> = None;
+        let mut tick = 0u64;
         let mut last_winner = None;
         let mut switches = 0;
+        let mut restarts = 0u32;
         for (n, (push, ticks)) in pushes.iter().enumerate() {
             h.sensor.wrench.force[0] = push[0];
             h.sensor.wrench.force[1] = push[1];
@@ -213,29 +215,43 @@ proptest! {
                 assert!(h.host.push(HostMessage::Behaviours(set(&entries, 2, m_h))));
             }
             for _ in 0..*ticks {
-                k.tick(&mut h);
+                let (x_c, v_c, a_c) = k.command();
+                let report = k.tick(&mut h);
                 prop_assert_eq!(k.state(), KernelState::Active);
+                if report.restarted {
+                    // Proactive mode leads again after it yielded: x_d
+                    // restarts from the commanded state (design §12), so it
+                    // continues the robot's motion instead of its own.
+                    prop_assert!(proactive, "a restart in passive mode");
+                    restarts += 1;
+                    last = Some((tick, Setpoint { position: x_c, velocity: v_c, acceleration: a_c }));
+                }
                 let w = k.task().winner_id();
                 if w != last_winner && last_winner.is_some() && w.is_some() {
                     switches += 1;
                 }
                 last_winner = w;
                 let sp = k.setpoint();
-                if let (Some(a), Some(b)) = (last, sp) {
-                    // 1 ms apart: no step beyond what the limits allow in 1 ms
-                    // (plus rounding).
+                tick += 1;
+                if let (Some((at, a)), Some(b)) = (last, sp) {
+                    // One tick's Taylor bounds: x_d and ẋ_d continue by the
+                    // trapezoid rule to within what a jerk-limited motion
+                    // allows, ẍ_d changes by at most the jerk limit.
+                    let dt = (tick - at) as f64 * 1e-3;
                     for (d, l) in limits.iter().enumerate() {
-                        let dt = 1e-3;
-                        prop_assert!((b.position[d] - a.position[d]).abs() <= l.velocity * dt * 1.01 + 1e-9,
+                        let j = l.jerk * 1.01;
+                        let x_pred = a.position[d] + 0.5 * (a.velocity[d] + b.velocity[d]) * dt;
+                        let v_pred = a.velocity[d] + 0.5 * (a.acceleration[d] + b.acceleration[d]) * dt;
+                        prop_assert!((b.position[d] - x_pred).abs() <= j * dt * dt * dt + 1e-12,
                             "x_d jumps on axis {d}: {a:?} -> {b:?}");
-                        prop_assert!((b.velocity[d] - a.velocity[d]).abs() <= l.acceleration * dt * 1.01 + 1e-9,
+                        prop_assert!((b.velocity[d] - v_pred).abs() <= j * dt * dt + 1e-12,
                             "xdot_d jumps on axis {d}: {a:?} -> {b:?}");
-                        prop_assert!((b.acceleration[d] - a.acceleration[d]).abs() <= l.jerk * dt * 1.01 + 1e-9,
+                        prop_assert!((b.acceleration[d] - a.acceleration[d]).abs() <= j * dt + 1e-9,
                             "xddot_d jumps on axis {d}: {a:?} -> {b:?}");
                     }
                 }
-                if sp.is_some() {
-                    last = sp;
+                if let Some(b) = sp {
+                    last = Some((tick, b));
                 }
             }
         }
@@ -243,6 +259,7 @@ proptest! {
         let t = k.telemetry();
         prop_assert_eq!(t.winner_id, k.task().winner_id().unwrap_or(u32::MAX));
         prop_assert!(switches >= 1, "no switch happened");
+        prop_assert!(restarts <= switches + pushes.len() as u32, "{restarts} restarts");
     }
 }
 

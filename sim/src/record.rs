@@ -24,30 +24,72 @@ pub struct Recorder {
     /// The published telemetry, encoded the same way
     /// ([`telemetry_stream_push`]).
     pub telemetry: RefCell<Vec<u8>>,
+    /// The first call whose result could not be encoded (its kind and its
+    /// index in call order), or `None`. [`Recorder::check`] turns it into
+    /// an error, so a recording never silently lacks an event.
+    pub lost: std::cell::Cell<Option<(&'static str, usize)>>,
+    calls: std::cell::Cell<usize>,
 }
 
 impl Recorder {
     fn push(&self, event: &Event) {
-        let mut buf = [0u8; MAX_EVENT_BYTES + 2];
+        let mut buf = vec![0u8; MAX_EVENT_BYTES + 2];
         let mut pos = 0;
-        // An event that does not fit the maximum is a programming error of
-        // the format; it is dropped and the replay then reports a desync.
-        if encode(event, &mut buf, &mut pos).is_ok() {
-            self.events
+        let call = self.calls.get();
+        self.calls.set(call + 1);
+        match encode(event, &mut buf, &mut pos) {
+            Ok(()) => self
+                .events
                 .borrow_mut()
-                .extend_from_slice(buf.get(..pos).unwrap_or(&[]));
+                .extend_from_slice(buf.get(..pos).unwrap_or(&[])),
+            // Larger than the format's maximum: a defect of the format, kept
+            // to be reported by `check`.
+            Err(_) => self.lose(event_kind(event), call),
         }
+    }
+
+    fn lose(&self, kind: &'static str, call: usize) {
+        if self.lost.get().is_none() {
+            self.lost.set(Some((kind, call)));
+        }
+    }
+
+    /// `Err` naming the first call whose result could not be recorded.
+    pub fn check(&self) -> anyhow::Result<()> {
+        match self.lost.get() {
+            None => Ok(()),
+            Some((kind, call)) => anyhow::bail!(
+                "recording: the result of HAL call {call} (`{kind}`) does not fit an event \
+                 ({MAX_EVENT_BYTES} bytes); the session would not replay"
+            ),
+        }
+    }
+}
+
+fn event_kind(event: &Event) -> &'static str {
+    match event {
+        Event::Now(_) => "now",
+        Event::JointsRead(..) => "joints-read",
+        Event::JointsWrite(_) => "joints-write",
+        Event::Sensor(_) => "sensor",
+        Event::Poll(_) => "poll",
+        Event::Publish(_) => "publish",
     }
 }
 
 /// Append one telemetry record to a telemetry stream: `u16` length +
 /// postcard bytes (the unit the replay check compares).
-pub fn telemetry_stream_push(stream: &mut Vec<u8>, t: &Telemetry) {
-    let mut buf = [0u8; MAX_EVENT_BYTES];
-    if let Ok(b) = telemetry_bytes(t, &mut buf) {
-        stream.extend_from_slice(&(b.len() as u16).to_le_bytes());
-        stream.extend_from_slice(b);
-    }
+///
+/// `Err` if the record does not fit [`MAX_EVENT_BYTES`]; nothing is
+/// appended then.
+pub fn telemetry_stream_push(stream: &mut Vec<u8>, t: &Telemetry) -> anyhow::Result<()> {
+    let mut buf = vec![0u8; MAX_EVENT_BYTES];
+    let b = telemetry_bytes(t, &mut buf).map_err(|e| {
+        anyhow::anyhow!("telemetry record does not fit {MAX_EVENT_BYTES} bytes: {e:?}")
+    })?;
+    stream.extend_from_slice(&(b.len() as u16).to_le_bytes());
+    stream.extend_from_slice(b);
+    Ok(())
 }
 
 /// One HAL part whose calls are recorded.
@@ -117,7 +159,10 @@ impl<H: HostLink> HostLink for Recorded<'_, '_, H> {
         r
     }
     fn publish(&mut self, telemetry: &Telemetry) -> Result<(), H::Error> {
-        telemetry_stream_push(&mut self.recorder.telemetry.borrow_mut(), telemetry);
+        if telemetry_stream_push(&mut self.recorder.telemetry.borrow_mut(), telemetry).is_err() {
+            let call = self.recorder.calls.get();
+            self.recorder.lose("telemetry", call);
+        }
         let r = self.inner.publish(telemetry);
         self.recorder
             .push(&Event::Publish(r.as_ref().map(|_| ()).map_err(Error::kind)));
@@ -154,6 +199,7 @@ pub fn replay(file: &[u8]) -> anyhow::Result<Vec<u8>> {
     }
     let player = RefCell::new(Player::new(events));
     let mut stream = Vec::new();
+    let mut sink_error = None;
     {
         let mut hal = tandem_hal::Parts::new(
             PlayerClock(&player),
@@ -164,12 +210,19 @@ pub fn replay(file: &[u8]) -> anyhow::Result<Vec<u8>> {
             },
             PlayerHost {
                 player: &player,
-                sink: |t: &Telemetry| telemetry_stream_push(&mut stream, t),
+                sink: |t: &Telemetry| {
+                    if sink_error.is_none() {
+                        sink_error = telemetry_stream_push(&mut stream, t).err();
+                    }
+                },
             },
         );
         for _ in 0..header.ticks {
             kernel.tick(&mut hal);
         }
+    }
+    if let Some(e) = sink_error {
+        return Err(e.context("replay"));
     }
     let p = player.into_inner();
     if let Some(e) = p.error() {
@@ -188,6 +241,22 @@ pub fn replay(file: &[u8]) -> anyhow::Result<Vec<u8>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A session with a planner message (0.5 s into
+    /// `co-manipulation-followers`) replays to the same telemetry. A plan
+    /// message is the largest event; until the event bound grew with it,
+    /// the recorder dropped it and the replay ran without the plan.
+    #[test]
+    fn a_session_with_a_plan_replays_identically() {
+        let text = include_str!("../../scenarios/co-manipulation-followers.toml");
+        let base = crate::scenario::Scenario::from_toml(text, "co-manipulation-followers").unwrap();
+        let s = base.expand().remove(0).1;
+        let (file, telemetry) = crate::scenario::run::record(&s, 700).unwrap();
+        let replayed = replay(&file).unwrap();
+        assert_eq!(replayed.len(), telemetry.len());
+        let first = replayed.iter().zip(&telemetry).position(|(a, b)| a != b);
+        assert_eq!(first, None, "telemetry differs at byte {first:?}");
+    }
 
     /// A recorded in-process session replays to the same telemetry, byte
     /// for byte, on the same machine.

@@ -298,6 +298,12 @@ pub struct TickReport {
     pub safety_flags: u32,
     /// Execution time of this tick (ns, up to the joint write).
     pub exec_ns: u64,
+    /// True when the active target's trajectory restarted from the
+    /// commanded state in this tick (guided mode took up the partner's
+    /// guidance, or proactive mode leads again after it yielded; design
+    /// §12). x_d then continues the commanded motion, not its own
+    /// previous sample.
+    pub restarted: bool,
 }
 
 /// A recorded state transition.
@@ -610,6 +616,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             slow_stage: upd.slow,
             safety_flags: upd.out.flags,
             exec_ns: exec,
+            restarted: upd.restarted,
         }
     }
 }

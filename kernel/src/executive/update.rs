@@ -79,6 +79,9 @@ pub(super) struct Update {
     pub(super) follow_gain: f64,
     /// The safety layer's output: the commanded task state.
     pub(super) out: SafetyOutput,
+    /// The active target's trajectory restarted from the commanded state
+    /// in this tick ([`TickReport::restarted`](super::TickReport::restarted)).
+    pub(super) restarted: bool,
 }
 
 fn norm3(v: &TaskVector) -> f64 {
@@ -121,12 +124,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             human_force: &f_h,
             selection,
         });
+        let mut restarted = false;
         if blend.engaged {
             // Guided mode took up the human's guidance: the target is
             // selected now, so its trajectory starts from where the robot is
             // and did not run ahead while the robot waited (seed 003, low
             // level control); f_a of this tick is against the new x_d.
-            self.restart_target_trajectory();
+            restarted = self.restart_target_trajectory();
             sp = self.hold.sample(phase_dt);
             blend = self.blender.recompute(
                 &BlendInput {
@@ -188,6 +192,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             blend,
             follow_gain,
             out,
+            restarted,
         }
     }
 
@@ -271,19 +276,21 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     }
 
     /// Plan the move to the active target afresh from the commanded state
-    /// (a planner's constraint set, which has no target index, is kept).
-    pub(super) fn restart_target_trajectory(&mut self) {
+    /// (a planner's constraint set, which has no target index, is kept);
+    /// false when there is no active target.
+    pub(super) fn restart_target_trajectory(&mut self) -> bool {
         let Some(p) = self
             .target_index
             .and_then(|i| self.targets.get(i))
             .map(|t| t.position)
         else {
-            return;
+            return false;
         };
         let from = self.commanded_setpoint();
         let at = self.command_age();
         self.hold.clear();
         self.hold.set_target(p, &from, at);
+        true
     }
 
     /// When the commanded state (the safety output of the last update) was,

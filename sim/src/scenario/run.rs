@@ -209,6 +209,7 @@ fn run_inner(
     }
     let recording = match sim.recorder.take() {
         Some(rec) => {
+            rec.check()?;
             let header = tandem_kernel::record::SessionHeader {
                 kernel: cfg,
                 gantry: GantryConfig::default(),
