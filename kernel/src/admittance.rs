@@ -115,6 +115,21 @@ const STIFF: [&str; 4] = [
     "admittance.stiffness[yaw]",
 ];
 
+/// The field names an axis model's configuration errors report: the
+/// translational admittance passes `admittance.mass[x]` …, the rotational
+/// one (design §14) `rotational_admittance.mass[x]` ….
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AxisFields {
+    /// The mass field.
+    pub mass: &'static str,
+    /// The damping field.
+    pub damping: &'static str,
+    /// The stiffness field.
+    pub stiffness: &'static str,
+    /// The tick length's field.
+    pub dt: &'static str,
+}
+
 /// The exact discrete model of one axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AxisModel {
@@ -131,13 +146,27 @@ pub struct AxisModel {
 }
 
 impl AxisModel {
-    /// Build the exact ZOH model of one axis for step `h`.
+    /// Build the exact ZOH model of task axis `i` (`[x, y, z, yaw]`) for
+    /// step `h`; errors name `admittance.…[axis]`.
     pub fn new(axis: &AxisAdmittance, h: f64, i: usize) -> Result<Self, ConfigError> {
-        let (mf, df, kf) = (
-            MASS.get(i).copied().unwrap_or("admittance.mass"),
-            DAMP.get(i).copied().unwrap_or("admittance.damping"),
-            STIFF.get(i).copied().unwrap_or("admittance.stiffness"),
-        );
+        let fields = AxisFields {
+            mass: MASS.get(i).copied().unwrap_or("admittance.mass"),
+            damping: DAMP.get(i).copied().unwrap_or("admittance.damping"),
+            stiffness: STIFF.get(i).copied().unwrap_or("admittance.stiffness"),
+            dt: "admittance.dt",
+        };
+        Self::with_fields(axis, h, &fields)
+    }
+
+    /// Build the exact ZOH model of one axis for step `h`, reporting errors
+    /// under the given field names (shared by the translational and the
+    /// rotational admittance).
+    pub fn with_fields(
+        axis: &AxisAdmittance,
+        h: f64,
+        fields: &AxisFields,
+    ) -> Result<Self, ConfigError> {
+        let (mf, df, kf) = (fields.mass, fields.damping, fields.stiffness);
         positive(mf, axis.mass)?;
         non_negative(kf, axis.stiffness)?;
         let d = match axis.damping {
@@ -160,7 +189,7 @@ impl AxisModel {
                 "damping and stiffness both zero: the axis would drift without bound",
             ));
         }
-        positive("admittance.dt", h)?;
+        positive(fields.dt, h)?;
         let (m, k) = (axis.mass, axis.stiffness);
         let aug = [
             [0.0, h, 0.0],
@@ -210,7 +239,7 @@ impl AxisModel {
 /// series (summed until a term no longer changes the sum). nalgebra's own
 /// `Matrix::exp` is only available with its `std` feature, so the kernel
 /// carries this small version (nalgebra still does the arithmetic).
-fn expm3(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+pub(crate) fn expm3(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
     use nalgebra::Matrix3;
     let m = Matrix3::from_fn(|i, j| a.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0));
     let mut s = 0u32;

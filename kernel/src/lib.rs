@@ -25,6 +25,7 @@
 //! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | design §5–6 |
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | design §2 |
 //! | [`kinematics`] | joint ↔ task space; serial arms: DH table, FK, Jacobian, DLS | design §13 |
+//! | [`orientation`] | SO(3): exp/log, orientation error, rotational admittance, angular limits (not yet in the tick) | design §14 |
 //! | [`trust`] | trust model, gate, assist, hand-over trust | seed 000 eq. 8–17, seed 001, design §7 |
 //! | [`executive`] | the tick, the state machine, timing | design §2 |
 //! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, design §8 |
@@ -65,6 +66,7 @@ pub mod forest;
 pub mod intention;
 pub mod kinematics;
 pub mod num;
+pub mod orientation;
 pub mod ramp;
 pub mod reason;
 #[cfg(feature = "record")]
