@@ -30,13 +30,13 @@
 //! `e_R → R(p)ᵀ e_R`). No Euler angles appear anywhere.
 //!
 //! **Robustness.** nalgebra's own `scaled_axis` recovers the angle with
-//! `acos(w)`, which loses about half the digits near θ = 0; [`log`] uses
+//! `acos(w)`, which loses about half the digits near θ = 0; [`log()`] uses
 //! `θ = 2 atan2(‖v‖, w)` and a series for `θ/‖v‖` when `‖v‖` is small, and
-//! [`exp`] a series for `sin(θ/2)/θ` when θ is small, so both are accurate to
+//! [`exp()`] a series for `sin(θ/2)/θ` when θ is small, so both are accurate to
 //! rounding at every angle and never divide by zero.
 //!
 //! **The π ambiguity.** A rotation by exactly π about `u` is also one by π
-//! about `−u`. [`log`] first picks the quaternion sign with `w ≥ 0` (so
+//! about `−u`. [`log()`] first picks the quaternion sign with `w ≥ 0` (so
 //! θ ≤ π); when `w = 0` exactly (θ = π) it keeps the sign of the vector part
 //! as stored. The result is deterministic and finite, but the error's
 //! direction flips as the rotation crosses π: a stiffness acting on `e_R`
@@ -276,6 +276,17 @@ mod tests {
     }
 
     #[test]
+    fn norm_does_not_overflow() {
+        let v = Vec3::new(1e300, -1e300, 0.0);
+        assert!((norm(&v) / 1e300 - core::f64::consts::SQRT_2).abs() < 1e-15);
+        assert_eq!(norm(&Vec3::zeros()), 0.0);
+        assert!((norm(&Vec3::new(3e-200, 4e-200, 0.0)) / 5e-200 - 1.0).abs() < 1e-15);
+        // A huge finite rotation vector still gives a unit quaternion.
+        let q = exp(&Vec3::new(1e300, 1e300, 1e300)).unwrap();
+        assert!((q.norm() - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
     fn integrate_is_exact_for_constant_omega() {
         // Against Rodrigues: R(q₀) exp([ω h]×).
         let q0 = exp(&Vec3::new(0.2, -0.7, 0.4)).unwrap();
@@ -318,7 +329,7 @@ mod tests {
     }
 
     fn orientation() -> impl Strategy<Value = Orientation> {
-        angle(3.14).prop_map(|p| exp(&p).unwrap())
+        angle(core::f64::consts::PI - 2e-3).prop_map(|p| exp(&p).unwrap())
     }
 
     proptest! {

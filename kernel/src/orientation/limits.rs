@@ -458,20 +458,26 @@ mod tests {
 
     #[test]
     fn invalid_limits_name_the_field() {
-        let mut c = AngularLimits::default();
-        c.max_jerk = 0.0;
+        let c = AngularLimits {
+            max_jerk: 0.0,
+            ..AngularLimits::default()
+        };
         assert_eq!(
             AngularLimiter::new(c, H).unwrap_err().field,
             "angular_limits.max_jerk"
         );
-        let mut c = AngularLimits::default();
-        c.trip_torque = 5.0;
+        let c = AngularLimits {
+            trip_torque: 5.0,
+            ..AngularLimits::default()
+        };
         assert_eq!(
             AngularLimiter::new(c, H).unwrap_err().field,
             "angular_limits.trip_torque"
         );
-        let mut c = AngularLimits::default();
-        c.max_velocity = f64::NAN;
+        let c = AngularLimits {
+            max_velocity: f64::NAN,
+            ..AngularLimits::default()
+        };
         assert_eq!(
             AngularLimiter::new(c, H).unwrap_err().field,
             "angular_limits.max_velocity"

@@ -390,6 +390,8 @@ fn non_finite_inputs_are_refused_or_flagged() {
     assert!(s.state.angular_velocity[1] > 0.0);
     // A torque too large for f64 arithmetic: the state holds.
     let s = a.step(&Vec3::new(f64::MAX, f64::MAX, -f64::MAX));
+    assert!(s.held && !s.non_finite_torque);
+    assert_eq!(s.state.angular_velocity, Vec3::zeros());
     assert!(s.state.orientation.coords.iter().all(|c| c.is_finite()));
     assert!(s.state.angular_velocity.iter().all(|c| c.is_finite()));
 }
