@@ -29,11 +29,15 @@
 //! it turns with the body frame (`q → q p`, `q_d → q_d p` give
 //! `e_R → R(p)ᵀ e_R`). No Euler angles appear anywhere.
 //!
-//! **Robustness.** nalgebra's own `scaled_axis` recovers the angle with
-//! `acos(w)`, which loses about half the digits near θ = 0; [`log()`] uses
-//! `θ = 2 atan2(‖v‖, w)` and a series for `θ/‖v‖` when `‖v‖` is small, and
-//! [`exp()`] a series for `sin(θ/2)/θ` when θ is small, so both are accurate to
-//! rounding at every angle and never divide by zero.
+//! **Robustness.** [`log()`] uses `θ = 2 atan2(‖v‖, w)` (as nalgebra's
+//! `scaled_axis` does) and a series for `θ/‖v‖` when `‖v‖` is small;
+//! [`exp()`] a series for `sin(θ/2)/θ` when θ is small. Both are accurate to
+//! rounding at every angle and never divide by zero. nalgebra's
+//! `from_scaled_axis` and `scaled_axis` are the tests' reference; the
+//! kernel's own maps add what a control law needs on top: a non-finite
+//! input is an error (nalgebra passes NaN on), the norm cannot overflow
+//! (nalgebra's `from_scaled_axis` of a rotation vector of size 1e300
+//! returns NaN), and the π choice below is stated and tested.
 //!
 //! **The π ambiguity.** A rotation by exactly π about `u` is also one by π
 //! about `−u`. [`log()`] first picks the quaternion sign with `w ≥ 0` (so
@@ -229,7 +233,7 @@ mod tests {
     }
 
     #[test]
-    fn log_is_accurate_near_zero_where_acos_is_not() {
+    fn log_is_accurate_near_zero() {
         // θ = 2e-9: exp then log returns φ to rounding.
         let phi = Vec3::new(1e-9, -1e-9, 1e-9);
         let back = log(&exp(&phi).unwrap()).unwrap();
@@ -281,9 +285,14 @@ mod tests {
         assert!((norm(&v) / 1e300 - core::f64::consts::SQRT_2).abs() < 1e-15);
         assert_eq!(norm(&Vec3::zeros()), 0.0);
         assert!((norm(&Vec3::new(3e-200, 4e-200, 0.0)) / 5e-200 - 1.0).abs() < 1e-15);
-        // A huge finite rotation vector still gives a unit quaternion.
-        let q = exp(&Vec3::new(1e300, 1e300, 1e300)).unwrap();
+        // A huge finite rotation vector still gives a unit quaternion;
+        // nalgebra's norm overflows there and its map returns NaN.
+        let big = Vec3::new(1e300, 1e300, 1e300);
+        let q = exp(&big).unwrap();
         assert!((q.norm() - 1.0).abs() < 1e-15);
+        assert!(q.coords.iter().all(|c| c.is_finite()));
+        let n = UnitQuaternion::from_scaled_axis(big);
+        assert!(n.coords.iter().any(|c| !c.is_finite()));
     }
 
     #[test]

@@ -215,6 +215,9 @@ pub struct RotationalAdmittance {
     late: [Sampled; 3],
     rest: Orientation,
     state: RotationalState,
+    /// Tests only: leave out the drift c (θ̇ ≈ ω), to show what it buys.
+    #[cfg(test)]
+    without_drift: bool,
 }
 
 impl RotationalAdmittance {
@@ -238,6 +241,8 @@ impl RotationalAdmittance {
             late: at(GAUSS_2 * h)?,
             rest: Orientation::identity(),
             state: RotationalState::default(),
+            #[cfg(test)]
+            without_drift: false,
         })
     }
 
@@ -317,6 +322,8 @@ impl RotationalAdmittance {
         });
         let s = self.state;
         let c = drift(&s.error, &s.angular_velocity);
+        #[cfg(test)]
+        let c = if self.without_drift { Vec3::zeros() } else { c };
         let mut omega_next = Vec3::zeros();
         let mut integral = Vec3::zeros();
         let mut w1 = Vec3::zeros();

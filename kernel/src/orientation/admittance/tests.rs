@@ -91,7 +91,7 @@ fn single_body_axis_reduces_to_the_scalar_admittance() {
                 assert!((st.error[i] - x).abs() < 1e-12, "axis {i} n={n}");
             }
         }
-        assert!(worst < 1e-7, "axis {i}: {worst}");
+        assert!(worst < 1e-12, "axis {i}: {worst}");
     }
 }
 
@@ -138,9 +138,7 @@ fn mass_damper_with_torque_along_omega_and_equal_rates_is_exact() {
         let angle = s * t + (w0 - s) * (1.0 - (-rate * t).exp()) / rate;
         assert!((st.angular_velocity - u * w).norm() < 1e-13);
         let want = q0 * q_of(u * angle);
-        assert!(st.orientation.angle_to(&want) < 1e-7, "n={n}");
-        // angle_to uses acos; compare the rotation vectors too.
-        assert!((error(&want, &st.orientation).unwrap()).norm() < 1e-12);
+        assert!(st.orientation.angle_to(&want) < 1e-12, "n={n}");
     }
 }
 
@@ -251,7 +249,12 @@ fn reference(
 
 /// Errors (orientation angle, ‖Δω‖) after `t_end` against the dense
 /// reference, for each tick length in `hs`.
-fn errors_vs_reference(axes: [AxisAdmittance; 3], hs: &[f64], t_end: f64) -> [(f64, f64); 4] {
+fn errors_vs_reference(
+    axes: [AxisAdmittance; 3],
+    hs: &[f64],
+    t_end: f64,
+    without_drift: bool,
+) -> [(f64, f64); 4] {
     let rest = q_of(Vec3::new(0.2, 0.5, -0.3));
     let q0 = rest * q_of(Vec3::new(0.6, -0.4, 0.3));
     let w0 = Vec3::new(2.0, -1.5, 3.0);
@@ -270,6 +273,7 @@ fn errors_vs_reference(axes: [AxisAdmittance; 3], hs: &[f64], t_end: f64) -> [(f
     let mut out = [(0.0, 0.0); 4];
     for (o, &h) in out.iter_mut().zip(hs) {
         let mut a = model(axes, h);
+        a.without_drift = without_drift;
         a.set_rest(rest).unwrap();
         a.set_state(q0, w0).unwrap();
         let n = (t_end / h).round() as usize;
@@ -297,7 +301,7 @@ fn mass_damper_multi_axis_is_fourth_order_in_the_orientation() {
         axis(0.25, 3.0, 0.0),
     ];
     let hs = [0.04, 0.02, 0.01, 1e-3];
-    let e = errors_vs_reference(axes, &hs, 0.4);
+    let e = errors_vs_reference(axes, &hs, 0.4, false);
     eprintln!(
         "K = 0: (h, orientation error rad, omega error rad/s): {:?}",
         hs.iter().zip(e.iter()).collect::<Vec<_>>()
@@ -322,7 +326,7 @@ fn stiffness_multi_axis_is_second_order() {
         axis(0.25, 0.8, 5.0),
     ];
     let hs = [0.04, 0.02, 0.01, 1e-3];
-    let e = errors_vs_reference(axes, &hs, 0.4);
+    let e = errors_vs_reference(axes, &hs, 0.4, false);
     eprintln!(
         "K > 0: (h, orientation error rad, omega error rad/s): {:?}",
         hs.iter().zip(e.iter()).collect::<Vec<_>>()
@@ -337,6 +341,33 @@ fn stiffness_multi_axis_is_second_order() {
         "{p1} {p2} {q1} {q2}"
     );
     assert!(e[3].0 < 1e-5 && e[3].1 < 1e-4, "at 1 kHz: {:?}", e[3]);
+}
+
+#[test]
+fn without_the_drift_term_stiffness_is_first_order() {
+    // The same run with θ̇ ≈ ω over the tick (c = 0): ω is O(h²) locally,
+    // O(h) globally — the drift c is what makes the scheme second order.
+    let axes = [
+        axis(0.5, 1.0, 20.0),
+        axis(1.0, 0.5, 8.0),
+        axis(0.25, 0.8, 5.0),
+    ];
+    let hs = [0.04, 0.02, 0.01, 1e-3];
+    let e = errors_vs_reference(axes, &hs, 0.4, true);
+    let p1 = order(e[0].1, e[1].1);
+    let p2 = order(e[1].1, e[2].1);
+    eprintln!(
+        "K > 0 without c: (h, errors): {:?}; omega order {p1:.2}, {p2:.2}",
+        hs.iter().zip(e.iter()).collect::<Vec<_>>()
+    );
+    assert!(p1 < 1.3 && p2 < 1.3 && p1 > 0.7 && p2 > 0.7, "{p1} {p2}");
+    let with = errors_vs_reference(axes, &hs, 0.4, false);
+    assert!(
+        with[3].1 * 10.0 < e[3].1,
+        "at 1 kHz: {} vs {}",
+        with[3].1,
+        e[3].1
+    );
 }
 
 #[test]
