@@ -46,7 +46,7 @@
 //!   discretisation in closed form exists. The scheme is exact when
 //!   `J_r⁻¹(θ) ω = ω` over the tick, i.e. ω ∥ θ: a rotation about one body
 //!   axis (any gains) or about any axis with isotropic gains (equal M, D, K)
-//!   and τ ∥ θ ∥ ω. A static equilibrium `Kθ = τ` is kept exactly.
+//!   and τ ∥ θ ∥ ω. A static equilibrium `Kθ = τ` is kept (to rounding).
 //!
 //! Otherwise the error is of order: the Magnus increment has local error
 //! O(h⁵) in the orientation for a given ω(t); with K = 0, ω(t) is exact, so
@@ -161,7 +161,8 @@ pub struct RotationalState {
     /// Body-frame angular velocity ω (rad/s).
     pub angular_velocity: Vec3,
     /// Body-frame angular acceleration ω̇ of the continuous model at this
-    /// state (rad/s²).
+    /// state (rad/s²), under the last tick's torque (zero torque after
+    /// [`RotationalAdmittance::set_state`] or `set_rest`).
     pub angular_acceleration: Vec3,
     /// The error θ = log(q_rest⁻¹ ⊗ q) to the rest orientation (rad).
     pub error: Vec3,
