@@ -9,7 +9,8 @@
 //! Serial arms (design §13) have their own submodules: the parameter table
 //! ([`chain`]: modified DH rows, flange row, joint limits, checked by
 //! [`Chain::new`]), forward kinematics ([`forward`]), the geometric
-//! Jacobian ([`jacobian`]), differential IK by damped least squares with
+//! Jacobian ([`jacobian`]), the manipulability and its gradient
+//! ([`manipulability`]), differential IK by damped least squares with
 //! null-space motion and joint limits ([`dls`]), and the shipped tables of
 //! the KUKA LBR iiwa 14 R820 and the UR5e ([`arms`]). The joint count is a
 //! const generic; nothing allocates.
@@ -19,11 +20,13 @@ pub mod chain;
 pub mod dls;
 pub mod forward;
 pub mod jacobian;
+pub mod manipulability;
 
 pub use chain::{ArmError, Chain, ChainError, ChainSpec, DhRow, JointLimits};
 pub use dls::{Conditioning, Dls, DlsConfig, DlsStep, SpeedBound};
 pub use forward::{Frames, Pose};
 pub use jacobian::Jacobian;
+pub use manipulability::Manipulability;
 
 use crate::config::{finite, ConfigError};
 use crate::TaskVector;

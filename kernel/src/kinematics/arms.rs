@@ -111,23 +111,30 @@ pub fn ur5e() -> Result<Chain<6>, ChainError> {
 /// Differential-IK settings for the iiwa: damping from w < w₀ = 0.02
 /// (its manipulability is about 0.1 in the preferred posture and in most
 /// of the workspace), λ_max = 0.05, joint-limit avoidance and the preferred
-/// posture (0, 30°, 0, −60°, 0, 90°, 0) in the null space.
+/// posture (0, 30°, 0, −60°, 0, 90°, 0) in the null space, and below
+/// w₁ = 0.04 = 2 w₀ the manipulability gradient with k_w = 10 (the values
+/// and the tests that chose them: docs/kinematics.md).
 pub const IIWA14_DLS: DlsConfig<7> = DlsConfig {
     manipulability_threshold: 0.02,
     max_damping: 0.05,
     joint_limit_gain: 0.5,
     posture_gain: 0.2,
     preferred_posture: [0.0, deg(30.0), 0.0, deg(-60.0), 0.0, deg(90.0), 0.0],
+    manipulability_gain: 10.0,
+    manipulability_band: 0.04,
 };
 
 /// Differential-IK settings for the UR5e: w₀ = 0.01, λ_max = 0.05; a
-/// 6-joint arm has no null space, so the gains are zero and unused.
+/// 6-joint arm has no null space, so the gains are zero and unused (and
+/// w₁ = 2 w₀ only satisfies the check).
 pub const UR5E_DLS: DlsConfig<6> = DlsConfig {
     manipulability_threshold: 0.01,
     max_damping: 0.05,
     joint_limit_gain: 0.0,
     posture_gain: 0.0,
     preferred_posture: [0.0, deg(-90.0), deg(90.0), deg(-90.0), deg(-90.0), 0.0],
+    manipulability_gain: 0.0,
+    manipulability_band: 0.02,
 };
 
 #[cfg(test)]

@@ -11,11 +11,18 @@
 //!    (1994). J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (one 6 × 6 Cholesky factorisation).
 //! 2. **Null space** (only for N > 6, the redundant arm):
 //!    q̇ = q̇₀ + J⁺ (ẋ − J q̇₀) with the secondary motion
-//!    q̇₀ = −k_jl ∇H(q) + k_p (q_pref − q), H the joint-limit measure
-//!    Σ rᵢ² / (4 (q_max,i − qᵢ)(qᵢ − q_min,i)) of Chan & Dubey (1995)
-//!    (rᵢ = q_max,i − q_min,i), each component of q̇₀ saturated at a quarter of
-//!    the joint's speed limit (a gentle motion the partner does not feel as
-//!    the arm's own). With six joints q̇ = J⁺ ẋ.
+//!    q̇₀ = −k_jl ∇H(q) + k_p (q_pref − q) + σ(w) k_w ∇w(q), H the joint-limit
+//!    measure Σ rᵢ² / (4 (q_max,i − qᵢ)(qᵢ − q_min,i)) of Chan & Dubey (1995)
+//!    (rᵢ = q_max,i − q_min,i), ∇w the analytic manipulability gradient of
+//!    [`super::manipulability`] (Yoshikawa, 1985; from the unshifted factor
+//!    of step 1), each component of q̇₀ saturated at a quarter of the
+//!    joint's speed limit (a gentle motion the partner does not feel as the
+//!    arm's own). The gradient acts only in a band: σ(w) = 1 for w ≤ w₀,
+//!    σ = t² (3 − 2t) with t = (w₁ − w)/(w₁ − w₀) between, 0 for w ≥ w₁
+//!    (continuous with a continuous slope, so switching it on does not jolt
+//!    the self-motion). Above w₁, the regular regime, it costs nothing and
+//!    the step is exactly the step without it; where J Jᵀ is numerically
+//!    singular (no factor) it is left out. With six joints q̇ = J⁺ ẋ.
 //! 3. **Position limits by saturation.** Each joint has the speed box
 //!    lᵢ ≤ q̇ᵢ ≤ hᵢ, hᵢ = min(v_max, (q_max − q)/Δt, √(2 a_max (q_max − q)))
 //!    (lᵢ the mirror image), which always contains 0. A joint whose
@@ -46,6 +53,7 @@
 use super::chain::ArmError;
 use super::chain::{Chain, ChainError, JointLimits};
 use super::forward::Pose;
+use super::manipulability::{cholesky6, gradient, outer_sum, solve6, Chol6};
 use crate::num::clamp;
 
 /// Settings of the damped least squares.
@@ -61,6 +69,12 @@ pub struct DlsConfig<const N: usize> {
     pub posture_gain: f64,
     /// q_pref: the preferred posture (within the joint limits), rad.
     pub preferred_posture: [f64; N],
+    /// k_w ≥ 0: gain of the manipulability gradient in the null space,
+    /// q̇₀ += σ(w) k_w ∇w (rad/s per unit of ∇w; 0 turns the term off).
+    pub manipulability_gain: f64,
+    /// w₁ > w₀: the gradient term acts below this manipulability, fully
+    /// from w₀ down (σ of [`Dls::step`], step 2).
+    pub manipulability_band: f64,
 }
 
 /// Which term of a joint's speed box (step 3 of [`Dls::step`]) binds.
@@ -116,6 +130,10 @@ pub struct DlsStep<const N: usize> {
     /// Bit i set: joint i's velocity was clamped in step 6, its
     /// acceleration limit exceeded to keep the position or speed limit.
     pub overridden: u32,
+    /// σ(w) ∈ [0, 1] the manipulability gradient was weighted by in q̇₀
+    /// (step 2); 0 when the term was left out (w ≥ w₁, k_w = 0, N ≤ 6 or
+    /// [`Conditioning::Singular`]).
+    pub manipulability_activation: f64,
     /// ‖(J q̇ − ẋ)_linear‖, m/s: how far the command misses the linear twist.
     pub linear_residual: f64,
     /// ‖(J q̇ − ẋ)_angular‖, rad/s.
@@ -180,7 +198,8 @@ impl Secondary {
 
 impl<const N: usize> Dls<N> {
     /// Check the settings against the chain: w₀ and λ_max finite and > 0,
-    /// the gains finite and ≥ 0, the preferred posture within the limits.
+    /// the gains finite and ≥ 0, w₁ finite and > w₀, the preferred posture
+    /// within the limits.
     pub fn new(chain: Chain<N>, cfg: DlsConfig<N>) -> Result<Self, ChainError> {
         for (field, v) in [
             ("dls.manipulability_threshold", cfg.manipulability_threshold),
@@ -196,6 +215,16 @@ impl<const N: usize> Dls<N> {
         }
         check_non_negative("dls.joint_limit_gain", cfg.joint_limit_gain)?;
         check_non_negative("dls.posture_gain", cfg.posture_gain)?;
+        check_non_negative("dls.manipulability_gain", cfg.manipulability_gain)?;
+        if !(cfg.manipulability_band.is_finite()
+            && cfg.manipulability_band > cfg.manipulability_threshold)
+        {
+            return Err(ChainError {
+                joint: None,
+                field: "dls.manipulability_band",
+                problem: "must be finite and > dls.manipulability_threshold",
+            });
+        }
         if let Some(j) = chain.outside_limits(&cfg.preferred_posture) {
             return Err(ChainError {
                 joint: Some(j),
@@ -229,12 +258,35 @@ impl<const N: usize> Dls<N> {
         &self.cfg
     }
 
+    /// σ(w) of step 2: 1 up to w₀, a smooth step down to 0 at w₁.
+    fn activation(&self, w: f64) -> f64 {
+        let (w0, w1) = (
+            self.cfg.manipulability_threshold,
+            self.cfg.manipulability_band,
+        );
+        if w >= w1 {
+            0.0
+        } else if w <= w0 {
+            1.0
+        } else {
+            let t = (w1 - w) / (w1 - w0);
+            t * t * (3.0 - 2.0 * t)
+        }
+    }
+
     /// The secondary (null-space) joint velocity q̇₀ at `q` (zero for
-    /// N ≤ 6).
-    fn secondary(&self, q: &[f64; N]) -> [f64; N] {
+    /// N ≤ 6), with the manipulability gradient from the unshifted factor
+    /// `gram` of J Jᵀ and w (`None`: singular, left out), and σ(w) used.
+    fn secondary(
+        &self,
+        q: &[f64; N],
+        cols: &[[f64; 6]; N],
+        gram: Option<&Chol6>,
+        w: f64,
+    ) -> ([f64; N], f64) {
         let mut out = [0.0; N];
         if N <= 6 {
-            return out;
+            return (out, 0.0);
         }
         let kp = self.cfg.posture_gain;
         for ((((o, qi), l), pref), c) in out
@@ -251,7 +303,27 @@ impl<const N: usize> Dls<N> {
             let v = c.gain * (c.mid - qi) / (ud * ud) + kp * (pref - qi);
             *o = clamp(v, -c.cap, c.cap);
         }
-        out
+        let sigma = self.activation(w);
+        let Some(l) = gram else {
+            return (out, 0.0);
+        };
+        if sigma <= 0.0 || self.cfg.manipulability_gain <= 0.0 {
+            return (out, 0.0);
+        }
+        // k_w ∇w scaled as a whole into the caps (its direction kept), then
+        // blended in.
+        let mut g = gradient(cols, l, w);
+        let mut scale: f64 = self.cfg.manipulability_gain;
+        for (gi, c) in g.iter().zip(self.secondary.iter()) {
+            let m = scale * gi.abs();
+            if m > c.cap {
+                scale *= c.cap / m;
+            }
+        }
+        for (gi, o) in g.iter_mut().zip(out.iter_mut()) {
+            *o = (1.0 - sigma) * *o + sigma * scale * *gi;
+        }
+        (out, sigma)
     }
 
     /// The Cholesky factor of `a + λ² I`; when that fails (a numerically
@@ -313,6 +385,8 @@ impl<const N: usize> Dls<N> {
             let ratio = w / w0;
             self.cfg.max_damping * self.cfg.max_damping * (1.0 - ratio * ratio)
         };
+        // The unshifted factor for the manipulability gradient (step 2).
+        let l_w = l;
         let mut l = match l {
             Some(l) if lambda_sq == 0.0 => l,
             _ => self.factor(&a, lambda_sq)?,
@@ -357,7 +431,7 @@ impl<const N: usize> Dls<N> {
         // 2. Task plus null-space motion; 3. a joint whose position bound
         // the solution crosses is held at that bound and the task solved
         // again with the other joints (at most N rounds).
-        let q0 = self.secondary(q);
+        let (q0, manipulability_activation) = self.secondary(q, &cols, l_w.as_ref(), w);
         let mut held = 0u32;
         let mut qd_held = [0.0; N];
         // J with the held joints' columns zeroed (a copy only once one is).
@@ -505,43 +579,11 @@ impl<const N: usize> Dls<N> {
             acceleration_scale: r,
             acceleration_limited_by,
             overridden,
+            manipulability_activation,
             linear_residual: libm::sqrt(ex * ex + ey * ey + ez * ez),
             angular_residual: libm::sqrt(wx * wx + wy * wy + wz * wz),
         })
     }
-}
-
-/// The lower triangle of Σₖ cₖ cₖᵀ over the columns: J Jᵀ (symmetric;
-/// the upper triangle is left 0, [`cholesky6`] reads only the lower).
-#[inline]
-fn outer_sum<const N: usize>(cols: &[[f64; 6]; N]) -> [[f64; 6]; 6] {
-    let mut a = [[0.0; 6]; 6];
-    let [[a00, ..], [a10, a11, ..], [a20, a21, a22, ..], [a30, a31, a32, a33, ..], [a40, a41, a42, a43, a44, _], [a50, a51, a52, a53, a54, a55]] =
-        &mut a;
-    for &[c0, c1, c2, c3, c4, c5] in cols.iter() {
-        *a00 += c0 * c0;
-        *a10 += c1 * c0;
-        *a11 += c1 * c1;
-        *a20 += c2 * c0;
-        *a21 += c2 * c1;
-        *a22 += c2 * c2;
-        *a30 += c3 * c0;
-        *a31 += c3 * c1;
-        *a32 += c3 * c2;
-        *a33 += c3 * c3;
-        *a40 += c4 * c0;
-        *a41 += c4 * c1;
-        *a42 += c4 * c2;
-        *a43 += c4 * c3;
-        *a44 += c4 * c4;
-        *a50 += c5 * c0;
-        *a51 += c5 * c1;
-        *a52 += c5 * c2;
-        *a53 += c5 * c3;
-        *a54 += c5 * c4;
-        *a55 += c5 * c5;
-    }
-    a
 }
 
 /// J x from the columns.
@@ -571,102 +613,6 @@ fn sub_assign(a: &mut [f64; 6], b: &[f64; 6]) {
     for (x, y) in a.iter_mut().zip(b.iter()) {
         *x -= y;
     }
-}
-
-/// The Cholesky factor L Lᵀ of a 6 × 6 symmetric positive definite
-/// matrix: L's lower triangle (row-major) and the reciprocals of its
-/// diagonal.
-#[derive(Debug, Clone, Copy)]
-struct Chol6 {
-    l: [[f64; 6]; 6],
-    inv: [f64; 6],
-}
-
-impl Chol6 {
-    /// det(L) = √det(A).
-    fn det_l(&self) -> f64 {
-        let [i0, i1, i2, i3, i4, i5] = self.inv;
-        1.0 / (i0 * i1 * i2 * i3 * i4 * i5)
-    }
-}
-
-/// A pivot: √v when v is finite and > 0.
-#[inline]
-fn pivot(v: f64) -> Option<f64> {
-    // NaN fails both comparisons.
-    if v > 0.0 && v < f64::INFINITY {
-        Some(libm::sqrt(v))
-    } else {
-        None
-    }
-}
-
-/// The factor of `a + shift I` from `a`'s lower triangle, or `None` when a
-/// pivot is not finite and > 0. Written out for 6 × 6 (no indexing).
-#[inline]
-fn cholesky6(a: &[[f64; 6]; 6], shift: f64) -> Option<Chol6> {
-    let [[a00, ..], [a10, a11, ..], [a20, a21, a22, ..], [a30, a31, a32, a33, ..], [a40, a41, a42, a43, a44, _], [a50, a51, a52, a53, a54, a55]] =
-        *a;
-    let l00 = pivot(a00 + shift)?;
-    let i0 = 1.0 / l00;
-    let l10 = a10 * i0;
-    let l11 = pivot(a11 + shift - l10 * l10)?;
-    let i1 = 1.0 / l11;
-    let l20 = a20 * i0;
-    let l21 = (a21 - l20 * l10) * i1;
-    let l22 = pivot(a22 + shift - l20 * l20 - l21 * l21)?;
-    let i2 = 1.0 / l22;
-    let l30 = a30 * i0;
-    let l31 = (a31 - l30 * l10) * i1;
-    let l32 = (a32 - l30 * l20 - l31 * l21) * i2;
-    let l33 = pivot(a33 + shift - l30 * l30 - l31 * l31 - l32 * l32)?;
-    let i3 = 1.0 / l33;
-    let l40 = a40 * i0;
-    let l41 = (a41 - l40 * l10) * i1;
-    let l42 = (a42 - l40 * l20 - l41 * l21) * i2;
-    let l43 = (a43 - l40 * l30 - l41 * l31 - l42 * l32) * i3;
-    let l44 = pivot(a44 + shift - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43)?;
-    let i4 = 1.0 / l44;
-    let l50 = a50 * i0;
-    let l51 = (a51 - l50 * l10) * i1;
-    let l52 = (a52 - l50 * l20 - l51 * l21) * i2;
-    let l53 = (a53 - l50 * l30 - l51 * l31 - l52 * l32) * i3;
-    let l54 = (a54 - l50 * l40 - l51 * l41 - l52 * l42 - l53 * l43) * i4;
-    let l55 = pivot(a55 + shift - l50 * l50 - l51 * l51 - l52 * l52 - l53 * l53 - l54 * l54)?;
-    let i5 = 1.0 / l55;
-    Some(Chol6 {
-        l: [
-            [l00, 0.0, 0.0, 0.0, 0.0, 0.0],
-            [l10, l11, 0.0, 0.0, 0.0, 0.0],
-            [l20, l21, l22, 0.0, 0.0, 0.0],
-            [l30, l31, l32, l33, 0.0, 0.0],
-            [l40, l41, l42, l43, l44, 0.0],
-            [l50, l51, l52, l53, l54, l55],
-        ],
-        inv: [i0, i1, i2, i3, i4, i5],
-    })
-}
-
-/// y with L Lᵀ y = b (forward then back substitution), written out.
-#[inline]
-fn solve6(c: &Chol6, b: &[f64; 6]) -> [f64; 6] {
-    let [[_, ..], [l10, ..], [l20, l21, ..], [l30, l31, l32, ..], [l40, l41, l42, l43, ..], [l50, l51, l52, l53, l54, _]] =
-        c.l;
-    let [i0, i1, i2, i3, i4, i5] = c.inv;
-    let [b0, b1, b2, b3, b4, b5] = *b;
-    let z0 = b0 * i0;
-    let z1 = (b1 - l10 * z0) * i1;
-    let z2 = (b2 - l20 * z0 - l21 * z1) * i2;
-    let z3 = (b3 - l30 * z0 - l31 * z1 - l32 * z2) * i3;
-    let z4 = (b4 - l40 * z0 - l41 * z1 - l42 * z2 - l43 * z3) * i4;
-    let z5 = (b5 - l50 * z0 - l51 * z1 - l52 * z2 - l53 * z3 - l54 * z4) * i5;
-    let y5 = z5 * i5;
-    let y4 = (z4 - l54 * y5) * i4;
-    let y3 = (z3 - l43 * y4 - l53 * y5) * i3;
-    let y2 = (z2 - l32 * y3 - l42 * y4 - l52 * y5) * i2;
-    let y1 = (z1 - l21 * y2 - l31 * y3 - l41 * y4 - l51 * y5) * i1;
-    let y0 = (z0 - l10 * y1 - l20 * y2 - l30 * y3 - l40 * y4 - l50 * y5) * i0;
-    [y0, y1, y2, y3, y4, y5]
 }
 
 /// Bit `i` of a joint mask (0 past bit 31; [`Chain::new`] allows at most
@@ -795,6 +741,95 @@ mod tests {
         let mut cfg = arms::IIWA14_DLS;
         cfg.posture_gain = -1.0;
         assert_eq!(Dls::new(c, cfg).unwrap_err().field, "dls.posture_gain");
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.manipulability_gain = f64::NAN;
+        assert_eq!(
+            Dls::new(c, cfg).unwrap_err().field,
+            "dls.manipulability_gain"
+        );
+        for band in [0.02, 0.01, f64::INFINITY] {
+            let mut cfg = arms::IIWA14_DLS;
+            cfg.manipulability_band = band;
+            assert_eq!(
+                Dls::new(c, cfg).unwrap_err().field,
+                "dls.manipulability_band"
+            );
+        }
+    }
+
+    /// The preferred posture with the elbow (joint 4) at `q4`: w is
+    /// 0.0101, 0.0326 and 0.1 at q4 = −0.1, −0.3 and −60°.
+    fn elbow(q4: f64) -> [f64; 7] {
+        let mut q = arms::IIWA14_DLS.preferred_posture;
+        q[3] = q4;
+        q
+    }
+
+    #[test]
+    fn the_gradient_term_acts_only_below_w1() {
+        let d = iiwa();
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.manipulability_gain = 0.0;
+        let off = Dls::new(arms::iiwa14_r820().unwrap(), cfg).unwrap();
+        let t = [0.05, -0.02, 0.03, 0.0, 0.1, 0.0];
+        let prev = [0.1, -0.1, 0.05, 0.0, 0.1, 0.0, -0.05];
+        // Regular regime, w ≥ w₁: exactly the step without the term.
+        let q = arms::IIWA14_DLS.preferred_posture;
+        let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+        assert!(r.manipulability >= cfg.manipulability_band);
+        assert_eq!(r.manipulability_activation, 0.0);
+        assert_eq!(r, off.step(&q, &prev, &t, 1e-3).unwrap());
+        // In the band: 0 < σ < 1, and the self-motion differs.
+        let q = elbow(-0.3);
+        let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+        assert_eq!(r.conditioning, Conditioning::Regular);
+        let w = r.manipulability;
+        let tt = (0.04 - w) / (0.04 - 0.02);
+        assert!((r.manipulability_activation - tt * tt * (3.0 - 2.0 * tt)).abs() < 1e-15);
+        assert!(r.manipulability_activation > 0.0 && r.manipulability_activation < 1.0);
+        assert_ne!(r.qd, off.step(&q, &prev, &t, 1e-3).unwrap().qd);
+        // Below w₀: fully on; singular: left out.
+        let r = d.step(&elbow(-0.1), &prev, &t, 1e-3).unwrap();
+        assert_eq!(r.conditioning, Conditioning::NearSingular);
+        assert_eq!(r.manipulability_activation, 1.0);
+        let r = d.step(&[0.0; 7], &prev, &t, 1e-3).unwrap();
+        assert_eq!(r.conditioning, Conditioning::Singular);
+        assert_eq!(r.manipulability_activation, 0.0);
+    }
+
+    /// With only the gradient in the null space (k_jl = k_p = 0) and a zero
+    /// twist, w climbs at every step: to first order
+    /// dw/dt = ∇wᵀ (I − J⁺J) q̇₀ ≥ 0, since q̇₀ ∥ ∇w and I − J⁺J is positive
+    /// semidefinite even with damping. (Here, with the elbow nearly
+    /// stretched, it gets from 0.0101 to 0.0199 in 2 s, levelling off at
+    /// w₀, where the damping that lets the flange give way ends.) Without
+    /// the term the arm does not move.
+    #[test]
+    fn the_gradient_alone_raises_w() {
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.joint_limit_gain = 0.0;
+        cfg.posture_gain = 0.0;
+        let d = Dls::new(arms::iiwa14_r820().unwrap(), cfg).unwrap();
+        cfg.manipulability_gain = 0.0;
+        let off = Dls::new(arms::iiwa14_r820().unwrap(), cfg).unwrap();
+        let run = |d: &Dls<7>| {
+            let (mut q, mut qd) = (elbow(-0.1), [0.0; 7]);
+            let mut w = [0.0; 2000];
+            for wk in w.iter_mut() {
+                let r = d.step(&q, &qd, &[0.0; 6], 1e-3).unwrap();
+                *wk = r.manipulability;
+                (q, qd) = (r.q, r.qd);
+            }
+            w
+        };
+        let w = run(&d);
+        assert!(w[0] < cfg.manipulability_threshold);
+        assert!(w[1999] > 1.9 * w[0], "{} from {}", w[1999], w[0]);
+        for p in w.windows(2) {
+            assert!(p[1] >= p[0] - 1e-12, "{} after {}", p[1], p[0]);
+        }
+        let w = run(&off);
+        assert_eq!(w[1999], w[0]);
     }
 
     #[test]
