@@ -10,19 +10,26 @@
 //!    Nakamura & Hanafusa (1986) in the form used by Chiaverini et al.
 //!    (1994). J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (one 6 × 6 Cholesky factorisation).
 //! 2. **Null space** (only for N > 6, the redundant arm):
-//!    q̇ = q̇₀ + J⁺ (ẋ − J q̇₀) with the secondary motion
-//!    q̇₀ = −k_jl ∇H(q) + k_p (q_pref − q) + σ(w) k_w ∇w(q), H the joint-limit
+//!    q̇ = q̇₀ + J⁺ (ẋ − J q̇₀) with the secondary motion q̇₀. Its regular
+//!    part is q̇_c = −k_jl ∇H(q) + k_p (q_pref − q), H the joint-limit
 //!    measure Σ rᵢ² / (4 (q_max,i − qᵢ)(qᵢ − q_min,i)) of Chan & Dubey (1995)
-//!    (rᵢ = q_max,i − q_min,i), ∇w the analytic manipulability gradient of
-//!    [`super::manipulability`] (Yoshikawa, 1985; from the unshifted factor
-//!    of step 1), each component of q̇₀ saturated at a quarter of the
+//!    (rᵢ = q_max,i − q_min,i), each component saturated at a quarter of the
 //!    joint's speed limit (a gentle motion the partner does not feel as the
-//!    arm's own). The gradient acts only in a band: σ(w) = 1 for w ≤ w₀,
-//!    σ = t² (3 − 2t) with t = (w₁ − w)/(w₁ − w₀) between, 0 for w ≥ w₁
-//!    (continuous with a continuous slope, so switching it on does not jolt
-//!    the self-motion). Above w₁, the regular regime, it costs nothing and
-//!    the step is exactly the step without it; where J Jᵀ is numerically
-//!    singular (no factor) it is left out. With six joints q̇ = J⁺ ẋ.
+//!    arm's own). Below w₁ it blends towards the manipulability gradient
+//!    (Yoshikawa, 1985): q̇₀ = (1 − σ) q̇_c + σ q̇_w, q̇_w = k_w ∇w(q) scaled as
+//!    a whole (direction kept) into the same caps, ∇w analytic
+//!    ([`super::manipulability`], from the unshifted factor of step 1).
+//!    σ(w) = 1 for w ≤ w₀, σ = t² (3 − 2t) with t = (w₁ − w)/(w₁ − w₀)
+//!    between, 0 for w ≥ w₁ (continuous with a continuous slope, so
+//!    switching it on does not jolt the self-motion). At w ≤ w₀ only q̇_w
+//!    acts, and q̇_w ∥ ∇w makes dw/dt = ∇wᵀ (I − J⁺J) q̇_w ≥ 0 to first
+//!    order (I − J⁺J is positive semidefinite, damped or not): the
+//!    self-motion cannot take w further down. (A sum q̇_c + k_w ∇w did not
+//!    do it: the saturated joint-limit term and the per-component clamp
+//!    swallowed and turned the gradient.) Above w₁, the regular regime,
+//!    nothing is computed and the step is exactly the step without the
+//!    term; where J Jᵀ is numerically singular (no factor) it is left out.
+//!    With six joints q̇ = J⁺ ẋ.
 //! 3. **Position limits by saturation.** Each joint has the speed box
 //!    lᵢ ≤ q̇ᵢ ≤ hᵢ, hᵢ = min(v_max, (q_max − q)/Δt, √(2 a_max (q_max − q)))
 //!    (lᵢ the mirror image), which always contains 0. A joint whose
@@ -70,7 +77,8 @@ pub struct DlsConfig<const N: usize> {
     /// q_pref: the preferred posture (within the joint limits), rad.
     pub preferred_posture: [f64; N],
     /// k_w ≥ 0: gain of the manipulability gradient in the null space,
-    /// q̇₀ += σ(w) k_w ∇w (rad/s per unit of ∇w; 0 turns the term off).
+    /// q̇_w = k_w ∇w before its scaling into the caps (rad/s per unit of
+    /// ∇w; 0 turns the term off). See [`Dls::step`], step 2.
     pub manipulability_gain: f64,
     /// w₁ > w₀: the gradient term acts below this manipulability, fully
     /// from w₀ down (σ of [`Dls::step`], step 2).
@@ -130,10 +138,6 @@ pub struct DlsStep<const N: usize> {
     /// Bit i set: joint i's velocity was clamped in step 6, its
     /// acceleration limit exceeded to keep the position or speed limit.
     pub overridden: u32,
-    /// σ(w) ∈ [0, 1] the manipulability gradient was weighted by in q̇₀
-    /// (step 2); 0 when the term was left out (w ≥ w₁, k_w = 0, N ≤ 6 or
-    /// [`Conditioning::Singular`]).
-    pub manipulability_activation: f64,
     /// ‖(J q̇ − ẋ)_linear‖, m/s: how far the command misses the linear twist.
     pub linear_residual: f64,
     /// ‖(J q̇ − ẋ)_angular‖, rad/s.
@@ -274,19 +278,12 @@ impl<const N: usize> Dls<N> {
         }
     }
 
-    /// The secondary (null-space) joint velocity q̇₀ at `q` (zero for
-    /// N ≤ 6), with the manipulability gradient from the unshifted factor
-    /// `gram` of J Jᵀ and w (`None`: singular, left out), and σ(w) used.
-    fn secondary(
-        &self,
-        q: &[f64; N],
-        cols: &[[f64; 6]; N],
-        gram: Option<&Chol6>,
-        w: f64,
-    ) -> ([f64; N], f64) {
+    /// The secondary (null-space) joint velocity q̇₀ at `q` without the
+    /// manipulability term (zero for N ≤ 6): q̇_c of step 2.
+    fn secondary(&self, q: &[f64; N]) -> [f64; N] {
         let mut out = [0.0; N];
         if N <= 6 {
-            return (out, 0.0);
+            return out;
         }
         let kp = self.cfg.posture_gain;
         for ((((o, qi), l), pref), c) in out
@@ -303,16 +300,28 @@ impl<const N: usize> Dls<N> {
             let v = c.gain * (c.mid - qi) / (ud * ud) + kp * (pref - qi);
             *o = clamp(v, -c.cap, c.cap);
         }
+        out
+    }
+
+    /// The band of step 2 (called only for N > 6, w < w₁, k_w > 0): blends
+    /// `q0` = q̇_c towards q̇_w = k_w ∇w (from the unshifted factor `gram` of
+    /// J Jᵀ), scaled as a whole into the caps, by σ(w). Kept out of line:
+    /// the regular regime does not carry its code.
+    #[inline(never)]
+    fn towards_manipulability(
+        &self,
+        q0: &mut [f64; N],
+        cols: &[[f64; 6]; N],
+        gram: &Chol6,
+        w: f64,
+    ) {
         let sigma = self.activation(w);
-        let Some(l) = gram else {
-            return (out, 0.0);
-        };
-        if sigma <= 0.0 || self.cfg.manipulability_gain <= 0.0 {
-            return (out, 0.0);
+        if sigma <= 0.0 {
+            return;
         }
         // k_w ∇w scaled as a whole into the caps (its direction kept), then
         // blended in.
-        let mut g = gradient(cols, l, w);
+        let g = gradient(cols, gram, w);
         let mut scale: f64 = self.cfg.manipulability_gain;
         for (gi, c) in g.iter().zip(self.secondary.iter()) {
             let m = scale * gi.abs();
@@ -320,16 +329,31 @@ impl<const N: usize> Dls<N> {
                 scale *= c.cap / m;
             }
         }
-        for (gi, o) in g.iter_mut().zip(out.iter_mut()) {
-            *o = (1.0 - sigma) * *o + sigma * scale * *gi;
+        for (gi, o) in g.iter().zip(q0.iter_mut()) {
+            *o = (1.0 - sigma) * *o + sigma * scale * gi;
         }
-        (out, sigma)
+    }
+
+    /// σ(w) ∈ [0, 1], the weight the manipulability gradient had in the
+    /// self-motion of `step` (step 2); 0 where the term was left out
+    /// (w ≥ w₁, k_w = 0, N ≤ 6 or [`Conditioning::Singular`]). A function
+    /// of the step's w and the settings, so it is not stored in
+    /// [`DlsStep`].
+    pub fn manipulability_activation(&self, step: &DlsStep<N>) -> f64 {
+        if N <= 6
+            || self.cfg.manipulability_gain <= 0.0
+            || step.conditioning == Conditioning::Singular
+        {
+            0.0
+        } else {
+            self.activation(step.manipulability)
+        }
     }
 
     /// The Cholesky factor of `a + λ² I`; when that fails (a numerically
     /// singular `a` with λ² = 0, e.g. after a joint was held), of
     /// `a + λ_max² I`.
-    #[inline]
+    #[inline(always)]
     fn factor(&self, a: &[[f64; 6]; 6], lambda_sq: f64) -> Result<Chol6, ArmError> {
         cholesky6(a, lambda_sq)
             .or_else(|| cholesky6(a, self.cfg.max_damping * self.cfg.max_damping))
@@ -385,11 +409,25 @@ impl<const N: usize> Dls<N> {
             let ratio = w / w0;
             self.cfg.max_damping * self.cfg.max_damping * (1.0 - ratio * ratio)
         };
-        // The unshifted factor for the manipulability gradient (step 2).
-        let l_w = l;
+        // 2. The secondary motion: q̇_c, and in the band the manipulability
+        // gradient from the unshifted factor: the one the solve keeps for
+        // w₀ ≤ w < w₁, or, below w₀, the one the damped factor replaces
+        // (borrowing it before the match would cost every step a copy).
+        let mut q0 = self.secondary(q);
+        let band = N > 6 && self.cfg.manipulability_gain > 0.0;
         let mut l = match l {
-            Some(l) if lambda_sq == 0.0 => l,
-            _ => self.factor(&a, lambda_sq)?,
+            Some(l) if lambda_sq == 0.0 => {
+                if band && w < self.cfg.manipulability_band {
+                    self.towards_manipulability(&mut q0, &cols, &l, w);
+                }
+                l
+            }
+            unshifted => {
+                if let (true, Some(gram)) = (band, &unshifted) {
+                    self.towards_manipulability(&mut q0, &cols, gram, w);
+                }
+                self.factor(&a, lambda_sq)?
+            }
         };
 
         // The per-joint bounds: position (reach the limit within this step,
@@ -428,10 +466,9 @@ impl<const N: usize> Dls<N> {
             *blo = mb;
         }
 
-        // 2. Task plus null-space motion; 3. a joint whose position bound
+        // Task plus null-space motion; 3. a joint whose position bound
         // the solution crosses is held at that bound and the task solved
         // again with the other joints (at most N rounds).
-        let (q0, manipulability_activation) = self.secondary(q, &cols, l_w.as_ref(), w);
         let mut held = 0u32;
         let mut qd_held = [0.0; N];
         // J with the held joints' columns zeroed (a copy only once one is).
@@ -579,7 +616,6 @@ impl<const N: usize> Dls<N> {
             acceleration_scale: r,
             acceleration_limited_by,
             overridden,
-            manipulability_activation,
             linear_residual: libm::sqrt(ex * ex + ey * ey + ez * ez),
             angular_residual: libm::sqrt(wx * wx + wy * wy + wz * wz),
         })
@@ -777,7 +813,7 @@ mod tests {
         let q = arms::IIWA14_DLS.preferred_posture;
         let r = d.step(&q, &prev, &t, 1e-3).unwrap();
         assert!(r.manipulability >= cfg.manipulability_band);
-        assert_eq!(r.manipulability_activation, 0.0);
+        assert_eq!(d.manipulability_activation(&r), 0.0);
         assert_eq!(r, off.step(&q, &prev, &t, 1e-3).unwrap());
         // In the band: 0 < σ < 1, and the self-motion differs.
         let q = elbow(-0.3);
@@ -785,16 +821,16 @@ mod tests {
         assert_eq!(r.conditioning, Conditioning::Regular);
         let w = r.manipulability;
         let tt = (0.04 - w) / (0.04 - 0.02);
-        assert!((r.manipulability_activation - tt * tt * (3.0 - 2.0 * tt)).abs() < 1e-15);
-        assert!(r.manipulability_activation > 0.0 && r.manipulability_activation < 1.0);
+        assert!((d.manipulability_activation(&r) - tt * tt * (3.0 - 2.0 * tt)).abs() < 1e-15);
+        assert!(d.manipulability_activation(&r) > 0.0 && d.manipulability_activation(&r) < 1.0);
         assert_ne!(r.qd, off.step(&q, &prev, &t, 1e-3).unwrap().qd);
         // Below w₀: fully on; singular: left out.
         let r = d.step(&elbow(-0.1), &prev, &t, 1e-3).unwrap();
         assert_eq!(r.conditioning, Conditioning::NearSingular);
-        assert_eq!(r.manipulability_activation, 1.0);
+        assert_eq!(d.manipulability_activation(&r), 1.0);
         let r = d.step(&[0.0; 7], &prev, &t, 1e-3).unwrap();
         assert_eq!(r.conditioning, Conditioning::Singular);
-        assert_eq!(r.manipulability_activation, 0.0);
+        assert_eq!(d.manipulability_activation(&r), 0.0);
     }
 
     /// With only the gradient in the null space (k_jl = k_p = 0) and a zero
