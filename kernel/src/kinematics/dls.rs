@@ -10,12 +10,26 @@
 //!    Nakamura & Hanafusa (1986) in the form used by Chiaverini et al.
 //!    (1994). J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (one 6 × 6 Cholesky factorisation).
 //! 2. **Null space** (only for N > 6, the redundant arm):
-//!    q̇ = q̇₀ + J⁺ (ẋ − J q̇₀) with the secondary motion
-//!    q̇₀ = −k_jl ∇H(q) + k_p (q_pref − q), H the joint-limit measure
-//!    Σ rᵢ² / (4 (q_max,i − qᵢ)(qᵢ − q_min,i)) of Chan & Dubey (1995)
-//!    (rᵢ = q_max,i − q_min,i), each component of q̇₀ saturated at a quarter of
-//!    the joint's speed limit (a gentle motion the partner does not feel as
-//!    the arm's own). With six joints q̇ = J⁺ ẋ.
+//!    q̇ = q̇₀ + J⁺ (ẋ − J q̇₀) with the secondary motion q̇₀. Its regular
+//!    part is q̇_c = −k_jl ∇H(q) + k_p (q_pref − q), H the joint-limit
+//!    measure Σ rᵢ² / (4 (q_max,i − qᵢ)(qᵢ − q_min,i)) of Chan & Dubey (1995)
+//!    (rᵢ = q_max,i − q_min,i), each component saturated at a quarter of the
+//!    joint's speed limit (a gentle motion the partner does not feel as the
+//!    arm's own). Below w₁ it blends towards the manipulability gradient
+//!    (Yoshikawa, 1985): q̇₀ = (1 − σ) q̇_c + σ q̇_w, q̇_w = k_w ∇w(q) scaled as
+//!    a whole (direction kept) into the same caps, ∇w analytic
+//!    ([`super::manipulability`], from the unshifted factor of step 1).
+//!    σ(w) = 1 for w ≤ w₀, σ = t² (3 − 2t) with t = (w₁ − w)/(w₁ − w₀)
+//!    between, 0 for w ≥ w₁ (continuous with a continuous slope, so
+//!    switching it on does not jolt the self-motion). At w ≤ w₀ only q̇_w
+//!    acts, and q̇_w ∥ ∇w makes dw/dt = ∇wᵀ (I − J⁺J) q̇_w ≥ 0 to first
+//!    order (I − J⁺J is positive semidefinite, damped or not): the
+//!    self-motion cannot take w further down. (A sum q̇_c + k_w ∇w did not
+//!    do it: the saturated joint-limit term and the per-component clamp
+//!    swallowed and turned the gradient.) Above w₁, the regular regime,
+//!    nothing is computed and the step is exactly the step without the
+//!    term; where J Jᵀ is numerically singular (no factor) it is left out.
+//!    With six joints q̇ = J⁺ ẋ.
 //! 3. **Position limits by saturation.** Each joint has the speed box
 //!    lᵢ ≤ q̇ᵢ ≤ hᵢ, hᵢ = min(v_max, (q_max − q)/Δt, √(2 a_max (q_max − q)))
 //!    (lᵢ the mirror image), which always contains 0. A joint whose
@@ -46,6 +60,7 @@
 use super::chain::ArmError;
 use super::chain::{Chain, ChainError, JointLimits};
 use super::forward::Pose;
+use super::manipulability::{cholesky6, gradient, outer_sum, solve6, Chol6};
 use crate::num::clamp;
 
 /// Settings of the damped least squares.
@@ -61,6 +76,13 @@ pub struct DlsConfig<const N: usize> {
     pub posture_gain: f64,
     /// q_pref: the preferred posture (within the joint limits), rad.
     pub preferred_posture: [f64; N],
+    /// k_w ≥ 0: gain of the manipulability gradient in the null space,
+    /// q̇_w = k_w ∇w before its scaling into the caps (rad/s per unit of
+    /// ∇w; 0 turns the term off). See [`Dls::step`], step 2.
+    pub manipulability_gain: f64,
+    /// w₁ > w₀: the gradient term acts below this manipulability, fully
+    /// from w₀ down (σ of [`Dls::step`], step 2).
+    pub manipulability_band: f64,
 }
 
 /// Which term of a joint's speed box (step 3 of [`Dls::step`]) binds.
@@ -180,7 +202,8 @@ impl Secondary {
 
 impl<const N: usize> Dls<N> {
     /// Check the settings against the chain: w₀ and λ_max finite and > 0,
-    /// the gains finite and ≥ 0, the preferred posture within the limits.
+    /// the gains finite and ≥ 0, w₁ finite and > w₀, the preferred posture
+    /// within the limits.
     pub fn new(chain: Chain<N>, cfg: DlsConfig<N>) -> Result<Self, ChainError> {
         for (field, v) in [
             ("dls.manipulability_threshold", cfg.manipulability_threshold),
@@ -196,6 +219,16 @@ impl<const N: usize> Dls<N> {
         }
         check_non_negative("dls.joint_limit_gain", cfg.joint_limit_gain)?;
         check_non_negative("dls.posture_gain", cfg.posture_gain)?;
+        check_non_negative("dls.manipulability_gain", cfg.manipulability_gain)?;
+        if !(cfg.manipulability_band.is_finite()
+            && cfg.manipulability_band > cfg.manipulability_threshold)
+        {
+            return Err(ChainError {
+                joint: None,
+                field: "dls.manipulability_band",
+                problem: "must be finite and > dls.manipulability_threshold",
+            });
+        }
         if let Some(j) = chain.outside_limits(&cfg.preferred_posture) {
             return Err(ChainError {
                 joint: Some(j),
@@ -229,8 +262,24 @@ impl<const N: usize> Dls<N> {
         &self.cfg
     }
 
-    /// The secondary (null-space) joint velocity q̇₀ at `q` (zero for
-    /// N ≤ 6).
+    /// σ(w) of step 2: 1 up to w₀, a smooth step down to 0 at w₁.
+    fn activation(&self, w: f64) -> f64 {
+        let (w0, w1) = (
+            self.cfg.manipulability_threshold,
+            self.cfg.manipulability_band,
+        );
+        if w >= w1 {
+            0.0
+        } else if w <= w0 {
+            1.0
+        } else {
+            let t = (w1 - w) / (w1 - w0);
+            t * t * (3.0 - 2.0 * t)
+        }
+    }
+
+    /// The secondary (null-space) joint velocity q̇₀ at `q` without the
+    /// manipulability term (zero for N ≤ 6): q̇_c of step 2.
     fn secondary(&self, q: &[f64; N]) -> [f64; N] {
         let mut out = [0.0; N];
         if N <= 6 {
@@ -254,10 +303,57 @@ impl<const N: usize> Dls<N> {
         out
     }
 
+    /// The band of step 2 (called only for N > 6, w < w₁, k_w > 0): blends
+    /// `q0` = q̇_c towards q̇_w = k_w ∇w (from the unshifted factor `gram` of
+    /// J Jᵀ), scaled as a whole into the caps, by σ(w). Kept out of line:
+    /// the regular regime does not carry its code.
+    #[inline(never)]
+    fn towards_manipulability(
+        &self,
+        q0: &mut [f64; N],
+        cols: &[[f64; 6]; N],
+        gram: &Chol6,
+        w: f64,
+    ) {
+        let sigma = self.activation(w);
+        if sigma <= 0.0 {
+            return;
+        }
+        // k_w ∇w scaled as a whole into the caps (its direction kept), then
+        // blended in.
+        let g = gradient(cols, gram, w);
+        let mut scale: f64 = self.cfg.manipulability_gain;
+        for (gi, c) in g.iter().zip(self.secondary.iter()) {
+            let m = scale * gi.abs();
+            if m > c.cap {
+                scale *= c.cap / m;
+            }
+        }
+        for (gi, o) in g.iter().zip(q0.iter_mut()) {
+            *o = (1.0 - sigma) * *o + sigma * scale * gi;
+        }
+    }
+
+    /// σ(w) ∈ [0, 1], the weight the manipulability gradient had in the
+    /// self-motion of `step` (step 2); 0 where the term was left out
+    /// (w ≥ w₁, k_w = 0, N ≤ 6 or [`Conditioning::Singular`]). A function
+    /// of the step's w and the settings, so it is not stored in
+    /// [`DlsStep`].
+    pub fn manipulability_activation(&self, step: &DlsStep<N>) -> f64 {
+        if N <= 6
+            || self.cfg.manipulability_gain <= 0.0
+            || step.conditioning == Conditioning::Singular
+        {
+            0.0
+        } else {
+            self.activation(step.manipulability)
+        }
+    }
+
     /// The Cholesky factor of `a + λ² I`; when that fails (a numerically
     /// singular `a` with λ² = 0, e.g. after a joint was held), of
     /// `a + λ_max² I`.
-    #[inline]
+    #[inline(always)]
     fn factor(&self, a: &[[f64; 6]; 6], lambda_sq: f64) -> Result<Chol6, ArmError> {
         cholesky6(a, lambda_sq)
             .or_else(|| cholesky6(a, self.cfg.max_damping * self.cfg.max_damping))
@@ -313,9 +409,25 @@ impl<const N: usize> Dls<N> {
             let ratio = w / w0;
             self.cfg.max_damping * self.cfg.max_damping * (1.0 - ratio * ratio)
         };
+        // 2. The secondary motion: q̇_c, and in the band the manipulability
+        // gradient from the unshifted factor: the one the solve keeps for
+        // w₀ ≤ w < w₁, or, below w₀, the one the damped factor replaces
+        // (borrowing it before the match would cost every step a copy).
+        let mut q0 = self.secondary(q);
+        let band = N > 6 && self.cfg.manipulability_gain > 0.0;
         let mut l = match l {
-            Some(l) if lambda_sq == 0.0 => l,
-            _ => self.factor(&a, lambda_sq)?,
+            Some(l) if lambda_sq == 0.0 => {
+                if band && w < self.cfg.manipulability_band {
+                    self.towards_manipulability(&mut q0, &cols, &l, w);
+                }
+                l
+            }
+            unshifted => {
+                if let (true, Some(gram)) = (band, &unshifted) {
+                    self.towards_manipulability(&mut q0, &cols, gram, w);
+                }
+                self.factor(&a, lambda_sq)?
+            }
         };
 
         // The per-joint bounds: position (reach the limit within this step,
@@ -354,10 +466,9 @@ impl<const N: usize> Dls<N> {
             *blo = mb;
         }
 
-        // 2. Task plus null-space motion; 3. a joint whose position bound
+        // Task plus null-space motion; 3. a joint whose position bound
         // the solution crosses is held at that bound and the task solved
         // again with the other joints (at most N rounds).
-        let q0 = self.secondary(q);
         let mut held = 0u32;
         let mut qd_held = [0.0; N];
         // J with the held joints' columns zeroed (a copy only once one is).
@@ -511,39 +622,6 @@ impl<const N: usize> Dls<N> {
     }
 }
 
-/// The lower triangle of Σₖ cₖ cₖᵀ over the columns: J Jᵀ (symmetric;
-/// the upper triangle is left 0, [`cholesky6`] reads only the lower).
-#[inline]
-fn outer_sum<const N: usize>(cols: &[[f64; 6]; N]) -> [[f64; 6]; 6] {
-    let mut a = [[0.0; 6]; 6];
-    let [[a00, ..], [a10, a11, ..], [a20, a21, a22, ..], [a30, a31, a32, a33, ..], [a40, a41, a42, a43, a44, _], [a50, a51, a52, a53, a54, a55]] =
-        &mut a;
-    for &[c0, c1, c2, c3, c4, c5] in cols.iter() {
-        *a00 += c0 * c0;
-        *a10 += c1 * c0;
-        *a11 += c1 * c1;
-        *a20 += c2 * c0;
-        *a21 += c2 * c1;
-        *a22 += c2 * c2;
-        *a30 += c3 * c0;
-        *a31 += c3 * c1;
-        *a32 += c3 * c2;
-        *a33 += c3 * c3;
-        *a40 += c4 * c0;
-        *a41 += c4 * c1;
-        *a42 += c4 * c2;
-        *a43 += c4 * c3;
-        *a44 += c4 * c4;
-        *a50 += c5 * c0;
-        *a51 += c5 * c1;
-        *a52 += c5 * c2;
-        *a53 += c5 * c3;
-        *a54 += c5 * c4;
-        *a55 += c5 * c5;
-    }
-    a
-}
-
 /// J x from the columns.
 #[inline]
 fn mul_j<const N: usize>(cols: &[[f64; 6]; N], x: &[f64; N]) -> [f64; 6] {
@@ -571,102 +649,6 @@ fn sub_assign(a: &mut [f64; 6], b: &[f64; 6]) {
     for (x, y) in a.iter_mut().zip(b.iter()) {
         *x -= y;
     }
-}
-
-/// The Cholesky factor L Lᵀ of a 6 × 6 symmetric positive definite
-/// matrix: L's lower triangle (row-major) and the reciprocals of its
-/// diagonal.
-#[derive(Debug, Clone, Copy)]
-struct Chol6 {
-    l: [[f64; 6]; 6],
-    inv: [f64; 6],
-}
-
-impl Chol6 {
-    /// det(L) = √det(A).
-    fn det_l(&self) -> f64 {
-        let [i0, i1, i2, i3, i4, i5] = self.inv;
-        1.0 / (i0 * i1 * i2 * i3 * i4 * i5)
-    }
-}
-
-/// A pivot: √v when v is finite and > 0.
-#[inline]
-fn pivot(v: f64) -> Option<f64> {
-    // NaN fails both comparisons.
-    if v > 0.0 && v < f64::INFINITY {
-        Some(libm::sqrt(v))
-    } else {
-        None
-    }
-}
-
-/// The factor of `a + shift I` from `a`'s lower triangle, or `None` when a
-/// pivot is not finite and > 0. Written out for 6 × 6 (no indexing).
-#[inline]
-fn cholesky6(a: &[[f64; 6]; 6], shift: f64) -> Option<Chol6> {
-    let [[a00, ..], [a10, a11, ..], [a20, a21, a22, ..], [a30, a31, a32, a33, ..], [a40, a41, a42, a43, a44, _], [a50, a51, a52, a53, a54, a55]] =
-        *a;
-    let l00 = pivot(a00 + shift)?;
-    let i0 = 1.0 / l00;
-    let l10 = a10 * i0;
-    let l11 = pivot(a11 + shift - l10 * l10)?;
-    let i1 = 1.0 / l11;
-    let l20 = a20 * i0;
-    let l21 = (a21 - l20 * l10) * i1;
-    let l22 = pivot(a22 + shift - l20 * l20 - l21 * l21)?;
-    let i2 = 1.0 / l22;
-    let l30 = a30 * i0;
-    let l31 = (a31 - l30 * l10) * i1;
-    let l32 = (a32 - l30 * l20 - l31 * l21) * i2;
-    let l33 = pivot(a33 + shift - l30 * l30 - l31 * l31 - l32 * l32)?;
-    let i3 = 1.0 / l33;
-    let l40 = a40 * i0;
-    let l41 = (a41 - l40 * l10) * i1;
-    let l42 = (a42 - l40 * l20 - l41 * l21) * i2;
-    let l43 = (a43 - l40 * l30 - l41 * l31 - l42 * l32) * i3;
-    let l44 = pivot(a44 + shift - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43)?;
-    let i4 = 1.0 / l44;
-    let l50 = a50 * i0;
-    let l51 = (a51 - l50 * l10) * i1;
-    let l52 = (a52 - l50 * l20 - l51 * l21) * i2;
-    let l53 = (a53 - l50 * l30 - l51 * l31 - l52 * l32) * i3;
-    let l54 = (a54 - l50 * l40 - l51 * l41 - l52 * l42 - l53 * l43) * i4;
-    let l55 = pivot(a55 + shift - l50 * l50 - l51 * l51 - l52 * l52 - l53 * l53 - l54 * l54)?;
-    let i5 = 1.0 / l55;
-    Some(Chol6 {
-        l: [
-            [l00, 0.0, 0.0, 0.0, 0.0, 0.0],
-            [l10, l11, 0.0, 0.0, 0.0, 0.0],
-            [l20, l21, l22, 0.0, 0.0, 0.0],
-            [l30, l31, l32, l33, 0.0, 0.0],
-            [l40, l41, l42, l43, l44, 0.0],
-            [l50, l51, l52, l53, l54, l55],
-        ],
-        inv: [i0, i1, i2, i3, i4, i5],
-    })
-}
-
-/// y with L Lᵀ y = b (forward then back substitution), written out.
-#[inline]
-fn solve6(c: &Chol6, b: &[f64; 6]) -> [f64; 6] {
-    let [[_, ..], [l10, ..], [l20, l21, ..], [l30, l31, l32, ..], [l40, l41, l42, l43, ..], [l50, l51, l52, l53, l54, _]] =
-        c.l;
-    let [i0, i1, i2, i3, i4, i5] = c.inv;
-    let [b0, b1, b2, b3, b4, b5] = *b;
-    let z0 = b0 * i0;
-    let z1 = (b1 - l10 * z0) * i1;
-    let z2 = (b2 - l20 * z0 - l21 * z1) * i2;
-    let z3 = (b3 - l30 * z0 - l31 * z1 - l32 * z2) * i3;
-    let z4 = (b4 - l40 * z0 - l41 * z1 - l42 * z2 - l43 * z3) * i4;
-    let z5 = (b5 - l50 * z0 - l51 * z1 - l52 * z2 - l53 * z3 - l54 * z4) * i5;
-    let y5 = z5 * i5;
-    let y4 = (z4 - l54 * y5) * i4;
-    let y3 = (z3 - l43 * y4 - l53 * y5) * i3;
-    let y2 = (z2 - l32 * y3 - l42 * y4 - l52 * y5) * i2;
-    let y1 = (z1 - l21 * y2 - l31 * y3 - l41 * y4 - l51 * y5) * i1;
-    let y0 = (z0 - l10 * y1 - l20 * y2 - l30 * y3 - l40 * y4 - l50 * y5) * i0;
-    [y0, y1, y2, y3, y4, y5]
 }
 
 /// Bit `i` of a joint mask (0 past bit 31; [`Chain::new`] allows at most
@@ -795,6 +777,95 @@ mod tests {
         let mut cfg = arms::IIWA14_DLS;
         cfg.posture_gain = -1.0;
         assert_eq!(Dls::new(c, cfg).unwrap_err().field, "dls.posture_gain");
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.manipulability_gain = f64::NAN;
+        assert_eq!(
+            Dls::new(c, cfg).unwrap_err().field,
+            "dls.manipulability_gain"
+        );
+        for band in [0.02, 0.01, f64::INFINITY] {
+            let mut cfg = arms::IIWA14_DLS;
+            cfg.manipulability_band = band;
+            assert_eq!(
+                Dls::new(c, cfg).unwrap_err().field,
+                "dls.manipulability_band"
+            );
+        }
+    }
+
+    /// The preferred posture with the elbow (joint 4) at `q4`: w is
+    /// 0.0101, 0.0326 and 0.1 at q4 = −0.1, −0.3 and −60°.
+    fn elbow(q4: f64) -> [f64; 7] {
+        let mut q = arms::IIWA14_DLS.preferred_posture;
+        q[3] = q4;
+        q
+    }
+
+    #[test]
+    fn the_gradient_term_acts_only_below_w1() {
+        let d = iiwa();
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.manipulability_gain = 0.0;
+        let off = Dls::new(arms::iiwa14_r820().unwrap(), cfg).unwrap();
+        let t = [0.05, -0.02, 0.03, 0.0, 0.1, 0.0];
+        let prev = [0.1, -0.1, 0.05, 0.0, 0.1, 0.0, -0.05];
+        // Regular regime, w ≥ w₁: exactly the step without the term.
+        let q = arms::IIWA14_DLS.preferred_posture;
+        let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+        assert!(r.manipulability >= cfg.manipulability_band);
+        assert_eq!(d.manipulability_activation(&r), 0.0);
+        assert_eq!(r, off.step(&q, &prev, &t, 1e-3).unwrap());
+        // In the band: 0 < σ < 1, and the self-motion differs.
+        let q = elbow(-0.3);
+        let r = d.step(&q, &prev, &t, 1e-3).unwrap();
+        assert_eq!(r.conditioning, Conditioning::Regular);
+        let w = r.manipulability;
+        let tt = (0.04 - w) / (0.04 - 0.02);
+        assert!((d.manipulability_activation(&r) - tt * tt * (3.0 - 2.0 * tt)).abs() < 1e-15);
+        assert!(d.manipulability_activation(&r) > 0.0 && d.manipulability_activation(&r) < 1.0);
+        assert_ne!(r.qd, off.step(&q, &prev, &t, 1e-3).unwrap().qd);
+        // Below w₀: fully on; singular: left out.
+        let r = d.step(&elbow(-0.1), &prev, &t, 1e-3).unwrap();
+        assert_eq!(r.conditioning, Conditioning::NearSingular);
+        assert_eq!(d.manipulability_activation(&r), 1.0);
+        let r = d.step(&[0.0; 7], &prev, &t, 1e-3).unwrap();
+        assert_eq!(r.conditioning, Conditioning::Singular);
+        assert_eq!(d.manipulability_activation(&r), 0.0);
+    }
+
+    /// With only the gradient in the null space (k_jl = k_p = 0) and a zero
+    /// twist, w climbs at every step: to first order
+    /// dw/dt = ∇wᵀ (I − J⁺J) q̇₀ ≥ 0, since q̇₀ ∥ ∇w and I − J⁺J is positive
+    /// semidefinite even with damping. (Here, with the elbow nearly
+    /// stretched, it gets from 0.0101 to 0.0199 in 2 s, levelling off at
+    /// w₀, where the damping that lets the flange give way ends.) Without
+    /// the term the arm does not move.
+    #[test]
+    fn the_gradient_alone_raises_w() {
+        let mut cfg = arms::IIWA14_DLS;
+        cfg.joint_limit_gain = 0.0;
+        cfg.posture_gain = 0.0;
+        let d = Dls::new(arms::iiwa14_r820().unwrap(), cfg).unwrap();
+        cfg.manipulability_gain = 0.0;
+        let off = Dls::new(arms::iiwa14_r820().unwrap(), cfg).unwrap();
+        let run = |d: &Dls<7>| {
+            let (mut q, mut qd) = (elbow(-0.1), [0.0; 7]);
+            let mut w = [0.0; 2000];
+            for wk in w.iter_mut() {
+                let r = d.step(&q, &qd, &[0.0; 6], 1e-3).unwrap();
+                *wk = r.manipulability;
+                (q, qd) = (r.q, r.qd);
+            }
+            w
+        };
+        let w = run(&d);
+        assert!(w[0] < cfg.manipulability_threshold);
+        assert!(w[1999] > 1.9 * w[0], "{} from {}", w[1999], w[0]);
+        for p in w.windows(2) {
+            assert!(p[1] >= p[0] - 1e-12, "{} after {}", p[1], p[0]);
+        }
+        let w = run(&off);
+        assert_eq!(w[1999], w[0]);
     }
 
     #[test]
