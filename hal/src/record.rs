@@ -320,6 +320,7 @@ pub fn telemetry_bytes<'o>(t: &Telemetry, out: &'o mut [u8]) -> Result<&'o mut [
 }
 
 #[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::msg::{
