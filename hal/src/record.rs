@@ -162,30 +162,25 @@ impl<'a> Player<'a> {
         self.pos
     }
 
-    fn next(&mut self, expected: &'static str) -> Result<Event, RecordError> {
+    /// The next event's payload, which must be of the variant `tag`
+    /// (`expected` names it). Only that variant's payload is decoded: a
+    /// whole [`Event`] is as large as its largest variant (a host message
+    /// of several kB), and building one for every clock reading made
+    /// playback copy kilobytes per HAL call.
+    fn next<T: serde::de::DeserializeOwned>(
+        &mut self,
+        tag: Tag,
+        expected: &'static str,
+    ) -> Result<T, RecordError> {
         if let Some(e) = self.error {
             return Err(e);
         }
-        match decode(self.data, self.pos) {
-            Ok((event, next)) => {
-                let at = self.pos;
+        let at = self.pos;
+        let r = decode_as::<T>(self.data, at, tag, expected);
+        match r {
+            Ok((payload, next)) => {
                 self.pos = next;
-                let matches = matches!(
-                    (&event, expected),
-                    (Event::Now(_), "now")
-                        | (Event::JointsRead(..), "joints-read")
-                        | (Event::JointsWrite(_), "joints-write")
-                        | (Event::Sensor(_), "sensor")
-                        | (Event::Poll(_), "poll")
-                        | (Event::Publish(_), "publish")
-                );
-                if matches {
-                    Ok(event)
-                } else {
-                    let e = RecordError::Desync { at, expected };
-                    self.error = Some(e);
-                    Err(e)
-                }
+                Ok(payload)
             }
             Err(e) => {
                 self.error = Some(e);
@@ -193,6 +188,46 @@ impl<'a> Player<'a> {
             }
         }
     }
+}
+
+/// postcard's variant index of each [`Event`] variant (declaration order;
+/// the `event_tags_match_the_encoding` test checks them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Tag {
+    Now = 0,
+    JointsRead = 1,
+    JointsWrite = 2,
+    Sensor = 3,
+    Poll = 4,
+    Publish = 5,
+}
+
+/// The payload of the event at `at`, which must have the variant `tag`,
+/// and the offset after the event.
+fn decode_as<T: serde::de::DeserializeOwned>(
+    data: &[u8],
+    at: usize,
+    tag: Tag,
+    expected: &'static str,
+) -> Result<(T, usize), RecordError> {
+    let prefix = data.get(at..at + 2).ok_or(RecordError::End)?;
+    let n = usize::from(u16::from_le_bytes([
+        prefix.first().copied().unwrap_or(0),
+        prefix.get(1).copied().unwrap_or(0),
+    ]));
+    let body = data
+        .get(at + 2..at + 2 + n)
+        .ok_or(RecordError::Corrupt { at })?;
+    // The variant index is a varint; every index here is below 128, so it
+    // is the body's first byte.
+    match body.first() {
+        Some(&b) if b == tag as u8 => {}
+        Some(&b) if b < 6 => return Err(RecordError::Desync { at, expected }),
+        _ => return Err(RecordError::Corrupt { at }),
+    }
+    let payload = body.get(1..).ok_or(RecordError::Corrupt { at })?;
+    let value = postcard::from_bytes(payload).map_err(|_| RecordError::Corrupt { at })?;
+    Ok((value, at + 2 + n))
 }
 
 /// What a player part returns on failure: the error the recorded call
@@ -224,9 +259,11 @@ fn replayed<T>(r: Result<T, ErrorKind>) -> Result<T, PlaybackError> {
     r.map_err(PlaybackError::Recorded)
 }
 
-/// An event of another kind than asked for (cannot follow a successful
-/// `next`, which checks the kind).
-const MISMATCH: PlaybackError = PlaybackError::Player(RecordError::End);
+/// The payload of [`Event::JointsRead`].
+type RecordedRead = (
+    Result<(), ErrorKind>,
+    heapless::Vec<JointFeedback, MAX_RECORDED_JOINTS>,
+);
 
 /// The clock part of a [`Player`].
 #[derive(Debug)]
@@ -254,62 +291,66 @@ pub struct PlayerHost<'p, 'a, F: FnMut(&Telemetry)> {
 impl Clock for PlayerClock<'_, '_> {
     type Error = PlaybackError;
     fn now(&mut self) -> Result<Instant, PlaybackError> {
-        match self.0.borrow_mut().next("now")? {
-            Event::Now(r) => replayed(r),
-            _ => Err(MISMATCH),
-        }
+        replayed(
+            self.0
+                .borrow_mut()
+                .next::<Result<Instant, ErrorKind>>(Tag::Now, "now")?,
+        )
     }
 }
 
 impl ForceTorqueSensor for PlayerSensor<'_, '_> {
     type Error = PlaybackError;
     fn read(&mut self) -> Result<Option<WrenchSample>, PlaybackError> {
-        match self.0.borrow_mut().next("sensor")? {
-            Event::Sensor(r) => replayed(r),
-            _ => Err(MISMATCH),
-        }
+        replayed(
+            self.0
+                .borrow_mut()
+                .next::<Result<Option<WrenchSample>, ErrorKind>>(Tag::Sensor, "sensor")?,
+        )
     }
 }
 
 impl JointBus for PlayerJoints<'_, '_> {
     type Error = PlaybackError;
     fn read(&mut self, feedback: &mut [JointFeedback]) -> Result<(), PlaybackError> {
-        match self.player.borrow_mut().next("joints-read")? {
-            Event::JointsRead(r, fb) => {
-                for (o, f) in feedback.iter_mut().zip(fb.iter()) {
-                    *o = *f;
-                }
-                replayed(r)
-            }
-            _ => Err(MISMATCH),
+        let (r, fb) = self
+            .player
+            .borrow_mut()
+            .next::<RecordedRead>(Tag::JointsRead, "joints-read")?;
+        for (o, f) in feedback.iter_mut().zip(fb.iter()) {
+            *o = *f;
         }
+        replayed(r)
     }
     fn write(&mut self, commands: &[JointCommand]) -> Result<(), PlaybackError> {
         self.commands.clear();
         for c in commands.iter().take(MAX_RECORDED_JOINTS) {
             let _ = self.commands.push(*c);
         }
-        match self.player.borrow_mut().next("joints-write")? {
-            Event::JointsWrite(r) => replayed(r),
-            _ => Err(MISMATCH),
-        }
+        replayed(
+            self.player
+                .borrow_mut()
+                .next::<Result<(), ErrorKind>>(Tag::JointsWrite, "joints-write")?,
+        )
     }
 }
 
 impl<F: FnMut(&Telemetry)> HostLink for PlayerHost<'_, '_, F> {
     type Error = PlaybackError;
     fn poll(&mut self) -> Result<Option<HostMessage>, PlaybackError> {
-        match self.player.borrow_mut().next("poll")? {
-            Event::Poll(r) => replayed(r),
-            _ => Err(MISMATCH),
-        }
+        replayed(
+            self.player
+                .borrow_mut()
+                .next::<Result<Option<HostMessage>, ErrorKind>>(Tag::Poll, "poll")?,
+        )
     }
     fn publish(&mut self, telemetry: &Telemetry) -> Result<(), PlaybackError> {
         (self.sink)(telemetry);
-        match self.player.borrow_mut().next("publish")? {
-            Event::Publish(r) => replayed(r),
-            _ => Err(MISMATCH),
-        }
+        replayed(
+            self.player
+                .borrow_mut()
+                .next::<Result<(), ErrorKind>>(Tag::Publish, "publish")?,
+        )
     }
 }
 
@@ -359,6 +400,62 @@ mod tests {
             };
         }
         m
+    }
+
+    /// [`Tag`] is postcard's variant index of each [`Event`] variant.
+    #[test]
+    fn event_tags_match_the_encoding() {
+        let events = [
+            (Event::Now(Ok(Instant(7))), Tag::Now),
+            (
+                Event::JointsRead(Ok(()), heapless::Vec::new()),
+                Tag::JointsRead,
+            ),
+            (
+                Event::JointsWrite(Err(ErrorKind::Timeout)),
+                Tag::JointsWrite,
+            ),
+            (Event::Sensor(Ok(None)), Tag::Sensor),
+            (Event::Poll(Ok(None)), Tag::Poll),
+            (Event::Publish(Ok(())), Tag::Publish),
+        ];
+        let mut out = [0u8; 256];
+        for (event, tag) in &events {
+            let mut pos = 0;
+            encode(event, &mut out, &mut pos).unwrap();
+            assert_eq!(out[2], *tag as u8, "{event:?}");
+        }
+    }
+
+    /// A call of another kind than the recording holds next is a desync
+    /// naming the call and the offset; a truncated event is corrupt; the
+    /// player then stays failed.
+    #[test]
+    fn another_call_than_recorded_is_a_desync() {
+        let mut out = [0u8; 64];
+        let mut pos = 0;
+        encode(&Event::Now(Ok(Instant(5))), &mut out, &mut pos).unwrap();
+        encode(&Event::Publish(Ok(())), &mut out, &mut pos).unwrap();
+        let player = RefCell::new(Player::new(&out[..pos]));
+        let mut clock = PlayerClock(&player);
+        assert_eq!(clock.now(), Ok(Instant(5)));
+        let mut sensor = PlayerSensor(&player);
+        let at = 2 + 3; // after the first event: prefix, then tag, Ok and the varint 5
+        assert_eq!(
+            sensor.read(),
+            Err(PlaybackError::Player(RecordError::Desync {
+                at,
+                expected: "sensor"
+            }))
+        );
+        // The player stays failed with the first error.
+        assert_eq!(clock.now().unwrap_err().kind(), ErrorKind::Other);
+        // A body cut short.
+        let player = RefCell::new(Player::new(&out[..3]));
+        assert_eq!(
+            PlayerClock(&player).now(),
+            Err(PlaybackError::Player(RecordError::Corrupt { at: 0 }))
+        );
     }
 
     /// The largest events encode within [`MAX_EVENT_BYTES`] and decode to
