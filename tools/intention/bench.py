@@ -15,12 +15,22 @@ float32 (what one would deploy) on one intra-op thread, called with
 `InferenceSession.run`. Keras/JAX runs the
 Keras LSTMCell + Dense step as a Keras functional model called eagerly, and the
 same model's stateless_call under jax.jit (float32).
+
+In the same run (unless --no-kernel) it builds and runs the kernel's own
+`task_callgrind time` example (release): one LSTM step of the same shipped
+table in the kernel (f64, from the flattened weights), and one whole 200 Hz
+task stage with 8 candidates (8 LSTM steps, the nearest-point searches and
+eq. 1-5). The kernel runs only the shipped table (`--weights` other than the
+default refuses the kernel rows). It prints the kernel's per-candidate step
+against ONNX Runtime's single step, and the whole stage against the 20 us
+goal.
 """
 
 import argparse
 import os
 import pathlib
 import platform
+import subprocess
 import sys
 import time
 
@@ -203,12 +213,33 @@ def timeit(step, batch, H, iters, repeats):
     return float(np.median(runs)), float(min(runs))
 
 
+def kernel_times(iters, repeats):
+    """(stage, lstm) as (median, min) ns per call from the kernel's example."""
+    subprocess.run(
+        ["cargo", "build", "--quiet", "--release", "-p", "tandem-kernel", "--example", "task_callgrind"],
+        cwd=ROOT,
+        check=True,
+    )
+    exe = ROOT / "target" / "release" / "examples" / "task_callgrind"
+    out = subprocess.run([str(exe), "time", str(iters), str(repeats)], capture_output=True, text=True, check=True).stdout
+    rows = {}
+    for line in out.splitlines():
+        name, med, mn = line.split()
+        rows[name] = (float(med), float(mn))
+    return rows["stage"], rows["lstm"]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--weights", default=str(ROOT / "kernel" / "data" / "intention-default.tdls"))
     ap.add_argument("--iters", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--no-kernel", action="store_true", help="leave out the kernel's rows (no cargo build)")
     a = ap.parse_args()
+    default_weights = (ROOT / "kernel" / "data" / "intention-default.tdls").resolve()
+    with_kernel = not a.no_kernel
+    if with_kernel and pathlib.Path(a.weights).resolve() != default_weights:
+        sys.exit("bench.py: the kernel rows use the shipped table only; pass --no-kernel with --weights")
     import jax
     import keras
     import onnx
@@ -229,12 +260,25 @@ def main():
     print()
     print("| runtime | batch 1 (ns/step) | batch 8 (ns/step/candidate) | max error vs reference |")
     print("|---|---|---|---|")
+    ort_single = None
     for name, step in steps:
         err = check(step, net, X)
         it = a.iters if "eagerly" not in name else max(50, a.iters // 20)
         m1, n1 = timeit(step, 1, H, it, a.repeats)
         m8, n8 = timeit(step, 8, H, it, a.repeats)
+        if ort_single is None and name.startswith("ONNX Runtime"):
+            ort_single = m1
         print(f"| {name} | {m1:,.0f} ({n1:,.0f}) | {m8:,.0f} ({n8:,.0f}) | {err:.1e} |", flush=True)
+    if with_kernel:
+        (sm, sn), (lm, ln) = kernel_times(a.iters, a.repeats)
+        print(
+            f"| tandem kernel, TDLS step (f64); batch 8 = one 200 Hz task stage of 8 candidates / 8 "
+            f"| {lm:,.0f} ({ln:,.0f}) | {sm / 8:,.0f} ({sn / 8:,.0f}) | not measured here (the kernel's test: <= 1e-6) |",
+            flush=True,
+        )
+        print()
+        print(f"kernel step / ONNX Runtime single step (first ONNX row, medians): {lm / ort_single:.3f} (goal <= 0.5)")
+        print(f"whole task stage, 8 candidates: {sm / 1000:.2f} us median, {sn / 1000:.2f} us min (goal <= 20 us)")
 
 
 if __name__ == "__main__":
