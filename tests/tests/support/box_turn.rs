@@ -97,8 +97,16 @@ pub fn independent_checks(name: &str, o: &Outcome, goal_deg: f64) {
                 let o_d = hand_dof(other);
                 for r in within(rec, e.start, e.end) {
                     let v = &r.telemetry.object_v_des;
-                    assert!(v[DOF_ROTATION].abs() < 1e-9 && v[7].abs() < 1e-9);
-                    assert!(v[o_d..o_d + 3].iter().all(|x| x.abs() < 1e-9));
+                    assert!(
+                        v[DOF_ROTATION].abs() < 1e-9 && v[7].abs() < 1e-9,
+                        "{name}: the object moves during a contact change at {} s: {v:?}",
+                        r.t
+                    );
+                    assert!(
+                        v[o_d..o_d + 3].iter().all(|x| x.abs() < 1e-9),
+                        "{name}: the other hand moves during a contact change at {} s: {v:?}",
+                        r.t
+                    );
                     let p = [
                         c.origin[d] + r.telemetry.object_x_des[d],
                         c.origin[d + 1] + r.telemetry.object_x_des[d + 1],

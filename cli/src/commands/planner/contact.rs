@@ -32,7 +32,12 @@ struct Remote<'a> {
     applied_before: u32,
     rejects_before: u32,
     waited: u32,
-    /// The kernel time at the start of each sample (s).
+    /// Each sample's kernel time (s): the tick of the telemetry the
+    /// sample's decisions read (at the end of its 5 ms), so an action that
+    /// starts when the previous one is seen at rest starts, on the kernel's
+    /// clock, no earlier than the kernel was at rest. (The time at the start
+    /// of the sample was up to a host stall earlier: the box-turn test then
+    /// saw the end of a rotation inside the next contact change.)
     times: Vec<f64>,
     /// Give up when the kernel's clock passes this (s).
     end: f64,
@@ -79,8 +84,8 @@ impl Remote<'_> {
 
     /// One sample's 5 ms of kernel time.
     fn pass(&mut self) -> Result<Telemetry, TurnError> {
-        self.times.push(kernel_time(&self.latest));
         self.wait_for(self.latest.tick + 5)?;
+        self.times.push(kernel_time(&self.latest));
         if self.latest.state == KernelState::Fault as u8 {
             return Err(TurnError::Constraints("the kernel went to Fault".into()));
         }
