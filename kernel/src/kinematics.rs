@@ -13,8 +13,17 @@
 //! ([`manipulability`]), differential IK by damped least squares with
 //! null-space motion and joint limits ([`dls`]), and the shipped tables of
 //! the KUKA LBR iiwa 14 R820 and the UR5e ([`arms`]). The joint count is a
-//! const generic; nothing allocates.
+//! const generic; nothing allocates. [`ArmKinematics`] ([`arm`]) puts such
+//! an arm behind [`Kinematics`], so the kernel drives it like the gantry.
+//!
+//! **State.** [`Kinematics::command`] (the executive's write phase) takes
+//! `&mut self`, so a mapping may carry state from tick to tick (the arm
+//! keeps its last commanded joints); its default is [`Kinematics::inverse`]
+//! and [`Kinematics::inverse_velocity`], which is all the stateless gantry
+//! uses. [`Kinematics::sync`] (default: nothing) seeds that state from the
+//! measured joints while the kernel is not yet commanding motion.
 
+pub mod arm;
 pub mod arms;
 pub mod chain;
 pub mod dls;
@@ -22,6 +31,7 @@ pub mod forward;
 pub mod jacobian;
 pub mod manipulability;
 
+pub use arm::{ArmGains, ArmKinematics};
 pub use chain::{ArmError, Chain, ChainError, ChainSpec, DhRow, JointLimits};
 pub use dls::{Conditioning, Dls, DlsConfig, DlsStep, SpeedBound};
 pub use forward::{Frames, Pose};
@@ -41,6 +51,10 @@ pub enum KinematicsError {
     JointLimit(usize),
     /// The configuration is singular here.
     Singular,
+    /// The period Δt of a [`Kinematics::command`] is not finite and > 0.
+    InvalidPeriod,
+    /// An iterative solve did not reach its tolerance within its bound.
+    NotConverged,
 }
 
 impl core::fmt::Display for KinematicsError {
@@ -49,6 +63,8 @@ impl core::fmt::Display for KinematicsError {
             KinematicsError::NonFinite => f.write_str("non-finite input"),
             KinematicsError::JointLimit(j) => write!(f, "joint {j} outside its limits"),
             KinematicsError::Singular => f.write_str("singular configuration"),
+            KinematicsError::InvalidPeriod => f.write_str("the period must be finite and > 0"),
+            KinematicsError::NotConverged => f.write_str("the iterative solve did not converge"),
         }
     }
 }
@@ -65,6 +81,31 @@ pub trait Kinematics<const J: usize> {
         x: &TaskVector,
         xdot: &TaskVector,
     ) -> Result<[f64; J], KinematicsError>;
+
+    /// The joint command `(q, q̇)` for the commanded task state `x`, `xdot`
+    /// of a tick of `dt` seconds; the executive's write phase calls it once
+    /// per tick. The default is `(inverse(x), inverse_velocity(x, xdot))`
+    /// and ignores `dt`; a mapping with state (a serial arm integrating its
+    /// differential IK) overrides it.
+    fn command(
+        &mut self,
+        x: &TaskVector,
+        xdot: &TaskVector,
+        dt: f64,
+    ) -> Result<([f64; J], [f64; J]), KinematicsError> {
+        let _ = dt;
+        let q = self.inverse(x)?;
+        let qd = self.inverse_velocity(x, xdot)?;
+        Ok((q, qd))
+    }
+
+    /// Seed the mapping's state from the measured joints `q`. The executive
+    /// calls it every tick in which every joint reported while the kernel is
+    /// in `Init`, `Taring` or `Ready` (so the last call is in the tick of
+    /// the enable). The default does nothing.
+    fn sync(&mut self, q: &[f64; J]) {
+        let _ = q;
+    }
 }
 
 /// Parameters of a Cartesian gantry (x, y, z, yaw: one joint per axis).

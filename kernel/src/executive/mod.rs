@@ -579,6 +579,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         self.x_meas
     }
 
+    /// The kinematic model (for a serial arm: its commanded joints and the
+    /// conditioning of its last step).
+    pub fn kinematics(&self) -> &K {
+        &self.kin
+    }
+
     /// One 1 kHz tick: read → lifecycle → update → write → publish (see
     /// the [module documentation](self)).
     pub fn tick<H: Hal>(&mut self, hal: &mut H) -> TickReport {

@@ -357,6 +357,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             for (qi, fb) in q.iter_mut().zip(self.feedback.iter()) {
                 *qi = fb.position;
             }
+            if matches!(
+                self.state,
+                KernelState::Init | KernelState::Taring | KernelState::Ready
+            ) {
+                self.kin.sync(&q);
+            }
             match self.kin.forward(&q) {
                 Ok(x) => self.x_meas = x,
                 Err(_) => self.fault(Reason::Kinematics),

@@ -1,11 +1,12 @@
-//! Phase 4, **write**: inverse kinematics of the commanded task state, the
-//! joint commands with this tick's drive request, the bus write; then the
-//! execution time of the tick (up to the write) against its budget.
+//! Phase 4, **write**: the joint command of the commanded task state
+//! ([`Kinematics::command`]) with this tick's drive request, the bus
+//! write; then the execution time of the tick (up to the write) against its budget.
 
 use super::Kernel;
 use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::safety::SafetyOutput;
+use crate::TICK_PERIOD_S;
 use tandem_hal::{Clock, Error as _, Instant, JointBus, JointCommand};
 
 impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
@@ -19,8 +20,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         let mut cmds = [JointCommand::default(); J];
         let ik = self
             .kin
-            .inverse(&out.position)
-            .and_then(|q| Ok((q, self.kin.inverse_velocity(&out.position, &out.velocity)?)));
+            .command(&out.position, &out.velocity, TICK_PERIOD_S);
         match ik {
             Ok((q, qd)) if q.iter().chain(qd.iter()).all(|v| v.is_finite()) => {
                 self.q_cmd = q;

@@ -1,0 +1,339 @@
+//! A serial arm behind the kernel's [`Kinematics`] trait (design §13).
+//!
+//! The kernel's task space stays `x = [x, y, z, ψ]`. For an arm:
+//!
+//! - **Task pose of the flange** ([`Kinematics::forward`]): `[x, y, z]` is
+//!   the flange origin ⁰p_F (forward kinematics of [`super::forward`]); the
+//!   yaw is the **heading of the flange x axis**, ψ = atan2(R₂₁, R₁₁) (R =
+//!   ⁰R_F, its first column projected on the world x–y plane), in (−π, π].
+//!   It turns with a rotation about world z: heading(Rz(a) R) =
+//!   heading(R) + a. With the tool axis (flange z) vertical — pointing down
+//!   or up — the flange x axis is horizontal, and ψ is the turn about the
+//!   tool axis (its sign flips between pointing down and up). With the
+//!   tool axis horizontal the flange x axis may tilt out of the plane; ψ is
+//!   ill-conditioned as it nears vertical and, exactly vertical, is
+//!   atan2(±0, ±0) (0 or ±π): deterministic, finite, meaningless. No roll
+//!   or pitch is extracted anywhere.
+//! - **Joint command** ([`Kinematics::command`], once per tick of Δt): one
+//!   [`Dls::step`] from the arm's own last commanded joints q_c (and q̇_c)
+//!   towards the flange twist
+//!
+//!   ```text
+//!   v = ẋ_{1..3} + k_x (x⁻_{1..3} − p(q_c))
+//!   ω = ψ̇ ẑ − k_R R(q_c) e_R,   e_R = error(R_d, R(q_c)),   R_d = Rz(ψ⁻ − ψ_ref) R_ref
+//!   ```
+//!
+//!   with the commanded task state x, ẋ and x⁻ = x − ẋ Δt (ψ⁻ its yaw):
+//!   q_c was commanded for the previous tick, and the step moves the flange
+//!   from there over Δt, so its error is taken against where the commanded
+//!   motion was a tick ago (against x itself, a constant velocity would be
+//!   followed one tick ahead, by ẋ Δt). R_ref is the reference
+//!   orientation (the flange's at construction, or at the last
+//!   [`Kinematics::sync`]), ψ_ref its heading: R_d keeps R_ref's tilt (its
+//!   roll and pitch, so to speak) and has the commanded heading ψ.
+//!   `e_R` is [`crate::orientation::error`] (body frame; R e_R is the same
+//!   vector in base coordinates). The position feedback k_x and the
+//!   orientation regulation k_R ([`ArmGains`], 1/s) correct what the
+//!   linearisation and the limits leave; each is used as min(k, 1/Δt) (at
+//!   most a dead-beat correction). q_c, q̇_c become the step's command,
+//!   which is always within the joint limits and finite
+//!   ([`Dls::step`]). How the step was conditioned (regular, near-singular,
+//!   singular; held joints, scales, residuals) is [`ArmKinematics::last_step`].
+//! - **Seeding** ([`Kinematics::sync`]): q_c = the measured joints (clamped
+//!   into the limits), q̇_c = 0, R_ref = the flange orientation there.
+//! - **Position IK** ([`Kinematics::inverse`], not used by the kernel,
+//!   whose write phase calls `command`): a bounded iterative solve from
+//!   q_c: at most [`INVERSE_ITERATIONS`] damped-least-squares steps of
+//!   Δt = 1 s towards the whole pose error (the same R_d), with the same
+//!   chain, damping and limits and no self-motion; `Ok` when the error is
+//!   below [`INVERSE_TOLERANCE`] (m and rad), else
+//!   [`KinematicsError::NotConverged`]. It does not change q_c.
+//!   [`Kinematics::inverse_velocity`] is the damped least-squares joint
+//!   velocity of the twist [ẋ_{1..3}; ψ̇ ẑ] at q_c (no feedback; Δt = 1 s,
+//!   so only the speed limits and the position limits one second ahead
+//!   bind).
+
+use super::chain::{ArmError, ChainError};
+use super::dls::{Dls, DlsConfig, DlsStep};
+use super::forward::Pose;
+use super::{Kinematics, KinematicsError};
+use crate::num::clamp;
+use crate::orientation::{error, Orientation, Vec3};
+use crate::TaskVector;
+use nalgebra::{Rotation3, UnitQuaternion};
+
+/// The most steps of [`Kinematics::inverse`] for an arm.
+pub const INVERSE_ITERATIONS: usize = 64;
+
+/// The position (m) and orientation (rad) error at which
+/// [`Kinematics::inverse`] for an arm has converged.
+pub const INVERSE_TOLERANCE: f64 = 1e-9;
+
+/// Feedback gains of [`ArmKinematics`] (1/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmGains {
+    /// k_x ≥ 0: position error → flange linear velocity.
+    pub position: f64,
+    /// k_R ≥ 0: orientation error → flange angular velocity.
+    pub orientation: f64,
+}
+
+impl Default for ArmGains {
+    /// k_x = k_R = 20/s: an error decays by 2 % per 1 kHz tick (time
+    /// constant 50 ms), well inside the dead-beat bound 1/Δt.
+    fn default() -> Self {
+        ArmGains {
+            position: 20.0,
+            orientation: 20.0,
+        }
+    }
+}
+
+/// A serial arm as [`Kinematics`]: differential IK with state (see the
+/// module doc). Construct with [`ArmKinematics::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmKinematics<const N: usize> {
+    dls: Dls<N>,
+    /// The same chain and damping without self-motion (for `inverse`).
+    solver: Dls<N>,
+    gains: ArmGains,
+    q: [f64; N],
+    qd: [f64; N],
+    reference: Orientation,
+    reference_yaw: f64,
+    last: Option<DlsStep<N>>,
+}
+
+/// ψ = atan2(R₂₁, R₁₁): the heading of the flange x axis.
+fn heading(pose: &Pose) -> f64 {
+    libm::atan2(pose.rotation[(1, 0)], pose.rotation[(0, 0)])
+}
+
+fn orientation_of(pose: &Pose) -> Orientation {
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(pose.rotation))
+}
+
+fn arm_error(e: ArmError) -> KinematicsError {
+    match e {
+        ArmError::NonFinite { .. } | ArmError::NonFiniteResult => KinematicsError::NonFinite,
+        ArmError::OutsideLimits { joint } => KinematicsError::JointLimit(joint),
+        ArmError::InvalidPeriod => KinematicsError::InvalidPeriod,
+        ArmError::Unsolvable => KinematicsError::Singular,
+    }
+}
+
+fn gain_error(field: &'static str) -> ChainError {
+    ChainError {
+        joint: None,
+        field,
+        problem: "must be finite and >= 0",
+    }
+}
+
+impl<const N: usize> ArmKinematics<N> {
+    /// An arm from its differential IK, the gains (finite, ≥ 0) and the
+    /// initial commanded joints `q0` (finite, within the limits; the
+    /// reference orientation is the flange's there).
+    pub fn new(dls: Dls<N>, gains: ArmGains, q0: [f64; N]) -> Result<Self, ChainError> {
+        for (field, v) in [
+            ("arm.gains.position", gains.position),
+            ("arm.gains.orientation", gains.orientation),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(gain_error(field));
+            }
+        }
+        let chain = *dls.chain();
+        if let Some(j) = chain.outside_limits(&q0) {
+            return Err(ChainError {
+                joint: Some(j),
+                field: "arm.q0",
+                problem: "must be finite and within the joint's position limits",
+            });
+        }
+        let solver = Dls::new(
+            chain,
+            DlsConfig {
+                joint_limit_gain: 0.0,
+                posture_gain: 0.0,
+                manipulability_gain: 0.0,
+                ..*dls.config()
+            },
+        )?;
+        let pose = chain.forward(&q0).map_err(|_| ChainError {
+            joint: None,
+            field: "arm.q0",
+            problem: "forward kinematics failed",
+        })?;
+        Ok(ArmKinematics {
+            dls,
+            solver,
+            gains,
+            q: q0,
+            qd: [0.0; N],
+            reference: orientation_of(&pose),
+            reference_yaw: heading(&pose),
+            last: None,
+        })
+    }
+
+    /// The differential IK.
+    pub fn dls(&self) -> &Dls<N> {
+        &self.dls
+    }
+
+    /// The gains.
+    pub fn gains(&self) -> &ArmGains {
+        &self.gains
+    }
+
+    /// The last commanded joint positions and velocities (q_c, q̇_c).
+    pub fn joints(&self) -> (&[f64; N], &[f64; N]) {
+        (&self.q, &self.qd)
+    }
+
+    /// The reference orientation R_ref and its heading ψ_ref.
+    pub fn reference(&self) -> (Orientation, f64) {
+        (self.reference, self.reference_yaw)
+    }
+
+    /// The desired flange orientation R_d = Rz(ψ − ψ_ref) R_ref for the
+    /// commanded heading ψ.
+    pub fn desired_orientation(&self, yaw: f64) -> Orientation {
+        UnitQuaternion::from_axis_angle(&Vec3::z_axis(), yaw - self.reference_yaw) * self.reference
+    }
+
+    /// The last [`Dls::step`] of [`Kinematics::command`] (its conditioning,
+    /// held joints, scales, residuals); None before the first command.
+    pub fn last_step(&self) -> Option<&DlsStep<N>> {
+        self.last.as_ref()
+    }
+
+    /// The flange twist of the module doc at `q` for the commanded `x`,
+    /// `xdot` with the gains `kx`, `kr` (already bounded), the error taken
+    /// against `x − xdot·lead`.
+    fn twist(
+        &self,
+        q: &[f64; N],
+        x: &TaskVector,
+        xdot: &TaskVector,
+        (kx, kr): (f64, f64),
+        lead: f64,
+    ) -> Result<[f64; 6], KinematicsError> {
+        if !(x.iter().chain(xdot.iter()).all(|v| v.is_finite())) {
+            return Err(KinematicsError::NonFinite);
+        }
+        let pose = self.dls.chain().forward(q).map_err(arm_error)?;
+        let [vx, vy, vz, yaw_rate] = *xdot;
+        // Where the commanded motion was a tick ago (see the module doc).
+        let [px, py, pz, yaw] = [
+            x[0] - vx * lead,
+            x[1] - vy * lead,
+            x[2] - vz * lead,
+            x[3] - yaw_rate * lead,
+        ];
+        let p = pose.translation;
+        let e = error(&self.desired_orientation(yaw), &orientation_of(&pose))
+            .map_err(|_| KinematicsError::NonFinite)?;
+        let w = pose.rotation * e * (-kr);
+        let twist = [
+            vx + kx * (px - p.x),
+            vy + kx * (py - p.y),
+            vz + kx * (pz - p.z),
+            w.x,
+            w.y,
+            w.z + yaw_rate,
+        ];
+        if twist.iter().all(|v| v.is_finite()) {
+            Ok(twist)
+        } else {
+            Err(KinematicsError::NonFinite)
+        }
+    }
+}
+
+impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
+    fn forward(&self, q: &[f64; N]) -> Result<TaskVector, KinematicsError> {
+        let pose = self.dls.chain().forward(q).map_err(arm_error)?;
+        let p = pose.translation;
+        let x = [p.x, p.y, p.z, heading(&pose)];
+        if x.iter().all(|v| v.is_finite()) {
+            Ok(x)
+        } else {
+            Err(KinematicsError::NonFinite)
+        }
+    }
+
+    fn inverse(&self, x: &TaskVector) -> Result<[f64; N], KinematicsError> {
+        let mut q = self.q;
+        for _ in 0..INVERSE_ITERATIONS {
+            let twist = self.twist(&q, x, &[0.0; 4], (1.0, 1.0), 0.0)?;
+            let (lin, ang) = twist.split_at(3);
+            let norm = |v: &[f64]| libm::sqrt(v.iter().map(|c| c * c).sum::<f64>());
+            if norm(lin) <= INVERSE_TOLERANCE && norm(ang) <= INVERSE_TOLERANCE {
+                return Ok(q);
+            }
+            q = self
+                .solver
+                .step(&q, &[0.0; N], &twist, 1.0)
+                .map_err(arm_error)?
+                .q;
+        }
+        Err(KinematicsError::NotConverged)
+    }
+
+    fn inverse_velocity(
+        &self,
+        x: &TaskVector,
+        xdot: &TaskVector,
+    ) -> Result<[f64; N], KinematicsError> {
+        if !(x.iter().chain(xdot.iter()).all(|v| v.is_finite())) {
+            return Err(KinematicsError::NonFinite);
+        }
+        let [vx, vy, vz, yaw_rate] = *xdot;
+        let twist = [vx, vy, vz, 0.0, 0.0, yaw_rate];
+        let step = self
+            .solver
+            .step(&self.q, &self.qd, &twist, 1.0)
+            .map_err(arm_error)?;
+        Ok(step.qd)
+    }
+
+    fn command(
+        &mut self,
+        x: &TaskVector,
+        xdot: &TaskVector,
+        dt: f64,
+    ) -> Result<([f64; N], [f64; N]), KinematicsError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(KinematicsError::InvalidPeriod);
+        }
+        let kx = self.gains.position.min(1.0 / dt);
+        let kr = self.gains.orientation.min(1.0 / dt);
+        let twist = self.twist(&self.q, x, xdot, (kx, kr), dt)?;
+        let step = self
+            .dls
+            .step(&self.q, &self.qd, &twist, dt)
+            .map_err(arm_error)?;
+        self.q = step.q;
+        self.qd = step.qd;
+        self.last = Some(step);
+        Ok((step.q, step.qd))
+    }
+
+    fn sync(&mut self, q: &[f64; N]) {
+        if !q.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let mut qc = *q;
+        for (qi, l) in qc.iter_mut().zip(self.dls.chain().limits().iter()) {
+            *qi = clamp(*qi, l.position_min, l.position_max);
+        }
+        if let Ok(pose) = self.dls.chain().forward(&qc) {
+            self.q = qc;
+            self.qd = [0.0; N];
+            self.reference = orientation_of(&pose);
+            self.reference_yaw = heading(&pose);
+        }
+    }
+}
