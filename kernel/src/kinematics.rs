@@ -283,6 +283,31 @@ mod tests {
     }
 
     #[test]
+    fn default_command_is_inverse_and_inverse_velocity_bit_for_bit() {
+        let mut g = Gantry::new(GantryConfig {
+            scale: [2.0, -1.0, 0.5, 3.0],
+            offset: [0.1, 0.2, 0.3, 0.0],
+            ..GantryConfig::default()
+        })
+        .unwrap();
+        let x = [0.31, 0.55, 0.42, 0.7];
+        let v = [0.1, -0.2, 0.3, 0.05];
+        let before = g;
+        g.sync(&[0.5, 0.5, 0.5, 0.5]);
+        assert_eq!(g, before, "sync does nothing by default");
+        let (q, qd) = g.command(&x, &v, 1e-3).unwrap();
+        let (q2, qd2) = (g.inverse(&x).unwrap(), g.inverse_velocity(&x, &v).unwrap());
+        for i in 0..4 {
+            assert_eq!(q[i].to_bits(), q2[i].to_bits());
+            assert_eq!(qd[i].to_bits(), qd2[i].to_bits());
+        }
+        assert_eq!(
+            g.command(&[10.0, 0.0, 0.3, 0.0], &v, 1e-3),
+            Err(KinematicsError::JointLimit(0))
+        );
+    }
+
+    #[test]
     fn rejects_zero_scale() {
         let cfg = GantryConfig {
             scale: [1.0, 0.0, 1.0, 1.0],

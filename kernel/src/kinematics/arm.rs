@@ -54,6 +54,8 @@
 //!   bind).
 
 use super::chain::{ArmError, ChainError};
+#[cfg(test)]
+use super::dls::Conditioning;
 use super::dls::{Dls, DlsConfig, DlsStep};
 use super::forward::Pose;
 use super::{Kinematics, KinematicsError};
@@ -335,5 +337,210 @@ impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
             self.reference = orientation_of(&pose);
             self.reference_yaw = heading(&pose);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::arms;
+    use super::super::dls::Conditioning;
+    use super::*;
+    use crate::orientation::exp;
+
+    fn iiwa() -> ArmKinematics<7> {
+        let dls = Dls::new(arms::iiwa14_r820().unwrap(), arms::IIWA14_DLS).unwrap();
+        ArmKinematics::new(dls, ArmGains::default(), arms::IIWA14_DLS.preferred_posture).unwrap()
+    }
+
+    const Q: [f64; 7] = [0.1, 0.7, 0.0, -1.4, 0.0, 1.0, 0.2];
+
+    #[test]
+    fn constructor_checks_gains_and_q0() {
+        let dls = *iiwa().dls();
+        let q0 = arms::IIWA14_DLS.preferred_posture;
+        for (gains, field) in [
+            (
+                ArmGains {
+                    position: -1.0,
+                    orientation: 1.0,
+                },
+                "arm.gains.position",
+            ),
+            (
+                ArmGains {
+                    position: 1.0,
+                    orientation: f64::NAN,
+                },
+                "arm.gains.orientation",
+            ),
+        ] {
+            assert_eq!(ArmKinematics::new(dls, gains, q0).unwrap_err().field, field);
+        }
+        let mut bad = q0;
+        bad[3] = 3.0;
+        let e = ArmKinematics::new(dls, ArmGains::default(), bad).unwrap_err();
+        assert_eq!((e.joint, e.field), (Some(3), "arm.q0"));
+    }
+
+    #[test]
+    fn heading_turns_with_world_z_and_is_the_tool_turn_when_vertical() {
+        let arm = iiwa();
+        let pose = arm.dls().chain().forward(&Q).unwrap();
+        let psi = heading(&pose);
+        for a in [0.3, -1.2, 2.5] {
+            let rz = exp(&(Vec3::z() * a))
+                .unwrap()
+                .to_rotation_matrix()
+                .into_inner();
+            let turned = Pose {
+                rotation: rz * pose.rotation,
+                translation: pose.translation,
+            };
+            let d = heading(&turned) - psi - a;
+            let d = libm::remainder(d, 2.0 * core::f64::consts::PI);
+            assert!(d.abs() < 1e-12, "{a}: {d}");
+        }
+        // Tool axis pointing down, R = Rx(π) Rz(θ): the flange x axis is
+        // (cos θ, −sin θ, 0), so ψ = −θ (the turn about the tool axis,
+        // sign flipped).
+        let theta = 0.4;
+        let r =
+            exp(&(Vec3::x() * core::f64::consts::PI)).unwrap() * exp(&(Vec3::z() * theta)).unwrap();
+        let down = Pose {
+            rotation: r.to_rotation_matrix().into_inner(),
+            translation: Vec3::zeros(),
+        };
+        assert!((heading(&down) + theta).abs() < 1e-12);
+        // Tool axis horizontal with the flange x axis vertical: finite.
+        let r = exp(&(Vec3::y() * -core::f64::consts::FRAC_PI_2)).unwrap();
+        let side = Pose {
+            rotation: r.to_rotation_matrix().into_inner(),
+            translation: Vec3::zeros(),
+        };
+        assert!(heading(&side).is_finite());
+    }
+
+    #[test]
+    fn sync_seeds_joints_and_reference() {
+        let mut arm = iiwa();
+        arm.sync(&Q);
+        assert_eq!(arm.joints(), (&Q, &[0.0; 7]));
+        let pose = arm.dls().chain().forward(&Q).unwrap();
+        let (r, psi) = arm.reference();
+        assert!((r.to_rotation_matrix().into_inner() - pose.rotation).norm() < 1e-12);
+        assert_eq!(psi, heading(&pose));
+        // At the reference yaw the desired orientation is the reference.
+        assert!(arm.desired_orientation(psi).angle_to(&r) < 1e-12);
+        // Outside the limits: clamped; non-finite: ignored.
+        let mut out = Q;
+        out[1] = 5.0;
+        arm.sync(&out);
+        assert_eq!(
+            arm.joints().0[1],
+            arm.dls().chain().limits()[1].position_max
+        );
+        let before = arm;
+        let mut nan = Q;
+        nan[0] = f64::NAN;
+        arm.sync(&nan);
+        assert_eq!(arm, before);
+    }
+
+    #[test]
+    fn command_holds_a_pose_and_rejects_bad_input() {
+        let mut arm = iiwa();
+        arm.sync(&Q);
+        assert!(arm.last_step().is_none());
+        let x = arm.forward(&Q).unwrap();
+        let (q, qd) = arm.command(&x, &[0.0; 4], 1e-3).unwrap();
+        // The only motion is the null-space self-motion: the flange stays.
+        let x1 = arm.forward(&q).unwrap();
+        for i in 0..4 {
+            assert!((x1[i] - x[i]).abs() < 1e-8, "{x1:?} vs {x:?}");
+        }
+        assert_eq!(arm.joints(), (&q, &qd));
+        let st = arm.last_step().unwrap();
+        assert_eq!(st.q, q);
+        assert_eq!(
+            arm.command(&x, &[0.0; 4], 0.0),
+            Err(KinematicsError::InvalidPeriod)
+        );
+        let mut bad = x;
+        bad[2] = f64::INFINITY;
+        assert_eq!(
+            arm.command(&bad, &[0.0; 4], 1e-3),
+            Err(KinematicsError::NonFinite)
+        );
+        // A failed command leaves the state as it was.
+        assert_eq!(arm.joints(), (&q, &qd));
+    }
+
+    #[test]
+    fn singular_pose_is_reported_and_the_command_stays_in_limits() {
+        // Upright and stretched (q = 0): the iiwa's elbow singularity.
+        let mut arm = iiwa();
+        arm.sync(&[0.0; 7]);
+        let x = arm.forward(&[0.0; 7]).unwrap();
+        let (q, qd) = arm.command(&x, &[0.0, 0.0, -0.2, 0.0], 1e-3).unwrap();
+        let st = arm.last_step().unwrap();
+        assert_ne!(st.conditioning, Conditioning::Regular);
+        for ((qi, vi), l) in q.iter().zip(qd.iter()).zip(arm.dls().chain().limits()) {
+            assert!(qi.is_finite() && vi.is_finite());
+            assert!(*qi >= l.position_min && *qi <= l.position_max);
+            assert!(vi.abs() <= l.velocity_max);
+        }
+    }
+
+    #[test]
+    fn inverse_solves_from_the_stored_joints() {
+        let mut arm = iiwa();
+        arm.sync(&Q);
+        let target = [0.15, 0.75, 0.1, -1.3, 0.05, 0.9, 0.3];
+        // inverse solves for the position and R_d (the reference tilt with
+        // the commanded heading): make the target's orientation the
+        // reference, so that the pose is reachable exactly.
+        arm.reference = orientation_of(&arm.dls().chain().forward(&target).unwrap());
+        arm.reference_yaw = heading(&arm.dls().chain().forward(&target).unwrap());
+        let x = arm.forward(&target).unwrap();
+        let q = arm.inverse(&x).unwrap();
+        let pose = arm.dls().chain().forward(&q).unwrap();
+        let want = arm.dls().chain().forward(&target).unwrap();
+        assert!((pose.translation - want.translation).norm() < 1e-9);
+        assert!((pose.rotation - want.rotation).norm() < 1e-8);
+        assert_eq!(arm.joints().0, &Q, "inverse does not move the state");
+        // Out of reach: no convergence within the bound.
+        assert_eq!(
+            arm.inverse(&[3.0, 0.0, 0.5, 0.0]),
+            Err(KinematicsError::NotConverged)
+        );
+    }
+
+    #[test]
+    fn inverse_velocity_realises_the_twist() {
+        let mut arm = iiwa();
+        arm.sync(&Q);
+        let x = arm.forward(&Q).unwrap();
+        let xdot = [0.05, -0.02, 0.03, 0.1];
+        let qd = arm.inverse_velocity(&x, &xdot).unwrap();
+        // J q̇ by central differences of the kinematics' own FK.
+        let h = 1e-6;
+        let (mut qp, mut qm) = (Q, Q);
+        for i in 0..7 {
+            qp[i] += h * qd[i];
+            qm[i] -= h * qd[i];
+        }
+        let c = arm.dls().chain();
+        let (pp, pm) = (c.forward(&qp).unwrap(), c.forward(&qm).unwrap());
+        let v = (pp.translation - pm.translation) / (2.0 * h);
+        for (a, b) in v.iter().zip(xdot.iter()) {
+            assert!((a - b).abs() < 1e-7, "{v:?}");
+        }
+        // ω = ψ̇ ẑ: R_m⁻¹ R_p ≈ exp(ω 2h) in the world frame.
+        let rp =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(pp.rotation));
+        let rm =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(pm.rotation));
+        let w = (rp * rm.inverse()).scaled_axis() / (2.0 * h);
+        assert!((w - Vec3::new(0.0, 0.0, 0.1)).norm() < 1e-7, "{w:?}");
     }
 }
