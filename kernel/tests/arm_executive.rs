@@ -131,9 +131,18 @@ fn run<const N: usize>(
     }
     assert_eq!(k.state(), KernelState::Active, "{:?}", k.last_transition());
     let (q_sync, _) = k.kinematics().joints();
-    for (a, b) in q_sync.iter().zip(start.iter()) {
-        assert!((a - b).abs() < 3e-3, "synced {q_sync:?} vs {start:?}");
+    // The enable's tick already stepped once (the iiwa's self-motion):
+    // within one tick's motion of the measured joints, not at q0.
+    for ((a, b), l) in q_sync.iter().zip(start.iter()).zip(limits.iter()) {
+        assert!(
+            (a - b).abs() <= l.velocity_max * 1e-3 + 1e-12,
+            "synced {q_sync:?} vs {start:?}"
+        );
     }
+    assert!(q0
+        .iter()
+        .zip(start.iter())
+        .any(|(a, b)| (a - b).abs() > 0.1));
     let r_ref = rotation(&classic_fk(rows, &start));
     let yaw_ref = r_ref[(1, 0)].atan2(r_ref[(0, 0)]);
     let x0 = k.command().0;
