@@ -54,8 +54,6 @@
 //!   bind).
 
 use super::chain::{ArmError, ChainError};
-#[cfg(test)]
-use super::dls::Conditioning;
 use super::dls::{Dls, DlsConfig, DlsStep};
 use super::forward::Pose;
 use super::{Kinematics, KinematicsError};
@@ -108,7 +106,7 @@ pub struct ArmKinematics<const N: usize> {
 
 /// ψ = atan2(R₂₁, R₁₁): the heading of the flange x axis.
 fn heading(pose: &Pose) -> f64 {
-    libm::atan2(pose.rotation[(1, 0)], pose.rotation[(0, 0)])
+    libm::atan2(pose.rotation.m21, pose.rotation.m11)
 }
 
 fn orientation_of(pose: &Pose) -> Orientation {
