@@ -125,20 +125,17 @@ fn run<const N: usize>(
     // Reach Active; the arm is synced to the measured joints, not q0.
     for _ in 0..200 {
         k.tick(&mut h);
+        let q: Vec<f64> = h.joints.commands().iter().map(|c| c.position).collect();
+        assert_eq!(q, start, "no motion before Active");
         if k.state() == KernelState::Active {
             break;
         }
     }
     assert_eq!(k.state(), KernelState::Active, "{:?}", k.last_transition());
     let (q_sync, _) = k.kinematics().joints();
-    // The enable's tick already stepped once (the iiwa's self-motion):
-    // within one tick's motion of the measured joints, not at q0.
-    for ((a, b), l) in q_sync.iter().zip(start.iter()).zip(limits.iter()) {
-        assert!(
-            (a - b).abs() <= l.velocity_max * 1e-3 + 1e-12,
-            "synced {q_sync:?} vs {start:?}"
-        );
-    }
+    // Nothing moved before the enable, nor in its tick: the commanded
+    // joints are the measured ones, not q0.
+    assert_eq!(q_sync, &start, "synced");
     assert!(q0
         .iter()
         .zip(start.iter())

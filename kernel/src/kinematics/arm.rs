@@ -40,7 +40,14 @@
 //!   ([`Dls::step`]). How the step was conditioned (regular, near-singular,
 //!   singular; held joints, scales, residuals) is [`ArmKinematics::last_step`].
 //! - **Seeding** ([`Kinematics::sync`]): q_c = the measured joints (clamped
-//!   into the limits), q̇_c = 0, R_ref = the flange orientation there.
+//!   into the limits: meant for a reading at most a rounding outside),
+//!   q̇_c = 0, R_ref = the flange orientation there. The first `command`
+//!   after a sync (or after construction) holds: it returns (q_c, 0)
+//!   without a step. The executive syncs in every tick before Active, so
+//!   an arm does not move before the enable — not even the redundant arm's
+//!   self-motion, which would turn the iiwa's elbow at a standing flange —
+//!   and the enable's tick holds too; the steps begin with the first tick
+//!   after it.
 //! - **Position IK** ([`Kinematics::inverse`], not used by the kernel,
 //!   whose write phase calls `command`): a bounded iterative solve from
 //!   q_c: at most [`INVERSE_ITERATIONS`] damped-least-squares steps of
@@ -102,6 +109,8 @@ pub struct ArmKinematics<const N: usize> {
     reference: Orientation,
     reference_yaw: f64,
     last: Option<DlsStep<N>>,
+    /// The next command holds q_c (set by construction and `sync`).
+    hold: bool,
 }
 
 /// ψ = atan2(R₂₁, R₁₁): the heading of the flange x axis.
@@ -174,6 +183,7 @@ impl<const N: usize> ArmKinematics<N> {
             reference: orientation_of(&pose),
             reference_yaw: heading(&pose),
             last: None,
+            hold: true,
         })
     }
 
@@ -204,7 +214,8 @@ impl<const N: usize> ArmKinematics<N> {
     }
 
     /// The last [`Dls::step`] of [`Kinematics::command`] (its conditioning,
-    /// held joints, scales, residuals); None before the first command.
+    /// held joints, scales, residuals); None before the first step (a
+    /// holding command is not a step).
     pub fn last_step(&self) -> Option<&DlsStep<N>> {
         self.last.as_ref()
     }
@@ -308,6 +319,13 @@ impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(KinematicsError::InvalidPeriod);
         }
+        if self.hold {
+            if !(x.iter().chain(xdot.iter()).all(|v| v.is_finite())) {
+                return Err(KinematicsError::NonFinite);
+            }
+            self.hold = false;
+            return Ok((self.q, [0.0; N]));
+        }
         let kx = self.gains.position.min(1.0 / dt);
         let kr = self.gains.orientation.min(1.0 / dt);
         let twist = self.twist(&self.q, x, xdot, (kx, kr), dt)?;
@@ -334,6 +352,7 @@ impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
             self.qd = [0.0; N];
             self.reference = orientation_of(&pose);
             self.reference_yaw = heading(&pose);
+            self.hold = true;
         }
     }
 }
@@ -450,7 +469,12 @@ mod tests {
         arm.sync(&Q);
         assert!(arm.last_step().is_none());
         let x = arm.forward(&Q).unwrap();
+        // The first command after the sync holds, whatever it is asked.
+        let held = arm.command(&x, &[0.3, 0.0, 0.0, 0.0], 1e-3).unwrap();
+        assert_eq!(held, (Q, [0.0; 7]));
+        assert!(arm.last_step().is_none());
         let (q, qd) = arm.command(&x, &[0.0; 4], 1e-3).unwrap();
+        assert_ne!(q, Q, "the second steps (the iiwa's self-motion)");
         // The only motion is the null-space self-motion: the flange stays.
         let x1 = arm.forward(&q).unwrap();
         for i in 0..4 {
@@ -479,6 +503,7 @@ mod tests {
         let mut arm = iiwa();
         arm.sync(&[0.0; 7]);
         let x = arm.forward(&[0.0; 7]).unwrap();
+        arm.command(&x, &[0.0; 4], 1e-3).unwrap();
         let (q, qd) = arm.command(&x, &[0.0, 0.0, -0.2, 0.0], 1e-3).unwrap();
         let st = arm.last_step().unwrap();
         assert_ne!(st.conditioning, Conditioning::Regular);
