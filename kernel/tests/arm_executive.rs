@@ -95,6 +95,7 @@ struct Worst {
     tilt: f64,
     travel: f64,
     yaw_travel: f64,
+    yaw_end: f64,
     ticks_active: usize,
     regular: usize,
     damped: usize,
@@ -183,6 +184,7 @@ fn run<const N: usize>(
             .travel
             .max((Vector3::new(x[0] - x0[0], x[1] - x0[1], x[2] - x0[2])).norm());
         w.yaw_travel = w.yaw_travel.max((x[3] - x0[3]).abs());
+        w.yaw_end = x[3];
         match k.kinematics().last_step().unwrap().conditioning {
             Conditioning::Regular => w.regular += 1,
             _ => w.damped += 1,
@@ -205,6 +207,9 @@ fn iiwa_follows_a_push_through_the_kernel() {
     println!("iiwa: {w:?}");
     assert!(w.travel > 0.1, "the push moved the flange: {w:?}");
     assert!(w.yaw_travel > 0.05, "and turned it: {w:?}");
+    // The commanded yaw runs past π; the heading check wraps, R_d does not
+    // need to.
+    assert!(w.yaw_end > PI, "{w:?}");
     assert_eq!((w.ticks_active, w.fault), (3000, None), "{w:?}");
     assert!(w.position < 2e-5, "{w:?}");
     assert!(w.heading < 2e-5, "{w:?}");

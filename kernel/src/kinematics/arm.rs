@@ -5,7 +5,7 @@
 //! - **Task pose of the flange** ([`Kinematics::forward`]): `[x, y, z]` is
 //!   the flange origin ⁰p_F (forward kinematics of [`super::forward`]); the
 //!   yaw is the **heading of the flange x axis**, ψ = atan2(R₂₁, R₁₁) (R =
-//!   ⁰R_F, its first column projected on the world x–y plane), in (−π, π].
+//!   ⁰R_F, its first column projected on the world x–y plane), in [−π, π].
 //!   It turns with a rotation about world z: heading(Rz(a) R) =
 //!   heading(R) + a. With the tool axis (flange z) vertical — pointing down
 //!   or up — the flange x axis is horizontal, and ψ is the turn about the
@@ -30,7 +30,8 @@
 //!   followed one tick ahead, by ẋ Δt). R_ref is the reference
 //!   orientation (the flange's at construction, or at the last
 //!   [`Kinematics::sync`]), ψ_ref its heading: R_d keeps R_ref's tilt (its
-//!   roll and pitch, so to speak) and has the commanded heading ψ.
+//!   roll and pitch, so to speak) and has the commanded heading ψ, which
+//!   may run past ±π (R_d is the same either way).
 //!   `e_R` is [`crate::orientation::error`] (body frame; R e_R is the same
 //!   vector in base coordinates). The position feedback k_x and the
 //!   orientation regulation k_R ([`ArmGains`], 1/s) correct what the
