@@ -1,6 +1,3 @@
-extern crate std;
-use std::{eprintln, vec::Vec};
-
 use super::*;
 use crate::admittance::Damping;
 use crate::orientation::Quaternion;
@@ -302,16 +299,11 @@ fn mass_damper_multi_axis_is_fourth_order_in_the_orientation() {
     ];
     let hs = [0.04, 0.02, 0.01, 1e-3];
     let e = errors_vs_reference(axes, &hs, 0.4, false);
-    eprintln!(
-        "K = 0: (h, orientation error rad, omega error rad/s): {:?}",
-        hs.iter().zip(e.iter()).collect::<Vec<_>>()
-    );
     for (h, (_, ew)) in hs.iter().zip(e.iter()) {
         assert!(*ew < 1e-9, "h={h}: ω error {ew}");
     }
     let p1 = order(e[0].0, e[1].0);
     let p2 = order(e[1].0, e[2].0);
-    eprintln!("K = 0 orientation order: {p1:.2}, {p2:.2}");
     assert!(p1 > 3.7 && p2 > 3.7, "{p1} {p2}");
     assert!(e[3].0 < 1e-10, "at 1 kHz: {}", e[3].0);
 }
@@ -327,15 +319,10 @@ fn stiffness_multi_axis_is_second_order() {
     ];
     let hs = [0.04, 0.02, 0.01, 1e-3];
     let e = errors_vs_reference(axes, &hs, 0.4, false);
-    eprintln!(
-        "K > 0: (h, orientation error rad, omega error rad/s): {:?}",
-        hs.iter().zip(e.iter()).collect::<Vec<_>>()
-    );
     let p1 = order(e[0].1, e[1].1);
     let p2 = order(e[1].1, e[2].1);
     let q1 = order(e[0].0, e[1].0);
     let q2 = order(e[1].0, e[2].0);
-    eprintln!("K > 0 omega order: {p1:.2}, {p2:.2}; orientation order: {q1:.2}, {q2:.2}");
     assert!(
         p1 > 1.8 && p2 > 1.8 && q1 > 1.8 && q2 > 1.8,
         "{p1} {p2} {q1} {q2}"
@@ -356,10 +343,6 @@ fn without_the_drift_term_stiffness_is_first_order() {
     let e = errors_vs_reference(axes, &hs, 0.4, true);
     let p1 = order(e[0].1, e[1].1);
     let p2 = order(e[1].1, e[2].1);
-    eprintln!(
-        "K > 0 without c: (h, errors): {:?}; omega order {p1:.2}, {p2:.2}",
-        hs.iter().zip(e.iter()).collect::<Vec<_>>()
-    );
     assert!(p1 < 1.3 && p2 < 1.3 && p1 > 0.7 && p2 > 0.7, "{p1} {p2}");
     let with = errors_vs_reference(axes, &hs, 0.4, false);
     assert!(
