@@ -308,16 +308,84 @@ pub struct ContactTrace {
     pub targets: Vec<(f64, f64)>,
 }
 
-/// Runs the actions on the kernel's object task of an in-process
-/// simulation: sends each action's constraints as a layout-2 plan and
-/// follows the telemetry's object-task x_d.
-struct KernelExecutor<'a> {
-    sim: &'a mut Simulation,
+/// What an executor that runs the actions on a kernel's object task (in
+/// process, or `tandem planner --session` over iceoryx2) reads from the
+/// kernel's telemetry: whether the action's plan was applied or refused,
+/// the object task's pose, and whether the action has ended.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanWatch {
     origin: [f64; TASK_DOFS],
     sequence: u32,
     applied_before: u32,
     rejects_before: u32,
     waited: u32,
+}
+
+impl PlanWatch {
+    /// Watch plans of an object task whose x_d is relative to `origin`.
+    pub fn new(origin: [f64; TASK_DOFS]) -> Self {
+        PlanWatch {
+            origin,
+            sequence: 0,
+            applied_before: 0,
+            rejects_before: 0,
+            waited: 0,
+        }
+    }
+
+    /// The task pose the object task's x_d is relative to.
+    pub fn origin(&self) -> &[f64; TASK_DOFS] {
+        &self.origin
+    }
+
+    /// A new action's plan is about to be sent, with `t` the latest
+    /// telemetry; returns its sequence number.
+    pub fn begin(&mut self, t: &tandem_hal::msg::Telemetry) -> u32 {
+        self.applied_before = t.object_plans;
+        self.rejects_before = t.object_rejects.saturating_add(t.host_rejects);
+        self.sequence = self.sequence.wrapping_add(1);
+        self.waited = 0;
+        self.sequence
+    }
+
+    /// One 5 ms sample of the running action from telemetry `t`: the task
+    /// pose and whether the action has ended (plan applied, object task at
+    /// rest). An error when the kernel refused the plan, or did not apply
+    /// it within `patience` samples.
+    pub fn follow(
+        &mut self,
+        t: &tandem_hal::msg::Telemetry,
+        patience: u32,
+    ) -> Result<([f64; TASK_DOFS], bool), TurnError> {
+        if t.object_rejects.saturating_add(t.host_rejects) > self.rejects_before {
+            return Err(TurnError::Constraints(
+                "the kernel refused an object-task plan".into(),
+            ));
+        }
+        let mut pose = self.origin;
+        for (p, x) in pose.iter_mut().zip(t.object_x_des) {
+            *p += x;
+        }
+        let applied = t.object_plans > self.applied_before;
+        if !applied {
+            self.waited += 1;
+            if self.waited > patience {
+                return Err(TurnError::Constraints(format!(
+                    "the kernel did not apply the object-task plan within {} ms",
+                    u64::from(patience) * 5
+                )));
+            }
+        }
+        Ok((pose, applied && t.object_motion == 0))
+    }
+}
+
+/// Runs the actions on the kernel's object task of an in-process
+/// simulation: sends each action's constraints as a layout-2 plan and
+/// follows the telemetry's object-task x_d.
+struct KernelExecutor<'a> {
+    sim: &'a mut Simulation,
+    watch: PlanWatch,
 }
 
 impl KernelExecutor<'_> {
@@ -329,17 +397,14 @@ impl KernelExecutor<'_> {
 impl Executor for KernelExecutor<'_> {
     fn start(&mut self, ac: &ActionConstraints, _from: &[f64; TASK_DOFS]) -> Result<(), TurnError> {
         let t = self.telemetry();
-        self.applied_before = t.object_plans;
-        self.rejects_before = t.object_rejects.saturating_add(t.host_rejects);
-        self.sequence = self.sequence.wrapping_add(1);
+        let sequence = self.watch.begin(&t);
         let m = plan_message(
             ac,
-            &self.origin,
-            self.sequence,
+            self.watch.origin(),
+            sequence,
             tandem_hal::Instant(self.sim.plant.time_ns()),
         );
         self.sim.send(HostMessage::Plan(m));
-        self.waited = 0;
         Ok(())
     }
 
@@ -363,25 +428,8 @@ impl Executor for KernelExecutor<'_> {
                 "the kernel went to Fault during an action".into(),
             ));
         }
-        if t.object_rejects.saturating_add(t.host_rejects) > self.rejects_before {
-            return Err(TurnError::Constraints(
-                "the kernel refused an object-task plan".into(),
-            ));
-        }
-        let mut pose = self.origin;
-        for (p, x) in pose.iter_mut().zip(t.object_x_des) {
-            *p += x;
-        }
-        let applied = t.object_plans > self.applied_before;
-        if !applied {
-            self.waited += 1;
-            if self.waited > 10 {
-                return Err(TurnError::Constraints(
-                    "the kernel did not apply the object-task plan within 50 ms".into(),
-                ));
-            }
-        }
-        Ok((pose, applied && t.object_motion == 0))
+        // in process the plan arrives with the next tick: 50 ms is ample
+        self.watch.follow(&t, 10)
     }
 }
 
@@ -410,11 +458,7 @@ pub fn run(s: &Scenario, c: &ContactSection, mut progress: impl FnMut(f64)) -> R
     let limit = (s.duration - t0).max(0.0);
     let mut exec = KernelExecutor {
         sim: &mut sim,
-        origin,
-        sequence: 0,
-        applied_before: 0,
-        rejects_before: 0,
-        waited: 0,
+        watch: PlanWatch::new(origin),
     };
     progress(t0);
     let turn = simulate_with(&planner, start, c.cues, &script, limit, &mut exec);

@@ -17,7 +17,7 @@ use tandem_contact::constraints::{plan_message, task_pose, ActionConstraints, TA
 use tandem_contact::turn::{simulate_with, Executor, TurnError};
 use tandem_hal::msg::{KernelState, PlannerMessage, Telemetry};
 use tandem_hostio::link::{Channel, Endpoint, IpcConfig, Receiver, Sender};
-use tandem_sim::scenario::contact::{ContactSection, TurnLog};
+use tandem_sim::scenario::contact::{ContactSection, PlanWatch, TurnLog};
 use tandem_sim::scenario::Scenario;
 
 /// The kernel's object task over iceoryx2.
@@ -27,11 +27,7 @@ struct Remote<'a> {
     plans: Sender<PlannerMessage>,
     telemetry: Receiver<Telemetry>,
     latest: Telemetry,
-    origin: [f64; TASK_DOFS],
-    sequence: u32,
-    applied_before: u32,
-    rejects_before: u32,
-    waited: u32,
+    watch: PlanWatch,
     /// Each sample's kernel time (s): the tick of the telemetry the
     /// sample's decisions read (at the end of its 5 ms), so an action that
     /// starts when the previous one is seen at rest starts, on the kernel's
@@ -95,46 +91,23 @@ impl Remote<'_> {
 
 impl Executor for Remote<'_> {
     fn start(&mut self, ac: &ActionConstraints, _from: &[f64; TASK_DOFS]) -> Result<(), TurnError> {
-        self.applied_before = self.latest.object_plans;
-        self.rejects_before = self
-            .latest
-            .object_rejects
-            .saturating_add(self.latest.host_rejects);
-        self.sequence = self.sequence.wrapping_add(1);
+        let sequence = self.watch.begin(&self.latest);
         let m = plan_message(
             ac,
-            &self.origin,
-            self.sequence,
+            self.watch.origin(),
+            sequence,
             tandem_hostio::link::monotonic_now(),
         );
         self.plans
             .send(&m)
             .map_err(|e| TurnError::Constraints(format!("plan channel: {e}")))?;
-        self.waited = 0;
         Ok(())
     }
 
     fn advance(&mut self) -> Result<([f64; TASK_DOFS], bool), TurnError> {
         let t = self.pass()?;
-        if t.object_rejects.saturating_add(t.host_rejects) > self.rejects_before {
-            return Err(TurnError::Constraints(
-                "the kernel refused an object-task plan".into(),
-            ));
-        }
-        let mut pose = self.origin;
-        for (p, x) in pose.iter_mut().zip(t.object_x_des) {
-            *p += x;
-        }
-        let applied = t.object_plans > self.applied_before;
-        if !applied {
-            self.waited += 1;
-            if self.waited > 200 {
-                return Err(TurnError::Constraints(
-                    "the kernel did not apply the object-task plan within 1 s".into(),
-                ));
-            }
-        }
-        Ok((pose, applied && t.object_motion == 0))
+        // over iceoryx2 a plan may wait behind a host stall: 1 s
+        self.watch.follow(&t, 200)
     }
 
     fn idle(&mut self) -> Result<(), TurnError> {
@@ -169,11 +142,7 @@ pub fn run(
         plans,
         telemetry,
         latest: Telemetry::default(),
-        origin: task_pose(&planner, start, 0.0),
-        sequence: 0,
-        applied_before: 0,
-        rejects_before: 0,
-        waited: 0,
+        watch: PlanWatch::new(task_pose(&planner, start, 0.0)),
         times: Vec::new(),
         end: s.duration,
     };
