@@ -66,6 +66,20 @@ pub enum Event {
     Publish(Result<(), ErrorKind>),
 }
 
+impl Event {
+    /// The HAL call's name, as [`RecordError::Desync`] names it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Event::Now(_) => "now",
+            Event::JointsRead(..) => "joints-read",
+            Event::JointsWrite(_) => "joints-write",
+            Event::Sensor(_) => "sensor",
+            Event::Poll(_) => "poll",
+            Event::Publish(_) => "publish",
+        }
+    }
+}
+
 /// Why an encode or a playback failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]

@@ -33,7 +33,7 @@ pub struct Recorder {
 
 impl Recorder {
     fn push(&self, event: &Event) {
-        let mut buf = vec![0u8; MAX_EVENT_BYTES + 2];
+        let mut buf = [0u8; MAX_EVENT_BYTES + 2];
         let mut pos = 0;
         let call = self.calls.get();
         self.calls.set(call + 1);
@@ -44,7 +44,7 @@ impl Recorder {
                 .extend_from_slice(buf.get(..pos).unwrap_or(&[])),
             // Larger than the format's maximum: a defect of the format, kept
             // to be reported by `check`.
-            Err(_) => self.lose(event_kind(event), call),
+            Err(_) => self.lose(event.name(), call),
         }
     }
 
@@ -66,24 +66,13 @@ impl Recorder {
     }
 }
 
-fn event_kind(event: &Event) -> &'static str {
-    match event {
-        Event::Now(_) => "now",
-        Event::JointsRead(..) => "joints-read",
-        Event::JointsWrite(_) => "joints-write",
-        Event::Sensor(_) => "sensor",
-        Event::Poll(_) => "poll",
-        Event::Publish(_) => "publish",
-    }
-}
-
 /// Append one telemetry record to a telemetry stream: `u16` length +
 /// postcard bytes (the unit the replay check compares).
 ///
 /// `Err` if the record does not fit [`MAX_EVENT_BYTES`]; nothing is
 /// appended then.
 pub fn telemetry_stream_push(stream: &mut Vec<u8>, t: &Telemetry) -> anyhow::Result<()> {
-    let mut buf = vec![0u8; MAX_EVENT_BYTES];
+    let mut buf = [0u8; MAX_EVENT_BYTES];
     let b = telemetry_bytes(t, &mut buf).map_err(|e| {
         anyhow::anyhow!("telemetry record does not fit {MAX_EVENT_BYTES} bytes: {e:?}")
     })?;
