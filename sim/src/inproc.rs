@@ -9,6 +9,7 @@
 
 use crate::plant::human::{Human, HumanParams};
 use crate::plant::{Plant, PlantParams};
+use crate::robot::{Robot, RobotKernel};
 use std::collections::VecDeque;
 use std::convert::Infallible;
 use tandem_hal::msg::{HostMessage, Telemetry};
@@ -88,10 +89,10 @@ impl ForceTorqueSensor for SimSensor {
 /// The joint side: staged feedback, captured commands.
 #[derive(Debug, Default)]
 pub struct SimJoints {
-    /// The feedback the next `read` returns.
-    pub feedback: [JointFeedback; 4],
-    /// The commands of the latest `write`.
-    pub commands: [JointCommand; 4],
+    /// The feedback the next `read` returns (the first J entries are read).
+    pub feedback: [JointFeedback; tandem_canopen::MAX_JOINTS],
+    /// The commands of the latest `write` (the first J entries).
+    pub commands: [JointCommand; tandem_canopen::MAX_JOINTS],
     /// When true, no fresh feedback is delivered (fault injection).
     pub drop_feedback: bool,
 }
@@ -267,8 +268,8 @@ impl VisionSim {
 pub struct Simulation {
     /// The plant.
     pub plant: Plant,
-    /// The kernel.
-    pub kernel: GantryKernel,
+    /// The kernel (of the scenario's robot).
+    pub kernel: RobotKernel,
     /// The HAL.
     pub hal: InProcHal,
     /// Recorded ticks (every `record_every` ticks; 0: none).
@@ -302,13 +303,34 @@ impl Simulation {
     ) -> anyhow::Result<Self> {
         human.validate().map_err(anyhow::Error::msg)?;
         let gantry = Gantry::new(gantry).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let follower = crate::forest_model::follower(kernel.follower)
+        let kernel = RobotKernel::Gantry(Box::new(
+            Kernel::new(kernel, gantry).map_err(|e| anyhow::anyhow!("{e}"))?,
+        ));
+        let plant = Plant::enabled(plant, Human::new(human, plant.start), seed);
+        Self::assemble(kernel, plant)
+    }
+
+    /// A simulation of `robot` (the gantry with its default parameters, or
+    /// a serial arm; [`crate::robot`]); errors as [`Simulation::new`].
+    pub fn for_robot(
+        kernel: KernelConfig,
+        robot: &Robot,
+        plant: PlantParams,
+        human: HumanParams,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
+        human.validate().map_err(anyhow::Error::msg)?;
+        let kernel = robot.kernel(kernel)?;
+        let plant = Plant::enabled_robot(plant, human, seed, robot);
+        Self::assemble(kernel, plant)
+    }
+
+    fn assemble(mut kernel: RobotKernel, plant: Plant) -> anyhow::Result<Self> {
+        let follower = crate::forest_model::follower(kernel.follower_config())
             .map_err(|e| anyhow::anyhow!("default forest: {e:?}"))?;
-        let mut kernel = Kernel::new(kernel, gantry).map_err(|e| anyhow::anyhow!("{e}"))?;
         if follower.is_some() {
             kernel.set_forest_follower(follower);
         }
-        let plant = Plant::enabled(plant, Human::new(human, plant.start), seed);
         let hal = InProcHal {
             clock: SimClock::new(),
             sensor: SimSensor::default(),

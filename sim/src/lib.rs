@@ -28,5 +28,6 @@ pub mod inproc;
 pub mod pixel_camera;
 pub mod plant;
 pub mod record;
+pub mod robot;
 pub mod scenario;
 pub mod task;

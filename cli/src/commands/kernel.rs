@@ -39,8 +39,7 @@ use tandem_hostio::bus::ft::CanForceTorque;
 use tandem_hostio::bus::joint_bus::{CanJointBus, JointBusConfig};
 use tandem_hostio::bus::{BusChoice, BusPort};
 use tandem_hostio::link::{HostLinkConfig, IoxHostLink, MonotonicClock};
-use tandem_kernel::{Gantry, GantryConfig, TICK_PERIOD_NS};
-use tandem_sim::inproc::GantryKernel;
+use tandem_kernel::{Kernel, Kinematics, TICK_PERIOD_NS};
 
 /// `tandem kernel` arguments.
 #[derive(Debug, clap::Args)]
@@ -106,8 +105,9 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     let stall = args.stall_tolerance_ms;
     cfg.force.timeout_ticks = cfg.force.timeout_ticks.max(stall);
     cfg.bus.feedback_misses = cfg.bus.feedback_misses.max(stall);
-    let gantry = Gantry::new(GantryConfig::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut kernel: GantryKernel = tandem_kernel::Kernel::new(cfg, gantry)
+    let robot = scenario.robot()?;
+    let mut kernel = robot
+        .kernel(cfg)
         .map_err(|e| anyhow::anyhow!("kernel config: {e}"))?;
     if let Some(f) = tandem_sim::forest_model::follower(cfg.follower)
         .map_err(|e| anyhow::anyhow!("default forest: {e:?}"))?
@@ -125,9 +125,25 @@ pub fn run(args: &KernelArgs) -> Result<()> {
     {
         kernel.set_intention_network(n);
     }
+    tandem_sim::with_kernel!(&mut kernel, k => serve(k, args, &scenario, &cfg, seconds))
+}
 
+/// The kernel's life on the bus, for whichever robot: start-up, the 1 kHz
+/// loop, the end.
+fn serve<K: Kinematics<J>, const J: usize>(
+    kernel: &mut Kernel<K, J>,
+    args: &KernelArgs,
+    scenario: &tandem_sim::scenario::Scenario,
+    cfg: &tandem_kernel::KernelConfig,
+    seconds: f64,
+) -> Result<()> {
+    let stall = args.stall_tolerance_ms;
     let choice = BusChoice::resolve(&args.bus);
-    println!("tandem kernel: scenario {} on bus {choice}", scenario.name);
+    println!(
+        "tandem kernel: scenario {} ({}, {J} joints) on bus {choice}",
+        scenario.name,
+        scenario.robot.kind.name()
+    );
     if stall > 0 {
         println!(
             "tandem kernel: tolerating host stalls up to {stall} ms (bus K = {}, kernel feedback misses {}, F/T timeout {} ticks); not the real-time settings",
@@ -137,7 +153,7 @@ pub fn run(args: &KernelArgs) -> Result<()> {
         );
     }
     let jcfg = JointBusConfig {
-        joints: 4,
+        joints: J,
         deadline_misses: args.deadline_misses.max(stall).max(1),
         start_timeout: Duration::from_secs_f64(args.start_timeout.max(0.1)),
         // The kernel reads the F/T node too: commission it with the drives.

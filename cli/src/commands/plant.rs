@@ -28,6 +28,12 @@ pub fn run_session(
     opts.physics = s.plant;
     opts.initial_positions = s.plant.start.to_vec();
     opts.seed = s.seed;
+    let robot = s.robot()?;
+    if robot.chain.is_some() {
+        // The scenario's arm: its drives, on nodes 1…n.
+        opts.joints = robot.joints();
+        opts.robot = Some(robot);
+    }
     let ipc = ipc.config()?;
     let endpoint = Endpoint::open(&ipc, "tandem-plant")?;
     // After the iceoryx2 node (which installs its own handler): ours chains to it.
@@ -99,7 +105,8 @@ pub struct PlantArgs {
     /// name (`vcan0`, `can0`), or `shm:NAME`.
     #[arg(long, default_value = "auto")]
     pub bus: String,
-    /// Number of joint drives (nodes 1…n).
+    /// Number of joint drives (nodes 1…n). With `--session`, a scenario
+    /// whose `[robot]` is an arm sets it to the arm's joint count.
     #[arg(long, default_value_t = 4)]
     pub joints: usize,
     /// Leave out the F/T sensor node.

@@ -138,6 +138,10 @@ pub struct PlantOptions {
     pub physics: tandem_sim::plant::PlantParams,
     /// Set (e.g. by a SIGTERM handler) to end the run cleanly.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// A serial arm instead of the gantry (`tandem_sim::robot`): its joints
+    /// (then `joints` must equal the arm's count), drives and start joints;
+    /// `initial_positions` is then not used.
+    pub robot: Option<tandem_sim::robot::Robot>,
 }
 
 /// The plant's state after one SYNC, for observers (truth publisher, recorder).
@@ -176,6 +180,7 @@ impl Default for PlantOptions {
             human: tandem_sim::plant::human::HumanParams::default(),
             physics: tandem_sim::plant::PlantParams::default(),
             stop: None,
+            robot: None,
         }
     }
 }
@@ -275,18 +280,34 @@ pub fn run_observed(
         port.describe()
     );
     let mut physics = opts.physics;
-    physics.start = std::array::from_fn(|i| opts.initial_positions.get(i).copied().unwrap_or(0.0));
-    let mut plant = Plant::new(
-        physics,
-        Human::new(opts.human.clone(), physics.start),
-        opts.seed,
-        opts.joints,
-    );
-    for j in 4..opts.joints {
-        if let (Some(d), Some(&p)) = (plant.drive_mut(j), opts.initial_positions.get(j)) {
-            *d = tandem_sim::plant::drive::Drive::new(physics.drive, p);
+    let mut plant = match opts.robot.as_ref().filter(|r| r.chain.is_some()) {
+        Some(robot) => {
+            anyhow::ensure!(
+                opts.joints == robot.joints(),
+                "--joints {}: the {} has {} joints",
+                opts.joints,
+                robot.kind.name(),
+                robot.joints()
+            );
+            Plant::for_robot(physics, opts.human.clone(), opts.seed, robot)
         }
-    }
+        None => {
+            physics.start =
+                std::array::from_fn(|i| opts.initial_positions.get(i).copied().unwrap_or(0.0));
+            let mut plant = Plant::new(
+                physics,
+                Human::new(opts.human.clone(), physics.start),
+                opts.seed,
+                opts.joints,
+            );
+            for j in 4..opts.joints {
+                if let (Some(d), Some(&p)) = (plant.drive_mut(j), opts.initial_positions.get(j)) {
+                    *d = tandem_sim::plant::drive::Drive::new(physics.drive, p);
+                }
+            }
+            plant
+        }
+    };
     let hb_ms = heartbeat_ms(opts.heartbeat_period);
     let start = Instant::now();
     let mut nodes: Vec<NodeState> = (0..opts.joints)
@@ -345,6 +366,10 @@ pub fn run_observed(
                             | NmtCommand::ResetNode
                             | NmtCommand::ResetCommunication => NmtState::PreOperational,
                         };
+                        let power_on = match n.node {
+                            Node::Joint(j) => plant.drive_params(usize::from(j)),
+                            Node::ForceTorque => physics.drive,
+                        };
                         let drive = match n.node {
                             Node::Joint(j) => plant.drive_mut(usize::from(j)),
                             Node::ForceTorque => None,
@@ -362,7 +387,7 @@ pub fn run_observed(
                             // Application reset: the drive's power-on state
                             // and the dictionary's defaults.
                             if let Some(d) = drive {
-                                d.power_on_reset(physics.drive);
+                                d.power_on_reset(power_on);
                             }
                             if n.node == Node::ForceTorque {
                                 ft = FtNode::new();

@@ -16,6 +16,16 @@
 //! Joints 0–3 are the gantry's x, y, z (m) and yaw (rad); a plant may have
 //! more joints (up to [`tandem_canopen::MAX_JOINTS`]), which carry no load.
 //!
+//! **A serial arm** ([`Plant::for_robot`], design §13): one position-
+//! controlled drive per arm joint (rad; limits from the joint table), the
+//! object rigidly at the flange. The pose the partner feels is the flange's
+//! `[x, y, z, ψ]` (forward kinematics of the drives' positions, ψ the
+//! heading of the flange x axis); the object's acceleration is the flange's
+//! over the last step (finite difference of J q̇); each drive carries
+//! `J_jᵀ w` of the object's wrench `w = [f_w; 0, 0, τ_z]` (its column of the
+//! geometric Jacobian); the sensor at the flange measures `Rᵀ f_w` and
+//! `Rᵀ (0, 0, τ_z)` with R the flange rotation.
+//!
 //! Physics of the object (mass `m_o`, at the end effector):
 //! `m_o ẍ = f_h + f_r + m_o g`, with f_r the force the robot applies. What
 //! the object exerts on the robot is
@@ -30,6 +40,7 @@ pub mod drive;
 pub mod human;
 pub mod sensor;
 
+use crate::robot::{ArmChain, Robot};
 use drive::{Drive, DriveParams};
 use human::Human;
 use sensor::{FtSensor, SensorParams};
@@ -71,6 +82,14 @@ pub type JointAnswer = (JointTpdo, Option<Emergency>);
 pub struct Plant {
     params: PlantParams,
     drives: Vec<Drive>,
+    /// Each drive's parameters (the gantry's: `params.drive` for all).
+    drive_params: Vec<DriveParams>,
+    /// A serial arm's chain (`None`: the gantry).
+    arm: Option<ArmChain>,
+    /// The arm's flange twist `[v; ω]` (base frame) after the last step.
+    flange_velocity: [f64; 6],
+    /// The arm's flange linear acceleration over the last step.
+    flange_acceleration: [f64; 3],
     human: Human,
     sensor: FtSensor,
     t_ns: u64,
@@ -84,13 +103,18 @@ impl Plant {
     /// modelled; extra joints start at 0) at rest at `params.start`, its
     /// drives powered up in "not ready to switch on", as on a real bus.
     pub fn new(params: PlantParams, human: Human, seed: u64, joints: usize) -> Self {
-        let drives = (0..joints.clamp(1, tandem_canopen::MAX_JOINTS))
+        let n = joints.clamp(1, tandem_canopen::MAX_JOINTS);
+        let drives = (0..n)
             .map(|i| Drive::new(params.drive, params.start.get(i).copied().unwrap_or(0.0)))
             .collect();
         let m = params.object_mass;
         Plant {
             params,
             drives,
+            drive_params: vec![params.drive; n],
+            arm: None,
+            flange_velocity: [0.0; 6],
+            flange_acceleration: [0.0; 3],
             human,
             sensor: FtSensor::new(params.sensor, seed),
             t_ns: 0,
@@ -99,13 +123,72 @@ impl Plant {
         }
     }
 
+    /// The plant of `robot` (design §13 for an arm): the gantry as
+    /// [`Plant::new`] with four joints; an arm's joints at its start joints,
+    /// each drive from the joint table ([`ArmChain::drive_params`]), the
+    /// object at the flange, the partner starting at the flange's pose.
+    /// Drives powered up in "not ready to switch on".
+    pub fn for_robot(
+        params: PlantParams,
+        human: crate::plant::human::HumanParams,
+        seed: u64,
+        robot: &Robot,
+    ) -> Self {
+        let Some(chain) = robot.chain else {
+            let mut p = params;
+            p.start = std::array::from_fn(|i| robot.start_joints.get(i).copied().unwrap_or(0.0));
+            return Plant::new(p, Human::new(human, p.start), seed, 4);
+        };
+        let drive_params = chain.drive_params();
+        let drives = drive_params
+            .iter()
+            .zip(robot.start_joints.iter())
+            .map(|(d, q)| Drive::new(*d, *q))
+            .collect();
+        let m = params.object_mass;
+        let mut p = Plant {
+            params,
+            drives,
+            drive_params,
+            arm: Some(chain),
+            flange_velocity: [0.0; 6],
+            flange_acceleration: [0.0; 3],
+            human: Human::new(human.clone(), params.start),
+            sensor: FtSensor::new(params.sensor, seed),
+            t_ns: 0,
+            last_human_force: [0.0; 4],
+            last_reaction: [0.0, 0.0, -m * GRAVITY, 0.0],
+        };
+        let start = p.pose();
+        p.params.start = start;
+        p.human = Human::new(human, start);
+        p
+    }
+
     /// The four gantry drives already taken through the CiA 402 enable
     /// sequence (shutdown → switch on → enable operation), the state a
     /// master leaves them in after its start-up: what the in-process runner
     /// starts from.
     pub fn enabled(params: PlantParams, human: Human, seed: u64) -> Self {
         let mut p = Plant::new(params, human, seed, 4);
-        for d in &mut p.drives {
+        p.enable_all();
+        p
+    }
+
+    /// [`Plant::for_robot`] with every drive enabled (as [`Plant::enabled`]).
+    pub fn enabled_robot(
+        params: PlantParams,
+        human: crate::plant::human::HumanParams,
+        seed: u64,
+        robot: &Robot,
+    ) -> Self {
+        let mut p = Plant::for_robot(params, human, seed, robot);
+        p.enable_all();
+        p
+    }
+
+    fn enable_all(&mut self) {
+        for d in &mut self.drives {
             for request in [
                 tandem_hal::DriveRequest::Disable,
                 tandem_hal::DriveRequest::Shutdown,
@@ -122,7 +205,49 @@ impl Plant {
                 let _ = d.on_sync(0.0, 0.0);
             }
         }
-        p
+    }
+
+    /// The parameters of joint `j`'s drive (a power-on reset restores them).
+    pub fn drive_params(&self, j: usize) -> DriveParams {
+        self.drive_params
+            .get(j)
+            .copied()
+            .unwrap_or(self.params.drive)
+    }
+
+    /// The arm's chain (`None`: the gantry).
+    pub fn arm(&self) -> Option<&ArmChain> {
+        self.arm.as_ref()
+    }
+
+    /// The joint positions.
+    pub fn joint_positions(&self) -> Vec<f64> {
+        self.drives.iter().map(Drive::position).collect()
+    }
+
+    /// The joint velocities.
+    pub fn joint_velocities(&self) -> Vec<f64> {
+        self.drives.iter().map(Drive::velocity).collect()
+    }
+
+    /// The arm's flange pose and Jacobian columns at the drives' positions.
+    fn arm_kinematics(&self) -> Option<(tandem_kernel::kinematics::Pose, Vec<[f64; 6]>)> {
+        let chain = self.arm.as_ref()?;
+        chain.forward_jacobian(&self.joint_positions())
+    }
+
+    /// The arm's flange twist J q̇ at the drives' state.
+    fn arm_twist(&self) -> [f64; 6] {
+        let Some((_, cols)) = self.arm_kinematics() else {
+            return [0.0; 6];
+        };
+        let mut t = [0.0; 6];
+        for (c, d) in cols.iter().zip(self.drives.iter()) {
+            for (ti, ci) in t.iter_mut().zip(c.iter()) {
+                *ti += ci * d.velocity();
+            }
+        }
+        t
     }
 
     /// Number of joints.
@@ -144,13 +269,30 @@ impl Plant {
         std::array::from_fn(|i| self.drives.get(i).map_or(0.0, &f))
     }
 
-    /// The true end-effector (= object) pose.
+    /// The true end-effector (= object) pose `[x, y, z, ψ]`: the gantry's
+    /// joints, or the arm's flange position and heading (design §13).
     pub fn pose(&self) -> [f64; 4] {
+        if self.arm.is_some() {
+            return match self.arm_kinematics() {
+                Some((pose, _)) => [
+                    pose.translation[0],
+                    pose.translation[1],
+                    pose.translation[2],
+                    crate::robot::heading(&pose),
+                ],
+                None => [f64::NAN; 4],
+            };
+        }
         self.axis(Drive::position)
     }
 
-    /// The true end-effector velocity.
+    /// The true end-effector velocity `[v, ω_z]` (the arm's flange twist's
+    /// linear part and its angular rate about world z).
     pub fn velocity(&self) -> [f64; 4] {
+        if self.arm.is_some() {
+            let t = self.flange_velocity;
+            return [t[0], t[1], t[2], t[5]];
+        }
         self.axis(Drive::velocity)
     }
 
@@ -179,8 +321,9 @@ impl Plant {
         &mut self.sensor
     }
 
-    /// Feedback of the four gantry joints at the current time.
-    pub fn feedback(&self) -> [JointFeedback; 4] {
+    /// Feedback of the joints at the current time (entries beyond the
+    /// plant's joints are the default).
+    pub fn feedback(&self) -> [JointFeedback; tandem_canopen::MAX_JOINTS] {
         let stamp = Instant(self.t_ns);
         std::array::from_fn(|i| match self.drives.get(i) {
             Some(d) => {
@@ -201,6 +344,25 @@ impl Plant {
     /// The true wrench in the sensor frame after the last step: `Rᵀ f_w`.
     pub fn sensor_truth(&self) -> Wrench {
         let fw = self.last_reaction;
+        if self.arm.is_some() {
+            // At the flange: R = ⁰R_F, force Rᵀ f, torque Rᵀ (0, 0, τ_z).
+            let Some((pose, _)) = self.arm_kinematics() else {
+                return Wrench {
+                    force: [f64::NAN; 3],
+                    torque: [f64::NAN; 3],
+                };
+            };
+            let r = pose.rotation;
+            let f = [fw[0], fw[1], fw[2]];
+            let tau = [0.0, 0.0, fw[3]];
+            let rt = |v: [f64; 3]| -> [f64; 3] {
+                std::array::from_fn(|i| (0..3).map(|k| r[(k, i)] * v[k]).sum())
+            };
+            return Wrench {
+                force: rt(f),
+                torque: rt(tau),
+            };
+        }
         let yaw = self.drives.get(3).map_or(0.0, Drive::position);
         let (s, c) = (yaw.sin(), yaw.cos());
         Wrench {
@@ -230,22 +392,53 @@ impl Plant {
         self.human.observe(t, &pose, &vel);
         let fh = self.human.force(t, &pose, &vel);
         self.last_human_force = fh;
-        let load = self.reaction(fh);
+        let load = self.joint_loads(&self.reaction(fh));
         let answers = self
             .drives
             .iter_mut()
             .enumerate()
             .map(|(j, d)| stepped(j).then(|| d.on_sync(dt, -load.get(j).copied().unwrap_or(0.0))))
             .collect();
+        if self.arm.is_some() {
+            let before = self.flange_velocity;
+            self.flange_velocity = self.arm_twist();
+            if dt > 0.0 {
+                self.flange_acceleration =
+                    std::array::from_fn(|i| (self.flange_velocity[i] - before[i]) / dt);
+            }
+        }
         self.last_reaction = self.reaction(fh);
         self.t_ns += (dt * 1e9).round() as u64;
         answers
     }
 
-    /// `f_w = f_h − m_o ẍ − m_o g e_z` with the drives' current accelerations.
+    /// What each drive carries of the object's wrench `f_w` (world frame,
+    /// `[F, τ_z]`): the gantry's joint j takes component j; an arm's joint
+    /// takes `J_jᵀ [F; 0, 0, τ_z]` (its Jacobian column).
+    fn joint_loads(&self, fw: &[f64; 4]) -> Vec<f64> {
+        if self.arm.is_none() {
+            return fw.to_vec();
+        }
+        let w = [fw[0], fw[1], fw[2], 0.0, 0.0, fw[3]];
+        match self.arm_kinematics() {
+            Some((_, cols)) => cols
+                .iter()
+                .map(|c| c.iter().zip(w.iter()).map(|(a, b)| a * b).sum())
+                .collect(),
+            None => vec![0.0; self.drives.len()],
+        }
+    }
+
+    /// `f_w = f_h − m_o ẍ − m_o g e_z` with the drives' current
+    /// accelerations (an arm: the flange's over the last step).
     fn reaction(&self, fh: [f64; 4]) -> [f64; 4] {
         let m = self.params.object_mass;
-        let a = self.axis(Drive::acceleration);
+        let a = if self.arm.is_some() {
+            let a = self.flange_acceleration;
+            [a[0], a[1], a[2], 0.0]
+        } else {
+            self.axis(Drive::acceleration)
+        };
         [
             fh[0] - m * a[0],
             fh[1] - m * a[1],

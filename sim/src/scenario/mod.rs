@@ -6,6 +6,7 @@
 //! keys, missing values and impossible parameters are refused with the key
 //! and the reason.
 
+pub mod arm;
 pub mod assist;
 pub mod contact;
 pub mod handover;
@@ -263,6 +264,10 @@ pub struct Scenario {
     /// `[kernel]` table laid over it).
     #[serde(default = "default_kernel", deserialize_with = "kernel_over_defaults")]
     pub kernel: KernelConfig,
+    /// The machine: the gantry (default) or a serial arm
+    /// ([`crate::robot`]).
+    #[serde(default)]
+    pub robot: crate::robot::RobotSection,
     /// The plant.
     #[serde(default)]
     pub plant: PlantParams,
@@ -393,6 +398,14 @@ impl Scenario {
             || (self.task.is_some() && task::TASK_METRICS.iter().any(|(m, _)| *m == name))
             || (self.contact.is_some() && contact::CONTACT_METRICS.iter().any(|(m, _)| *m == name))
             || (self.assist.is_some() && assist::ASSIST_METRICS.iter().any(|(m, _)| *m == name))
+            || (self.robot.kind != crate::robot::RobotKind::Gantry
+                && arm::ARM_METRICS.iter().any(|(m, _)| *m == name))
+    }
+
+    /// The scenario's robot, resolved against `plant.start` (an arm's
+    /// start joints solved from its seed posture); the error names the key.
+    pub fn robot(&self) -> anyhow::Result<crate::robot::Robot> {
+        crate::robot::Robot::resolve(&self.robot, &self.plant.start)
     }
 
     /// Check every parameter; the error names the key.
@@ -411,7 +424,33 @@ impl Scenario {
         if self.record_every == 0 {
             anyhow::bail!("record_every: must be >= 1");
         }
-        check_kernel(&self.kernel)?;
+        let robot = self.robot()?;
+        if robot.chain.is_some() {
+            if self.plant.drive != crate::plant::drive::DriveParams::default() {
+                anyhow::bail!("plant.drive: an arm's drives come from its joint table (robot.kind = \"{}\"); leave [plant.drive] out", robot.kind.name());
+            }
+            for (present, what) in [
+                (self.contact.is_some(), "a [contact] section"),
+                (self.assist.is_some(), "an [assist] section"),
+                (
+                    self.vision
+                        .as_ref()
+                        .is_some_and(|v| v.source == crate::pixel_camera::VisionSource::Pixels),
+                    "a pixel camera ([vision] source = \"pixels\")",
+                ),
+            ] {
+                if present {
+                    anyhow::bail!(
+                        "robot.kind: the {} runs no scenario with {what} (those are the gantry's)",
+                        robot.kind.name()
+                    );
+                }
+            }
+        }
+        robot
+            .kernel(self.kernel)
+            .map(|_| ())
+            .map_err(|e| anyhow::anyhow!("kernel: {e}"))?;
         if !(self.plant.object_mass.is_finite() && self.plant.object_mass >= 0.0) {
             anyhow::bail!("plant.object_mass: must be finite and >= 0");
         }

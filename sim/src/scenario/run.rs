@@ -30,7 +30,12 @@ pub struct Outcome {
 
 /// The kernel configuration a scenario asks for, checked.
 pub fn kernel_config(s: &Scenario) -> anyhow::Result<KernelConfig> {
-    super::check_kernel(&s.kernel).map_err(|e| anyhow::anyhow!("scenario `{}`: {e}", s.name))?;
+    s.robot()
+        .and_then(|r| {
+            r.kernel(s.kernel)
+                .map_err(|e| anyhow::anyhow!("kernel: {e}"))
+        })
+        .map_err(|e| anyhow::anyhow!("scenario `{}`: {e}", s.name))?;
     Ok(s.kernel)
 }
 
@@ -97,13 +102,15 @@ fn run_inner(
     frames: Option<&std::path::Path>,
 ) -> anyhow::Result<(Outcome, Option<Recording>)> {
     let cfg = kernel_config(s)?;
-    let mut sim = Simulation::new(
-        cfg,
-        GantryConfig::default(),
-        s.plant,
-        s.human.clone(),
-        s.seed,
-    )?;
+    let robot = s.robot()?;
+    if record.is_some() && robot.chain.is_some() {
+        anyhow::bail!(
+            "scenario `{}`: a recorded session (tandem record, the firmware replay) is the gantry's; robot.kind = \"{}\" is not recorded",
+            s.name,
+            robot.kind.name()
+        );
+    }
+    let mut sim = Simulation::for_robot(cfg, &robot, s.plant, s.human.clone(), s.seed)?;
     sim.record_every = s.record_every;
     sim.tap_vision = s.assist.is_some();
     if let Some(v) = &s.vision {
@@ -277,6 +284,9 @@ pub fn finish_with(
             log,
             records.iter().map(|r| r.pose),
         ));
+    }
+    if let Some(chain) = s.robot().ok().and_then(|r| r.chain) {
+        metrics.extend(super::arm::metrics(&chain, &records));
     }
     let verdicts = metrics::judge(s, &metrics);
     Outcome {
