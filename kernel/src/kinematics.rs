@@ -40,6 +40,7 @@ pub use manipulability::Manipulability;
 
 use crate::config::{finite, ConfigError};
 use crate::TaskVector;
+use tandem_hal::Quaternion;
 
 /// Why a kinematic map failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -105,6 +106,21 @@ pub trait Kinematics<const J: usize> {
     /// the enable). The default does nothing.
     fn sync(&mut self, q: &[f64; J]) {
         let _ = q;
+    }
+
+    /// The orientation of the force/torque sensor (sensor → world) at the
+    /// measured joints `q`, whose task pose is `x` (what [`forward`]
+    /// returned for `q`). The read phase calls it once per tick and hands
+    /// it to the force pipeline, which rotates the processed wrench into
+    /// the world frame and compensates the tool's gravity with it. The
+    /// default, for a mapping whose sensor only yaws with the task pose
+    /// (the gantry), is the rotation by ψ = `x[3]` about world z
+    /// ([`yaw_quaternion`](crate::force::yaw_quaternion)).
+    ///
+    /// [`forward`]: Kinematics::forward
+    fn sensor_orientation(&self, q: &[f64; J], x: &TaskVector) -> Quaternion {
+        let _ = q;
+        crate::force::yaw_quaternion(x[3])
     }
 }
 

@@ -144,11 +144,18 @@ fn run<const N: usize>(
     let r_ref = rotation(&classic_fk(rows, &start));
     let yaw_ref = r_ref[(1, 0)].atan2(r_ref[(0, 0)]);
     let x0 = k.command().0;
+    // The push as the yaw-only sensor frame Rz(ψ) saw it: in the world,
+    // Rz(ψ) [F; 0, 0, τ_z], turning with the heading. The sensor sits at the
+    // flange (the kernel rotates its reading by the flange rotation R), so
+    // the sensor-frame wrench is Rᵀ Rz(ψ) of it, R and ψ at the start.
+    let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_ref).into_inner();
+    let f_s = r_ref.transpose() * rz * Vector3::new(push[0], push[1], push[2]);
+    let t_s = r_ref.transpose() * Vector3::new(0.0, 0.0, push[3]);
     let mut wrench = BIAS;
-    wrench[0] += push[0];
-    wrench[1] += push[1];
-    wrench[2] += push[2];
-    wrench[5] += push[3];
+    for i in 0..3 {
+        wrench[i] += f_s[i];
+        wrench[3 + i] += t_s[i];
+    }
     h.sensor.wrench = Wrench::from_array(wrench);
     for i in 0..n {
         k.tick(&mut h);
@@ -267,4 +274,67 @@ fn forward_is_flange_origin_and_heading() {
         }
         assert!((x[3] - t[(1, 0)].atan2(t[(0, 0)])).abs() < 1e-12);
     }
+}
+
+/// The F/T sensor sits at the flange: with the tool pointing down (flange
+/// z = −world z, an Rx(π) about the heading) the kernel rotates the
+/// sensor-frame reading by the full flange rotation, so the world force
+/// and world τ_z it reports (telemetry `human_force`, the force
+/// pipeline's `ForceOutput::task`) are the world push the test applies
+/// through the sensor frame (Rᵀ of it, R from the independent classic-DH
+/// FK). With the yaw-only orientation Rz(ψ) the vertical force and τ_z
+/// would come out with the wrong sign.
+#[test]
+fn an_arm_pointing_down_measures_a_world_push() {
+    fn check<const N: usize>(dls: Dls<N>, rows: &[(f64, f64, f64)], q0: [f64; N], start: [f64; N]) {
+        let r = rotation(&classic_fk(rows, &start));
+        assert!(r[(2, 2)] < -0.999, "the tool points down: {r}");
+        let arm = ArmKinematics::new(dls, ArmGains::default(), q0).unwrap();
+        let mut cfg = config();
+        cfg.auto_enable = false; // stays in Ready: nothing moves
+        cfg.force.deadband = [0.0; 6];
+        let mut k: Kernel<ArmKinematics<N>, N> = Kernel::new(cfg, arm).unwrap();
+        let mut h = MockHal {
+            joints: IdealJoints::at(&start),
+            sensor: ConstantSensor::new(Wrench::from_array(BIAS)),
+            ..MockHal::default()
+        };
+        for _ in 0..50 {
+            k.tick(&mut h);
+        }
+        assert_eq!(k.state(), KernelState::Ready);
+        let f_w = Vector3::new(6.0, -4.0, 9.0);
+        let t_w = Vector3::new(0.3, -0.2, 0.7);
+        let (f_s, t_s) = (r.transpose() * f_w, r.transpose() * t_w);
+        let mut wrench = BIAS;
+        for i in 0..3 {
+            wrench[i] += f_s[i];
+            wrench[3 + i] += t_s[i];
+        }
+        h.sensor.wrench = Wrench::from_array(wrench);
+        // The 30 Hz low-pass settles to rounding within 1 s.
+        for _ in 0..1000 {
+            k.tick(&mut h);
+        }
+        assert_eq!(k.state(), KernelState::Ready);
+        let got = k.telemetry().human_force;
+        let want = [f_w.x, f_w.y, f_w.z, t_w.z];
+        for (g, w) in got.iter().zip(want.iter()) {
+            assert!((g - w).abs() < 1e-9, "{got:?} vs {want:?}");
+        }
+    }
+    let start = [0.1, deg(40.0), 0.0, deg(-80.0), 0.0, deg(60.0), 0.2];
+    check(
+        Dls::new(arms::iiwa14_r820().unwrap(), arms::IIWA14_DLS).unwrap(),
+        &IIWA_CLASSIC,
+        arms::IIWA14_DLS.preferred_posture,
+        start,
+    );
+    let start = [0.2, deg(-100.0), deg(80.0), deg(-70.0), deg(-90.0), 0.1];
+    check(
+        Dls::new(arms::ur5e().unwrap(), arms::UR5E_DLS).unwrap(),
+        &UR5E_CLASSIC,
+        arms::UR5E_DLS.preferred_posture,
+        start,
+    );
 }

@@ -353,6 +353,9 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     overrun_run: u32,
     q_cmd: [f64; J],
     x_meas: TaskVector,
+    /// The joints of the last complete reading whose forward kinematics
+    /// succeeded (x_meas is theirs): where the sensor orientation is taken.
+    q_meas: [f64; J],
     counters: Counters,
     last_start: Option<Instant>,
     exec_max_ns: u64,
@@ -441,6 +444,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             overrun_run: 0,
             q_cmd: [0.0; J],
             x_meas: [0.0; AXES],
+            q_meas: [0.0; J],
             counters: Counters::default(),
             last_start: None,
             exec_max_ns: 0,

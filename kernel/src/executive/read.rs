@@ -3,7 +3,7 @@
 //! pipeline, and the host messages.
 
 use super::{Kernel, MAX_HOST_MESSAGES_PER_TICK};
-use crate::force::{yaw_quaternion, ForceFault, ForceOutput, SampleOutcome};
+use crate::force::{ForceFault, ForceOutput, SampleOutcome};
 use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::{TaskVector, AXES, TICK_PERIOD_NS};
@@ -90,7 +90,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 None
             }
         };
-        let orientation = yaw_quaternion(self.x_meas[3]);
+        // The sensor's orientation at the last complete joint reading (the
+        // gantry: the yaw x[3]; an arm: the flange's full rotation).
+        let orientation = self.kin.sensor_orientation(&self.q_meas, &self.x_meas);
         let force = match self.force.process(sample.as_ref(), &orientation) {
             Ok(o) => Some(o),
             Err(f) => {
@@ -364,7 +366,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 self.kin.sync(&q);
             }
             match self.kin.forward(&q) {
-                Ok(x) => self.x_meas = x,
+                Ok(x) => {
+                    self.x_meas = x;
+                    self.q_meas = q;
+                }
                 Err(_) => self.fault(Reason::Kinematics),
             }
         }

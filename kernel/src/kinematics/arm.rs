@@ -340,6 +340,30 @@ impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
         Ok((step.q, step.qd))
     }
 
+    /// The flange orientation ⁰R_F of the measured joints `q` (the F/T
+    /// sensor sits at the flange, its frame the flange frame): one forward
+    /// kinematics of the chain per call (`forward`, which takes `&self`,
+    /// cannot keep its rotation for this). When that fails (a non-finite
+    /// joint), the heading-only default, the rotation by `x[3]` about z.
+    fn sensor_orientation(&self, q: &[f64; N], x: &TaskVector) -> tandem_hal::Quaternion {
+        match self.dls.chain().forward(q) {
+            Ok(pose) => {
+                let r = orientation_of(&pose);
+                let c = r.quaternion();
+                if c.coords.iter().all(|v| v.is_finite()) {
+                    return tandem_hal::Quaternion {
+                        w: c.w,
+                        x: c.i,
+                        y: c.j,
+                        z: c.k,
+                    };
+                }
+                crate::force::yaw_quaternion(x[3])
+            }
+            Err(_) => crate::force::yaw_quaternion(x[3]),
+        }
+    }
+
     fn sync(&mut self, q: &[f64; N]) {
         if !q.iter().all(|v| v.is_finite()) {
             return;
