@@ -8,6 +8,7 @@
 
 use tandem_hal::mock::{IdealJoints, NullHost, PushSensor, StepClock};
 use tandem_hal::Parts;
+use tandem_kernel::kinematics::ArmKinematics;
 use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig};
 
 /// The bench HAL: the HAL mock's step clock (+500 µs per call, two calls per
@@ -37,5 +38,47 @@ pub fn warm_up(k: &mut Kernel<Gantry, 4>, hal: &mut BenchHal) {
         k.state(),
         tandem_hal::msg::KernelState::Active,
         "bench kernel did not become active"
+    );
+}
+
+/// The iiwa's joints at the bench start: tool pointing down-ish, elbow
+/// bent, away from singularities and limits.
+pub const IIWA_BENCH_START: [f64; 7] = [0.1, 0.698_131_7, 0.0, -1.396_263_4, 0.0, 1.047_197_6, 0.2];
+
+/// The bench kernel ([`bench_kernel`]'s settings) for the KUKA LBR iiwa 14
+/// R820: `Kernel<ArmKinematics<7>, 7>` with the shipped differential IK, a
+/// workspace box around the arm's reach, and its bench HAL with the ideal
+/// drives at [`IIWA_BENCH_START`].
+pub fn bench_arm_kernel() -> (Kernel<ArmKinematics<7>, 7>, BenchHal) {
+    use tandem_kernel::kinematics::{arms, ArmGains, Dls};
+    let mut cfg = KernelConfig {
+        auto_enable: true,
+        ..KernelConfig::default()
+    };
+    cfg.timing.budget_ns = u64::MAX;
+    cfg.force.tare_samples = 10;
+    cfg.force.tare_max_spread = 100.0;
+    cfg.safety.workspace_min = [-1.5, -1.5, -0.5, -10.0];
+    cfg.safety.workspace_max = [1.5, 1.5, 1.5, 10.0];
+    let chain = arms::iiwa14_r820().expect("shipped iiwa table is valid");
+    let dls = Dls::new(chain, arms::IIWA14_DLS).expect("shipped iiwa IK is valid");
+    let arm = ArmKinematics::new(dls, ArmGains::default(), IIWA_BENCH_START)
+        .expect("bench start is within the limits");
+    let hal = BenchHal {
+        joints: IdealJoints::at(&IIWA_BENCH_START),
+        ..BenchHal::default()
+    };
+    (Kernel::new(cfg, arm).expect("bench config is valid"), hal)
+}
+
+/// Tick an arm's kernel until it is Active.
+pub fn warm_up_arm<const N: usize>(k: &mut Kernel<ArmKinematics<N>, N>, hal: &mut BenchHal) {
+    for _ in 0..100 {
+        k.tick(hal);
+    }
+    assert_eq!(
+        k.state(),
+        tandem_hal::msg::KernelState::Active,
+        "bench arm kernel did not become active"
     );
 }

@@ -6,6 +6,10 @@ use anyhow::{bail, Context, Result};
 use std::process::Command;
 
 fn callgrind(exe: &std::path::Path, function: &str, n: u64) -> Result<u64> {
+    callgrind_args(exe, function, &[n.to_string()])
+}
+
+fn callgrind_args(exe: &std::path::Path, function: &str, args: &[String]) -> Result<u64> {
     let out_file = std::env::temp_dir().join(format!("tandem-callgrind-{function}.out"));
     let out = Command::new("valgrind")
         .args([
@@ -14,7 +18,7 @@ fn callgrind(exe: &std::path::Path, function: &str, n: u64) -> Result<u64> {
         ])
         .arg(format!("--toggle-collect=kernel_ticks::{function}"))
         .arg(exe)
-        .arg(n.to_string())
+        .args(args)
         .output()
         .context("running valgrind (is it installed? apt-get install valgrind)")?;
     let text = String::from_utf8_lossy(&out.stderr);
@@ -51,6 +55,9 @@ pub fn bench_kernel() -> Result<()> {
     let n = 10_000u64;
     let fast = callgrind(&exe, "fast_tick", n)? as f64 / (n as f64 * 0.8);
     let slow = callgrind(&exe, "slow_tick", n)? as f64 / (n as f64 * 0.2);
+    let arm_args = [n.to_string(), "iiwa".to_string()];
+    let arm_fast = callgrind_args(&exe, "fast_tick_arm", &arm_args)? as f64 / (n as f64 * 0.8);
+    let arm_slow = callgrind_args(&exe, "slow_tick_arm", &arm_args)? as f64 / (n as f64 * 0.2);
     run(&mut Command::new(
         target_dir().join("release/examples/kernel_footprint"),
     ))?;
@@ -67,5 +74,6 @@ pub fn bench_kernel() -> Result<()> {
         "3",
     ]))?;
     println!("instructions per tick (callgrind, x86_64 release): 1 kHz tick {fast:.0}, 200 Hz tick {slow:.0}");
+    println!("instructions per tick, KUKA LBR iiwa 14 R820 (Kernel<ArmKinematics<7>, 7>): 1 kHz tick {arm_fast:.0}, 200 Hz tick {arm_slow:.0}");
     Ok(())
 }
