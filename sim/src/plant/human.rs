@@ -134,6 +134,44 @@ pub struct Shake {
     pub direction: f64,
 }
 
+/// A torque the partner applies to the object about a world axis, on top
+/// of the intent (turning or tilting what is held), ramped in and out
+/// over `ramp` s (a raised-cosine edge, so the torque is continuous).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Twist {
+    /// The torque `[τ_x, τ_y, τ_z]` in the world frame at full strength, N·m.
+    pub torque: [f64; 3],
+    /// Start time, s.
+    pub start: f64,
+    /// Duration at full strength plus the two ramps, s (≥ 2 · ramp).
+    pub duration: f64,
+    /// Length of each ramp, s.
+    #[serde(default)]
+    pub ramp: f64,
+}
+
+impl Twist {
+    /// The torque at time t.
+    pub fn at(&self, t: f64) -> [f64; 3] {
+        let (t0, t1) = (self.start, self.start + self.duration);
+        if t < t0 || t > t1 {
+            return [0.0; 3];
+        }
+        let edge = |u: f64| 0.5 - 0.5 * (std::f64::consts::PI * u).cos();
+        let g = if self.ramp <= 0.0 {
+            1.0
+        } else if t < t0 + self.ramp {
+            edge((t - t0) / self.ramp)
+        } else if t > t1 - self.ramp {
+            edge((t1 - t) / self.ramp)
+        } else {
+            1.0
+        };
+        self.torque.map(|v| g * v)
+    }
+}
+
 /// Parameters of the human partner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -155,6 +193,9 @@ pub struct HumanParams {
     /// Reaction to a robot that leads along the intended move: 0 insists on
     /// the own timing, 1 lets it lead completely (see the module doc).
     pub yield_to_lead: f64,
+    /// Torques about world axes on top of the intent (`[[human.twist]]`),
+    /// summed where they overlap.
+    pub twist: Vec<Twist>,
 }
 
 impl Default for HumanParams {
@@ -168,6 +209,7 @@ impl Default for HumanParams {
             tremor_frequency: 10.0,
             shake: None,
             yield_to_lead: 0.0,
+            twist: Vec::new(),
         }
     }
 }
@@ -196,6 +238,22 @@ impl HumanParams {
             return Err("human.max_force: must be finite and > 0".into());
         }
         fin("tremor", &[self.tremor_amplitude, self.tremor_frequency])?;
+        for (i, w) in self.twist.iter().enumerate() {
+            if !w.torque.iter().all(|v| v.is_finite()) {
+                return Err(format!("human.twist[{i}].torque: must be finite"));
+            }
+            if !(w.start.is_finite() && w.start >= 0.0) {
+                return Err(format!("human.twist[{i}].start: must be finite and >= 0"));
+            }
+            if !(w.ramp.is_finite() && w.ramp >= 0.0) {
+                return Err(format!("human.twist[{i}].ramp: must be finite and >= 0"));
+            }
+            if !(w.duration.is_finite() && w.duration >= 2.0 * w.ramp) {
+                return Err(format!(
+                    "human.twist[{i}].duration: must be finite and >= 2 × ramp"
+                ));
+            }
+        }
         match &self.intent {
             Intent::Idle | Intent::Absent | Intent::Goals { .. } => {}
             Intent::ConstantForce {
@@ -440,6 +498,18 @@ impl Human {
             rv[i] = (m.b[i] - m.a[i]) * wr / len;
         }
         (r, rv)
+    }
+
+    /// The partner's torque on the object about the world axes at time t
+    /// (`twist`, zero without one; absent: none).
+    pub fn torque(&self, t: f64) -> [f64; 3] {
+        if matches!(self.p.intent, Intent::Absent) {
+            return [0.0; 3];
+        }
+        self.p.twist.iter().fold([0.0; 3], |acc, w| {
+            let v = w.at(t);
+            [acc[0] + v[0], acc[1] + v[1], acc[2] + v[2]]
+        })
     }
 
     /// The partner feels the object at `x, ẋ` at time t: a `goals` partner

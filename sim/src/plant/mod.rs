@@ -22,9 +22,13 @@
 //! `[x, y, z, ψ]` (forward kinematics of the drives' positions, ψ the
 //! heading of the flange x axis); the object's acceleration is the flange's
 //! over the last step (finite difference of J q̇); each drive carries
-//! `J_jᵀ w` of the object's wrench `w = [f_w; 0, 0, τ_z]` (its column of the
-//! geometric Jacobian); the sensor at the flange measures `Rᵀ f_w` and
-//! `Rᵀ (0, 0, τ_z)` with R the flange rotation.
+//! `J_jᵀ w` of the object's wrench `w = [f_w; τ_w]` (its column of the
+//! geometric Jacobian), `τ_w = τ_t + (0, 0, τ_z)` with the partner's twist
+//! τ_t (`[[human.twist]]`, torques about world axes; the object's own
+//! rotational inertia is not modelled); the sensor at the flange measures
+//! `Rᵀ f_w` and `Rᵀ τ_w` with R the flange rotation. (The gantry's sensor
+//! measures the twist too, rotated by its yaw; only its yaw joint moves
+//! under it.)
 //!
 //! Physics of the object (mass `m_o`, at the end effector):
 //! `m_o ẍ = f_h + f_r + m_o g`, with f_r the force the robot applies. What
@@ -94,8 +98,21 @@ pub struct Plant {
     sensor: FtSensor,
     t_ns: u64,
     last_human_force: [f64; 4],
+    /// The partner's torque about the world axes in the last step
+    /// (`[[human.twist]]`, on top of the τ_z of `last_human_force`).
+    last_twist: [f64; 3],
     /// What the object exerts on the robot after the last step (world frame).
     last_reaction: [f64; 4],
+}
+
+/// `a + b`, except that a zero `b` leaves `a` as it is (bit for bit: a
+/// scenario without a twist measures exactly what it did before twists).
+fn plus(a: f64, b: f64) -> f64 {
+    if b == 0.0 {
+        a
+    } else {
+        a + b
+    }
 }
 
 impl Plant {
@@ -119,6 +136,7 @@ impl Plant {
             sensor: FtSensor::new(params.sensor, seed),
             t_ns: 0,
             last_human_force: [0.0; 4],
+            last_twist: [0.0; 3],
             last_reaction: [0.0, 0.0, -m * GRAVITY, 0.0],
         }
     }
@@ -157,6 +175,7 @@ impl Plant {
             sensor: FtSensor::new(params.sensor, seed),
             t_ns: 0,
             last_human_force: [0.0; 4],
+            last_twist: [0.0; 3],
             last_reaction: [0.0, 0.0, -m * GRAVITY, 0.0],
         };
         let start = p.pose();
@@ -345,7 +364,7 @@ impl Plant {
     pub fn sensor_truth(&self) -> Wrench {
         let fw = self.last_reaction;
         if self.arm.is_some() {
-            // At the flange: R = ⁰R_F, force Rᵀ f, torque Rᵀ (0, 0, τ_z).
+            // At the flange: R = ⁰R_F, force Rᵀ f, torque Rᵀ τ_w.
             let Some((pose, _)) = self.arm_kinematics() else {
                 return Wrench {
                     force: [f64::NAN; 3],
@@ -354,7 +373,8 @@ impl Plant {
             };
             let r = pose.rotation;
             let f = [fw[0], fw[1], fw[2]];
-            let tau = [0.0, 0.0, fw[3]];
+            let tw = self.last_twist;
+            let tau = [tw[0], tw[1], plus(fw[3], tw[2])];
             let rt = |v: [f64; 3]| -> [f64; 3] {
                 std::array::from_fn(|i| (0..3).map(|k| r[(k, i)] * v[k]).sum())
             };
@@ -365,9 +385,19 @@ impl Plant {
         }
         let yaw = self.drives.get(3).map_or(0.0, Drive::position);
         let (s, c) = (yaw.sin(), yaw.cos());
+        let tw = self.last_twist;
+        let torque = if tw[0] == 0.0 && tw[1] == 0.0 {
+            [0.0, 0.0, plus(fw[3], tw[2])]
+        } else {
+            [
+                c * tw[0] + s * tw[1],
+                -s * tw[0] + c * tw[1],
+                plus(fw[3], tw[2]),
+            ]
+        };
         Wrench {
             force: [c * fw[0] + s * fw[1], -s * fw[0] + c * fw[1], fw[2]],
-            torque: [0.0, 0.0, fw[3]],
+            torque,
         }
     }
 
@@ -392,6 +422,7 @@ impl Plant {
         self.human.observe(t, &pose, &vel);
         let fh = self.human.force(t, &pose, &vel);
         self.last_human_force = fh;
+        self.last_twist = self.human.torque(t);
         let load = self.joint_loads(&self.reaction(fh));
         let answers = self
             .drives
@@ -413,13 +444,16 @@ impl Plant {
     }
 
     /// What each drive carries of the object's wrench `f_w` (world frame,
-    /// `[F, τ_z]`): the gantry's joint j takes component j; an arm's joint
-    /// takes `J_jᵀ [F; 0, 0, τ_z]` (its Jacobian column).
-    fn joint_loads(&self, fw: &[f64; 4]) -> Vec<f64> {
+    /// `[F, τ_z]`) and the partner's twist τ_t: the gantry's joint j takes
+    /// component j (the yaw joint τ_z + τ_t,z; its structure takes τ_t,x
+    /// and τ_t,y); an arm's joint takes `J_jᵀ [F; τ_t,x, τ_t,y, τ_z + τ_t,z]`
+    /// (its Jacobian column).
+    pub fn joint_loads(&self, fw: &[f64; 4]) -> Vec<f64> {
+        let tw = self.last_twist;
         if self.arm.is_none() {
-            return fw.to_vec();
+            return vec![fw[0], fw[1], fw[2], plus(fw[3], tw[2])];
         }
-        let w = [fw[0], fw[1], fw[2], 0.0, 0.0, fw[3]];
+        let w = [fw[0], fw[1], fw[2], tw[0], tw[1], plus(fw[3], tw[2])];
         match self.arm_kinematics() {
             Some((_, cols)) => cols
                 .iter()
