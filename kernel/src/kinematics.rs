@@ -39,6 +39,7 @@ pub use jacobian::Jacobian;
 pub use manipulability::Manipulability;
 
 use crate::config::{finite, ConfigError};
+use crate::orientation::{Orientation, OrientationCommand};
 use crate::TaskVector;
 use tandem_hal::Quaternion;
 
@@ -121,6 +122,31 @@ pub trait Kinematics<const J: usize> {
     fn sensor_orientation(&self, q: &[f64; J], x: &TaskVector) -> Quaternion {
         let _ = q;
         crate::force::yaw_quaternion(x[3])
+    }
+
+    /// True for a mapping that commands a full orientation (design §14):
+    /// it measures one ([`measured_orientation`](Self::measured_orientation))
+    /// and takes one ([`set_orientation_command`](Self::set_orientation_command)),
+    /// so the kernel may run its orientation stage
+    /// ([`OrientationConfig::enabled`](crate::orientation::OrientationConfig::enabled)).
+    /// Default false (the gantry: `Kernel::new` refuses the stage).
+    const ORIENTATION: bool = false;
+
+    /// The measured orientation of the controlled frame (an arm: its
+    /// flange) at the joints `q`; `None` when the mapping has none (the
+    /// default) or it cannot be computed. The read phase calls it once per
+    /// tick while the orientation stage runs.
+    fn measured_orientation(&self, q: &[f64; J]) -> Option<Orientation> {
+        let _ = q;
+        None
+    }
+
+    /// The orientation stage's command for the next [`command`](Self::command):
+    /// the commanded orientation q_c and its angular velocity in the world
+    /// frame. The write phase calls it before every `command` while the
+    /// stage runs (and never otherwise). The default ignores it.
+    fn set_orientation_command(&mut self, command: &OrientationCommand) {
+        let _ = command;
     }
 }
 

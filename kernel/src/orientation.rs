@@ -51,6 +51,9 @@
 
 pub mod admittance;
 pub mod limits;
+pub mod stage;
+
+pub use stage::{OrientationCommand, OrientationConfig, OrientationStage};
 
 pub use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 

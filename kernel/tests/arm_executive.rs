@@ -338,3 +338,395 @@ fn an_arm_pointing_down_measures_a_world_push() {
         start,
     );
 }
+
+// ---- the orientation stage: 6-D task space (design §14) -------------------
+
+use tandem_kernel::orientation::limits::AngularLimits;
+use tandem_kernel::orientation::OrientationConfig;
+
+/// The mock joints' positions (the last command, the next feedback).
+fn joints_of(h: &MockHal) -> Vec<f64> {
+    h.joints.commands().iter().map(|c| c.position).collect()
+}
+
+/// A 6-D configuration: the orientation stage on, the default rotational
+/// admittance (isotropic 0.5 kg·m², 2 N·m·s/rad, K = 0), `limits`; no
+/// deadband and a 499 Hz low-pass, so the processed torque is the applied
+/// one but for a fraction of a tick.
+fn config_6d(limits: AngularLimits) -> KernelConfig {
+    let mut cfg = config();
+    cfg.force.deadband = [0.0; 6];
+    cfg.force.cutoff_hz = 499.0;
+    cfg.orientation = OrientationConfig {
+        enabled: true,
+        limits,
+        ..OrientationConfig::default()
+    };
+    cfg
+}
+
+/// Limits the runs of the closed-form test do not reach.
+const WIDE: AngularLimits = AngularLimits {
+    max_velocity: 5.0,
+    max_acceleration: 100.0,
+    max_jerk: 1e6,
+    max_torque: 10.0,
+    trip_torque: 15.0,
+};
+
+/// What a 6-D run measured, tick by tick, with the independent FK.
+#[derive(Debug, Default)]
+struct Run6 {
+    /// Per tick while Active: the flange's rotation angle from the start
+    /// (rad), its angular speed (finite difference of the FK's rotations,
+    /// rad/s), the flange position's distance from the start (m), and the
+    /// angle between the FK's rotation axis and the torque's.
+    angle: Vec<f64>,
+    speed: Vec<f64>,
+    drift: f64,
+    axis_error: f64,
+    /// Ticks after the kernel left Active, their measured speeds.
+    after: Vec<f64>,
+    fault: Option<Reason>,
+    /// The commanded yaw x[3] moved by at most this.
+    yaw_moved: f64,
+    /// ‖ω_c‖ of the orientation stage after the kernel left Active.
+    after_cmd: Vec<f64>,
+}
+
+/// Run an arm in 6-D mode from `start`: reach Active, then apply the world
+/// torque `torque(t)` (N·m, world frame, t from the first pushed tick) at
+/// the flange — through the sensor frame, Rᵀ τ with R the independent FK's
+/// flange rotation of the joints the kernel reads — for `n` ticks or until
+/// the kernel leaves Active, then `after` ticks more.
+fn run_6d<const N: usize>(
+    dls: Dls<N>,
+    rows: &[(f64, f64, f64)],
+    start: [f64; N],
+    cfg: KernelConfig,
+    torque: impl Fn(f64) -> Vector3<f64>,
+    n: usize,
+    after: usize,
+) -> Run6 {
+    let arm = ArmKinematics::new(dls, ArmGains::default(), start).unwrap();
+    let mut k: Kernel<ArmKinematics<N>, N> = Kernel::new(cfg, arm).unwrap();
+    let mut h = MockHal {
+        joints: IdealJoints::at(&start),
+        sensor: ConstantSensor::new(Wrench::from_array(BIAS)),
+        ..MockHal::default()
+    };
+    let limits = *dls.chain().limits();
+    for _ in 0..200 {
+        k.tick(&mut h);
+        if k.state() == KernelState::Active {
+            break;
+        }
+    }
+    assert_eq!(k.state(), KernelState::Active, "{:?}", k.last_transition());
+    let t0 = classic_fk(rows, &start);
+    let (r0, p0) = (
+        rotation(&t0),
+        Vector3::new(t0[(0, 3)], t0[(1, 3)], t0[(2, 3)]),
+    );
+    let yaw0 = k.command().0[3];
+    let mut run = Run6::default();
+    let mut r_prev = r0;
+    for i in 0..n + after {
+        let r = rotation(&classic_fk(rows, &joints_of(&h)));
+        let tau = if run.fault.is_none() {
+            torque(i as f64 * 1e-3)
+        } else {
+            Vector3::zeros()
+        };
+        let t_s = r.transpose() * tau;
+        let mut wrench = BIAS;
+        for j in 0..3 {
+            wrench[3 + j] += t_s[j];
+        }
+        h.sensor.wrench = Wrench::from_array(wrench);
+        k.tick(&mut h);
+        let q = joints_of(&h);
+        for (j, (qj, l)) in q.iter().zip(limits.iter()).enumerate() {
+            assert!(qj.is_finite(), "tick {i} joint {j}");
+            assert!(
+                *qj >= l.position_min && *qj <= l.position_max,
+                "tick {i} joint {j}: {qj}"
+            );
+        }
+        let t = classic_fk(rows, &q);
+        let r = rotation(&t);
+        let speed = angle_between(&r_prev, &r) / 1e-3;
+        r_prev = r;
+        run.yaw_moved = run.yaw_moved.max((k.command().0[3] - yaw0).abs());
+        if run.fault.is_none() && k.state() == KernelState::Active && i < n {
+            let rel = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+                r * r0.transpose(),
+            ));
+            run.angle.push(rel.angle());
+            run.speed.push(speed);
+            if let Some(axis) = rel.axis() {
+                if rel.angle() > 1e-3 && tau.norm() > 0.0 {
+                    let e = axis.into_inner().cross(&tau.normalize()).norm();
+                    run.axis_error = run.axis_error.max(e);
+                }
+            }
+            let p = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+            run.drift = run.drift.max((p - p0).norm());
+        } else {
+            if run.fault.is_none() {
+                run.fault = Some(k.fault_reason());
+            }
+            run.after.push(speed);
+            run.after_cmd
+                .push(k.orientation().unwrap().angular_velocity().norm());
+        }
+    }
+    run
+}
+
+/// θ(t) = (τ/D)(t − (M/D)(1 − e^{−tD/M})): the rotation angle of
+/// M ω̇ + D ω = τ from rest (isotropic gains, K = 0, a constant world
+/// torque: the rotation stays about the torque's axis).
+fn closed_form(tau: f64, t: f64) -> f64 {
+    let (m, d) = (0.5, 2.0);
+    tau / d * (t - m / d * (1.0 - (-t * d / m).exp()))
+}
+
+/// The largest |θ_measured(t) − θ(t)| − 2e-5 rad over the run, in units
+/// of the tick's rotation ω(t)·h (ω(t) = (τ/D)(1 − e^{−tD/M})), t = (i + 1) h
+/// after the i-th pushed tick.
+fn closed_form_error(angle: &[f64], tau: f64) -> f64 {
+    let mut worst: f64 = f64::NEG_INFINITY;
+    for (i, a) in angle.iter().enumerate() {
+        let t = (i + 1) as f64 * 1e-3;
+        let omega = tau / 2.0 * (1.0 - (-t * 4.0).exp());
+        worst = worst.max(((a - closed_form(tau, t)).abs() - 2e-5) / (omega * 1e-3));
+    }
+    worst
+}
+
+fn iiwa_dls() -> Dls<7> {
+    Dls::new(arms::iiwa14_r820().unwrap(), arms::IIWA14_DLS).unwrap()
+}
+fn ur5e_dls() -> Dls<6> {
+    Dls::new(arms::ur5e().unwrap(), arms::UR5E_DLS).unwrap()
+}
+/// The runs' start postures (tool pointing down), as in the 4-axis runs.
+fn iiwa_start() -> [f64; 7] {
+    [0.1, deg(40.0), 0.0, deg(-80.0), 0.0, deg(60.0), 0.2]
+}
+fn ur5e_start() -> [f64; 6] {
+    [0.2, deg(-100.0), deg(80.0), deg(-70.0), deg(-90.0), 0.1]
+}
+
+/// (a), (d): a constant world torque about a horizontal axis, well inside
+/// the limits: the measured flange turns about that axis (to 1e-4 rad)
+/// by the closed form, to within ½ ω(t)·h + 2e-5 rad — the stage holds
+/// each tick's end velocity ω(t) over the tick (a rectangle rule, ½ ω h
+/// ahead of the integral; the 499 Hz low-pass gives back a twentieth of a
+/// tick), 2e-5 rad for the arm's regulation. Measured: 0.41 ω h. The
+/// flange origin holds (the 4-axis chain sees no force) to 1e-5 m.
+fn closed_form_case<const N: usize>(
+    dls: Dls<N>,
+    rows: &[(f64, f64, f64)],
+    start: [f64; N],
+    axis: Vector3<f64>,
+) -> f64 {
+    let tau = 0.8;
+    let run = run_6d(dls, rows, start, config_6d(WIDE), |_| axis * tau, 1500, 0);
+    assert_eq!(run.fault, None, "{:?}", run.fault);
+    assert_eq!(run.angle.len(), 1500);
+    let worst = closed_form_error(&run.angle, tau);
+    let end = closed_form(tau, 1.5);
+    println!(
+        "closed form: worst {worst:.3} ω(t)h + 2e-5 rad (end {end:.3} rad); drift {:.3e} m; axis {:.3e}",
+        run.drift, run.axis_error
+    );
+    assert!(end > 0.3, "it turned: {end}");
+    assert!(worst < 0.5, "{worst}");
+    assert!(run.drift < 1e-5, "{}", run.drift);
+    assert!(run.axis_error < 1e-4, "{}", run.axis_error);
+    worst
+}
+
+#[test]
+fn iiwa_6d_turns_by_the_closed_form_under_a_world_torque() {
+    closed_form_case(iiwa_dls(), &IIWA_CLASSIC, iiwa_start(), Vector3::x());
+}
+
+#[test]
+fn ur5e_6d_turns_by_the_closed_form_under_a_world_torque() {
+    closed_form_case(ur5e_dls(), &UR5E_CLASSIC, ur5e_start(), Vector3::y());
+}
+
+/// In 6-D mode a torque about world z turns the flange about z by the
+/// closed form, and the 4-axis chain's yaw x[3] does not move (its human
+/// torque is zeroed).
+#[test]
+fn iiwa_6d_yaw_is_the_orientation_stage_s() {
+    let tau = 0.8;
+    let run = run_6d(
+        iiwa_dls(),
+        &IIWA_CLASSIC,
+        iiwa_start(),
+        config_6d(WIDE),
+        |_| Vector3::z() * tau,
+        1000,
+        0,
+    );
+    assert_eq!(run.fault, None);
+    let worst = closed_form_error(&run.angle, tau);
+    assert!(worst < 0.5, "{worst}");
+    assert!(run.axis_error < 1e-4, "{}", run.axis_error);
+    assert_eq!(run.yaw_moved, 0.0);
+}
+
+/// (b), (d): a torque whose admittance speed τ/D = 1.5 rad/s is above the
+/// 1 rad/s limit: the measured flange's angular speed never exceeds it by
+/// more than 1e-3 rad/s (the arm's regulation), and it reaches it.
+fn speed_limit_case<const N: usize>(
+    dls: Dls<N>,
+    rows: &[(f64, f64, f64)],
+    start: [f64; N],
+    axis: Vector3<f64>,
+) -> f64 {
+    let limits = AngularLimits::default();
+    assert_eq!(limits.max_velocity, 1.0);
+    let run = run_6d(dls, rows, start, config_6d(limits), |_| axis * 3.0, 1500, 0);
+    assert_eq!(run.fault, None, "{:?}", run.fault);
+    let top = run.speed.iter().cloned().fold(0.0, f64::max);
+    println!("speed limit: top {top:.6} rad/s");
+    assert!(top <= 1.0 + 1e-3, "{top}");
+    assert!(top > 0.999, "{top}");
+    top
+}
+
+#[test]
+fn iiwa_6d_keeps_the_angular_speed_limit() {
+    speed_limit_case(
+        iiwa_dls(),
+        &IIWA_CLASSIC,
+        iiwa_start(),
+        Vector3::new(1.0, 1.0, 0.0).normalize(),
+    );
+}
+
+#[test]
+fn ur5e_6d_keeps_the_angular_speed_limit() {
+    speed_limit_case(
+        ur5e_dls(),
+        &UR5E_CLASSIC,
+        ur5e_start(),
+        Vector3::new(0.0, -1.0, 0.0),
+    );
+}
+
+/// (c), (d): a torque ramping from 0 to 20 N·m over 2 s about a horizontal
+/// axis: at the 15 N·m trip (τ_z = 0, so the translational torque limit
+/// does not see it) the kernel stops with `force-limit`, turning near the
+/// speed limit; the joints stay finite and within their limits (checked
+/// every tick), the commanded ω brakes to 0 within the angular limits, and
+/// the measured flange comes to rest.
+fn trip_case<const N: usize>(
+    dls: Dls<N>,
+    rows: &[(f64, f64, f64)],
+    start: [f64; N],
+    axis: Vector3<f64>,
+) {
+    let cfg = config_6d(AngularLimits::default());
+    let run = run_6d(dls, rows, start, cfg, |t| axis * (10.0 * t), 3000, 1000);
+    assert_eq!(run.fault, Some(Reason::ForceLimit));
+    let t_trip = run.angle.len() as f64 * 1e-3;
+    assert!((t_trip - 1.5).abs() < 0.01, "tripped at {t_trip} s");
+    let before = *run.speed.last().unwrap();
+    assert!(before > 0.9, "turning when it tripped: {before}");
+    // Braking: α ≤ 4 rad/s² and jerk ≤ 80 rad/s³ from 1 rad/s: at rest
+    // within 1/4 + 4/80 s; the measured speed never rises.
+    // The commanded ω: braked within α_max (‖ω‖ changes by at most
+    // α_max h a tick, never above its speed at the trip), exactly at rest
+    // within 0.4 s and from then on. (The jerk-limited approach to zero
+    // overshoots it: ‖ω‖ comes back up to 2.0e-3 rad/s, then settles.)
+    let mut prev = before;
+    for (i, w) in run.after_cmd.iter().enumerate() {
+        assert!(*w <= before, "tick {i}: {w}");
+        assert!(
+            (prev - w).abs() <= 4.0 * 1e-3 * (1.0 + 1e-9),
+            "tick {i}: {prev} → {w}"
+        );
+        prev = *w;
+    }
+    let stopped = run.after_cmd.iter().rposition(|w| *w != 0.0).unwrap() + 1;
+    let turn = run
+        .after_cmd
+        .windows(2)
+        .position(|w| w[1] > w[0])
+        .unwrap_or(stopped);
+    let reversal = run.after_cmd[turn..].iter().cloned().fold(0.0, f64::max);
+    assert!(reversal < 5e-3, "{reversal}");
+    assert!(stopped < 400, "{stopped}");
+    // The measured flange follows it to rest (the arm's regulation,
+    // 50 ms time constant, settles the rest).
+    let settle = 600;
+    let rest = run.after[settle..].iter().cloned().fold(0.0, f64::max);
+    println!("trip: before {before}, stopped after {stopped} ticks (reversal {reversal:.2e}), measured speed from {settle} ticks {rest:.3e}");
+    assert!(rest < 1e-6, "{rest}");
+    let top = run.after.iter().cloned().fold(0.0, f64::max);
+    assert!(top <= before + 1e-3, "{top} vs {before}");
+    for w in run.after.windows(2) {
+        assert!((w[1] - w[0]) / 1e-3 <= 4.0 * 1.01 + 0.5, "{w:?}");
+    }
+}
+
+#[test]
+fn iiwa_6d_trips_on_torque_and_brakes() {
+    trip_case(iiwa_dls(), &IIWA_CLASSIC, iiwa_start(), Vector3::x());
+}
+
+#[test]
+fn ur5e_6d_trips_on_torque_and_brakes() {
+    trip_case(
+        ur5e_dls(),
+        &UR5E_CLASSIC,
+        ur5e_start(),
+        Vector3::new(1.0, -1.0, 0.0).normalize(),
+    );
+}
+
+/// (e), (f): configuration errors name the field; the gantry refuses the
+/// orientation stage.
+#[test]
+fn orientation_config_errors_name_the_field() {
+    let arm = || ArmKinematics::new(ur5e_dls(), ArmGains::default(), ur5e_start()).unwrap();
+    let mut cfg = config_6d(AngularLimits::default());
+    cfg.orientation.admittance.axes[1].mass = -1.0;
+    let e = Kernel::new(cfg, arm()).err().unwrap();
+    assert_eq!(e.field, "orientation.admittance.mass[y]");
+    let mut cfg = config_6d(AngularLimits::default());
+    cfg.orientation.limits.max_velocity = 0.0;
+    assert_eq!(
+        Kernel::new(cfg, arm()).err().unwrap().field,
+        "orientation.limits.max_velocity"
+    );
+    let mut cfg = config_6d(AngularLimits::default());
+    cfg.orientation.limits.trip_torque = 5.0;
+    assert_eq!(
+        Kernel::new(cfg, arm()).err().unwrap().field,
+        "orientation.limits.trip_torque"
+    );
+    // Validated also when not enabled.
+    let mut cfg = config();
+    cfg.orientation.admittance.axes[2].stiffness = f64::NAN;
+    assert_eq!(
+        Kernel::new(cfg, arm()).err().unwrap().field,
+        "orientation.admittance.stiffness[z]"
+    );
+    assert!(Kernel::new(config_6d(AngularLimits::default()), arm()).is_ok());
+
+    use tandem_kernel::kinematics::{Gantry, GantryConfig};
+    let gantry = Gantry::new(GantryConfig::default()).unwrap();
+    let mut cfg = KernelConfig::default();
+    cfg.orientation.enabled = true;
+    let e = Kernel::new(cfg, gantry).err().unwrap();
+    assert_eq!(e.field, "orientation.enabled");
+    assert!(Kernel::new(KernelConfig::default(), gantry).is_ok());
+}

@@ -116,3 +116,30 @@ fn unknown_keys_and_bad_values_are_refused_by_name() {
     .unwrap_err();
     assert!(e.to_string().contains("orthonormal"), "{e}");
 }
+
+/// The orientation stage's section (design §14): gaps keep the defaults
+/// (off), unknown keys are refused by name.
+#[test]
+fn the_orientation_section() {
+    use tandem_kernel::orientation::OrientationConfig;
+    let cfg: KernelConfig = toml::from_str(
+        r#"
+        [orientation]
+        enabled = true
+
+        [orientation.limits]
+        max_velocity = 0.5
+        "#,
+    )
+    .unwrap();
+    assert!(cfg.orientation.enabled);
+    assert_eq!(cfg.orientation.limits.max_velocity, 0.5);
+    let d = OrientationConfig::default();
+    assert!(!d.enabled);
+    assert_eq!(cfg.orientation.limits.trip_torque, d.limits.trip_torque);
+    assert_eq!(cfg.orientation.admittance, d.admittance);
+    let e = toml::from_str::<KernelConfig>("[orientation]\nenabeld = true").unwrap_err();
+    assert!(e.to_string().contains("enabeld"), "{e}");
+    let e = toml::from_str::<KernelConfig>("[orientation.limits]\nmax_speed = 1.0").unwrap_err();
+    assert!(e.to_string().contains("max_speed"), "{e}");
+}

@@ -53,6 +53,7 @@ use crate::config::{positive, ConfigError};
 use crate::force::{ForceConfig, ForcePipeline};
 use crate::forest::{Combine, LittleEndian, Model};
 use crate::kinematics::Kinematics;
+use crate::orientation::{Orientation, OrientationConfig, OrientationStage};
 use crate::reason::Reason;
 use crate::regulator::{Regulator, RegulatorConfig};
 use crate::safety::{SafetyConfig, SafetyLimiter};
@@ -195,6 +196,11 @@ pub struct KernelConfig {
     /// learned model is installed with [`Kernel::set_forest_follower`]; the
     /// host installs the forest this names ([`FollowerKind::combine`]).
     pub follower: FollowerKind,
+
+    /// The orientation stage: the 6-D task space of a serial arm (design
+    /// §14; [`crate::orientation::stage`]). Off by default; refused for a
+    /// kinematics without orientation (the gantry).
+    pub orientation: OrientationConfig,
 }
 
 /// The follower law: the velocity the kernel follows the human with.
@@ -257,6 +263,7 @@ impl Default for KernelConfig {
             object_task: ObjectTaskConfig::default(),
             task: TaskConfig::default(),
             follower: FollowerKind::Admittance,
+            orientation: OrientationConfig::default(),
         }
     }
 }
@@ -373,6 +380,11 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     command_tick: Option<u64>,
     /// x_d, ẋ_d, ẍ_d of the last update (None when idle or not active).
     setpoint: Option<Setpoint>,
+    /// The orientation stage (6-D mode), None when not enabled.
+    orientation: Option<OrientationStage>,
+    /// The measured orientation of the last complete joint reading (6-D
+    /// mode only).
+    orientation_meas: Option<Orientation>,
 }
 
 impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
@@ -411,6 +423,16 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         let safety = SafetyLimiter::new(cfg.safety, h)?;
         let trust = TrustStage::new(cfg.trust)?;
         let handover = HandoverTrust::new(cfg.handover)?;
+        // Validated whether enabled or not (an invalid configuration never
+        // builds a kernel); built only when enabled.
+        let orientation = OrientationStage::new(&cfg.orientation, h)?;
+        if cfg.orientation.enabled && !K::ORIENTATION {
+            return Err(ConfigError::new(
+                "orientation.enabled",
+                "the kinematics has no orientation (only a serial arm's has)",
+            ));
+        }
+        let orientation = cfg.orientation.enabled.then_some(orientation);
         Ok(Kernel {
             cfg,
             kin: kinematics,
@@ -462,6 +484,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             stage_tick: None,
             command_tick: None,
             setpoint: None,
+            orientation,
+            orientation_meas: None,
         })
     }
 
@@ -589,6 +613,19 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         &self.kin
     }
 
+    /// The orientation stage (the commanded q_c, ω_c, the last limited
+    /// torque and limiter flags); None unless `orientation.enabled`.
+    pub fn orientation(&self) -> Option<&OrientationStage> {
+        self.orientation.as_ref()
+    }
+
+    /// The measured orientation of the controlled frame (an arm's flange)
+    /// at the last complete joint reading; None unless
+    /// `orientation.enabled`.
+    pub fn measured_orientation(&self) -> Option<Orientation> {
+        self.orientation_meas
+    }
+
     /// One 1 kHz tick: read → lifecycle → update → write → publish (see
     /// the [module documentation](self)).
     pub fn tick<H: Hal>(&mut self, hal: &mut H) -> TickReport {
@@ -606,6 +643,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
         // ---- update ----------------------------------------------------------
         let upd = self.update(tick, sensed.force.as_ref(), &sensed.f_h);
+        self.update_orientation(&sensed.torque, upd.follow_gain);
         if upd.slow {
             // the object task (design §11): stops in Fault
             if self.state == KernelState::Fault {

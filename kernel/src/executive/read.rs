@@ -3,7 +3,7 @@
 //! pipeline, and the host messages.
 
 use super::{Kernel, MAX_HOST_MESSAGES_PER_TICK};
-use crate::force::{ForceFault, ForceOutput, SampleOutcome};
+use crate::force::{rotation_matrix, ForceFault, ForceOutput, SampleOutcome};
 use crate::kinematics::Kinematics;
 use crate::reason::Reason;
 use crate::{TaskVector, AXES, TICK_PERIOD_NS};
@@ -30,6 +30,9 @@ pub(super) struct Sensed {
     pub(super) force: Option<ForceOutput>,
     /// The human force f_h in the task frame (zero until tared).
     pub(super) f_h: TaskVector,
+    /// The processed torque in the world frame, R_s τ_s (zero until tared
+    /// and after a sensor fault): the orientation stage's input.
+    pub(super) torque: [f64; 3],
 }
 
 impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
@@ -113,7 +116,15 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             (Some(o), _) if o.tared => o.task,
             _ => [0.0; AXES],
         };
-        Sensed { force, f_h }
+        let torque = match &force {
+            Some(o) if o.tared && self.orientation.is_some() => {
+                let r = rotation_matrix(&orientation);
+                let t = o.wrench.torque;
+                r.map(|row| row[0] * t[0] + row[1] * t[1] + row[2] * t[2])
+            }
+            _ => [0.0; 3],
+        };
+        Sensed { force, f_h, torque }
     }
 
     /// Start the link's tick ([`HostLink::begin_tick`]) and handle up to
@@ -371,6 +382,12 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                     self.q_meas = q;
                 }
                 Err(_) => self.fault(Reason::Kinematics),
+            }
+            if self.orientation.is_some() {
+                self.orientation_meas = self.kin.measured_orientation(&q);
+                if self.orientation_meas.is_none() {
+                    self.fault(Reason::Kinematics);
+                }
             }
         }
     }

@@ -99,6 +99,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     ) -> Update {
         let f_h = *f_h;
         self.f_h = f_h;
+        // In 6-D mode the orientation stage owns the rotation: the 4-axis
+        // chain's yaw gets no human torque and holds (design §14).
+        let f_chain = if self.orientation.is_some() {
+            [f_h[0], f_h[1], f_h[2], 0.0]
+        } else {
+            f_h
+        };
         let slow = tick.is_multiple_of(u64::from(SLOW_DIVIDER));
         if slow {
             self.slow_stage();
@@ -121,7 +128,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             position: &x_c,
             velocity: &v_c,
             setpoint: sp.as_ref(),
-            human_force: &f_h,
+            human_force: &f_chain,
             selection,
         });
         let mut restarted = false;
@@ -137,7 +144,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                     position: &x_c,
                     velocity: &v_c,
                     setpoint: sp.as_ref(),
-                    human_force: &f_h,
+                    human_force: &f_chain,
                     selection,
                 },
                 &blend,
@@ -193,6 +200,39 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             follow_gain,
             out,
             restarted,
+        }
+    }
+
+    /// The orientation stage of this tick (6-D mode; see
+    /// [`crate::orientation::stage`]): before Active q_c follows the
+    /// measured orientation; in Active, Hold and Fault the world torque
+    /// `torque` (R_s τ_s) is limited, a torque above the trip stops the
+    /// kernel ([`Reason::ForceLimit`]), and the stage steps — following
+    /// the torque in Active (scaled by the trust gate's `follow_gain` with
+    /// `trust_gating`), braking otherwise.
+    pub(super) fn update_orientation(&mut self, torque: &[f64; 3], follow_gain: f64) {
+        let Some(stage) = self.orientation.as_mut() else {
+            return;
+        };
+        match self.state {
+            KernelState::Init | KernelState::Taring | KernelState::Ready => {
+                if let Some(r) = &self.orientation_meas {
+                    stage.follow(r);
+                }
+            }
+            KernelState::Active | KernelState::Hold | KernelState::Fault => {
+                let active = self.state == KernelState::Active;
+                let limited = stage.limit_torque(&crate::orientation::Vec3::from(*torque));
+                let gain = if self.cfg.trust_gating {
+                    follow_gain
+                } else {
+                    1.0
+                };
+                stage.step(gain, !active || limited.trip);
+                if limited.trip {
+                    self.fault(Reason::ForceLimit);
+                }
+            }
         }
     }
 

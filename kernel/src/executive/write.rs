@@ -18,6 +18,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         out: &SafetyOutput,
     ) -> [JointCommand; J] {
         let mut cmds = [JointCommand::default(); J];
+        if let Some(stage) = &self.orientation {
+            self.kin.set_orientation_command(&stage.command());
+        }
         let ik = self
             .kin
             .command(&out.position, &out.velocity, TICK_PERIOD_S);

@@ -66,7 +66,7 @@ use super::dls::{Dls, DlsConfig, DlsStep};
 use super::forward::Pose;
 use super::{Kinematics, KinematicsError};
 use crate::num::clamp;
-use crate::orientation::{error, Orientation, Vec3};
+use crate::orientation::{error, exp, Orientation, OrientationCommand, Vec3};
 use crate::TaskVector;
 use nalgebra::{Rotation3, UnitQuaternion};
 
@@ -112,6 +112,9 @@ pub struct ArmKinematics<const N: usize> {
     last: Option<DlsStep<N>>,
     /// The next command holds q_c (set by construction and `sync`).
     hold: bool,
+    /// The orientation stage's command (6-D mode); None: R_d from the
+    /// commanded yaw.
+    orientation_command: Option<OrientationCommand>,
 }
 
 /// ψ = atan2(R₂₁, R₁₁): the heading of the flange x axis.
@@ -185,6 +188,7 @@ impl<const N: usize> ArmKinematics<N> {
             reference_yaw: heading(&pose),
             last: None,
             hold: true,
+            orientation_command: None,
         })
     }
 
@@ -212,6 +216,32 @@ impl<const N: usize> ArmKinematics<N> {
     /// commanded heading ψ.
     pub fn desired_orientation(&self, yaw: f64) -> Orientation {
         UnitQuaternion::from_axis_angle(&Vec3::z_axis(), yaw - self.reference_yaw) * self.reference
+    }
+
+    /// The orientation stage's command in use (6-D mode), None before
+    /// the first [`Kinematics::set_orientation_command`].
+    pub fn orientation_command(&self) -> Option<&OrientationCommand> {
+        self.orientation_command.as_ref()
+    }
+
+    /// The desired orientation a time `lead` before the command and the
+    /// angular velocity feed-forward (world frame): with an orientation
+    /// command, exp(−ω lead) q_c and ω (the commanded yaw ψ and ψ̇ are not
+    /// used); else Rz(ψ − ψ_ref) R_ref and ψ̇ ẑ.
+    fn desired(
+        &self,
+        yaw: f64,
+        yaw_rate: f64,
+        lead: f64,
+    ) -> Result<(Orientation, Vec3), KinematicsError> {
+        match &self.orientation_command {
+            Some(c) => {
+                let back =
+                    exp(&(c.angular_velocity * (-lead))).map_err(|_| KinematicsError::NonFinite)?;
+                Ok((back * c.orientation, c.angular_velocity))
+            }
+            None => Ok((self.desired_orientation(yaw), Vec3::new(0.0, 0.0, yaw_rate))),
+        }
     }
 
     /// The last [`Dls::step`] of [`Kinematics::command`] (its conditioning,
@@ -245,16 +275,22 @@ impl<const N: usize> ArmKinematics<N> {
             x[3] - yaw_rate * lead,
         ];
         let p = pose.translation;
-        let e = error(&self.desired_orientation(yaw), &orientation_of(&pose))
-            .map_err(|_| KinematicsError::NonFinite)?;
-        let w = pose.rotation * e * (-kr);
+        let (desired, feed_forward) = self.desired(yaw, yaw_rate, lead)?;
+        let e = error(&desired, &orientation_of(&pose)).map_err(|_| KinematicsError::NonFinite)?;
+        let mut w = pose.rotation * e * (-kr);
+        if self.orientation_command.is_some() {
+            w += feed_forward;
+        } else {
+            // (as before the orientation stage, to the bit)
+            w.z += yaw_rate;
+        }
         let twist = [
             vx + kx * (px - p.x),
             vy + kx * (py - p.y),
             vz + kx * (pz - p.z),
             w.x,
             w.y,
-            w.z + yaw_rate,
+            w.z,
         ];
         if twist.iter().all(|v| v.is_finite()) {
             Ok(twist)
@@ -303,7 +339,8 @@ impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
             return Err(KinematicsError::NonFinite);
         }
         let [vx, vy, vz, yaw_rate] = *xdot;
-        let twist = [vx, vy, vz, 0.0, 0.0, yaw_rate];
+        let (_, w) = self.desired(x[3], yaw_rate, 0.0)?;
+        let twist = [vx, vy, vz, w.x, w.y, w.z];
         let step = self
             .solver
             .step(&self.q, &self.qd, &twist, 1.0)
@@ -361,6 +398,31 @@ impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
                 crate::force::yaw_quaternion(x[3])
             }
             Err(_) => crate::force::yaw_quaternion(x[3]),
+        }
+    }
+
+    /// The arm commands its flange orientation (design §14).
+    const ORIENTATION: bool = true;
+
+    /// The flange orientation ⁰R_F of `q` (one forward kinematics).
+    fn measured_orientation(&self, q: &[f64; N]) -> Option<Orientation> {
+        let pose = self.dls.chain().forward(q).ok()?;
+        let r = orientation_of(&pose);
+        r.coords.iter().all(|v| v.is_finite()).then_some(r)
+    }
+
+    /// From now on `command` regulates the flange to `command` (R_d = q_c,
+    /// the feed-forward its world-frame ω), not to the commanded yaw. A
+    /// non-finite command is ignored (the previous one is kept).
+    fn set_orientation_command(&mut self, command: &OrientationCommand) {
+        if command
+            .orientation
+            .coords
+            .iter()
+            .chain(command.angular_velocity.iter())
+            .all(|v| v.is_finite())
+        {
+            self.orientation_command = Some(*command);
         }
     }
 
@@ -520,6 +582,50 @@ mod tests {
         );
         // A failed command leaves the state as it was.
         assert_eq!(arm.joints(), (&q, &qd));
+    }
+
+    /// With an orientation command the flange goes to q_c with the
+    /// commanded world ω; the commanded yaw and its rate are not used.
+    #[test]
+    fn orientation_command_replaces_the_yaw() {
+        let mut arm = iiwa();
+        arm.sync(&Q);
+        assert!(arm.orientation_command().is_none());
+        let x = arm.forward(&Q).unwrap();
+        let r0 = arm.measured_orientation(&Q).unwrap();
+        let pose = arm.dls().chain().forward(&Q).unwrap();
+        assert!((r0.to_rotation_matrix().into_inner() - pose.rotation).norm() < 1e-12);
+        let w = Vec3::new(0.2, -0.1, 0.15);
+        let dt = 1e-3;
+        arm.command(&x, &[0.0; 4], dt).unwrap(); // the hold after the sync
+        let mut q_c = r0;
+        let mut q = Q;
+        // 0.5 s: the step from rest to ω lags (the joints' acceleration
+        // limits) and the regulation (k_R = 20/s) takes that up.
+        for _ in 0..500 {
+            q_c = exp(&(w * dt)).unwrap() * q_c;
+            arm.set_orientation_command(&OrientationCommand {
+                orientation: q_c,
+                angular_velocity: w,
+            });
+            // a yaw far off and turning: ignored
+            let mut xy = x;
+            xy[3] += 1.0;
+            q = arm.command(&xy, &[0.0, 0.0, 0.0, 0.5], dt).unwrap().0;
+        }
+        let r = arm.measured_orientation(&q).unwrap();
+        // (what the damped step leaves: 2e-6 rad measured)
+        assert!(r.angle_to(&q_c) < 1e-5, "{}", r.angle_to(&q_c));
+        assert!(r.angle_to(&r0) > 0.1, "it turned");
+        let p = arm.dls().chain().forward(&q).unwrap().translation;
+        assert!((p - pose.translation).norm() < 1e-5);
+        // A non-finite command is ignored.
+        let before = *arm.orientation_command().unwrap();
+        arm.set_orientation_command(&OrientationCommand {
+            orientation: q_c,
+            angular_velocity: Vec3::new(f64::NAN, 0.0, 0.0),
+        });
+        assert_eq!(arm.orientation_command(), Some(&before));
     }
 
     #[test]

@@ -63,7 +63,8 @@
 //! Not yet wired into the executive's 1 kHz loop (design §14).
 
 use super::{error, exp, NonFinite, Orientation, Vec3};
-use crate::admittance::{expm3, AxisAdmittance, AxisFields, AxisModel};
+pub(crate) use crate::admittance::AxisFields;
+use crate::admittance::{expm3, AxisAdmittance, AxisModel};
 use crate::config::ConfigError;
 
 /// The body axes' names in configuration errors.
@@ -225,8 +226,18 @@ impl RotationalAdmittance {
     /// Validate the configuration and discretise it for step `h`; errors name
     /// the field (`rotational_admittance.mass[y]`, …).
     pub fn new(cfg: &RotationalAdmittanceConfig, h: f64) -> Result<Self, ConfigError> {
+        Self::with_fields(cfg, h, &FIELDS)
+    }
+
+    /// [`new`](Self::new), reporting errors under the given field names
+    /// (the kernel's `orientation.admittance.…`).
+    pub(crate) fn with_fields(
+        cfg: &RotationalAdmittanceConfig,
+        h: f64,
+        fields: &[AxisFields; 3],
+    ) -> Result<Self, ConfigError> {
         let [ax, ay, az] = &cfg.axes;
-        let [fx, fy, fz] = &FIELDS;
+        let [fx, fy, fz] = fields;
         let at = |t: f64| -> Result<[Sampled; 3], ConfigError> {
             Ok([
                 Sampled::new(ax, t, fx)?,

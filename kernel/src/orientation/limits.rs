@@ -99,20 +99,43 @@ impl Default for AngularLimits {
 impl AngularLimits {
     /// Check every field.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        positive("angular_limits.max_velocity", self.max_velocity)?;
-        positive("angular_limits.max_acceleration", self.max_acceleration)?;
-        positive("angular_limits.max_jerk", self.max_jerk)?;
-        positive("angular_limits.max_torque", self.max_torque)?;
-        positive("angular_limits.trip_torque", self.trip_torque)?;
+        self.validate_with(&FIELDS)
+    }
+
+    /// [`validate`](Self::validate), reporting errors under the given
+    /// field names.
+    pub(crate) fn validate_with(&self, f: &LimitFields) -> Result<(), ConfigError> {
+        positive(f.max_velocity, self.max_velocity)?;
+        positive(f.max_acceleration, self.max_acceleration)?;
+        positive(f.max_jerk, self.max_jerk)?;
+        positive(f.max_torque, self.max_torque)?;
+        positive(f.trip_torque, self.trip_torque)?;
         if self.trip_torque < self.max_torque {
-            return Err(ConfigError::new(
-                "angular_limits.trip_torque",
-                "must be >= max_torque",
-            ));
+            return Err(ConfigError::new(f.trip_torque, "must be >= max_torque"));
         }
         Ok(())
     }
 }
+
+/// The names [`AngularLimits`]' fields are reported under.
+pub(crate) struct LimitFields {
+    pub(crate) max_velocity: &'static str,
+    pub(crate) max_acceleration: &'static str,
+    pub(crate) max_jerk: &'static str,
+    pub(crate) max_torque: &'static str,
+    pub(crate) trip_torque: &'static str,
+    pub(crate) dt: &'static str,
+}
+
+/// The standalone names (`angular_limits.…`).
+const FIELDS: LimitFields = LimitFields {
+    max_velocity: "angular_limits.max_velocity",
+    max_acceleration: "angular_limits.max_acceleration",
+    max_jerk: "angular_limits.max_jerk",
+    max_torque: "angular_limits.max_torque",
+    trip_torque: "angular_limits.trip_torque",
+    dt: "angular_limits.dt",
+};
 
 /// The commanded angular motion of one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -159,8 +182,18 @@ pub struct AngularLimiter {
 impl AngularLimiter {
     /// A limiter at rest.
     pub fn new(cfg: AngularLimits, h: f64) -> Result<Self, ConfigError> {
-        cfg.validate()?;
-        positive("angular_limits.dt", h)?;
+        Self::with_fields(cfg, h, &FIELDS)
+    }
+
+    /// [`new`](Self::new), reporting errors under the given field names
+    /// (the kernel's `orientation.limits.…`).
+    pub(crate) fn with_fields(
+        cfg: AngularLimits,
+        h: f64,
+        fields: &LimitFields,
+    ) -> Result<Self, ConfigError> {
+        cfg.validate_with(fields)?;
+        positive(fields.dt, h)?;
         Ok(AngularLimiter {
             cfg,
             h,
