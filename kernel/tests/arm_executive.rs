@@ -730,3 +730,124 @@ fn orientation_config_errors_name_the_field() {
     assert_eq!(e.field, "orientation.enabled");
     assert!(Kernel::new(KernelConfig::default(), gantry).is_ok());
 }
+
+/// With stiffness (isotropic M = 0.5, D = 2, K = 4: ζ = 0.707) a constant
+/// world torque about a horizontal axis turns the flange to θ_∞ = τ/K from
+/// where it was at the enable (the rest orientation), along the
+/// underdamped closed form θ(t) = θ_∞ (1 − e^{−ζω_n t}(cos ω_d t +
+/// ζ/√(1−ζ²) sin ω_d t)), to within 2e-4 rad (the rectangle rule's half
+/// tick, now fed back through K; measured 9.7e-5 rad) and to 1e-5 rad at
+/// the end of 8 s (measured 2.7e-8 rad).
+#[test]
+fn iiwa_6d_stiffness_pulls_back_to_the_enable_orientation() {
+    use tandem_kernel::admittance::{AxisAdmittance, Damping};
+    let (m, d, kk, tau) = (0.5, 2.0, 4.0, 0.8);
+    let mut cfg = config_6d(WIDE);
+    cfg.orientation.admittance.axes = [AxisAdmittance {
+        mass: m,
+        damping: Damping::Coefficient(d),
+        stiffness: kk,
+    }; 3];
+    let run = run_6d(
+        iiwa_dls(),
+        &IIWA_CLASSIC,
+        iiwa_start(),
+        cfg,
+        |_| Vector3::x() * tau,
+        8000,
+        0,
+    );
+    assert_eq!(run.fault, None);
+    let (wn, zeta) = ((kk / m).sqrt(), d / (2.0 * (kk * m).sqrt()));
+    let wd = wn * (1.0 - zeta * zeta).sqrt();
+    let theta = |t: f64| {
+        tau / kk
+            * (1.0
+                - (-zeta * wn * t).exp()
+                    * ((wd * t).cos() + zeta / (1.0 - zeta * zeta).sqrt() * (wd * t).sin()))
+    };
+    let worst = run
+        .angle
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a - theta((i + 1) as f64 * 1e-3)).abs())
+        .fold(0.0, f64::max);
+    let end = (run.angle.last().unwrap() - tau / kk).abs();
+    println!(
+        "stiffness: worst {worst:.3e} rad, end {end:.3e} rad, drift {:.3e} m",
+        run.drift
+    );
+    assert!(worst < 2e-4, "{worst}");
+    assert!(end < 1e-5, "{end}");
+    assert!(run.axis_error < 1e-4, "{}", run.axis_error);
+}
+
+/// An operator hold while turning: the commanded ω
+/// brakes to exactly 0 within the limits although the torque is still
+/// applied; the torque is still checked in Hold: above the trip it is a
+/// protective stop with `force-limit`.
+#[test]
+fn iiwa_6d_holds_and_still_trips_in_hold() {
+    use tandem_hal::msg::OperatorCode;
+    let arm = ArmKinematics::new(iiwa_dls(), ArmGains::default(), iiwa_start()).unwrap();
+    let mut k: Kernel<ArmKinematics<7>, 7> =
+        Kernel::new(config_6d(AngularLimits::default()), arm).unwrap();
+    let mut h = MockHal {
+        joints: IdealJoints::at(&iiwa_start()),
+        sensor: ConstantSensor::new(Wrench::from_array(BIAS)),
+        ..MockHal::default()
+    };
+    let mut push = |k: &mut Kernel<ArmKinematics<7>, 7>, h: &mut MockHal, tau: Vector3<f64>| {
+        let r = rotation(&classic_fk(&IIWA_CLASSIC, &joints_of(h)));
+        let t_s = r.transpose() * tau;
+        let mut wrench = BIAS;
+        for j in 0..3 {
+            wrench[3 + j] += t_s[j];
+        }
+        h.sensor.wrench = Wrench::from_array(wrench);
+        k.tick(h);
+    };
+    for _ in 0..200 {
+        push(&mut k, &mut h, Vector3::zeros());
+    }
+    assert_eq!(k.state(), KernelState::Active);
+    let tau = Vector3::x() * 3.0;
+    for _ in 0..1000 {
+        push(&mut k, &mut h, tau);
+    }
+    // (0.82 rad/s after 1 s: the limiter's jerk-limited approach to a
+    // demand one admittance step ahead, see design §14)
+    let w0 = k.orientation().unwrap().angular_velocity().norm();
+    assert!(w0 > 0.5, "{w0}");
+    assert!(k.operator(OperatorCode::Hold, None));
+    let mut prev = w0;
+    let mut stopped = None;
+    for i in 0..1000 {
+        push(&mut k, &mut h, tau);
+        assert_eq!(k.state(), KernelState::Hold);
+        let w = k.orientation().unwrap().angular_velocity().norm();
+        // (α ramps down at the jerk limit first: ω may still grow a little)
+        assert!(
+            (prev - w).abs() <= 4e-3 * (1.0 + 1e-9) && w <= 1.0,
+            "{i}: {prev} → {w}"
+        );
+        if w == 0.0 && stopped.is_none() {
+            stopped = Some(i);
+        }
+        prev = w;
+    }
+    assert!(stopped.unwrap() < 400, "{stopped:?}");
+    assert_eq!(prev, 0.0);
+    // The flange stands still under the torque (the iiwa's elbow may
+    // still move in its null space).
+    let before = rotation(&classic_fk(&IIWA_CLASSIC, &joints_of(&h)));
+    for _ in 0..100 {
+        push(&mut k, &mut h, tau);
+    }
+    let after = rotation(&classic_fk(&IIWA_CLASSIC, &joints_of(&h)));
+    let moved = angle_between(&before, &after);
+    assert!(moved < 1e-8, "{moved}");
+    push(&mut k, &mut h, Vector3::x() * 16.0);
+    assert_eq!(k.state(), KernelState::Fault);
+    assert_eq!(k.fault_reason(), Reason::ForceLimit);
+}
