@@ -797,7 +797,7 @@ fn iiwa_6d_holds_and_still_trips_in_hold() {
         sensor: ConstantSensor::new(Wrench::from_array(BIAS)),
         ..MockHal::default()
     };
-    let mut push = |k: &mut Kernel<ArmKinematics<7>, 7>, h: &mut MockHal, tau: Vector3<f64>| {
+    let push = |k: &mut Kernel<ArmKinematics<7>, 7>, h: &mut MockHal, tau: Vector3<f64>| {
         let r = rotation(&classic_fk(&IIWA_CLASSIC, &joints_of(h)));
         let t_s = r.transpose() * tau;
         let mut wrench = BIAS;
