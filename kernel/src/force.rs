@@ -2,9 +2,10 @@
 //!
 //! Symbols: `w = [F, τ]` the raw wrench in the sensor frame, `b` the bias,
 //! `m` the tool mass, `c` the tool centre of gravity in the sensor frame,
-//! `g = [0, 0, −9.81]` gravity in the world frame, `R = R_z(ψ)` the sensor
-//! orientation (sensor → world, from a unit quaternion; the gantry only
-//! yaws, but the pipeline takes a full orientation), `h` the tick, `f_c` the low-pass
+//! `g = [0, 0, −9.81]` gravity in the world frame, `R` the sensor
+//! orientation (sensor → world, from a unit quaternion: the kinematics'
+//! `sensor_orientation`, for the gantry `R_z(ψ)`, for an arm the flange
+//! rotation), `h` the tick, `f_c` the low-pass
 //! cut-off, `δ_i` the deadband of axis i.
 //!
 //! 1. **Validity**: a sample with a NaN/Inf component, a component beyond the

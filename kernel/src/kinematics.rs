@@ -22,6 +22,15 @@
 //! and [`Kinematics::inverse_velocity`], which is all the stateless gantry
 //! uses. [`Kinematics::sync`] (default: nothing) seeds that state from the
 //! measured joints while the kernel is not yet commanding motion.
+//!
+//! **Orientation.** [`Kinematics::sensor_orientation`] (default: the yaw
+//! Rz(ψ)) is the F/T sensor's orientation the force pipeline uses. A
+//! mapping with a full orientation (an arm) sets [`Kinematics::ORIENTATION`]
+//! and implements [`Kinematics::measured_orientation`] and
+//! [`Kinematics::set_orientation_command`], so the kernel can run its
+//! orientation stage (design §14) and hand it the commanded orientation
+//! before each [`Kinematics::command`]; the defaults (false, none, ignore)
+//! leave the gantry as it was.
 
 pub mod arm;
 pub mod arms;

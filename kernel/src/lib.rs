@@ -25,7 +25,7 @@
 //! | [`setpoint`] | the source of x_d, ẋ_d, ẍ_d | design §5–6 |
 //! | [`safety`] | velocity/acceleration/jerk/workspace/force/power limits | design §2 |
 //! | [`kinematics`] | joint ↔ task space; serial arms: DH table, FK, Jacobian, DLS | design §13 |
-//! | [`orientation`] | SO(3): exp/log, orientation error, rotational admittance, angular limits (not yet in the tick) | design §14 |
+//! | [`orientation`] | SO(3): exp/log, orientation error, rotational admittance, angular limits, the orientation stage of the tick (6-D mode for an arm) | design §14 |
 //! | [`trust`] | trust model, gate, assist, hand-over trust | seed 000 eq. 8–17, seed 001, design §7 |
 //! | [`executive`] | the tick, the state machine, timing | design §2 |
 //! | [`forest`] | RF / WRF regression wrench → velocity, flattened tables | seed 004 eq. 5–7, design §8 |

@@ -46,8 +46,10 @@
 //! direction flips as the rotation crosses π: a stiffness acting on `e_R`
 //! turns the shorter way, and its restoring torque is bounded by `K π`.
 //!
-//! Not yet wired into the executive's 1 kHz loop, whose task space is still
-//! `[x, y, z, yaw]` (design §14 lists what remains).
+//! The executive runs these in its 1 kHz tick through the orientation
+//! stage ([`stage`], the 6-D task space of a serial arm, off by default);
+//! design §14 lists what is not built yet (orientation setpoints,
+//! telemetry and workspace limit).
 
 pub mod admittance;
 pub mod limits;

@@ -6,7 +6,14 @@
 //! classic DH tables, evaluated here with nalgebra's homogeneous matrices,
 //! not the kernel's modified-DH sweep) tracks the kernel's commanded task
 //! position and heading, the flange tilt stays at the reference, and the
-//! joints stay finite and within their limits.
+//! joints stay finite and within their limits. The force/torque sensor sits
+//! at the flange, so the tests apply their world wrench through the sensor
+//! frame (Rᵀ of it, R from the independent FK).
+//!
+//! The second half runs the orientation stage (design §14, 6-D mode): a
+//! world torque at the flange turns it by the closed form of the
+//! rotational admittance, within the angular limits, with a protective
+//! stop above the trip.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -104,7 +111,8 @@ struct Worst {
 
 /// Run the arm kernel from `start` (the mock's joints, different from the
 /// arm's construction posture `q0`): check the start-up sync, then push
-/// with `push` (force N, torque about z N·m) for `n` ticks, checking every
+/// with `push` (force N and torque about z N·m in the start's yaw frame
+/// Rz(ψ₀), turning with the heading) for `n` ticks, checking every
 /// tick against the independent FK, until the kernel leaves Active.
 fn run<const N: usize>(
     dls: Dls<N>,

@@ -8,6 +8,7 @@
 //! ```text
 //! read   clock → joint feedback (forward kinematics) → F/T sample → host messages
 //! update force pipeline → [200 Hz stage every 5th tick] → blending → admittance → safety
+//!        → [orientation stage, 6-D mode]
 //! write  inverse kinematics → joint commands → telemetry
 //! ```
 //!
@@ -33,8 +34,8 @@
 //! |---|---|---|
 //! | read | `read.rs` | clock (late/missed ticks), joint feedback and its supervision, forward kinematics, F/T sample through the force pipeline, host messages |
 //! | lifecycle | `lifecycle.rs` | the state machine: start-up, tare, enable, hold, protective stop with its [`Reason`], reset; the drive request |
-//! | update | `update.rs` | the 200 Hz stage (trust, trajectory, targets) and the 1 kHz chain: blending, follower, safety limits, following error |
-//! | write | `write.rs` | inverse kinematics, joint commands, bus write, execution time |
+//! | update | `update.rs` | the 200 Hz stage (trust, trajectory, targets) and the 1 kHz chain: blending, follower, safety limits, following error; in 6-D mode the orientation stage ([`crate::orientation::stage`]) |
+//! | write | `write.rs` | (6-D mode: the commanded orientation to the kinematics) inverse kinematics, joint commands, bus write, execution time |
 //! | publish | `publish.rs` | telemetry |
 //!
 //! Every phase may put the kernel in Fault; the later phases of the same

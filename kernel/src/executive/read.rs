@@ -1,6 +1,7 @@
 //! Phase 1, **read**: the clock, the joint feedback (with its supervision
 //! and forward kinematics), the force/torque sample through the force
-//! pipeline, and the host messages.
+//! pipeline (rotated with [`Kinematics::sensor_orientation`] of the
+//! measured joints), and the host messages.
 
 use super::{Kernel, MAX_HOST_MESSAGES_PER_TICK};
 use crate::force::{rotation_matrix, ForceFault, ForceOutput, SampleOutcome};

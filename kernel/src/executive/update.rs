@@ -3,6 +3,10 @@
 //! setpoint sample → blending → follower (admittance or learned forest,
 //! scaled by the trust gate) → safety limits → following-error check.
 //! Also the target and mode logic the host messages and the stage share.
+//!
+//! In 6-D mode (`orientation.enabled`, an arm) the 4-axis chain gets the
+//! human force with τ_z zeroed — its yaw holds — and the orientation stage
+//! ([`crate::orientation::stage`]) follows the human's torque after it.
 
 use super::Kernel;
 use crate::blend::{BlendInput, BlendOutput, Selection};

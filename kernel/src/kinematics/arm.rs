@@ -40,6 +40,23 @@
 //!   which is always within the joint limits and finite
 //!   ([`Dls::step`]). How the step was conditioned (regular, near-singular,
 //!   singular; held joints, scales, residuals) is [`ArmKinematics::last_step`].
+//! - **Sensor orientation** ([`Kinematics::sensor_orientation`]): the F/T
+//!   sensor sits at the flange, its frame the flange frame, so the force
+//!   pipeline gets ⁰R_F of the measured joints (one forward kinematics
+//!   more per tick), not the yaw-only default.
+//! - **6-D mode** (the kernel's orientation stage, design §14;
+//!   [`Kinematics::ORIENTATION`] is true): [`Kinematics::measured_orientation`]
+//!   is ⁰R_F of `q`; after [`Kinematics::set_orientation_command`] with
+//!   `(q_c, ω)` — ω in the **world frame** — the orientation half of the
+//!   twist becomes
+//!
+//!   ```text
+//!   ω_twist = ω − k_R R(q_c) e_R,   e_R = error(R_d, R(q_c)),   R_d = exp(−ω Δt) q_c
+//!   ```
+//!
+//!   (R_d is where the commanded orientation was a tick ago, as x⁻ is for
+//!   the position), and the commanded yaw ψ and ψ̇ are not used. `inverse`
+//!   and `inverse_velocity` use the same R_d (Δt = 0) and ω.
 //! - **Seeding** ([`Kinematics::sync`]): q_c = the measured joints (clamped
 //!   into the limits: meant for a reading at most a rounding outside),
 //!   q̇_c = 0, R_ref = the flange orientation there. The first `command`

@@ -60,7 +60,8 @@
 //! `f64`) is not taken: the orientation holds, ω and ω̇ are zeroed, and the
 //! step says so. Every output is finite and `q` is unit to rounding.
 //!
-//! Not yet wired into the executive's 1 kHz loop (design §14).
+//! In the kernel's tick it runs inside the orientation stage
+//! ([`stage`](super::stage)), re-based each tick on the commanded state.
 
 use super::{error, exp, NonFinite, Orientation, Vec3};
 pub(crate) use crate::admittance::AxisFields;

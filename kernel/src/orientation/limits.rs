@@ -38,7 +38,9 @@
 //! `‖τ‖` exceeds `τ_trip` (the translational layer's torque trip, now on the
 //! torque's norm).
 //!
-//! Not yet wired into the executive's 1 kHz loop (design §14).
+//! In the kernel's tick it runs inside the orientation stage
+//! ([`stage`](super::stage)), on the body-frame ω of the commanded
+//! orientation.
 
 use super::{norm, Vec3};
 use crate::config::{positive, ConfigError};
