@@ -12,12 +12,13 @@ use tandem_cli::session::orchestrate::{run, ProcOptions};
 use tandem_cli::session::SessionArgs;
 use tandem_sim::scenario::run::finish;
 
-const ARM_SCENARIOS: [&str; 5] = [
+const ARM_SCENARIOS: [&str; 6] = [
     "iiwa-co-carry-lateral.toml",
     "ur5e-co-carry-lateral.toml",
     "iiwa-co-manipulation.toml",
     "ur5e-co-manipulation.toml",
     "ur5e-wrist-singularity.toml",
+    "iiwa-tilt.toml",
 ];
 
 #[test]

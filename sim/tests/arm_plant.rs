@@ -219,12 +219,13 @@ fn every_arm_scenario_meets_its_criteria_in_process() {
 }
 
 /// The arm scenarios (also run as processes by `cli/tests/session_arm.rs`).
-const ARM_SCENARIOS: [&str; 5] = [
+const ARM_SCENARIOS: [&str; 6] = [
     "iiwa-co-carry-lateral.toml",
     "ur5e-co-carry-lateral.toml",
     "iiwa-co-manipulation.toml",
     "ur5e-co-manipulation.toml",
     "ur5e-wrist-singularity.toml",
+    "iiwa-tilt.toml",
 ];
 
 /// Solve the 6 × 6 system `J x = v` (columns `cols`) by Gaussian
@@ -356,4 +357,66 @@ fn the_arm_simulation_starts_at_the_scenario_start() {
     for i in 0..4 {
         assert!((p[i] - s.plant.start[i]).abs() < 1e-8);
     }
+}
+
+/// The 6-D task space end to end (`iiwa-tilt.toml`): the commanded tilt of
+/// the tool axis follows the rotational admittance M ω̇ + D ω = τ(t) of the
+/// partner's twist profile, solved here densely (RK4, 0.1 ms) with the
+/// force pipeline's torque deadband taken off τ — an independent reference
+/// of what the kernel's orientation stage integrates on SO(3) from the
+/// simulated sensor at the flange.
+#[test]
+fn the_tilt_follows_the_rotational_admittance() {
+    let s = scenario("iiwa-tilt.toml");
+    let o = tandem_sim::scenario::run::run(&s, |_| {}).unwrap();
+    assert!(o.verdicts.iter().all(|v| v.pass));
+    let chain = s.robot().unwrap().chain.unwrap();
+    let axis = s.kernel.orientation.admittance.axes[0];
+    let m = axis.mass;
+    let tandem_kernel::admittance::Damping::Coefficient(d) = axis.damping else {
+        panic!("the scenario gives D directly");
+    };
+    let delta = s.kernel.force.deadband[3];
+    let tau = |t: f64| -> f64 {
+        let v: f64 = s.human.twist.iter().map(|w| w.at(t)[0]).sum();
+        v.signum() * (v.abs() - delta).max(0.0)
+    };
+    // Reference: θ, ω from t = 0 (the twist starts after the enable).
+    let h = 1e-4;
+    let f = |t: f64, w: f64| (tau(t) - d * w) / m;
+    let mut reference = Vec::new();
+    let (mut th, mut w, mut t) = (0.0f64, 0.0f64, 0.0f64);
+    while t < s.duration {
+        reference.push((t, th));
+        let k1 = f(t, w);
+        let k2 = f(t + h / 2.0, w + h / 2.0 * k1);
+        let k3 = f(t + h / 2.0, w + h / 2.0 * k2);
+        let k4 = f(t + h, w + h * k3);
+        th += h / 6.0 * (w + 2.0 * (w + h / 2.0 * k1) + 2.0 * (w + h / 2.0 * k2) + (w + h * k3));
+        w += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        t += h;
+    }
+    let theta_at = |t: f64| reference[((t / h).round() as usize).min(reference.len() - 1)].1;
+    let z0 = {
+        let (p, _) = chain
+            .forward_jacobian(&o.records[0].telemetry.q_cmd[..7])
+            .unwrap();
+        [p.rotation[(0, 2)], p.rotation[(1, 2)], p.rotation[(2, 2)]]
+    };
+    let peak = theta_at(3.0);
+    assert!(peak > 0.3, "reference tilt {peak}");
+    let mut worst: f64 = 0.0;
+    for r in &o.records {
+        let (p, _) = chain.forward_jacobian(&r.telemetry.q_cmd[..7]).unwrap();
+        let z = [p.rotation[(0, 2)], p.rotation[(1, 2)], p.rotation[(2, 2)]];
+        // Signed tilt about world x: z turns from z0 towards −y for +τ_x.
+        let cross_x = z0[1] * z[2] - z0[2] * z[1];
+        let dot = z0[0] * z[0] + z0[1] * z[1] + z0[2] * z[2];
+        let theta = cross_x.atan2(dot);
+        worst = worst.max((theta - theta_at(r.t)).abs());
+    }
+    // The force low-pass (5 ms of lag), the limiter's approach lag and the
+    // sensor noise, against a 0.33 rad swing (measured: 1.0e-3 rad).
+    assert!(worst < 0.01 * peak, "worst |θ − θ_ref| = {worst} of {peak}");
+    eprintln!("tilt: peak {peak:.4} rad, worst deviation {worst:.2e} rad");
 }

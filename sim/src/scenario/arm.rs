@@ -30,6 +30,10 @@ pub const ARM_METRICS: &[(&str, &str)] = &[
         "max_tilt",
         "largest angle between the commanded tool axis (flange z) and its direction at the first active record, rad",
     ),
+    (
+        "final_tilt",
+        "that angle at the last active record, rad",
+    ),
 ];
 
 fn joints(r: &Record, n: usize) -> Vec<f64> {
@@ -50,6 +54,7 @@ pub fn metrics(chain: &ArmChain, records: &[Record]) -> BTreeMap<String, f64> {
     let mut speed: f64 = 0.0;
     let mut margin = f64::INFINITY;
     let mut tilt: f64 = 0.0;
+    let mut last_tilt: f64 = 0.0;
     let mut axis0: Option<[f64; 3]> = None;
     let mut prev: Option<(u64, Vec<f64>)> = None;
     for r in &active {
@@ -78,7 +83,8 @@ pub fn metrics(chain: &ArmChain, records: &[Record]) -> BTreeMap<String, f64> {
             ];
             let z0 = *axis0.get_or_insert(z);
             let c = (z[0] * z0[0] + z[1] * z0[1] + z[2] * z0[2]).clamp(-1.0, 1.0);
-            tilt = tilt.max(c.acos());
+            last_tilt = c.acos();
+            tilt = tilt.max(last_tilt);
         }
         prev = Some((r.telemetry.tick, q));
     }
@@ -91,5 +97,6 @@ pub fn metrics(chain: &ArmChain, records: &[Record]) -> BTreeMap<String, f64> {
     m.insert("max_joint_speed_ratio".into(), speed);
     m.insert("min_joint_margin".into(), margin);
     m.insert("max_tilt".into(), tilt);
+    m.insert("final_tilt".into(), last_tilt);
     m
 }
