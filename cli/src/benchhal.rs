@@ -41,9 +41,12 @@ pub fn warm_up(k: &mut Kernel<Gantry, 4>, hal: &mut BenchHal) {
     );
 }
 
-/// The iiwa's joints at the bench start: tool pointing down-ish, elbow
-/// bent, away from singularities and limits.
-pub const IIWA_BENCH_START: [f64; 7] = [0.1, 0.698_131_7, 0.0, -1.396_263_4, 0.0, 1.047_197_6, 0.2];
+/// The iiwa's joints at the bench start (0.1 rad, 40°, 0, −80°, 0, 60°,
+/// 0.2 rad): tool pointing down-ish, elbow bent, away from singularities
+/// and limits.
+pub const IIWA_BENCH_START: [f64; 7] = [0.1, 40.0 * DEG, 0.0, -80.0 * DEG, 0.0, 60.0 * DEG, 0.2];
+
+const DEG: f64 = core::f64::consts::PI / 180.0;
 
 /// The bench kernel ([`bench_kernel`]'s settings) for the KUKA LBR iiwa 14
 /// R820: `Kernel<ArmKinematics<7>, 7>` with the shipped differential IK, a

@@ -199,10 +199,11 @@ fn det6(mut m: [[f64; 6]; 6]) -> f64 {
             det = -det;
         }
         det *= m[k][k];
-        for r in k + 1..6 {
-            let f = m[r][k] / m[k][k];
-            for c in k..6 {
-                m[r][c] -= f * m[k][c];
+        let pivot = m[k];
+        for row in m.iter_mut().skip(k + 1) {
+            let f = row[k] / pivot[k];
+            for (x, p) in row.iter_mut().zip(pivot.iter()).skip(k) {
+                *x -= f * p;
             }
         }
     }
@@ -451,6 +452,37 @@ impl RobotKernel {
     pub fn protective_stop(&mut self) {
         with_kernel!(self, k => k.protective_stop())
     }
+
+    /// Why the last fault happened.
+    pub fn fault_reason(&self) -> tandem_kernel::Reason {
+        with_kernel!(self, k => k.fault_reason())
+    }
+
+    /// The commanded task state `(x, ẋ, ẍ)`.
+    pub fn command(
+        &self,
+    ) -> (
+        tandem_kernel::TaskVector,
+        tandem_kernel::TaskVector,
+        tandem_kernel::TaskVector,
+    ) {
+        with_kernel!(self, k => k.command())
+    }
+
+    /// The trust stage.
+    pub fn trust(&self) -> &tandem_kernel::trust::TrustStage {
+        with_kernel!(self, k => k.trust())
+    }
+
+    /// True when the forest is the follower law.
+    pub fn forest_follower(&self) -> bool {
+        with_kernel!(self, k => k.forest_follower())
+    }
+
+    /// Wrench samples the forest follower refused.
+    pub fn forest_rejects(&self) -> u32 {
+        with_kernel!(self, k => k.forest_rejects())
+    }
 }
 
 #[cfg(test)]
@@ -485,8 +517,8 @@ mod tests {
         .unwrap();
         let chain = r.chain.unwrap();
         let (pose, _) = chain.forward_jacobian(&r.start_joints).unwrap();
-        for i in 0..3 {
-            assert!((pose.translation[i] - start[i]).abs() < 1e-8);
+        for (p, s) in pose.translation.iter().zip(start.iter()) {
+            assert!((p - s).abs() < 1e-8);
         }
         assert!((heading(&pose) - 3.0).abs() < 1e-8);
         // Tool still pointing down (the seed's tilt).

@@ -4,6 +4,9 @@
 //! differences for the joint loads (virtual work), and the scenarios' own
 //! criteria in process.
 
+// Matrix code reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 use std::path::Path;
 use tandem_hal::{DriveRequest, JointCommand};
 use tandem_sim::inproc::Simulation;
@@ -82,7 +85,6 @@ fn hold(plant: &Plant, q: &[f64]) -> Vec<JointCommand> {
             position: q[j],
             velocity: 0.0,
             request: DriveRequest::EnableOperation,
-            ..JointCommand::default()
         })
         .collect()
 }
