@@ -859,3 +859,84 @@ fn iiwa_6d_holds_and_still_trips_in_hold() {
     assert_eq!(k.state(), KernelState::Fault);
     assert_eq!(k.fault_reason(), Reason::ForceLimit);
 }
+
+/// The trust gate scales the rotation as it scales the translation: with
+/// `trust_gating` the kernel holds while the gate is closed (no turn under
+/// the torque), and once a partner's vision opens it, the follower gain
+/// g_f of each tick (telemetry `follow_gain`) bounds the commanded turn:
+/// from rest, ‖ω_c,k+1‖ ≤ g_f,k (‖ω_c,k‖ + ‖τ‖ h / M) — the admittance's
+/// one step from ω_c under τ, scaled — while g_f ramps from 0 to 1.
+#[test]
+fn iiwa_6d_rotation_is_gated_by_trust() {
+    use tandem_hal::msg::{HostMessage, VisionSummary};
+    let mut cfg = config_6d(WIDE);
+    cfg.trust_gating = true;
+    let arm = ArmKinematics::new(iiwa_dls(), ArmGains::default(), iiwa_start()).unwrap();
+    let mut k: Kernel<ArmKinematics<7>, 7> = Kernel::new(cfg, arm).unwrap();
+    let mut h = MockHal {
+        joints: IdealJoints::at(&iiwa_start()),
+        sensor: ConstantSensor::new(Wrench::from_array(BIAS)),
+        ..MockHal::default()
+    };
+    let push = |k: &mut Kernel<ArmKinematics<7>, 7>, h: &mut MockHal| {
+        // no torque until tared (the tare would take it for the bias)
+        let tau = match k.state() {
+            KernelState::Active | KernelState::Hold => Vector3::x() * 0.8,
+            _ => Vector3::zeros(),
+        };
+        let r = rotation(&classic_fk(&IIWA_CLASSIC, &joints_of(h)));
+        let t_s = r.transpose() * tau;
+        let mut wrench = BIAS;
+        for j in 0..3 {
+            wrench[3 + j] += t_s[j];
+        }
+        h.sensor.wrench = Wrench::from_array(wrench);
+        k.tick(h);
+    };
+    for _ in 0..100 {
+        push(&mut k, &mut h);
+    }
+    assert_eq!(k.state(), KernelState::Hold, "the gate is closed");
+    assert_eq!(k.last_transition().reason, Reason::GateClosed);
+    assert_eq!(k.orientation().unwrap().angular_velocity().norm(), 0.0);
+    let mut bounded = 0;
+    let mut partial = 0;
+    let mut prev = 0.0;
+    let mut opened = false;
+    for frame in 0..40u32 {
+        let v = VisionSummary {
+            stamp: h.clock.current(),
+            sequence: frame,
+            tracked: 50,
+            inliers: 45,
+            moving: 1,
+            reserved: [0; 3],
+            mean_flow: [120.0, 0.0],
+            mean_direction: 0.0,
+            coherence: 0.97,
+        };
+        assert!(h.host.push(HostMessage::Vision(v)));
+        for _ in 0..33 {
+            push(&mut k, &mut h);
+            let w = k.orientation().unwrap().angular_velocity().norm();
+            if k.state() == KernelState::Active {
+                opened = true;
+                let g = k.telemetry().follow_gain;
+                assert!(
+                    w <= g * (prev + 0.8 * 1e-3 / 0.5) * (1.0 + 1e-9) + 1e-15,
+                    "ω {w} > g {g} × ({prev} + τh/M)"
+                );
+                bounded += 1;
+                if g > 0.0 && g < 0.5 && w > 0.0 {
+                    partial += 1;
+                }
+            } else if !opened {
+                assert_eq!(w, 0.0, "no turn while held");
+            }
+            prev = w;
+        }
+    }
+    assert!(opened, "the gate opened");
+    assert!(bounded > 100 && partial > 5, "{bounded} {partial}");
+    assert!(prev > 0.1, "and it turns once g_f = 1: {prev}");
+}
