@@ -860,6 +860,41 @@ fn iiwa_6d_holds_and_still_trips_in_hold() {
     assert_eq!(k.fault_reason(), Reason::ForceLimit);
 }
 
+/// The torque trip also acts before Active (here in Ready, tared, not
+/// enabled): 16 N·m about a horizontal axis is a protective stop with
+/// `force-limit`; 14 N·m is not.
+#[test]
+fn ur5e_6d_trips_in_ready() {
+    let run = |tau: f64| {
+        let arm = ArmKinematics::new(ur5e_dls(), ArmGains::default(), ur5e_start()).unwrap();
+        let mut cfg = config_6d(AngularLimits::default());
+        cfg.auto_enable = false;
+        let mut k: Kernel<ArmKinematics<6>, 6> = Kernel::new(cfg, arm).unwrap();
+        let mut h = MockHal {
+            joints: IdealJoints::at(&ur5e_start()),
+            sensor: ConstantSensor::new(Wrench::from_array(BIAS)),
+            ..MockHal::default()
+        };
+        for _ in 0..50 {
+            k.tick(&mut h);
+        }
+        assert_eq!(k.state(), KernelState::Ready);
+        let r = rotation(&classic_fk(&UR5E_CLASSIC, &ur5e_start()));
+        let t_s = r.transpose() * Vector3::y() * tau;
+        let mut wrench = BIAS;
+        for j in 0..3 {
+            wrench[3 + j] += t_s[j];
+        }
+        h.sensor.wrench = Wrench::from_array(wrench);
+        for _ in 0..20 {
+            k.tick(&mut h);
+        }
+        (k.state(), k.fault_reason())
+    };
+    assert_eq!(run(16.0), (KernelState::Fault, Reason::ForceLimit));
+    assert_eq!(run(14.0), (KernelState::Ready, Reason::None));
+}
+
 /// The trust gate scales the rotation as it scales the translation: with
 /// `trust_gating` the kernel holds while the gate is closed (no turn under
 /// the torque), and once a partner's vision opens it, the follower gain

@@ -208,10 +208,10 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     }
 
     /// The orientation stage of this tick (6-D mode; see
-    /// [`crate::orientation::stage`]): before Active q_c follows the
-    /// measured orientation; in Active, Hold and Fault the world torque
-    /// `torque` (R_s τ_s) is limited, a torque above the trip stops the
-    /// kernel ([`Reason::ForceLimit`]), and the stage steps — following
+    /// [`crate::orientation::stage`]): in every state the world torque
+    /// `torque` (R_s τ_s) is limited and a torque above the trip stops the
+    /// kernel ([`Reason::ForceLimit`]); before Active q_c follows the
+    /// measured orientation; in Active, Hold and Fault the stage steps — following
     /// the torque in Active (scaled by the trust gate's `follow_gain` with
     /// `trust_gating`), braking otherwise.
     pub(super) fn update_orientation(&mut self, torque: &[f64; 3], follow_gain: f64) {
@@ -222,6 +222,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             KernelState::Init | KernelState::Taring | KernelState::Ready => {
                 if let Some(r) = &self.orientation_meas {
                     stage.follow(r);
+                }
+                // checked in every state, as the safety layer checks the force
+                if stage
+                    .limit_torque(&crate::orientation::Vec3::from(*torque))
+                    .trip
+                {
+                    self.fault(Reason::ForceLimit);
                 }
             }
             KernelState::Active | KernelState::Hold | KernelState::Fault => {

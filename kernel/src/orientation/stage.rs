@@ -29,11 +29,11 @@
 //! which is the flange's at the enable (the last orientation followed
 //! before Active). In Hold and in Fault (a protective stop) the limiter is
 //! stepped with `stop`: ω_c brakes to zero within the limits, q_c keeps
-//! integrating it; a torque above the trip (or a non-finite one) stops the
-//! kernel with [`Reason::ForceLimit`](crate::Reason::ForceLimit) and the
-//! stage brakes from that same tick. Before Active (Init, Taring, Ready,
-//! and after a reset) q_c follows the measured flange orientation and
-//! ω_c = 0, as the arm's joints follow the measured ones.
+//! integrating it. In every state a torque above the trip (or a non-finite
+//! one) stops the kernel with [`Reason::ForceLimit`](crate::Reason::ForceLimit),
+//! and the stage brakes from that same tick. Before Active (Init, Taring,
+//! Ready, and after a reset) q_c follows the measured flange orientation
+//! and ω_c = 0, as the arm's joints follow the measured ones.
 //!
 //! The arm receives `(q_c, R_c ω_c)` — the angular velocity **in the world
 //! frame** ([`OrientationCommand`]) — before its joint command and
