@@ -217,5 +217,34 @@ fn plots_show_only_the_signals_that_act() {
     std::fs::create_dir_all(&d).unwrap();
     let w = plots::all(&d, &s, &records(false), plots::Timing::Recorded).unwrap();
     assert!(w.contains(&"trust".to_string()));
+    assert!(
+        !w.contains(&"arm".to_string()),
+        "the gantry has no arm plot"
+    );
+    // A serial arm: the arm plot (manipulability, joint speed, tilt).
+    let s = scenario(
+        "[robot]\nkind = \"ur5e\"\n[plant]\nstart = [-0.45, -0.3, 0.35, 1.5707963267948966]\n[kernel.safety]\nworkspace_min = [-1.0, -1.0, 0.0, -7.0]\nworkspace_max = [1.0, 1.0, 1.2, 7.0]\n",
+    );
+    let d = dir.join("arm");
+    std::fs::create_dir_all(&d).unwrap();
+    let q = s.robot().unwrap().start_joints;
+    let mut r = records(false);
+    for (i, rec) in r.iter_mut().enumerate() {
+        for (j, qj) in q.iter().enumerate() {
+            // Joint 0 turns at 0.5 rad/s (a speed ratio of 0.5/π), the others hold.
+            rec.telemetry.q_cmd[j] = *qj + if j == 0 { 0.5 * i as f64 * 0.005 } else { 0.0 };
+        }
+    }
+    let w = plots::all(&d, &s, &r, plots::Timing::Recorded).unwrap();
+    assert!(w.contains(&"arm".to_string()));
+    let arm = std::fs::read_to_string(d.join("arm.svg")).unwrap();
+    for label in [
+        "manipulability w",
+        "damping threshold",
+        "largest joint speed",
+        "tilt",
+    ] {
+        assert!(arm.contains(label), "{label}");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

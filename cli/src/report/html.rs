@@ -74,6 +74,9 @@ pub fn unit(metric: &str) -> &'static str {
         | "contact_plans_made" => "count",
         "assist_min_clearance" | "assist_goal_error" => "m",
         "assist_max_planning_ms" => "ms",
+        "min_manipulability" | "max_joint_speed_ratio" => "1",
+        "damped_time" => "s",
+        "min_joint_margin" | "max_tilt" | "final_tilt" => "rad",
         "assist_plans_requested"
         | "assist_plans_applied"
         | "assist_plans_late"
@@ -369,6 +372,9 @@ mod tests {
             assert!(!unit(m).is_empty(), "{m} has no unit");
         }
         for (m, _) in tandem_sim::scenario::assist::ASSIST_METRICS {
+            assert!(!unit(m).is_empty(), "{m} has no unit");
+        }
+        for (m, _) in tandem_sim::scenario::arm::ARM_METRICS {
             assert!(!unit(m).is_empty(), "{m} has no unit");
         }
         assert_eq!(unit("handover_level.give"), "code");

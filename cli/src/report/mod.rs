@@ -7,7 +7,8 @@
 //! - the plots of the signals that act ([`plots::all`]): `positions.svg`,
 //!   `forces.svg`, `modes.svg` always; `follower.svg` (RF/WRF followers),
 //!   `trust.svg` (scenarios with vision), `timing.svg` (every tick of the
-//!   kernel process), `handover.svg` (hand-over cues); none for a run with
+//!   kernel process), `handover.svg` (hand-over cues), `arm.svg` (a serial
+//!   arm: manipulability with w₀, joint speed / limit, tilt); none for a run with
 //!   fewer than two records;
 //! - for a joint turn (`[contact]` scenario), [`contact::plots`]:
 //!   `contact-cues.svg`, `contact-states.svg`, `contact-hands.svg`;

@@ -378,6 +378,11 @@ pub fn all(
     lines(&svg("modes"), "kernel state and mode", "code", &modes)?;
     written.push("modes".into());
 
+    if let Some(chain) = scenario.robot().ok().and_then(|r| r.chain) {
+        arm(&svg("arm"), &chain, records)?;
+        written.push("arm".into());
+    }
+
     let (buckets, title) = match timing_from {
         Timing::AllTicks(b) if !b.is_empty() => (b.to_vec(), "tick execution time, every tick"),
         _ => {
@@ -407,6 +412,83 @@ pub fn all(
         }
     }
     Ok(written)
+}
+
+/// A serial arm's run (`[robot]`): the manipulability w of the commanded
+/// joints with the damping threshold w₀, the largest joint speed as a
+/// fraction of its limit between consecutive records, and the tilt of the
+/// commanded tool axis from its first direction (rad) — the arm metrics of
+/// `tandem_sim::scenario::arm` over time.
+pub fn arm(
+    path: &Path,
+    chain: &tandem_sim::robot::ArmChain,
+    records: &[Record],
+) -> anyhow::Result<()> {
+    let n = chain.joints();
+    let limits = chain.limits();
+    let q = |r: &Record| {
+        r.telemetry
+            .q_cmd
+            .iter()
+            .take(n)
+            .copied()
+            .collect::<Vec<f64>>()
+    };
+    let w0 = chain.damping_threshold();
+    let mut manip = Vec::new();
+    let mut speed = Vec::new();
+    let mut tilt = Vec::new();
+    let mut axis0: Option<[f64; 3]> = None;
+    for (i, r) in records.iter().enumerate() {
+        let qi = q(r);
+        manip.push((r.t, chain.manipulability(&qi)));
+        let ratio = match i.checked_sub(1).and_then(|j| records.get(j)) {
+            Some(p) => {
+                let dt = r.telemetry.tick.saturating_sub(p.telemetry.tick) as f64
+                    * tandem_kernel::TICK_PERIOD_S;
+                let qp = q(p);
+                if dt > 0.0 {
+                    qi.iter()
+                        .zip(qp.iter())
+                        .zip(limits.iter())
+                        .map(|((a, b), l)| (a - b).abs() / (dt * l.velocity_max))
+                        .fold(0.0, f64::max)
+                } else {
+                    f64::NAN
+                }
+            }
+            None => f64::NAN,
+        };
+        speed.push((r.t, ratio));
+        let angle = chain.forward_jacobian(&qi).map_or(f64::NAN, |(pose, _)| {
+            let z = [
+                pose.rotation[(0, 2)],
+                pose.rotation[(1, 2)],
+                pose.rotation[(2, 2)],
+            ];
+            let z0 = *axis0.get_or_insert(z);
+            (z[0] * z0[0] + z[1] * z0[1] + z[2] * z0[2])
+                .clamp(-1.0, 1.0)
+                .acos()
+        });
+        tilt.push((r.t, angle));
+    }
+    let threshold: Vec<(f64, f64)> = records.iter().map(|r| (r.t, w0)).collect();
+    lines(
+        path,
+        "arm: manipulability of the commanded joints, joint speed, tilt",
+        "w, speed / limit, rad",
+        &[
+            ("manipulability w", RGBColor(200, 30, 30), manip),
+            ("damping threshold w₀", RGBColor(230, 150, 150), threshold),
+            (
+                "largest joint speed / its limit",
+                RGBColor(30, 30, 200),
+                speed,
+            ),
+            ("tilt of the tool axis (rad)", RGBColor(30, 150, 30), tilt),
+        ],
+    )
 }
 
 /// Seed 003 Fig. 4: every behaviour's activation μ_i and human score s_h(i)
