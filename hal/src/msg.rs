@@ -10,7 +10,7 @@
 use crate::time::Instant;
 use crate::AXES;
 
-/// Capacity of one planner constraint set in plan layout 1 (and of the
+/// Capacity of one planner constraint set in plan layouts 1 and 3 (and of the
 /// kernel's task-space generator).
 pub const MAX_PLAN_CONSTRAINTS: usize = 8;
 /// Capacity of [`PlannerMessage::constraints`]: the constraints of one
@@ -32,7 +32,25 @@ pub mod plan_layout {
     /// task-space plan; with more DoFs it is an object-task plan (the
     /// object-centred task space of design §11).
     pub const DOFS: u8 = 2;
+    /// An orientation plan for a serial arm's flange (the kernel's
+    /// orientation stage, design §14): the
+    /// [`ORIENTATION_PLAN_DOFS`](super::ORIENTATION_PLAN_DOFS) = 3 DoFs
+    /// `φ = [φx, φy, φz]` (entries 0, 1, 2; the rest free and zero), the
+    /// rotation vector (rad; velocities rad/s, accelerations rad/s²) of the
+    /// desired flange orientation relative to the *reference orientation*
+    /// `q_ref`, **in the world frame**: `q_d = exp(φ) ⊗ q_ref`. `q_ref` is
+    /// the commanded flange orientation when the kernel last entered Active
+    /// (the enable; a resume from Hold keeps it), so `φ = 0` is where the
+    /// flange was then. `n_dofs` must be 3, at most
+    /// [`MAX_PLAN_CONSTRAINTS`](super::MAX_PLAN_CONSTRAINTS) constraints;
+    /// kinds, times and values as in layout 2. A kernel without its
+    /// orientation stage (the gantry, or `orientation.enabled = false`)
+    /// refuses the plan.
+    pub const ORIENTATION: u8 = 3;
 }
+/// DoFs of a plan in [`plan_layout::ORIENTATION`]: the rotation vector's
+/// three components.
+pub const ORIENTATION_PLAN_DOFS: usize = 3;
 /// Capacity of one planner target list.
 pub const MAX_TARGETS: usize = 8;
 /// Joints carried in telemetry.
@@ -409,7 +427,7 @@ pub struct PlannerMessage {
     /// The constraint set's [`plan_layout`] code.
     pub layout: u8,
     /// DoFs of the constraint set in layout 2 (1..=[`MAX_PLAN_DOFS`]); 0 in
-    /// layout 1.
+    /// layout 1; 3 in layout 3.
     pub n_dofs: u8,
     /// Padding, zero.
     pub reserved: [u8; 7],
@@ -438,11 +456,13 @@ impl Default for PlannerMessage {
 
 impl PlannerMessage {
     /// DoFs of the constraint set: 4 (the task axes) in layout 1, `n_dofs`
-    /// in layout 2, `None` for an unknown layout code.
+    /// in layout 2, 3 in layout 3 (whatever `n_dofs` says: the receiver
+    /// checks that it is 3), `None` for an unknown layout code.
     pub const fn dofs(&self) -> Option<usize> {
         match self.layout {
             plan_layout::TASK => Some(AXES),
             plan_layout::DOFS => Some(self.n_dofs as usize),
+            plan_layout::ORIENTATION => Some(ORIENTATION_PLAN_DOFS),
             _ => None,
         }
     }
@@ -451,6 +471,7 @@ impl PlannerMessage {
         match self.layout {
             plan_layout::TASK => Some(MAX_PLAN_CONSTRAINTS),
             plan_layout::DOFS => Some(PLAN_CAPACITY),
+            plan_layout::ORIENTATION => Some(MAX_PLAN_CONSTRAINTS),
             _ => None,
         }
     }
@@ -648,4 +669,27 @@ pub struct PlantTruth {
     pub hand_position: [f64; 3],
     /// The hand's velocity `[ẋ, ẏ, ż]`, world frame (m/s).
     pub hand_velocity: [f64; 3],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The three plan layouts' DoF counts and capacities; an unknown code
+    /// has neither.
+    #[test]
+    fn plan_layouts_dofs_and_capacity() {
+        let mut p = PlannerMessage::default();
+        assert_eq!((p.dofs(), p.capacity()), (Some(AXES), Some(8)));
+        p.layout = plan_layout::DOFS;
+        p.n_dofs = 6;
+        assert_eq!((p.dofs(), p.capacity()), (Some(6), Some(PLAN_CAPACITY)));
+        p.layout = plan_layout::ORIENTATION;
+        assert_eq!(
+            (p.dofs(), p.capacity()),
+            (Some(3), Some(MAX_PLAN_CONSTRAINTS))
+        );
+        p.layout = 4;
+        assert_eq!((p.dofs(), p.capacity()), (None, None));
+    }
 }

@@ -48,11 +48,15 @@
 //!
 //! The executive runs these in its 1 kHz tick through the orientation
 //! stage ([`stage`], the 6-D task space of a serial arm, off by default);
-//! design §14 lists what is not built yet (orientation setpoints,
-//! telemetry and workspace limit).
+//! its orientation setpoints (plans in layout 3, [`setpoint`]) pull q_c
+//! through the autonomous torque ([`blend`]) — those two work in the
+//! **world frame**, as a planner states a turn. Design §14 lists what is
+//! not built yet (orientation telemetry and a workspace limit).
 
 pub mod admittance;
+pub mod blend;
 pub mod limits;
+pub mod setpoint;
 pub mod stage;
 
 pub use stage::{OrientationCommand, OrientationConfig, OrientationStage};

@@ -644,7 +644,7 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
         // ---- update ----------------------------------------------------------
         let upd = self.update(tick, sensed.force.as_ref(), &sensed.f_h);
-        self.update_orientation(&sensed.torque, upd.follow_gain);
+        self.update_orientation(&sensed.torque, &upd);
         if upd.slow {
             // the object task (design §11): stops in Fault
             if self.state == KernelState::Fault {

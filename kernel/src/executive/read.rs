@@ -7,10 +7,11 @@ use super::{Kernel, MAX_HOST_MESSAGES_PER_TICK};
 use crate::force::{rotation_matrix, ForceFault, ForceOutput, SampleOutcome};
 use crate::kinematics::Kinematics;
 use crate::reason::Reason;
+use crate::trajectory::PlanError;
 use crate::{TaskVector, AXES, TICK_PERIOD_NS};
 use tandem_hal::msg::{
-    BehaviourSet, HostMessage, KernelState, Mode, OperatorCode, PlanTarget, PlannerMessage,
-    MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
+    plan_layout, BehaviourSet, HostMessage, KernelState, Mode, OperatorCode, PlanTarget,
+    PlannerMessage, MAX_PLAN_CONSTRAINTS, MAX_TARGETS,
 };
 use tandem_hal::{
     Clock, DriveState, Error as _, ErrorKind, ForceTorqueSensor, HostLink, Instant, JointBus,
@@ -151,9 +152,11 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
 
     /// A planner message: its targets to the target list, its constraint
     /// set to the task-space source (layout 1; layout 2 with at most the
-    /// task's 4 DoFs) or to the object task (layout 2 with more DoFs,
-    /// design §11). Refused whole (and counted) when any field is
-    /// malformed.
+    /// task's 4 DoFs), to the object task (layout 2 with more DoFs,
+    /// design §11) or to the orientation stage's setpoint (layout 3,
+    /// design §14; refused without the stage, [`PlanError::LayoutDisabled`]).
+    /// Refused whole (and counted in `host_rejects`, the reason logged)
+    /// when any field is malformed.
     pub(super) fn handle_plan(&mut self, plan: &PlannerMessage) -> bool {
         let n_c = plan.n_constraints as usize;
         let n_t = plan.n_targets as usize;
@@ -163,7 +166,8 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
         if n_c > capacity || n_t > MAX_TARGETS || plan.reserved != [0; 7] {
             return false;
         }
-        let object = dofs > AXES;
+        let orientation = plan.layout == plan_layout::ORIENTATION;
+        let object = !orientation && dofs > AXES;
         if !object && n_c > MAX_PLAN_CONSTRAINTS {
             return false;
         }
@@ -173,6 +177,21 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 Ok(p) => p,
                 Err(e) => {
                     log::warn!("tandem: object-task plan rejected: {e}");
+                    return false;
+                }
+            }
+        } else {
+            None
+        };
+        let orientation_plan = if orientation {
+            let decoded = match self.orientation.as_ref() {
+                Some(stage) => stage.decode_plan(plan),
+                None => Err(PlanError::LayoutDisabled { code: plan.layout }),
+            };
+            match decoded {
+                Ok(p) => p,
+                Err(e) => {
+                    log::warn!("tandem: orientation plan rejected: {e}");
                     return false;
                 }
             }
@@ -199,6 +218,13 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             // The object task: applied at the next 200 Hz step (limits
             // checked there, a refusal counted in telemetry).
             self.object.stage(p);
+        } else if orientation {
+            // The orientation setpoint: applied at the next 200 Hz step in
+            // Active (limits checked there); the translational plan and
+            // the contention go on.
+            if let (Some(p), Some(stage)) = (orientation_plan, self.orientation.as_mut()) {
+                stage.stage_plan(p);
+            }
         } else if n_c > 0 {
             // The constraint set goes to the trajectory generator (applied at
             // the next 200 Hz step; invalid plans are refused and counted).

@@ -211,10 +211,16 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     /// [`crate::orientation::stage`]): in every state the world torque
     /// `torque` (R_s τ_s) is limited and a torque above the trip stops the
     /// kernel ([`Reason::ForceLimit`]); before Active q_c follows the
-    /// measured orientation; in Active, Hold and Fault the stage steps — following
-    /// the torque in Active (scaled by the trust gate's `follow_gain` with
-    /// `trust_gating`), braking otherwise.
-    pub(super) fn update_orientation(&mut self, torque: &[f64; 3], follow_gain: f64) {
+    /// measured orientation (and the orientation setpoint re-bases there);
+    /// in Active, Hold and Fault the stage steps — following the torque in
+    /// Active (scaled by the trust gate's `follow_gain` with
+    /// `trust_gating`) plus the autonomous torque toward the orientation
+    /// setpoint at the blender's autonomy gain of this tick
+    /// (`upd.blend.autonomy_gain`), braking otherwise. The setpoint steps
+    /// in the 200 Hz stage (`upd.slow`) in Active, and stops (then steps)
+    /// in Fault; in Hold it does not advance, as the translational one.
+    pub(super) fn update_orientation(&mut self, torque: &[f64; 3], upd: &Update) {
+        let follow_gain = upd.follow_gain;
         let Some(stage) = self.orientation.as_mut() else {
             return;
         };
@@ -233,13 +239,26 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             }
             KernelState::Active | KernelState::Hold | KernelState::Fault => {
                 let active = self.state == KernelState::Active;
+                if upd.slow && self.state != KernelState::Hold {
+                    if !active {
+                        stage.stop_setpoint();
+                    }
+                    if let crate::trajectory::PlanEvent::Rejected(e) = stage.step_setpoint() {
+                        log::warn!("tandem: orientation plan not applied: {e}");
+                    }
+                }
                 let limited = stage.limit_torque(&crate::orientation::Vec3::from(*torque));
                 let gain = if self.cfg.trust_gating {
                     follow_gain
                 } else {
                     1.0
                 };
-                stage.step(gain, !active || limited.trip);
+                stage.step_blended(
+                    gain,
+                    upd.blend.autonomy_gain,
+                    upd.phase_dt,
+                    !active || limited.trip,
+                );
                 if limited.trip {
                     self.fault(Reason::ForceLimit);
                 }

@@ -18,11 +18,17 @@
 //!
 //! ```text
 //! τ'  = limit_torque(τ_w)              ‖τ'‖ ≤ τ_max; ‖τ_w‖ > τ_trip → protective stop
-//! τ_b = R_cᵀ τ'                        the torque in the body frame of q_c
+//! τ_b = R_cᵀ (τ' + τ_a)                the torque in the body frame of q_c
 //! ω_d = g_f · ω⁺                       ω⁺: one step of M ω̇ + D ω + K θ = τ_b from (q_c, ω_c)
 //! ω_c ← AngularLimiter::step(ω_d)      ‖ω‖, ‖α‖, jerk within the angular limits
 //! q_c ← q_c ⊗ exp(ω_c h)               (orientation::integrate)
 //! ```
+//!
+//! `τ_a` is the autonomous torque toward the orientation setpoint
+//! ([`super::blend`], (O3)), scaled by the translational blender's
+//! autonomy gain g_a; it is zero (not computed) until a plan in layout 3
+//! was applied since the enable ([`super::setpoint`]). The stage owns the
+//! setpoint source and re-bases it in [`OrientationStage::follow`].
 //!
 //! The torque limits act on the norm, so limiting in the world frame and
 //! in the body frame is the same. `K θ` pulls toward the rest orientation,
@@ -44,7 +50,9 @@
 //! commanded yaw.
 
 use super::admittance::{AxisFields, RotationalAdmittance, RotationalAdmittanceConfig};
+use super::blend::OrientationBlendConfig;
 use super::limits::{AngularCommand, AngularLimiter, AngularLimits, LimitFields, LimitedTorque};
+use super::setpoint::{OrientationPlan, OrientationSetpoint, OrientationSetpointConfig};
 use super::{integrate, Orientation, Vec3};
 use crate::config::ConfigError;
 
@@ -64,6 +72,11 @@ pub struct OrientationConfig {
     pub admittance: RotationalAdmittanceConfig,
     /// The angular limits (velocity, acceleration, jerk, torque, trip).
     pub limits: AngularLimits,
+    /// The orientation setpoints (plans in layout 3): limits per component
+    /// of the rotation vector, the horizon.
+    pub setpoint: OrientationSetpointConfig,
+    /// The autonomous torque's gains.
+    pub blend: OrientationBlendConfig,
 }
 
 const ADMITTANCE_FIELDS: [AxisFields; 3] = [
@@ -120,14 +133,21 @@ pub struct OrientationStage {
     omega: Vec3,
     last: AngularCommand,
     torque: LimitedTorque,
+    setpoint: OrientationSetpoint,
+    blend: OrientationBlendConfig,
+    /// τ_a of the last step, world frame.
+    autonomous: Vec3,
 }
 
 impl OrientationStage {
     /// Validate `cfg` for tick `h`; errors name the field
-    /// (`orientation.admittance.mass[y]`, `orientation.limits.max_velocity`, …).
+    /// (`orientation.admittance.mass[y]`, `orientation.limits.max_velocity`,
+    /// `orientation.setpoint.max_horizon`, `orientation.blend.kp`, …).
     pub fn new(cfg: &OrientationConfig, h: f64) -> Result<Self, ConfigError> {
         let admittance = RotationalAdmittance::with_fields(&cfg.admittance, h, &ADMITTANCE_FIELDS)?;
         let limiter = AngularLimiter::with_fields(cfg.limits, h, &LIMIT_FIELDS)?;
+        let setpoint = OrientationSetpoint::new(&cfg.setpoint)?;
+        cfg.blend.validate()?;
         Ok(OrientationStage {
             admittance,
             limiter,
@@ -136,12 +156,17 @@ impl OrientationStage {
             omega: Vec3::zeros(),
             last: AngularCommand::default(),
             torque: LimitedTorque::default(),
+            setpoint,
+            blend: cfg.blend,
+            autonomous: Vec3::zeros(),
         })
     }
 
     /// Follow the measured orientation (before Active): q_c = `measured`,
-    /// ω_c = 0, the limiter at rest, the rest orientation `measured`. A
-    /// non-finite quaternion is ignored.
+    /// ω_c = 0, the limiter at rest, the rest orientation `measured`, and
+    /// the orientation setpoint re-based there (q_ref = `measured`, φ = 0
+    /// at rest; a running plan dropped, a staged one kept). A non-finite
+    /// quaternion is ignored.
     pub fn follow(&mut self, measured: &Orientation) {
         if !measured.coords.iter().all(|v| v.is_finite()) {
             return;
@@ -153,6 +178,8 @@ impl OrientationStage {
         self.torque = LimitedTorque::default();
         let _ = self.admittance.set_rest(*measured);
         let _ = self.admittance.set_state(*measured, Vec3::zeros());
+        self.setpoint.rebase(measured);
+        self.autonomous = Vec3::zeros();
     }
 
     /// The world torque limited ([`AngularLimiter::limit_torque`]); its
@@ -169,6 +196,22 @@ impl OrientationStage {
     /// [0, 1] or not finite: 0), limited (braking to rest when `stop`),
     /// and q_c integrated over the tick.
     pub fn step(&mut self, gain: f64, stop: bool) -> AngularCommand {
+        self.step_blended(gain, 0.0, 0.0, stop)
+    }
+
+    /// One tick with the autonomous torque: as [`step`](Self::step), with
+    /// τ_a (O3) of the orientation setpoint sampled `phase_dt` s after its
+    /// last 200 Hz step, at autonomy gain `autonomy_gain`, added to the
+    /// limited human torque. Without a setpoint or with g_a = 0 it is
+    /// [`step`](Self::step) exactly.
+    pub fn step_blended(
+        &mut self,
+        gain: f64,
+        autonomy_gain: f64,
+        phase_dt: f64,
+        stop: bool,
+    ) -> AngularCommand {
+        self.autonomous = Vec3::zeros();
         let demand = if stop {
             Vec3::zeros()
         } else {
@@ -177,9 +220,21 @@ impl OrientationStage {
             } else {
                 0.0
             };
-            let tau_body = self
-                .orientation
-                .inverse_transform_vector(&self.torque.torque);
+            let mut tau_world = self.torque.torque;
+            if autonomy_gain > 0.0 {
+                if let Some(d) = self.setpoint.sample(phase_dt) {
+                    let omega_world = self.orientation.transform_vector(&self.omega);
+                    self.autonomous = self.blend.autonomous_torque(
+                        autonomy_gain,
+                        &d.orientation,
+                        &d.angular_velocity,
+                        &self.orientation,
+                        &omega_world,
+                    );
+                    tau_world += self.autonomous;
+                }
+            }
+            let tau_body = self.orientation.inverse_transform_vector(&tau_world);
             match self.admittance.set_state(self.orientation, self.omega) {
                 Ok(()) => self.admittance.step(&tau_body).state.angular_velocity * gain,
                 Err(_) => Vec3::zeros(),
@@ -226,6 +281,40 @@ impl OrientationStage {
     /// The angular limits.
     pub fn limits(&self) -> &AngularLimits {
         self.limiter.config()
+    }
+
+    /// The orientation setpoint (q_ref, φ_d, q_d, ω_d).
+    pub fn setpoint(&self) -> &OrientationSetpoint {
+        &self.setpoint
+    }
+
+    /// τ_a of the last step (world frame, N·m; zero without a setpoint).
+    pub fn autonomous_torque(&self) -> Vec3 {
+        self.autonomous
+    }
+
+    /// Decode and check a layout-3 plan without staging it
+    /// ([`OrientationSetpoint::decode`]).
+    pub fn decode_plan(
+        &self,
+        msg: &tandem_hal::msg::PlannerMessage,
+    ) -> Result<Option<OrientationPlan>, crate::trajectory::PlanError> {
+        self.setpoint.decode(msg)
+    }
+
+    /// Stage a decoded orientation plan for the next setpoint step.
+    pub fn stage_plan(&mut self, plan: OrientationPlan) {
+        self.setpoint.stage(plan);
+    }
+
+    /// The setpoint's 200 Hz step ([`OrientationSetpoint::step`]).
+    pub fn step_setpoint(&mut self) -> crate::trajectory::PlanEvent {
+        self.setpoint.step()
+    }
+
+    /// Stop the setpoint (Fault; [`OrientationSetpoint::stop`]).
+    pub fn stop_setpoint(&mut self) {
+        self.setpoint.stop();
     }
 }
 

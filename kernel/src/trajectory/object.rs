@@ -168,18 +168,21 @@ impl<const N: usize, const C: usize> PlanSource<N, C> {
     }
 
     /// The 200 Hz update: advance and apply a staged plan (a plan the
-    /// limits refuse is counted and dropped; the motion goes on).
-    pub fn step(&mut self) {
+    /// limits refuse is counted and dropped; the motion goes on). Returns
+    /// what happened to the staged plan.
+    pub fn step(&mut self) -> PlanEvent {
         if N == 0 || C == 0 {
-            return;
+            return PlanEvent::None;
         }
-        match self.generator.step().plan {
+        let event = self.generator.step().plan;
+        match event {
             PlanEvent::Applied | PlanEvent::Stretched { .. } => {
                 self.applied = self.applied.saturating_add(1);
             }
             PlanEvent::Rejected(_) => self.rejected = self.rejected.saturating_add(1),
             PlanEvent::None => {}
         }
+        event
     }
 
     /// Drop any plan and stop from the state at the last step (once per
@@ -193,6 +196,16 @@ impl<const N: usize, const C: usize> PlanSource<N, C> {
             self.generator.reset(s);
             self.active = false;
         }
+    }
+
+    /// Drop any plan and start again at zero, at rest (a new reference:
+    /// the orientation source's re-base at the enable).
+    pub fn reset(&mut self) {
+        if N == 0 || C == 0 {
+            return;
+        }
+        self.generator.reset([DofState::default(); N]);
+        self.active = false;
     }
 
     /// The desired state `dt` s after the last step.

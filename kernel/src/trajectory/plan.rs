@@ -181,7 +181,7 @@ pub enum PlanError {
         code: u8,
     },
     /// A planner message's DoF count is outside its layout's range (layout
-    /// 1: 0; layout 2: 1..=8).
+    /// 1: 0; layout 2: 1..=8; layout 3: 3).
     DofCount {
         /// The layout code.
         layout: u8,
@@ -195,6 +195,13 @@ pub enum PlanError {
         index: usize,
         /// The DoF.
         dof: usize,
+    },
+    /// A known plan layout this kernel does not run (layout 3, the
+    /// orientation plan, without the orientation stage: a gantry, or
+    /// `orientation.enabled = false`).
+    LayoutDisabled {
+        /// The layout code.
+        code: u8,
     },
 }
 
@@ -234,6 +241,9 @@ impl core::fmt::Display for PlanError {
                 )
             }
             PlanError::UnknownLayout { code } => write!(f, "unknown plan layout {code}"),
+            PlanError::LayoutDisabled { code } => {
+                write!(f, "plan layout {code} is not enabled on this kernel")
+            }
             PlanError::DofCount { layout, n_dofs } => {
                 write!(f, "plan layout {layout}: DoF count {n_dofs} out of range")
             }
@@ -344,19 +354,24 @@ impl<const N: usize, const C: usize> Plan<N, C> {
     }
 
     /// Decode and validate the constraint set of a planner message, in
-    /// either layout (`tandem_hal::msg::plan_layout`).
+    /// any layout (`tandem_hal::msg::plan_layout`; the caller routes the
+    /// layout to its source).
     ///
     /// `Ok(None)` when the message carries no constraints (`n_constraints ==
     /// 0`: keep the current plan). DoF `d` of the message is DoF `d` of the
     /// plan; DoFs beyond `N` must be free; entries beyond the message's DoF
-    /// count (layout 1: 4) must be free and zero; at most the layout's
-    /// capacity (layout 1: 8, layout 2: 16) and `C` constraints.
+    /// count (layout 1: 4, layout 3: 3) must be free and zero; `n_dofs` 0
+    /// in layout 1, 1..=8 in layout 2, 3 in layout 3; at most the layout's
+    /// capacity (layouts 1 and 3: 8, layout 2: 16) and `C` constraints.
     pub fn from_message(msg: &PlannerMessage) -> Result<Option<Self>, PlanError> {
         let (Some(dofs), Some(capacity)) = (msg.dofs(), msg.capacity()) else {
             return Err(PlanError::UnknownLayout { code: msg.layout });
         };
         let dofs_ok = match msg.layout {
             tandem_hal::msg::plan_layout::TASK => msg.n_dofs == 0,
+            tandem_hal::msg::plan_layout::ORIENTATION => {
+                usize::from(msg.n_dofs) == tandem_hal::msg::ORIENTATION_PLAN_DOFS
+            }
             _ => (1..=tandem_hal::msg::MAX_PLAN_DOFS).contains(&dofs),
         };
         if !dofs_ok {
