@@ -143,3 +143,39 @@ fn the_orientation_section() {
     let e = toml::from_str::<KernelConfig>("[orientation.limits]\nmax_speed = 1.0").unwrap_err();
     assert!(e.to_string().contains("max_speed"), "{e}");
 }
+
+/// The orientation setpoints' and blend's sections (design §14): gaps keep
+/// the defaults, unknown keys are refused by name.
+#[test]
+fn the_orientation_setpoint_and_blend_sections() {
+    use tandem_kernel::orientation::OrientationConfig;
+    let cfg: KernelConfig = toml::from_str(
+        r#"
+        [orientation.setpoint]
+        max_horizon = 12.0
+        limits = [
+            { velocity = 0.4, acceleration = 1.0, jerk = 5.0 },
+            { velocity = 0.5, acceleration = 2.0, jerk = 10.0 },
+            { velocity = 0.6, acceleration = 3.0, jerk = 15.0 },
+        ]
+
+        [orientation.blend]
+        kp = 6.0
+        "#,
+    )
+    .unwrap();
+    let d = OrientationConfig::default();
+    assert_eq!(cfg.orientation.setpoint.max_horizon, 12.0);
+    assert_eq!(cfg.orientation.setpoint.limits[2].jerk, 15.0);
+    assert_eq!(cfg.orientation.blend.kp, 6.0);
+    assert_eq!(cfg.orientation.blend.kd, d.blend.kd);
+    assert_eq!(cfg.orientation.blend.max_torque, d.blend.max_torque);
+    assert_eq!(
+        (d.blend.kp, d.blend.kd, d.blend.max_torque),
+        (4.0, 2.0, 3.0)
+    );
+    let e = toml::from_str::<KernelConfig>("[orientation.blend]\nkv = 1.0").unwrap_err();
+    assert!(e.to_string().contains("kv"), "{e}");
+    let e = toml::from_str::<KernelConfig>("[orientation.setpoint]\nhorizon = 1.0").unwrap_err();
+    assert!(e.to_string().contains("horizon"), "{e}");
+}
