@@ -142,9 +142,9 @@ fn a_rest_to_rest_plan_is_the_quintic_closed_form() {
             }
         }
         println!("{phi:?}: knots {knot:e}, between {between:e}, ω_d {omega:e}");
-        assert!(knot < 1e-12, "{phi:?}: at the knots {knot:e}");
-        assert!(between < 1e-12, "{phi:?}: between {between:e}");
-        assert!(omega < 1e-12, "{phi:?}: ω_d {omega:e}");
+        assert!(knot < 1e-14, "{phi:?}: at the knots {knot:e}");
+        assert!(between < 1e-14, "{phi:?}: between {between:e}");
+        assert!(omega < 1e-14, "{phi:?}: ω_d {omega:e}");
     }
 }
 
