@@ -465,3 +465,80 @@ fn setpoint_and_blend_config_errors_name_the_field() {
         "orientation.blend.kp"
     );
 }
+
+/// The source across the kernel's states (design §14): a plan sent before
+/// the enable waits and starts at the first 200 Hz stage in Active, from
+/// the enable orientation (q_ref = q_c then); in Hold φ_d does not advance
+/// and a resume keeps q_ref; in Fault the plan is dropped and φ_d stops
+/// within the setpoint limits (acceleration 2 rad/s², jerk 10 rad/s³) on
+/// the jerk-limited stop profile, short of φ*.
+#[test]
+fn the_source_waits_holds_and_stops_with_the_kernel() {
+    use tandem_hal::msg::OperatorCode;
+    let mut cfg = config_6d(Mode::Proactive);
+    cfg.auto_enable = false;
+    let (mut k, mut h) = iiwa(cfg);
+    for _ in 0..100 {
+        k.tick(&mut h);
+    }
+    assert_eq!(k.state(), KernelState::Ready);
+    assert!(h
+        .host
+        .push(HostMessage::Plan(rest_to_rest(1, 3.0, PHI_STAR))));
+    for _ in 0..20 {
+        k.tick(&mut h);
+    }
+    let sp = |k: &Iiwa| k.orientation().unwrap().setpoint().clone();
+    assert!(!sp(&k).planned(), "waits for the enable");
+    assert!(k.operator(OperatorCode::Enable, None));
+    for _ in 0..10 {
+        k.tick(&mut h);
+    }
+    assert!(sp(&k).planned(), "started in Active");
+    let q_ref = *sp(&k).reference();
+    assert!(q_ref.angle_to(&k.measured_orientation().unwrap()) < 1e-6);
+    // Hold: φ_d stands; resume: q_ref kept
+    for _ in 0..1000 {
+        k.tick(&mut h);
+    }
+    assert!(k.operator(OperatorCode::Hold, None));
+    k.tick(&mut h);
+    let held = sp(&k).rotation(0.0);
+    assert!(held[0].velocity.abs() > 1e-3, "moving when held");
+    for _ in 0..200 {
+        k.tick(&mut h);
+    }
+    assert_eq!(sp(&k).rotation(0.0), held);
+    assert!(k.operator(OperatorCode::Resume, None));
+    for _ in 0..200 {
+        k.tick(&mut h);
+    }
+    assert_eq!(*sp(&k).reference(), q_ref);
+    assert_ne!(sp(&k).rotation(0.0), held);
+    // Fault mid-plan: the stop profile
+    k.protective_stop();
+    let mut prev = sp(&k).rotation(0.0);
+    let (mut a_max, mut j_max) = (0.0f64, 0.0f64);
+    // rotation(0.0) is the state at the last 200 Hz step: compared every
+    // fifth tick, one step apart
+    for i in 0..3000 {
+        k.tick(&mut h);
+        if i % 5 != 4 {
+            continue;
+        }
+        let r = sp(&k).rotation(0.0);
+        for d in 0..3 {
+            a_max = a_max.max(r[d].acceleration.abs());
+            j_max = j_max.max((r[d].acceleration - prev[d].acceleration).abs() / 5e-3);
+        }
+        prev = r;
+    }
+    assert_eq!(k.state(), KernelState::Fault);
+    println!("fault stop: |φ̈| ≤ {a_max}, |Δφ̈|/h ≤ {j_max}");
+    assert!(a_max <= 2.0 * (1.0 + 1e-9) && j_max <= 10.0 * (1.0 + 1e-6));
+    for d in 0..3 {
+        assert_eq!(prev[d].velocity, 0.0, "at rest");
+        assert!((prev[d].position - PHI_STAR[d]).abs() > 1e-2, "short of φ*");
+    }
+    assert_eq!(sp(&k).motion(), tandem_kernel::trajectory::Motion::Finished);
+}
