@@ -635,10 +635,19 @@ mod tests {
                 Err(PlanError::DofCount { layout: 2, n_dofs })
             );
         }
+        // layout 3 (orientation) takes exactly 3 DoFs
         m.layout = 3;
         assert_eq!(
             Plan::<8, 16>::from_message(&m),
-            Err(PlanError::UnknownLayout { code: 3 })
+            Err(PlanError::DofCount {
+                layout: 3,
+                n_dofs: 9
+            })
+        );
+        m.layout = 4;
+        assert_eq!(
+            Plan::<8, 16>::from_message(&m),
+            Err(PlanError::UnknownLayout { code: 4 })
         );
         // layout 1: n_dofs must be 0, entries beyond 4 zero, at most 8
         let mut l1 = message();
