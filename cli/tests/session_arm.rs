@@ -3,7 +3,11 @@
 //! `tandem kernel` drives them through `Kernel<ArmKinematics<N>, N>`, and
 //! every scenario meets the criteria it meets in process
 //! (`sim/tests/arm_plant.rs`), with the co-manipulation orderings (the
-//! forests need less force than the admittance).
+//! forests need less force than the admittance). `iiwa-carry-and-turn`
+//! sends two plans (targets, then an orientation plan in layout 3): it
+//! failed here while the session planner sent every event's plan with
+//! stamp 0, which the host link refuses the second time
+//! (`stamp-not-increasing`).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -12,13 +16,14 @@ use tandem_cli::session::orchestrate::{run, ProcOptions};
 use tandem_cli::session::SessionArgs;
 use tandem_sim::scenario::run::finish;
 
-const ARM_SCENARIOS: [&str; 6] = [
+const ARM_SCENARIOS: [&str; 7] = [
     "iiwa-co-carry-lateral.toml",
     "ur5e-co-carry-lateral.toml",
     "iiwa-co-manipulation.toml",
     "ur5e-co-manipulation.toml",
     "ur5e-wrist-singularity.toml",
     "iiwa-tilt.toml",
+    "iiwa-carry-and-turn.toml",
 ];
 
 #[test]

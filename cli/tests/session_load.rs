@@ -64,6 +64,15 @@ fn scenario_files() -> Vec<PathBuf> {
         // as processes (the kernel runs the scenario's 32 s each); it has
         // its own processes test, `session_box_turn`.
         .filter(|p| !p.ends_with("box-turn.toml"))
+        // The serial arms (`[robot]`): six files, ≈ 110 s as processes; they
+        // have their own processes test, `session_arm`.
+        .filter(|p| {
+            let name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            !(name.starts_with("iiwa-") || name.starts_with("ur5e-"))
+        })
         .collect();
     files.sort();
     files

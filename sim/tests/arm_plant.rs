@@ -221,13 +221,14 @@ fn every_arm_scenario_meets_its_criteria_in_process() {
 }
 
 /// The arm scenarios (also run as processes by `cli/tests/session_arm.rs`).
-const ARM_SCENARIOS: [&str; 6] = [
+const ARM_SCENARIOS: [&str; 7] = [
     "iiwa-co-carry-lateral.toml",
     "ur5e-co-carry-lateral.toml",
     "iiwa-co-manipulation.toml",
     "ur5e-co-manipulation.toml",
     "ur5e-wrist-singularity.toml",
     "iiwa-tilt.toml",
+    "iiwa-carry-and-turn.toml",
 ];
 
 /// Solve the 6 × 6 system `J x = v` (columns `cols`) by Gaussian
@@ -336,6 +337,51 @@ fn arm_scenario_errors_name_the_key() {
         let e = format!("{:#}", Scenario::from_toml(&text, "arm.toml").unwrap_err());
         assert!(e.contains(want), "{to}: {e}");
     }
+}
+
+/// An orientation plan needs an arm with its orientation stage: refused by
+/// name on the gantry and with the stage off; bad waypoints are refused.
+#[test]
+fn orientation_plan_errors_name_the_key() {
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/iiwa-carry-and-turn.toml"),
+    )
+    .unwrap();
+    let needs = "events[1].plan.orientation: an orientation plan needs an arm";
+    let cases: [(&str, &str, &str); 4] = [
+        ("[kernel.orientation]\nenabled = true", "", needs),
+        ("kind = \"iiwa\"", "kind = \"gantry\"", "robot.posture_deg: the gantry has no posture"),
+        (
+            "{ time = 2.0, rotation = [0.0, 0.3, 0.0] }",
+            "{ time = 0.0, rotation = [0.0, 0.3, 0.0] }",
+            "events[1].plan.orientation[0].time: must be finite and later",
+        ),
+        (
+            "{ time = 2.0, rotation = [0.0, 0.3, 0.0] }",
+            "{ time = 2.0, rotation = [0.0, nan, 0.0] }",
+            "[events[1].plan.orientation[0]] rotation[1] = NaN: outside the plausible range",
+        ),
+    ];
+    for (from, to, want) in cases {
+        assert!(base.contains(from), "{from}");
+        let text = base.replacen(from, to, 1);
+        let e = format!("{:#}", Scenario::from_toml(&text, "turn.toml").unwrap_err());
+        assert!(e.contains(want), "{to}: {e}");
+    }
+    // The layout-3 message: one full constraint per waypoint, at rest.
+    let s = scenario("iiwa-carry-and-turn.toml");
+    let p = s.events[1].plan.as_ref().unwrap();
+    let mut seq = 4;
+    let m = tandem_sim::scenario::run::plan_messages(&mut seq, p).unwrap();
+    assert_eq!((m.len(), seq), (1, 5), "an orientation-only plan is one message");
+    let m = m[0];
+    assert_eq!(m.layout, tandem_hal::msg::plan_layout::ORIENTATION);
+    assert_eq!((m.n_dofs, m.n_constraints, m.mode, m.sequence), (3, 1, 255, 5));
+    let c = m.constraints[0];
+    assert_eq!(c.time, 2.0);
+    assert_eq!(&c.position[..4], &[0.0, 0.3, 0.0, 0.0]);
+    assert_eq!(&c.kind[..4], &[2, 2, 2, 0]);
+    assert!(c.velocity.iter().chain(c.acceleration.iter()).all(|v| *v == 0.0));
 }
 
 /// A recorded session (the firmware replay's input) is the gantry's: an

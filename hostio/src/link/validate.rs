@@ -283,7 +283,8 @@ pub fn check_vision(v: &VisionSummary, limits: &Limits) -> Result<(), RejectReas
 /// increasing, finite values, at most the capacity) in either plan layout
 /// (`tandem_hal::msg::plan_layout`): an unknown layout code is a
 /// [`RejectReason::BadCode`]; a DoF count outside the layout's range (layout
-/// 1: 0, layout 2: 1..=8) or more constraints than its capacity (8, 16)
+/// 1: 0, layout 2: 1..=8, layout 3: 3) or more constraints than its
+/// capacity (8, 16, 8)
 /// [`RejectReason::OutOfRange`]; a kind code or value set beyond the DoF
 /// count [`RejectReason::Padding`] (entries past `n_constraints` are not
 /// looked at).
@@ -299,6 +300,7 @@ pub fn check_plan(p: &PlannerMessage, limits: &Limits) -> Result<(), RejectReaso
     };
     let dofs_ok = match p.layout {
         plan_layout::TASK => p.n_dofs == 0,
+        plan_layout::ORIENTATION => usize::from(p.n_dofs) == dofs,
         _ => (1..=MAX_PLAN_DOFS).contains(&dofs),
     };
     if !dofs_ok {
@@ -651,7 +653,7 @@ mod tests {
         let mut q = p;
         q.constraints[2].position[5] = 1e9;
         assert_eq!(check_plan(&q, &l), Err(RejectReason::OutOfRange));
-        for layout in [0, 3, 255] {
+        for layout in [0, 4, 255] {
             let mut q = p;
             q.layout = layout;
             assert_eq!(check_plan(&q, &l), Err(RejectReason::BadCode));
@@ -659,6 +661,28 @@ mod tests {
         let mut q = p;
         q.reserved[6] = 1;
         assert_eq!(check_plan(&q, &l), Err(RejectReason::Padding));
+        // layout 3: an orientation plan, exactly 3 DoFs, 8 constraints at most
+        let mut o = plan(&[1.0, 2.0]);
+        o.layout = plan_layout::ORIENTATION;
+        o.n_dofs = 3;
+        for c in o.constraints.iter_mut().take(2) {
+            c.kind = [constraint_kind::FREE; 8];
+            c.position = [0.0; 8];
+            c.kind[..3].copy_from_slice(&[constraint_kind::FULL; 3]);
+            c.position[..3].copy_from_slice(&[0.3, -0.1, 0.2]);
+        }
+        assert_eq!(check_plan(&o, &l), Ok(()));
+        for n_dofs in [0, 2, 4, 8] {
+            let mut q = o;
+            q.n_dofs = n_dofs;
+            assert_eq!(check_plan(&q, &l), Err(RejectReason::OutOfRange));
+        }
+        let mut q = o;
+        q.constraints[1].position[3] = 0.5;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::Padding));
+        let mut q = o;
+        q.n_constraints = tandem_hal::msg::MAX_PLAN_CONSTRAINTS as u8 + 1;
+        assert_eq!(check_plan(&q, &l), Err(RejectReason::OutOfRange));
     }
 
     #[test]

@@ -177,6 +177,24 @@ pub struct PlanSpec {
     /// New target list, if any.
     #[serde(default)]
     pub targets: Vec<TargetSpec>,
+    /// An orientation plan (plan layout 3, an arm with
+    /// `[kernel.orientation] enabled = true`), if any: rest-to-rest
+    /// waypoints of the flange orientation.
+    #[serde(default)]
+    pub orientation: Vec<OrientationWaypoint>,
+}
+
+/// A waypoint of an orientation plan: the flange orientation `rotation`
+/// (the rotation vector φ, rad, world frame, relative to the orientation
+/// the arm had at the enable: q = exp(φ) ⊗ q_ref), reached at rest `time`
+/// seconds after the kernel applies the plan.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrientationWaypoint {
+    /// s after the plan is applied (> 0, increasing).
+    pub time: f64,
+    /// φ, rad.
+    pub rotation: [f64; 3],
 }
 
 /// A timed event.
@@ -514,6 +532,29 @@ impl Scenario {
             }
             match (&e.plan, &e.operator) {
                 (Some(p), None) => {
+                    if !p.orientation.is_empty() {
+                        let arm6 = self.robot.kind != crate::robot::RobotKind::Gantry
+                            && self.kernel.orientation.enabled;
+                        if !arm6 {
+                            anyhow::bail!("events[{i}].plan.orientation: an orientation plan needs an arm ([robot]) with `[kernel.orientation] enabled = true`");
+                        }
+                        if p.orientation.len() > tandem_hal::msg::MAX_PLAN_CONSTRAINTS {
+                            anyhow::bail!(
+                                "events[{i}].plan.orientation: at most {} waypoints",
+                                tandem_hal::msg::MAX_PLAN_CONSTRAINTS
+                            );
+                        }
+                        let mut last = 0.0;
+                        for (j, w) in p.orientation.iter().enumerate() {
+                            if !(w.time.is_finite() && w.time > last) {
+                                anyhow::bail!("events[{i}].plan.orientation[{j}].time: must be finite and later than the one before (the first > 0)");
+                            }
+                            if !w.rotation.iter().all(|v| v.is_finite()) {
+                                anyhow::bail!("events[{i}].plan.orientation[{j}].rotation: must be finite");
+                            }
+                            last = w.time;
+                        }
+                    }
                     if p.targets.len() > tandem_hal::msg::MAX_TARGETS {
                         anyhow::bail!(
                             "events[{i}].plan.targets: at most {} targets",

@@ -62,6 +62,50 @@ pub fn plan_message(seq: u32, p: &super::PlanSpec) -> anyhow::Result<PlannerMess
     Ok(m)
 }
 
+/// The orientation plan of a scenario event (plan layout 3, `None` without
+/// one): one full constraint per waypoint on the 3 DoFs φ, at rest.
+pub fn orientation_message(seq: u32, p: &super::PlanSpec) -> Option<PlannerMessage> {
+    use tandem_hal::msg::{constraint_kind, plan_layout, PlanConstraint};
+    if p.orientation.is_empty() {
+        return None;
+    }
+    let mut m = PlannerMessage {
+        sequence: seq,
+        mode: 255,
+        layout: plan_layout::ORIENTATION,
+        n_dofs: 3,
+        n_constraints: p.orientation.len() as u8,
+        ..PlannerMessage::default()
+    };
+    for (c, w) in m.constraints.iter_mut().zip(p.orientation.iter()) {
+        *c = PlanConstraint {
+            time: w.time,
+            ..PlanConstraint::default()
+        };
+        for i in 0..3 {
+            c.kind[i] = constraint_kind::FULL;
+            c.position[i] = w.rotation[i];
+        }
+    }
+    Some(m)
+}
+
+/// The messages of a scenario event's plan, in send order, numbered from
+/// `*seq + 1`: the mode and target message (unless the plan is only an
+/// orientation plan), then the orientation plan.
+pub fn plan_messages(seq: &mut u32, p: &super::PlanSpec) -> anyhow::Result<Vec<PlannerMessage>> {
+    let mut out = Vec::new();
+    if p.orientation.is_empty() || p.mode.is_some() || !p.targets.is_empty() {
+        *seq += 1;
+        out.push(plan_message(*seq, p)?);
+    }
+    if !p.orientation.is_empty() {
+        *seq += 1;
+        out.extend(orientation_message(*seq, p));
+    }
+    Ok(out)
+}
+
 /// Run a scenario in process; `progress` is called about every simulated second.
 pub fn run(s: &Scenario, progress: impl FnMut(f64)) -> anyhow::Result<Outcome> {
     if let Some(c) = &s.contact {
@@ -157,9 +201,12 @@ fn run_inner(
             if e.at > t + 1e-9 {
                 break;
             }
-            seq += 1;
             if let Some(p) = &e.plan {
-                sim.send(HostMessage::Plan(plan_message(seq, p)?));
+                for m in plan_messages(&mut seq, p)? {
+                    sim.send(HostMessage::Plan(m));
+                }
+            } else {
+                seq += 1;
             }
             if let Some(o) = e.operator {
                 let code = o as u8;

@@ -43,13 +43,9 @@ fn messages(s: &Scenario) -> Result<Vec<(f64, Out)>> {
     let mut out = Vec::new();
     for e in events {
         if let Some(p) = &e.plan {
-            plan_seq += 1;
-            out.push((
-                e.at,
-                Out::Plan(Box::new(tandem_sim::scenario::run::plan_message(
-                    plan_seq, p,
-                )?)),
-            ));
+            for m in tandem_sim::scenario::run::plan_messages(&mut plan_seq, p)? {
+                out.push((e.at, Out::Plan(Box::new(m))));
+            }
         }
         if let Some(o) = &e.operator {
             op_seq += 1;
@@ -179,7 +175,12 @@ pub fn run(
             }
             match m {
                 Out::Plan(p) => {
-                    plans.send(p.as_ref())?;
+                    // Stamped as it goes out: the host link refuses a plan
+                    // whose stamp does not increase (with every event's
+                    // stamp 0, the second plan of a scenario was refused).
+                    let mut m = **p;
+                    m.stamp = tandem_hostio::link::monotonic_now();
+                    plans.send(&m)?;
                 }
                 Out::Operator(o) => {
                     ops.send(o)?;
