@@ -399,6 +399,45 @@ mod tests {
         assert_eq!(s.angular_velocity(), Vec3::zeros());
     }
 
+    /// Without an orientation plan τ_a is not computed: `step_blended` at
+    /// g_a = 1 is `step` bit for bit, under a torque that turns q_c away
+    /// from the re-base orientation. With a plan it is not.
+    #[test]
+    fn no_plan_no_autonomous_torque() {
+        use tandem_hal::msg::{constraint_kind, plan_layout, PlannerMessage};
+        let q0 = exp(&Vec3::new(0.2, -0.1, 0.4)).unwrap();
+        let (mut a, mut b) = (stage(), stage());
+        a.follow(&q0);
+        b.follow(&q0);
+        let tau = Vec3::new(0.5, 0.2, -0.3);
+        for _ in 0..300 {
+            a.limit_torque(&tau);
+            b.limit_torque(&tau);
+            a.step(1.0, false);
+            b.step_blended(1.0, 1.0, 0.0, false);
+            assert_eq!(a.command(), b.command());
+            assert_eq!(b.autonomous_torque(), Vec3::zeros());
+        }
+        let mut m = PlannerMessage {
+            layout: plan_layout::ORIENTATION,
+            n_dofs: 3,
+            n_constraints: 1,
+            ..PlannerMessage::default()
+        };
+        m.constraints[0].time = 1.0;
+        m.constraints[0].kind = [constraint_kind::FULL; 8];
+        m.constraints[0].kind[3..].fill(constraint_kind::FREE);
+        let plan = b.decode_plan(&m).unwrap().unwrap();
+        b.stage_plan(plan);
+        b.step_setpoint();
+        a.limit_torque(&tau);
+        b.limit_torque(&tau);
+        a.step(1.0, false);
+        b.step_blended(1.0, 1.0, 0.0, false);
+        assert!(b.autonomous_torque().norm() > 0.0);
+        assert_ne!(a.command(), b.command());
+    }
+
     #[test]
     fn trip_and_follow() {
         let mut s = stage();
