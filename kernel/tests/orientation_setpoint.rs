@@ -543,3 +543,37 @@ fn the_source_waits_holds_and_stops_with_the_kernel() {
     }
     assert_eq!(sp(&k).motion(), tandem_kernel::trajectory::Motion::Finished);
 }
+
+/// Only the orientation source takes layout 3: the task-space source and a
+/// generator's `set_plan_message` refuse it (a layout-3 plan must never
+/// move x, y, z), and the orientation source refuses the other layouts.
+#[test]
+fn layout_3_goes_to_the_orientation_source_only() {
+    use tandem_kernel::trajectory::{
+        DofLimits, DofState, Generator, GeneratorConfig, LimitPolicy, PlanError, TrajectoryConfig,
+        TrajectorySource,
+    };
+    let m = rest_to_rest(1, 2.0, [0.1, 0.0, -0.1]);
+    let refused = Err(PlanError::LayoutDisabled { code: 3 });
+    let mut src = TrajectorySource::new(&TrajectoryConfig::default()).unwrap();
+    let from = tandem_kernel::setpoint::Setpoint::default();
+    assert_eq!(src.set_plan_message(&m, &from, 0.0), refused);
+    let l = DofLimits {
+        velocity: 1.0,
+        acceleration: 1.0,
+        jerk: 1.0,
+    };
+    let cfg = GeneratorConfig::new(30.0, [l; 3], LimitPolicy::Reject).unwrap();
+    let mut g: Generator<3, 8> = Generator::new(cfg, [DofState::default(); 3]);
+    assert_eq!(g.set_plan_message(&m), refused);
+    let s = OrientationSetpoint::new(&OrientationSetpointConfig::default()).unwrap();
+    assert!(s.decode(&m).unwrap().is_some());
+    let mut other = m;
+    other.layout = plan_layout::DOFS;
+    assert_eq!(
+        s.decode(&other),
+        Err(PlanError::LayoutDisabled {
+            code: plan_layout::DOFS
+        })
+    );
+}

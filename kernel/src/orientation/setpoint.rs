@@ -201,7 +201,7 @@ impl OrientationSetpoint {
     /// when it carries none.
     pub fn decode(&self, msg: &PlannerMessage) -> Result<Option<OrientationPlan>, PlanError> {
         if msg.layout != tandem_hal::msg::plan_layout::ORIENTATION {
-            return Err(PlanError::UnknownLayout { code: msg.layout });
+            return Err(PlanError::LayoutDisabled { code: msg.layout });
         }
         self.source.decode(msg)
     }

@@ -398,9 +398,15 @@ impl<const N: usize, const C: usize> Generator<N, C> {
         }
     }
 
-    /// Decode, validate and stage the constraint set of a planner message.
-    /// `Ok(false)` when the message carries no constraints (keep the plan).
+    /// Decode, validate and stage the constraint set of a planner message
+    /// in layout 1 or 2 (layout 3, an orientation plan, is
+    /// [`PlanError::LayoutDisabled`] here: the orientation source decodes
+    /// it). `Ok(false)` when the message carries no constraints (keep the
+    /// plan).
     pub fn set_plan_message(&mut self, msg: &PlannerMessage) -> Result<bool, PlanError> {
+        if msg.layout == tandem_hal::msg::plan_layout::ORIENTATION {
+            return Err(PlanError::LayoutDisabled { code: msg.layout });
+        }
         match Plan::from_message(msg)? {
             Some(plan) => self.set_plan(plan).map(|()| true),
             None => Ok(false),

@@ -196,9 +196,12 @@ pub enum PlanError {
         /// The DoF.
         dof: usize,
     },
-    /// A known plan layout this kernel does not run (layout 3, the
-    /// orientation plan, without the orientation stage: a gantry, or
-    /// `orientation.enabled = false`).
+    /// A known plan layout the receiver does not run: layout 3, the
+    /// orientation plan, on a kernel without the orientation stage (a
+    /// gantry, or `orientation.enabled = false`), or given to the
+    /// task-space source or a generator's `set_plan_message` (only the
+    /// orientation source takes it); or layout 1 or 2 given to the
+    /// orientation source.
     LayoutDisabled {
         /// The layout code.
         code: u8,
@@ -242,7 +245,7 @@ impl core::fmt::Display for PlanError {
             }
             PlanError::UnknownLayout { code } => write!(f, "unknown plan layout {code}"),
             PlanError::LayoutDisabled { code } => {
-                write!(f, "plan layout {code} is not enabled on this kernel")
+                write!(f, "plan layout {code} is not run here")
             }
             PlanError::DofCount { layout, n_dofs } => {
                 write!(f, "plan layout {layout}: DoF count {n_dofs} out of range")

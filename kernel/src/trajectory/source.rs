@@ -246,7 +246,8 @@ impl TrajectorySource {
 
     /// Apply (idle source, from `from` at `at` as in
     /// [`set_target`](Self::set_target)) or stage the constraint set of a
-    /// planner message. `Ok(false)` when it carries none. The goal becomes
+    /// planner message (layout 1 or 2; layout 3, an orientation plan, is
+    /// [`PlanError::LayoutDisabled`] here). `Ok(false)` when it carries none. The goal becomes
     /// the last constrained position per axis (axes the plan leaves free
     /// keep the current goal or `from`).
     pub fn set_plan_message(
@@ -255,6 +256,10 @@ impl TrajectorySource {
         from: &Setpoint,
         at: f64,
     ) -> Result<bool, PlanError> {
+        if msg.layout == tandem_hal::msg::plan_layout::ORIENTATION {
+            // the orientation stage's (design §14), not the task space's
+            return Err(PlanError::LayoutDisabled { code: msg.layout });
+        }
         let Some(plan) = Plan::<AXES, MAX_PLAN_CONSTRAINTS>::from_message(msg)? else {
             return Ok(false);
         };
