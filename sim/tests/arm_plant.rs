@@ -350,7 +350,11 @@ fn orientation_plan_errors_name_the_key() {
     let needs = "events[1].plan.orientation: an orientation plan needs an arm";
     let cases: [(&str, &str, &str); 4] = [
         ("[kernel.orientation]\nenabled = true", "", needs),
-        ("kind = \"iiwa\"", "kind = \"gantry\"", "robot.posture_deg: the gantry has no posture"),
+        (
+            "kind = \"iiwa\"",
+            "kind = \"gantry\"",
+            "robot.posture_deg: the gantry has no posture",
+        ),
         (
             "{ time = 2.0, rotation = [0.0, 0.3, 0.0] }",
             "{ time = 0.0, rotation = [0.0, 0.3, 0.0] }",
@@ -373,15 +377,26 @@ fn orientation_plan_errors_name_the_key() {
     let p = s.events[1].plan.as_ref().unwrap();
     let mut seq = 4;
     let m = tandem_sim::scenario::run::plan_messages(&mut seq, p).unwrap();
-    assert_eq!((m.len(), seq), (1, 5), "an orientation-only plan is one message");
+    assert_eq!(
+        (m.len(), seq),
+        (1, 5),
+        "an orientation-only plan is one message"
+    );
     let m = m[0];
     assert_eq!(m.layout, tandem_hal::msg::plan_layout::ORIENTATION);
-    assert_eq!((m.n_dofs, m.n_constraints, m.mode, m.sequence), (3, 1, 255, 5));
+    assert_eq!(
+        (m.n_dofs, m.n_constraints, m.mode, m.sequence),
+        (3, 1, 255, 5)
+    );
     let c = m.constraints[0];
     assert_eq!(c.time, 2.0);
     assert_eq!(&c.position[..4], &[0.0, 0.3, 0.0, 0.0]);
     assert_eq!(&c.kind[..4], &[2, 2, 2, 0]);
-    assert!(c.velocity.iter().chain(c.acceleration.iter()).all(|v| *v == 0.0));
+    assert!(c
+        .velocity
+        .iter()
+        .chain(c.acceleration.iter())
+        .all(|v| *v == 0.0));
 }
 
 /// A recorded session (the firmware replay's input) is the gantry's: an
