@@ -130,15 +130,12 @@ impl ArmChain {
         let Some((_, cols)) = self.forward_jacobian(q) else {
             return 0.0;
         };
-        let mut m = [[0.0f64; 6]; 6];
-        for c in &cols {
-            for (r, row) in m.iter_mut().enumerate() {
-                for (s, v) in row.iter_mut().enumerate() {
-                    *v += c[r] * c[s];
-                }
-            }
-        }
-        let det = det6(m);
+        // J Jᵀ = Σ_j c_j c_jᵀ over the Jacobian's columns.
+        let jjt = cols.iter().fold(nalgebra::Matrix6::<f64>::zeros(), |m, c| {
+            let v = nalgebra::Vector6::from_column_slice(c);
+            m + v * v.transpose()
+        });
+        let det = jjt.determinant();
         if det.is_finite() && det > 0.0 {
             det.sqrt()
         } else {
@@ -181,33 +178,6 @@ impl ArmChain {
             })
             .collect()
     }
-}
-
-/// Determinant of a 6 × 6 matrix by Gaussian elimination with partial
-/// pivoting.
-fn det6(mut m: [[f64; 6]; 6]) -> f64 {
-    let mut det = 1.0;
-    for k in 0..6 {
-        let p = (k..6)
-            .max_by(|&a, &b| m[a][k].abs().total_cmp(&m[b][k].abs()))
-            .unwrap_or(k);
-        if m[p][k] == 0.0 {
-            return 0.0;
-        }
-        if p != k {
-            m.swap(p, k);
-            det = -det;
-        }
-        det *= m[k][k];
-        let pivot = m[k];
-        for row in m.iter_mut().skip(k + 1) {
-            let f = row[k] / pivot[k];
-            for (x, p) in row.iter_mut().zip(pivot.iter()).skip(k) {
-                *x -= f * p;
-            }
-        }
-    }
-    det
 }
 
 /// ψ = atan2(R₂₁, R₁₁): the heading of the flange x axis, as the kernel's
@@ -490,20 +460,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn det6_matches_a_triangular_and_a_permuted_matrix() {
-        let mut m = [[0.0; 6]; 6];
-        for (i, row) in m.iter_mut().enumerate() {
-            row[i] = (i + 2) as f64;
-            if i + 1 < 6 {
-                row[i + 1] = 1.5;
-            }
-        }
-        assert_eq!(det6(m), 2.0 * 3.0 * 4.0 * 5.0 * 6.0 * 7.0);
-        m.swap(0, 1);
-        assert_eq!(det6(m), -(2.0 * 3.0 * 4.0 * 5.0 * 6.0 * 7.0));
-    }
-
-    #[test]
     fn arm_start_reaches_the_start_pose_with_the_seed_tilt() {
         // iiwa: preferred posture's flange at (0.61, 0, 0.598), tool down.
         let start = [0.55, -0.2, 0.45, 3.0];
@@ -554,5 +510,25 @@ mod tests {
         let aligned = [d(-90.0), d(-76.6), d(121.2), d(-224.6), 0.0, d(-90.0)];
         assert!(c.manipulability(&regular) > 0.04);
         assert!(c.manipulability(&aligned) < 1e-9);
+    }
+
+    #[test]
+    fn manipulability_is_the_kernels_through_another_factorisation() {
+        // nalgebra's LU determinant of J Jᵀ here, the kernel's Cholesky
+        // factor (checked against Pinocchio) there.
+        let ArmChain::Iiwa(k) = ArmChain::of(RobotKind::Iiwa).unwrap() else {
+            unreachable!()
+        };
+        let c = ArmChain::Iiwa(k);
+        for i in 0..200 {
+            let q: [f64; 7] =
+                std::array::from_fn(|j| ((i * 7 + j) as f64 * 0.618_034).fract() * 3.0 - 1.5);
+            let ours = c.manipulability(&q);
+            let theirs = k.manipulability(&q).unwrap().map_or(0.0, |m| m.value);
+            assert!(
+                (ours - theirs).abs() <= 1e-9 * (1.0 + theirs),
+                "{q:?}: {ours} vs {theirs}"
+            );
+        }
     }
 }
