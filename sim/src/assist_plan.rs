@@ -32,8 +32,9 @@
 //!   (position-only) via-points and its end a full rest constraint; the
 //!   times follow the arc length at the nominal speed. A minimum-jerk curve
 //!   through via-points cuts or overshoots corners, so the generator's
-//!   trajectory is sampled (every `check_step` of arc, at least every 5 ms)
-//!   and checked against the obstacles; a collision inserts the midpoints of
+//!   trajectory is sampled (every `check_step` of arc, at least every 5 ms;
+//!   from the state the kernel will start it from, [`to_plan_from`], or
+//!   from rest) and checked against the obstacles; a collision inserts the midpoints of
 //!   the path's segments as further via-points, up to the message's
 //!   [`MAX_PLAN_CONSTRAINTS`].
 //!
@@ -499,7 +500,18 @@ pub fn sample_trajectory(
     plan: &[Constraint<4>],
     substeps: usize,
 ) -> Result<Vec<[f64; 2]>> {
-    let mut g = Generator::<4, MAX_PLAN_CONSTRAINTS>::new(config, start.map(DofState::at));
+    sample_trajectory_from(config, start.map(DofState::at), plan, substeps)
+}
+
+/// [`sample_trajectory`] from the state `start` (positions, velocities,
+/// accelerations per DoF).
+pub fn sample_trajectory_from(
+    config: GeneratorConfig<4>,
+    start: [DofState; 4],
+    plan: &[Constraint<4>],
+    substeps: usize,
+) -> Result<Vec<[f64; 2]>> {
+    let mut g = Generator::<4, MAX_PLAN_CONSTRAINTS>::new(config, start);
     let p = Plan::new(plan).map_err(|e| anyhow::anyhow!("plan: {e}"))?;
     g.set_plan(p).map_err(|e| anyhow::anyhow!("plan: {e}"))?;
     let mut out = Vec::new();
@@ -545,6 +557,23 @@ pub fn to_plan(
     cfg: &RrtConfig,
     limits: DofLimits,
 ) -> Result<AssistPlan> {
+    to_plan_from(ws, path, None, hold, cfg, limits)
+}
+
+/// [`to_plan`], with the trajectory checked from the state the kernel will
+/// start it from: `from` = the commanded `[x, y]` positions, velocities
+/// and accelerations (the kernel applies a plan from its commanded state,
+/// which is moving while the partner carries), or from rest at the path's
+/// start when `None`. A check from rest misses how far a minimum-jerk
+/// trajectory that starts moving swings out before it turns.
+pub fn to_plan_from(
+    ws: &Workspace,
+    path: &[[f64; 2]],
+    from: Option<[DofState; 2]>,
+    hold: [f64; 2],
+    cfg: &RrtConfig,
+    limits: DofLimits,
+) -> Result<AssistPlan> {
     ensure!(path.len() >= 2, "the path has no segment");
     let gen = check_generator(limits)?;
     let mut points = path.to_vec();
@@ -557,8 +586,11 @@ pub fn to_plan(
         let c = constraints(&points, cfg.speed, hold);
         // Substeps so that consecutive samples are ≤ check_step apart at the speed limit.
         let sub = ((limits.velocity * 0.005) / cfg.check_step).ceil().max(1.0) as usize;
-        let start = [points[0][0], points[0][1], hold[0], hold[1]];
-        let traj = sample_trajectory(gen, start, &c, sub)?;
+        let start = match from {
+            Some([x, y]) => [x, y, DofState::at(hold[0]), DofState::at(hold[1])],
+            None => [points[0][0], points[0][1], hold[0], hold[1]].map(DofState::at),
+        };
+        let traj = sample_trajectory_from(gen, start, &c, sub)?;
         if traj.iter().all(|p| ws.is_free(*p)) {
             return Ok(AssistPlan {
                 points,
@@ -785,6 +817,62 @@ mod tests {
     fn polyline_free(ws: &Workspace, p: &[[f64; 2]], extra: f64) -> bool {
         p.windows(2)
             .all(|w| ws.segment_free(w[0], w[1], 0.0005, extra))
+    }
+
+    /// A plan checked from rest can swing into an obstacle when the kernel
+    /// starts it moving: the robot carried sideways at 0.2 m/s, a straight
+    /// path ahead, an obstacle where the minimum-jerk trajectory from the
+    /// moving state swings out. `to_plan` (checked from rest) accepts it
+    /// and its trajectory from the moving state hits the obstacle;
+    /// `to_plan_from` with that state refines the plan until the trajectory
+    /// from the moving state is free.
+    #[test]
+    fn a_plan_is_checked_from_the_state_the_kernel_starts_it_from() {
+        let cfg = RrtConfig {
+            speed: 0.25,
+            ..RrtConfig::default()
+        };
+        let path = [[0.0, 0.0], [0.0, 0.3]];
+        let moving = [
+            DofState {
+                position: 0.0,
+                velocity: 0.2,
+                acceleration: 0.0,
+            },
+            DofState::at(0.0),
+        ];
+        let gen = check_generator(LIMITS).unwrap();
+        let c = constraints(&path, cfg.speed, [0.8, 0.0]);
+        let start = [moving[0], moving[1], DofState::at(0.8), DofState::at(0.0)];
+        let swing = sample_trajectory_from(gen, start, &c, 4).unwrap();
+        let (i, xmax) = swing
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (i, p[0]))
+            .fold((0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
+        assert!(xmax > 0.03, "the swing-out is {xmax} m");
+        let y = swing[i][1];
+        // A post of 5 mm radius centred on the swing's farthest point, 5 mm
+        // clearance: the straight path (x = 0) passes it with room to spare.
+        let ws = Workspace::from_toml(
+            &format!(
+                "min = [-0.5, -0.5]\nmax = [0.5, 0.5]\nclearance = 0.005\n[[obstacle]]\nkind = \"circle\"\ncentre = [{xmax}, {y}]\nradius = 0.005\n"
+            ),
+            "swing.toml",
+        )
+        .unwrap();
+        let from_rest = to_plan(&ws, &path, [0.8, 0.0], &cfg, LIMITS).unwrap();
+        let actual = sample_trajectory_from(gen, start, &from_rest.constraints, 4).unwrap();
+        assert!(
+            actual.iter().any(|p| !ws.is_free(*p)),
+            "the trajectory from the moving state should meet the post"
+        );
+        // Checked from the moving state: refined (via-points inserted)
+        // until the trajectory the kernel will run is free.
+        let p = to_plan_from(&ws, &path, Some(moving), [0.8, 0.0], &cfg, LIMITS).unwrap();
+        assert!(p.points.len() > path.len());
+        let run = sample_trajectory_from(gen, start, &p.constraints, 4).unwrap();
+        assert!(run.iter().all(|q| ws.is_free(*q)));
     }
 
     #[test]

@@ -319,7 +319,13 @@ impl AssistPlanner {
             }
             if t >= self.next_request {
                 self.next_request = t + self.section.replan_period;
-                self.request(t, here, [tel.x_meas[2], tel.x_meas[3]]);
+                // The kernel applies the plan from its commanded state.
+                let from = [0, 1].map(|i| tandem_kernel::trajectory::DofState {
+                    position: tel.x_cmd[i],
+                    velocity: tel.v_cmd[i],
+                    acceleration: tel.a_cmd[i],
+                });
+                self.request(t, here, from, [tel.x_meas[2], tel.x_meas[3]]);
             }
         }
         match self.pending {
@@ -343,7 +349,13 @@ impl AssistPlanner {
 
     /// Plan from `here` through the partner's predicted displacement over
     /// the horizon: P_k = here + V̄ · k · waypoint_interval (eq. 12, 15–17).
-    fn request(&mut self, t: f64, here: [f64; 2], hold: [f64; 2]) {
+    fn request(
+        &mut self,
+        t: f64,
+        here: [f64; 2],
+        from: [tandem_kernel::trajectory::DofState; 2],
+        hold: [f64; 2],
+    ) {
         let v = self.mean_velocity();
         let speed = v[0].hypot(v[1]);
         if speed < 0.01 {
@@ -384,7 +396,14 @@ impl AssistPlanner {
         let started = std::time::Instant::now();
         let result = assist_plan::plan_path(&self.ws, &wps, &cfg).and_then(|p| {
             ensure!(p.points.len() >= 2, "no reachable waypoint");
-            let plan = assist_plan::to_plan(&self.ws, &p.points, hold, &cfg, self.limits)?;
+            let plan = assist_plan::to_plan_from(
+                &self.ws,
+                &p.points,
+                Some(from),
+                hold,
+                &cfg,
+                self.limits,
+            )?;
             Ok((plan, p.stats))
         });
         let ms = started.elapsed().as_secs_f64() * 1e3;
