@@ -513,9 +513,12 @@ mod tests {
                 ..VisionSummary::default()
             };
             p.on_vision(t, &v);
+            // Holding at y: measured and commanded (what a plan starts
+            // from) alike, at rest.
             let tel = Telemetry {
                 gate_open: 1,
                 x_meas: [0.0, y, 0.0, 0.0],
+                x_cmd: [0.0, y, 0.0, 0.0],
                 ..Telemetry::default()
             };
             out.extend(p.on_telemetry(t, &tel));
