@@ -314,6 +314,18 @@ fn passive_does_not_turn_the_iiwa() {
 /// arm with the stage; a valid one is accepted.
 #[test]
 fn layout_3_plans_are_validated() {
+    // Three kernels (and their mock HALs with queued plans) in one debug
+    // frame overflow the test thread's default 2 MiB stack: run it on a
+    // thread with room.
+    std::thread::Builder::new()
+        .stack_size(32 << 20)
+        .spawn(layout_3_plans_are_validated_body)
+        .unwrap()
+        .join()
+        .unwrap();
+}
+
+fn layout_3_plans_are_validated_body() {
     let good = |seq| rest_to_rest(seq, 2.0, [0.1, 0.0, -0.1]);
     // gantry
     let mut cfg = KernelConfig::default();
