@@ -8,11 +8,11 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use tandem_cli::benchhal::{bench_arm_kernel, bench_kernel, warm_up, warm_up_arm, BenchHal};
+use tandem_cli::benchhal::{bench_arm_kernel, bench_kernel, warm_up, BenchHal};
 
 fn arm_ticks(c: &mut Criterion) {
     let (mut k, mut hal) = bench_arm_kernel();
-    warm_up_arm(&mut k, &mut hal);
+    warm_up(&mut k, &mut hal);
     for (name, want_slow) in [("tick_1khz_iiwa", false), ("tick_200hz_iiwa", true)] {
         c.bench_function(name, |b| {
             b.iter_custom(|iters| {
@@ -25,7 +25,7 @@ fn arm_ticks(c: &mut Criterion) {
                         // of its reach and stops (following error). Start
                         // afresh, untimed: only Active ticks are measured.
                         (k, hal) = bench_arm_kernel();
-                        warm_up_arm(&mut k, &mut hal);
+                        warm_up(&mut k, &mut hal);
                     }
                     let t0 = Instant::now();
                     let r = k.tick(black_box(&mut hal));

@@ -13,7 +13,7 @@
 //! instructions per tick.)
 
 use std::hint::black_box;
-use tandem_cli::benchhal::{bench_arm_kernel, bench_kernel, warm_up, warm_up_arm, BenchHal};
+use tandem_cli::benchhal::{bench_arm_kernel, bench_kernel, warm_up, BenchHal};
 use tandem_kernel::kinematics::ArmKinematics;
 use tandem_kernel::{Gantry, Kernel, TickReport};
 
@@ -31,7 +31,7 @@ fn slow_tick_arm(k: &mut Kernel<ArmKinematics<7>, 7>, hal: &mut BenchHal) -> Tic
 fn run_arm(n: u64) {
     let (k, mut hal) = bench_arm_kernel();
     let mut k = Box::new(k);
-    warm_up_arm(&mut k, &mut hal);
+    warm_up(&mut k, &mut hal);
     let (mut fast, mut slow) = (0u64, 0u64);
     for _ in 0..n {
         let r = if k.counters().ticks % 5 == 0 {

@@ -9,15 +9,16 @@
 use tandem_hal::mock::{IdealJoints, NullHost, PushSensor, StepClock};
 use tandem_hal::Parts;
 use tandem_kernel::kinematics::ArmKinematics;
-use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig};
+use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig, Kinematics};
 
 /// The bench HAL: the HAL mock's step clock (+500 µs per call, two calls per
 /// tick → 1 ms period), its slowly varying push, its ideal drives (feedback
 /// = last command) and its null host link.
 pub type BenchHal = Parts<StepClock, PushSensor, IdealJoints, NullHost>;
 
-/// A kernel that is Active after [`warm_up`], with an unbounded time budget.
-pub fn bench_kernel() -> Kernel<Gantry, 4> {
+/// The bench kernels' configuration: enabled on its own, an unbounded
+/// time budget, a short tare that tolerates the bench push.
+fn bench_config() -> KernelConfig {
     let mut cfg = KernelConfig {
         auto_enable: true,
         ..KernelConfig::default()
@@ -25,12 +26,17 @@ pub fn bench_kernel() -> Kernel<Gantry, 4> {
     cfg.timing.budget_ns = u64::MAX;
     cfg.force.tare_samples = 10;
     cfg.force.tare_max_spread = 100.0;
+    cfg
+}
+
+/// A kernel that is Active after [`warm_up`], with an unbounded time budget.
+pub fn bench_kernel() -> Kernel<Gantry, 4> {
     let g = Gantry::new(GantryConfig::default()).expect("default gantry is valid");
-    Kernel::new(cfg, g).expect("bench config is valid")
+    Kernel::new(bench_config(), g).expect("bench config is valid")
 }
 
 /// Tick until the kernel is Active (a few dozen ticks).
-pub fn warm_up(k: &mut Kernel<Gantry, 4>, hal: &mut BenchHal) {
+pub fn warm_up<K: Kinematics<J>, const J: usize>(k: &mut Kernel<K, J>, hal: &mut BenchHal) {
     for _ in 0..100 {
         k.tick(hal);
     }
@@ -54,13 +60,7 @@ const DEG: f64 = core::f64::consts::PI / 180.0;
 /// drives at [`IIWA_BENCH_START`].
 pub fn bench_arm_kernel() -> (Kernel<ArmKinematics<7>, 7>, BenchHal) {
     use tandem_kernel::kinematics::{arms, ArmGains, Dls};
-    let mut cfg = KernelConfig {
-        auto_enable: true,
-        ..KernelConfig::default()
-    };
-    cfg.timing.budget_ns = u64::MAX;
-    cfg.force.tare_samples = 10;
-    cfg.force.tare_max_spread = 100.0;
+    let mut cfg = bench_config();
     cfg.safety.workspace_min = [-1.5, -1.5, -0.5, -10.0];
     cfg.safety.workspace_max = [1.5, 1.5, 1.5, 10.0];
     let chain = arms::iiwa14_r820().expect("shipped iiwa table is valid");
@@ -72,16 +72,4 @@ pub fn bench_arm_kernel() -> (Kernel<ArmKinematics<7>, 7>, BenchHal) {
         ..BenchHal::default()
     };
     (Kernel::new(cfg, arm).expect("bench config is valid"), hal)
-}
-
-/// Tick an arm's kernel until it is Active.
-pub fn warm_up_arm<const N: usize>(k: &mut Kernel<ArmKinematics<N>, N>, hal: &mut BenchHal) {
-    for _ in 0..100 {
-        k.tick(hal);
-    }
-    assert_eq!(
-        k.state(),
-        tandem_hal::msg::KernelState::Active,
-        "bench arm kernel did not become active"
-    );
 }

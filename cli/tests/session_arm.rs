@@ -16,15 +16,9 @@ use tandem_cli::session::orchestrate::{run, ProcOptions};
 use tandem_cli::session::SessionArgs;
 use tandem_sim::scenario::run::finish;
 
-const ARM_SCENARIOS: [&str; 7] = [
-    "iiwa-co-carry-lateral.toml",
-    "ur5e-co-carry-lateral.toml",
-    "iiwa-co-manipulation.toml",
-    "ur5e-co-manipulation.toml",
-    "ur5e-wrist-singularity.toml",
-    "iiwa-tilt.toml",
-    "iiwa-carry-and-turn.toml",
-];
+#[path = "../../sim/tests/support/arm_scenarios.rs"]
+mod arm_scenarios;
+use arm_scenarios::ARM_SCENARIOS;
 
 #[test]
 fn every_arm_scenario_meets_its_criteria_as_processes() {

@@ -4,7 +4,7 @@
 //! `m` the tool mass, `c` the tool centre of gravity in the sensor frame,
 //! `g = [0, 0, −9.81]` gravity in the world frame, `R` the sensor
 //! orientation (sensor → world, from a unit quaternion: the kinematics'
-//! `sensor_orientation`, for the gantry `R_z(ψ)`, for an arm the flange
+//! `measure`, for the gantry `R_z(ψ)`, for an arm the flange
 //! rotation), `h` the tick, `f_c` the low-pass
 //! cut-off, `δ_i` the deadband of axis i.
 //!

@@ -23,10 +23,11 @@
 //! uses. [`Kinematics::sync`] (default: nothing) seeds that state from the
 //! measured joints while the kernel is not yet commanding motion.
 //!
-//! **Orientation.** [`Kinematics::sensor_orientation`] (default: the yaw
-//! Rz(ψ)) is the F/T sensor's orientation the force pipeline uses. A
-//! mapping with a full orientation (an arm) sets [`Kinematics::ORIENTATION`]
-//! and implements [`Kinematics::measured_orientation`] and
+//! **Orientation.** [`Kinematics::measure`] gives the task pose and, for a
+//! mapping with one, the measured orientation from one evaluation: the
+//! F/T sensor's orientation the force pipeline uses (without one, the yaw
+//! Rz(ψ)). A mapping with a full orientation (an arm) implements it, sets
+//! [`Kinematics::ORIENTATION`] and implements
 //! [`Kinematics::set_orientation_command`], so the kernel can run its
 //! orientation stage (design §14) and hand it the commanded orientation
 //! before each [`Kinematics::command`]; the defaults (false, none, ignore)
@@ -50,7 +51,6 @@ pub use manipulability::Manipulability;
 use crate::config::{finite, ConfigError};
 use crate::orientation::{Orientation, OrientationCommand};
 use crate::TaskVector;
-use tandem_hal::Quaternion;
 
 /// Why a kinematic map failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,37 +118,27 @@ pub trait Kinematics<const J: usize> {
         let _ = q;
     }
 
-    /// The orientation of the force/torque sensor (sensor → world) at the
-    /// measured joints `q`, whose task pose is `x` (what [`forward`]
-    /// returned for `q`). The read phase calls it once per tick and hands
-    /// it to the force pipeline, which rotates the processed wrench into
-    /// the world frame and compensates the tool's gravity with it. The
-    /// default, for a mapping whose sensor only yaws with the task pose
-    /// (the gantry), is the rotation by ψ = `x[3]` about world z
-    /// ([`yaw_quaternion`](crate::force::yaw_quaternion)).
-    ///
-    /// [`forward`]: Kinematics::forward
-    fn sensor_orientation(&self, q: &[f64; J], x: &TaskVector) -> Quaternion {
-        let _ = q;
-        crate::force::yaw_quaternion(x[3])
+    /// The measured task pose of the joints `q` and, for a mapping that
+    /// has one, the measured orientation of the controlled frame (an arm:
+    /// its flange, where the force/torque sensor sits), both from one
+    /// evaluation of the kinematics. The read phase calls it once per
+    /// complete joint reading. The orientation turns the force pipeline's
+    /// wrench into the world frame and feeds the orientation stage; where
+    /// it is `None` (the default: the gantry, whose sensor only yaws with
+    /// the task pose) the pipeline uses the rotation by ψ = `x[3]` about
+    /// world z ([`yaw_quaternion`](crate::force::yaw_quaternion)). The
+    /// default is `(forward(q), None)`.
+    fn measure(&self, q: &[f64; J]) -> Result<(TaskVector, Option<Orientation>), KinematicsError> {
+        Ok((self.forward(q)?, None))
     }
 
     /// True for a mapping that commands a full orientation (design §14):
-    /// it measures one ([`measured_orientation`](Self::measured_orientation))
+    /// it measures one ([`measure`](Self::measure))
     /// and takes one ([`set_orientation_command`](Self::set_orientation_command)),
     /// so the kernel may run its orientation stage
     /// ([`OrientationConfig::enabled`](crate::orientation::OrientationConfig::enabled)).
     /// Default false (the gantry: `Kernel::new` refuses the stage).
     const ORIENTATION: bool = false;
-
-    /// The measured orientation of the controlled frame (an arm: its
-    /// flange) at the joints `q`; `None` when the mapping has none (the
-    /// default) or it cannot be computed. The read phase calls it once per
-    /// tick while the orientation stage runs.
-    fn measured_orientation(&self, q: &[f64; J]) -> Option<Orientation> {
-        let _ = q;
-        None
-    }
 
     /// The orientation stage's command for the next [`command`](Self::command):
     /// the commanded orientation q_c and its angular velocity in the world

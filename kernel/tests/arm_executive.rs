@@ -21,60 +21,17 @@
     clippy::panic
 )]
 
-use core::f64::consts::{FRAC_PI_2, PI};
-use nalgebra::{Matrix3, Matrix4, Rotation3, UnitQuaternion, Vector3};
+use core::f64::consts::PI;
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use tandem_hal::mock::{ConstantSensor, IdealJoints, MockHal};
 use tandem_hal::msg::KernelState;
 use tandem_hal::Wrench;
 use tandem_kernel::kinematics::{arms, ArmGains, ArmKinematics, Conditioning, Dls, Kinematics};
 use tandem_kernel::{Kernel, KernelConfig, Reason};
 
-/// Classic DH rows (d, a, α) as published (see `kinematics::arms`).
-const IIWA_CLASSIC: [(f64, f64, f64); 7] = [
-    (0.36, 0.0, -FRAC_PI_2),
-    (0.0, 0.0, FRAC_PI_2),
-    (0.42, 0.0, FRAC_PI_2),
-    (0.0, 0.0, -FRAC_PI_2),
-    (0.40, 0.0, -FRAC_PI_2),
-    (0.0, 0.0, FRAC_PI_2),
-    (0.126, 0.0, 0.0),
-];
-const UR5E_CLASSIC: [(f64, f64, f64); 6] = [
-    (0.1625, 0.0, FRAC_PI_2),
-    (0.0, -0.425, 0.0),
-    (0.0, -0.3922, 0.0),
-    (0.1333, 0.0, FRAC_PI_2),
-    (0.0997, 0.0, -FRAC_PI_2),
-    (0.0996, 0.0, 0.0),
-];
-
-/// Tᵢ = Rz(θᵢ) Tz(dᵢ) Tx(aᵢ) Rx(αᵢ), multiplied out.
-fn classic_fk(rows: &[(f64, f64, f64)], q: &[f64]) -> Matrix4<f64> {
-    let mut t = Matrix4::identity();
-    for (&(d, a, alpha), &th) in rows.iter().zip(q.iter()) {
-        let (ct, st) = (th.cos(), th.sin());
-        let (ca, sa) = (alpha.cos(), alpha.sin());
-        #[rustfmt::skip]
-        let ti = Matrix4::new(
-            ct, -st * ca, st * sa, a * ct,
-            st, ct * ca, -ct * sa, a * st,
-            0.0, sa, ca, d,
-            0.0, 0.0, 0.0, 1.0,
-        );
-        t *= ti;
-    }
-    t
-}
-
-fn rotation(t: &Matrix4<f64>) -> Matrix3<f64> {
-    t.fixed_view::<3, 3>(0, 0).into_owned()
-}
-
-/// The angle of the rotation Aᵀ B (rad), from its quaternion.
-fn angle_between(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
-    let r = Rotation3::from_matrix_unchecked(a.transpose() * b);
-    UnitQuaternion::from_rotation_matrix(&r).angle()
-}
+#[path = "support/classic_dh.rs"]
+mod classic_dh;
+use classic_dh::{angle_between, classic_fk, rotation, IIWA_CLASSIC, UR5E_CLASSIC};
 
 fn wrap(a: f64) -> f64 {
     (a + PI).rem_euclid(2.0 * PI) - PI

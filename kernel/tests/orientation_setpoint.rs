@@ -16,8 +16,6 @@
     clippy::needless_range_loop
 )]
 
-use core::f64::consts::FRAC_PI_2;
-use nalgebra::{Matrix3, Matrix4, Rotation3, UnitQuaternion, Vector3};
 use tandem_hal::mock::{ConstantSensor, IdealJoints, MockHal};
 use tandem_hal::msg::{
     constraint_kind, plan_layout, HostMessage, KernelState, Mode, PlanConstraint, PlannerMessage,
@@ -28,46 +26,9 @@ use tandem_kernel::orientation::setpoint::{OrientationSetpoint, OrientationSetpo
 use tandem_kernel::orientation::{exp, OrientationConfig, Vec3};
 use tandem_kernel::{Gantry, GantryConfig, Kernel, KernelConfig};
 
-const IIWA_CLASSIC: [(f64, f64, f64); 7] = [
-    (0.36, 0.0, -FRAC_PI_2),
-    (0.0, 0.0, FRAC_PI_2),
-    (0.42, 0.0, FRAC_PI_2),
-    (0.0, 0.0, -FRAC_PI_2),
-    (0.40, 0.0, -FRAC_PI_2),
-    (0.0, 0.0, FRAC_PI_2),
-    (0.126, 0.0, 0.0),
-];
-
-/// Tᵢ = Rz(θᵢ) Tz(dᵢ) Tx(aᵢ) Rx(αᵢ), multiplied out.
-fn classic_fk(rows: &[(f64, f64, f64)], q: &[f64]) -> Matrix4<f64> {
-    let mut t = Matrix4::identity();
-    for (&(d, a, alpha), &th) in rows.iter().zip(q.iter()) {
-        let (ct, st) = (th.cos(), th.sin());
-        let (ca, sa) = (alpha.cos(), alpha.sin());
-        #[rustfmt::skip]
-        let ti = Matrix4::new(
-            ct, -st * ca, st * sa, a * ct,
-            st, ct * ca, -ct * sa, a * st,
-            0.0, sa, ca, d,
-            0.0, 0.0, 0.0, 1.0,
-        );
-        t *= ti;
-    }
-    t
-}
-
-fn rotation(t: &Matrix4<f64>) -> Matrix3<f64> {
-    t.fixed_view::<3, 3>(0, 0).into_owned()
-}
-
-fn origin(t: &Matrix4<f64>) -> Vector3<f64> {
-    Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])
-}
-
-fn angle_between(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
-    let r = Rotation3::from_matrix_unchecked(a.transpose() * b);
-    UnitQuaternion::from_rotation_matrix(&r).angle()
-}
+#[path = "support/classic_dh.rs"]
+mod classic_dh;
+use classic_dh::{angle_between, classic_fk, origin, rotation, IIWA_CLASSIC};
 
 fn joints_of(h: &MockHal) -> Vec<f64> {
     h.joints.commands().iter().map(|c| c.position).collect()

@@ -17,6 +17,10 @@ use tandem_sim::scenario::Scenario;
 
 use std::f64::consts::FRAC_PI_2;
 
+#[path = "support/arm_scenarios.rs"]
+mod arm_scenarios;
+use arm_scenarios::ARM_SCENARIOS;
+
 /// Classic DH (d, a, α) of the KUKA LBR iiwa 14 R820 and the UR5e, as
 /// published (the kernel's tables are the modified form of these).
 const IIWA: [(f64, f64, f64); 7] = [
@@ -219,17 +223,6 @@ fn every_arm_scenario_meets_its_criteria_in_process() {
         }
     }
 }
-
-/// The arm scenarios (also run as processes by `cli/tests/session_arm.rs`).
-const ARM_SCENARIOS: [&str; 7] = [
-    "iiwa-co-carry-lateral.toml",
-    "ur5e-co-carry-lateral.toml",
-    "iiwa-co-manipulation.toml",
-    "ur5e-co-manipulation.toml",
-    "ur5e-wrist-singularity.toml",
-    "iiwa-tilt.toml",
-    "iiwa-carry-and-turn.toml",
-];
 
 /// Solve the 6 × 6 system `J x = v` (columns `cols`) by Gaussian
 /// elimination with partial pivoting; `None` when singular to rounding.

@@ -361,9 +361,6 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     overrun_run: u32,
     q_cmd: [f64; J],
     x_meas: TaskVector,
-    /// The joints of the last complete reading whose forward kinematics
-    /// succeeded (x_meas is theirs): where the sensor orientation is taken.
-    q_meas: [f64; J],
     counters: Counters,
     last_start: Option<Instant>,
     exec_max_ns: u64,
@@ -383,8 +380,9 @@ pub struct Kernel<K: Kinematics<J>, const J: usize> {
     setpoint: Option<Setpoint>,
     /// The orientation stage (6-D mode), None when not enabled.
     orientation: Option<OrientationStage>,
-    /// The measured orientation of the last complete joint reading (6-D
-    /// mode only).
+    /// The measured orientation of the last complete joint reading
+    /// (`Kinematics::measure`; None for the gantry): the force pipeline's
+    /// sensor orientation and the orientation stage's measurement.
     orientation_meas: Option<Orientation>,
 }
 
@@ -467,7 +465,6 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             overrun_run: 0,
             q_cmd: [0.0; J],
             x_meas: [0.0; AXES],
-            q_meas: [0.0; J],
             counters: Counters::default(),
             last_start: None,
             exec_max_ns: 0,
@@ -621,8 +618,9 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
     }
 
     /// The measured orientation of the controlled frame (an arm's flange)
-    /// at the last complete joint reading; None unless
-    /// `orientation.enabled`.
+    /// at the last complete joint reading ([`Kinematics::measure`]); None
+    /// for a kinematics without one (the gantry) and before the first
+    /// reading.
     pub fn measured_orientation(&self) -> Option<Orientation> {
         self.orientation_meas
     }

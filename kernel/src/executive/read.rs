@@ -1,6 +1,6 @@
 //! Phase 1, **read**: the clock, the joint feedback (with its supervision
 //! and forward kinematics), the force/torque sample through the force
-//! pipeline (rotated with [`Kinematics::sensor_orientation`] of the
+//! pipeline (rotated with the orientation of [`Kinematics::measure`] of the
 //! measured joints), and the host messages.
 
 use super::{Kernel, MAX_HOST_MESSAGES_PER_TICK};
@@ -95,9 +95,20 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
                 None
             }
         };
-        // The sensor's orientation at the last complete joint reading (the
-        // gantry: the yaw x[3]; an arm: the flange's full rotation).
-        let orientation = self.kin.sensor_orientation(&self.q_meas, &self.x_meas);
+        // The sensor's orientation at the last complete joint reading (an
+        // arm: the flange's full rotation; the gantry: the yaw x[3]).
+        let orientation = match &self.orientation_meas {
+            Some(r) => {
+                let c = r.quaternion();
+                tandem_hal::Quaternion {
+                    w: c.w,
+                    x: c.i,
+                    y: c.j,
+                    z: c.k,
+                }
+            }
+            None => crate::force::yaw_quaternion(self.x_meas[3]),
+        };
         let force = match self.force.process(sample.as_ref(), &orientation) {
             Ok(o) => Some(o),
             Err(f) => {
@@ -403,18 +414,15 @@ impl<K: Kinematics<J>, const J: usize> Kernel<K, J> {
             ) {
                 self.kin.sync(&q);
             }
-            match self.kin.forward(&q) {
-                Ok(x) => {
+            match self.kin.measure(&q) {
+                Ok((x, r)) => {
                     self.x_meas = x;
-                    self.q_meas = q;
+                    self.orientation_meas = r;
+                    if self.orientation.is_some() && r.is_none() {
+                        self.fault(Reason::Kinematics);
+                    }
                 }
                 Err(_) => self.fault(Reason::Kinematics),
-            }
-            if self.orientation.is_some() {
-                self.orientation_meas = self.kin.measured_orientation(&q);
-                if self.orientation_meas.is_none() {
-                    self.fault(Reason::Kinematics);
-                }
             }
         }
     }

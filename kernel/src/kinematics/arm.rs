@@ -40,13 +40,12 @@
 //!   which is always within the joint limits and finite
 //!   ([`Dls::step`]). How the step was conditioned (regular, near-singular,
 //!   singular; held joints, scales, residuals) is [`ArmKinematics::last_step`].
-//! - **Sensor orientation** ([`Kinematics::sensor_orientation`]): the F/T
-//!   sensor sits at the flange, its frame the flange frame, so the force
-//!   pipeline gets ⁰R_F of the measured joints (one forward kinematics
-//!   more per tick), not the yaw-only default.
+//! - **Measurement** ([`Kinematics::measure`]): the task pose and ⁰R_F of
+//!   the measured joints from one forward kinematics. The F/T sensor sits
+//!   at the flange, its frame the flange frame, so the force pipeline gets
+//!   ⁰R_F, not the yaw-only default; the orientation stage gets it too.
 //! - **6-D mode** (the kernel's orientation stage, design §14;
-//!   [`Kinematics::ORIENTATION`] is true): [`Kinematics::measured_orientation`]
-//!   is ⁰R_F of `q`; after [`Kinematics::set_orientation_command`] with
+//!   [`Kinematics::ORIENTATION`] is true): after [`Kinematics::set_orientation_command`] with
 //!   `(q_c, ω)` — ω in the **world frame** — the orientation half of the
 //!   twist becomes
 //!
@@ -137,6 +136,17 @@ pub struct ArmKinematics<const N: usize> {
 /// ψ = atan2(R₂₁, R₁₁): the heading of the flange x axis.
 fn heading(pose: &Pose) -> f64 {
     libm::atan2(pose.rotation.m21, pose.rotation.m11)
+}
+
+/// `[x, y, z, ψ]` of a flange pose; non-finite is an error.
+fn task_pose(pose: &Pose) -> Result<TaskVector, KinematicsError> {
+    let p = pose.translation;
+    let x = [p.x, p.y, p.z, heading(pose)];
+    if x.iter().all(|v| v.is_finite()) {
+        Ok(x)
+    } else {
+        Err(KinematicsError::NonFinite)
+    }
 }
 
 fn orientation_of(pose: &Pose) -> Orientation {
@@ -319,14 +329,7 @@ impl<const N: usize> ArmKinematics<N> {
 
 impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
     fn forward(&self, q: &[f64; N]) -> Result<TaskVector, KinematicsError> {
-        let pose = self.dls.chain().forward(q).map_err(arm_error)?;
-        let p = pose.translation;
-        let x = [p.x, p.y, p.z, heading(&pose)];
-        if x.iter().all(|v| v.is_finite()) {
-            Ok(x)
-        } else {
-            Err(KinematicsError::NonFinite)
-        }
+        task_pose(&self.dls.chain().forward(q).map_err(arm_error)?)
     }
 
     fn inverse(&self, x: &TaskVector) -> Result<[f64; N], KinematicsError> {
@@ -394,38 +397,18 @@ impl<const N: usize> Kinematics<N> for ArmKinematics<N> {
         Ok((step.q, step.qd))
     }
 
-    /// The flange orientation ⁰R_F of the measured joints `q` (the F/T
-    /// sensor sits at the flange, its frame the flange frame): one forward
-    /// kinematics of the chain per call (`forward`, which takes `&self`,
-    /// cannot keep its rotation for this). When that fails (a non-finite
-    /// joint), the heading-only default, the rotation by `x[3]` about z.
-    fn sensor_orientation(&self, q: &[f64; N], x: &TaskVector) -> tandem_hal::Quaternion {
-        match self.dls.chain().forward(q) {
-            Ok(pose) => {
-                let r = orientation_of(&pose);
-                let c = r.quaternion();
-                if c.coords.iter().all(|v| v.is_finite()) {
-                    return tandem_hal::Quaternion {
-                        w: c.w,
-                        x: c.i,
-                        y: c.j,
-                        z: c.k,
-                    };
-                }
-                crate::force::yaw_quaternion(x[3])
-            }
-            Err(_) => crate::force::yaw_quaternion(x[3]),
-        }
-    }
-
     /// The arm commands its flange orientation (design §14).
     const ORIENTATION: bool = true;
 
-    /// The flange orientation ⁰R_F of `q` (one forward kinematics).
-    fn measured_orientation(&self, q: &[f64; N]) -> Option<Orientation> {
-        let pose = self.dls.chain().forward(q).ok()?;
+    /// The flange's task pose (as [`forward`](Kinematics::forward)) and
+    /// its orientation ⁰R_F, from one forward kinematics of the chain (the
+    /// F/T sensor sits at the flange, its frame the flange frame); the
+    /// orientation is `None` where it is not finite.
+    fn measure(&self, q: &[f64; N]) -> Result<(TaskVector, Option<Orientation>), KinematicsError> {
+        let pose = self.dls.chain().forward(q).map_err(arm_error)?;
+        let x = task_pose(&pose)?;
         let r = orientation_of(&pose);
-        r.coords.iter().all(|v| v.is_finite()).then_some(r)
+        Ok((x, r.coords.iter().all(|v| v.is_finite()).then_some(r)))
     }
 
     /// From now on `command` regulates the flange to `command` (R_d = q_c,
@@ -609,7 +592,7 @@ mod tests {
         arm.sync(&Q);
         assert!(arm.orientation_command().is_none());
         let x = arm.forward(&Q).unwrap();
-        let r0 = arm.measured_orientation(&Q).unwrap();
+        let r0 = arm.measure(&Q).unwrap().1.unwrap();
         let pose = arm.dls().chain().forward(&Q).unwrap();
         assert!((r0.to_rotation_matrix().into_inner() - pose.rotation).norm() < 1e-12);
         let w = Vec3::new(0.2, -0.1, 0.15);
@@ -630,7 +613,7 @@ mod tests {
             xy[3] += 1.0;
             q = arm.command(&xy, &[0.0, 0.0, 0.0, 0.5], dt).unwrap().0;
         }
-        let r = arm.measured_orientation(&q).unwrap();
+        let r = arm.measure(&q).unwrap().1.unwrap();
         // (what the damped step leaves: 2e-6 rad measured)
         assert!(r.angle_to(&q_c) < 1e-5, "{}", r.angle_to(&q_c));
         assert!(r.angle_to(&r0) > 0.1, "it turned");

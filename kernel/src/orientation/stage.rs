@@ -7,7 +7,7 @@
 //! this stage per tick. Symbols (those of [`orientation`](super)):
 //!
 //! - `R_s` — the F/T sensor's orientation (sensor → world,
-//!   [`Kinematics::sensor_orientation`](crate::kinematics::Kinematics::sensor_orientation)),
+//!   [`Kinematics::measure`](crate::kinematics::Kinematics::measure)),
 //!   `τ_s` the processed sensor-frame torque of the force pipeline (zero
 //!   until tared), `τ_w = R_s τ_s` the human's torque in the world frame;
 //! - `q_c`, `ω_c` — the commanded flange orientation and its **body-frame**
